@@ -1,0 +1,175 @@
+"""``StereoEstimator``: numpy images in, disparity and uncertainty out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+import time
+from typing import Any, Dict, Optional, Tuple, Union
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..model import DRStereo, DRStereoConfig
+from ..model.checkpoint import load_checkpoint
+from .devices import resolve_device, resolve_precision
+from .inputs import to_network_tensor, validate_pair
+
+BUNDLED_WEIGHTS = Path(__file__).resolve().parent.parent / 'weights' / 'dr_stereo_lite.pt'
+
+
+@dataclass(frozen=True)
+class StereoResult:
+    """Output of :meth:`StereoEstimator.estimate` at the input resolution.
+
+    Attributes:
+        disparity: (H, W) float32 left-view disparity in pixels (>= 0).
+        uncertainty: (H, W) float32 UEC uncertainty in [0, 1] (1 = likely wrong).
+        timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
+            'total'.
+    """
+
+    disparity: np.ndarray
+    uncertainty: np.ndarray
+    timings: Dict[str, float] = field(default_factory=dict)
+
+
+class StereoEstimator:
+    """Run DR-Stereo on rectified image pairs of any size.
+
+    Args:
+        checkpoint: a dr_stereo_ros checkpoint file; ``None`` builds a randomly
+            initialised network of ``config`` (useful only for tests and timing:
+            use :meth:`from_pretrained` for the bundled weights).
+        config: architecture when ``checkpoint`` is None (default ``lite``); with a
+            checkpoint it must match the stored architecture.
+        device: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'.
+        precision: 'auto' (see :func:`~.devices.resolve_precision`), 'fp32', 'bf16'
+            or 'fp16' (CUDA only).
+        iterations: GRU updates at inference (default: the config's ``valid_iters``).
+        downscale: run the network on the images resized by this factor (0, 1]; the
+            disparity is rescaled and both maps are resized back to the input size.
+    """
+
+    def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
+                 config: Optional[DRStereoConfig] = None, *, device: str = 'auto',
+                 precision: str = 'auto', iterations: Optional[int] = None,
+                 downscale: float = 1.0) -> None:
+        """Load the network and place it on the chosen device."""
+        self.metadata: Dict[str, Any] = {}
+        if checkpoint is not None:
+            model, self.metadata = load_checkpoint(checkpoint, config=config)
+        else:
+            model = DRStereo(config or DRStereoConfig.lite())
+        self.checkpoint = None if checkpoint is None else Path(checkpoint)
+        self.device = resolve_device(device)
+        self.precision = resolve_precision(precision, self.device)
+        self.model = model.to(self.device).eval()
+        self.iterations = iterations
+        self.downscale = downscale
+
+    @classmethod
+    def from_pretrained(cls, **kwargs: Any) -> 'StereoEstimator':
+        """Load the bundled ``lite`` weights shipped inside the package."""
+        if not BUNDLED_WEIGHTS.is_file():
+            msg = (f'bundled weights {BUNDLED_WEIGHTS} are missing; reinstall the package '
+                   'or pass checkpoint=PATH')
+            raise FileNotFoundError(msg)
+        return cls(BUNDLED_WEIGHTS, **kwargs)
+
+    @property
+    def config(self) -> DRStereoConfig:
+        """Architecture of the loaded network."""
+        return self.model.config
+
+    @property
+    def iterations(self) -> int:
+        """GRU updates per estimate."""
+        return self._iterations
+
+    @iterations.setter
+    def iterations(self, value: Optional[int]) -> None:
+        value = self.model.config.valid_iters if value is None else int(value)
+        if value < 1:
+            msg = f'iterations must be >= 1, got {value}'
+            raise ValueError(msg)
+        self._iterations = value
+
+    @property
+    def downscale(self) -> float:
+        """Factor the images are resized by before the network."""
+        return self._downscale
+
+    @downscale.setter
+    def downscale(self, value: float) -> None:
+        value = float(value)
+        if not 0.0 < value <= 1.0:
+            msg = f'downscale must be in (0, 1], got {value}'
+            raise ValueError(msg)
+        self._downscale = value
+
+    def estimate(self, left: np.ndarray, right: np.ndarray) -> StereoResult:
+        """Estimate disparity and uncertainty of a rectified pair.
+
+        Args:
+            left: (H, W, 3) uint8 RGB or (H, W) / (H, W, 1) uint8 mono image.
+            right: same shape and dtype as ``left``.
+
+        Raises:
+            ValueError: on empty, mismatched, non-uint8 or wrongly shaped arrays.
+        """
+        t0 = time.perf_counter()
+        validate_pair(left, right)
+        height, width = left.shape[:2]
+        run_size = _scaled_size(height, width, self.downscale)
+        l_t = to_network_tensor(left, run_size, self.device)
+        r_t = to_network_tensor(right, run_size, self.device)
+        l_t, r_t, crop = _pad_to_multiple(l_t, r_t, 32)
+        t1 = time.perf_counter()
+        with torch.inference_mode(), self._autocast():
+            out = self.model(l_t, r_t, iters=self.iterations)
+        if self.device.type == 'cuda':
+            torch.cuda.synchronize(self.device)
+        t2 = time.perf_counter()
+        disp = out.disparity[..., :crop[0], :crop[1]].float()
+        unc = out.uncertainty[..., :crop[0], :crop[1]].float()
+        if run_size != (height, width):
+            disp = F.interpolate(disp, (height, width), mode='bilinear',
+                                 align_corners=False) * (width / run_size[1])
+            unc = F.interpolate(unc, (height, width), mode='bilinear', align_corners=False)
+        disparity = disp[0, 0].clamp_min(0.0).cpu().numpy().astype(np.float32)
+        uncertainty = unc[0, 0].clamp(0.0, 1.0).cpu().numpy().astype(np.float32)
+        t3 = time.perf_counter()
+        timings = {'preprocess': 1e3 * (t1 - t0), 'network': 1e3 * (t2 - t1),
+                   'postprocess': 1e3 * (t3 - t2), 'total': 1e3 * (t3 - t0)}
+        return StereoResult(disparity, uncertainty, timings)
+
+    def _autocast(self):
+        if self.precision == 'fp32':
+            return torch.autocast(self.device.type, enabled=False)
+        dtype = torch.bfloat16 if self.precision == 'bf16' else torch.float16
+        return torch.autocast(self.device.type, dtype=dtype)
+
+    def describe(self) -> str:
+        """One line naming the weights, device, precision and settings."""
+        weights = self.checkpoint.name if self.checkpoint else 'random init'
+        return (f'DR-Stereo ({weights}) on {self.device} {self.precision}, '
+                f'{self.iterations} iterations, downscale {self.downscale:g}')
+
+
+def _scaled_size(height: int, width: int, factor: float) -> Tuple[int, int]:
+    if factor == 1.0:
+        return height, width
+    return max(1, int(round(height * factor))), max(1, int(round(width * factor)))
+
+
+def _pad_to_multiple(left: torch.Tensor, right: torch.Tensor, multiple: int):
+    """Edge-pad right/bottom to a multiple; return tensors and the crop (H, W)."""
+    h, w = left.shape[-2:]
+    ph = (-h) % multiple
+    pw = (-w) % multiple
+    if ph or pw:
+        left = F.pad(left, (0, pw, 0, ph), mode='replicate')
+        right = F.pad(right, (0, pw, 0, ph), mode='replicate')
+    return left, right, (h, w)

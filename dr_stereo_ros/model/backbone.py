@@ -1,0 +1,118 @@
+"""Multi-scale matching features: a MobileNetV2-100 encoder with a U-Net decoder.
+
+The encoder reproduces the layout of timm's ``mobilenetv2_100`` (the names of its
+modules are IGEV-Stereo's ``feature.*`` checkpoint keys) without depending on timm,
+which would also pull in torchvision and a hub client. Weights are never
+downloaded: the network starts from random initialisation or a checkpoint.
+"""
+
+from __future__ import annotations
+
+from typing import List, Sequence, Tuple
+
+import torch
+from torch import nn
+
+from .layers import ConvInAct, UpConcat
+
+
+class DepthwiseSeparable(nn.Module):
+    """3x3 depthwise conv, BN, ReLU6, 1x1 projection, BN (timm's first MBv2 block)."""
+
+    def __init__(self, in_ch: int, out_ch: int) -> None:
+        """Create the block."""
+        super().__init__()
+        self.conv_dw = nn.Conv2d(in_ch, in_ch, 3, padding=1, groups=in_ch, bias=False)
+        self.bn1 = nn.BatchNorm2d(in_ch)
+        self.conv_pw = nn.Conv2d(in_ch, out_ch, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(out_ch)
+        self.has_skip = in_ch == out_ch
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply the block."""
+        y = torch.clamp(self.bn1(self.conv_dw(x)), 0.0, 6.0)
+        y = self.bn2(self.conv_pw(y))
+        return x + y if self.has_skip else y
+
+
+class InvertedResidual(nn.Module):
+    """MobileNetV2 inverted residual: expand 1x1, depthwise 3x3, project 1x1."""
+
+    def __init__(self, in_ch: int, out_ch: int, stride: int, expand: int = 6) -> None:
+        """Create the block."""
+        super().__init__()
+        mid = in_ch * expand
+        self.conv_pw = nn.Conv2d(in_ch, mid, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(mid)
+        self.conv_dw = nn.Conv2d(mid, mid, 3, stride=stride, padding=1, groups=mid,
+                                 bias=False)
+        self.bn2 = nn.BatchNorm2d(mid)
+        self.conv_pwl = nn.Conv2d(mid, out_ch, 1, bias=False)
+        self.bn3 = nn.BatchNorm2d(out_ch)
+        self.has_skip = stride == 1 and in_ch == out_ch
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply the block."""
+        y = torch.clamp(self.bn1(self.conv_pw(x)), 0.0, 6.0)
+        y = torch.clamp(self.bn2(self.conv_dw(y)), 0.0, 6.0)
+        y = self.bn3(self.conv_pwl(y))
+        return x + y if self.has_skip else y
+
+
+# (output channels, repeats, first stride) of MobileNetV2-100's inverted-residual
+# stages, up to the 160-channel stage (the 320-channel one is unused, as in IGEV).
+_MBV2_STAGES: Sequence[Tuple[int, int, int]] = (
+    (24, 2, 2), (32, 3, 2), (64, 4, 2), (96, 3, 1), (160, 3, 2))
+
+
+def _mobilenetv2_stages() -> List[nn.Sequential]:
+    """Return block stages 0..5 of MobileNetV2-100 (timm's ``blocks[0:6]``)."""
+    stages = [nn.Sequential(DepthwiseSeparable(32, 16))]
+    in_ch = 16
+    for out_ch, repeats, stride in _MBV2_STAGES:
+        blocks = []
+        for i in range(repeats):
+            blocks.append(InvertedResidual(in_ch, out_ch, stride if i == 0 else 1))
+            in_ch = out_ch
+        stages.append(nn.Sequential(*blocks))
+    return stages
+
+
+class FeatureNetwork(nn.Module):
+    """Features at 1/4, 1/8, 1/16 and 1/32 (48, 64, 192, 160 channels).
+
+    The encoder keeps MobileNetV2 stages 0..5; a decoder of transposed convolutions fuses them back to 1/4.
+    """
+
+    out_channels: Tuple[int, int, int, int] = (48, 64, 192, 160)
+
+    def __init__(self) -> None:
+        """Create the network with random weights (no download)."""
+        super().__init__()
+        stages = _mobilenetv2_stages()
+        self.conv_stem = nn.Conv2d(3, 32, 3, stride=2, padding=1, bias=False)
+        self.bn1 = nn.BatchNorm2d(32)
+        self.block0 = nn.Sequential(*stages[0:1])
+        self.block1 = nn.Sequential(*stages[1:2])
+        self.block2 = nn.Sequential(*stages[2:3])
+        self.block3 = nn.Sequential(*stages[3:5])
+        self.block4 = nn.Sequential(*stages[5:6])
+        chans = (16, 24, 32, 96, 160)
+        self.deconv32_16 = UpConcat(chans[4], chans[3], deconv=True, instance_norm=True)
+        self.deconv16_8 = UpConcat(chans[3] * 2, chans[2], deconv=True, instance_norm=True)
+        self.deconv8_4 = UpConcat(chans[2] * 2, chans[1], deconv=True, instance_norm=True)
+        self.conv4 = ConvInAct(chans[1] * 2, chans[1] * 2, kernel_size=3, stride=1,
+                               padding=1)
+
+    def forward(self, x: torch.Tensor) -> List[torch.Tensor]:
+        """Return ``[f4, f8, f16, f32]`` for an image scaled to [-1, 1]."""
+        x = torch.clamp(self.bn1(self.conv_stem(x)), 0.0, 6.0)
+        x2 = self.block0(x)
+        x4 = self.block1(x2)
+        x8 = self.block2(x4)
+        x16 = self.block3(x8)
+        x32 = self.block4(x16)
+        x16 = self.deconv32_16(x32, x16)
+        x8 = self.deconv16_8(x16, x8)
+        x4 = self.deconv8_4(x8, x4)
+        return [self.conv4(x4), x8, x16, x32]

@@ -1,0 +1,194 @@
+"""The one way to save and load DR-Stereo checkpoints.
+
+A checkpoint is one ``torch.save`` file holding a dict::
+
+    {'format': 'dr_stereo_ros/checkpoint', 'version': 1,
+     'config': DRStereoConfig.to_dict(), 'state_dict': {...},
+     'metadata': {...}}   # what it was trained on, steps, eval numbers
+
+Official IGEV-Stereo checkpoints (a bare, possibly DataParallel state dict) load into
+the ``paper`` preset with :func:`load_igev_checkpoint`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
+
+import torch
+
+from .config import DRStereoConfig
+from .dr_stereo import DRStereo
+
+CHECKPOINT_FORMAT = 'dr_stereo_ros/checkpoint'
+CHECKPOINT_VERSION = 1
+PathLike = Union[str, Path]
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, unreadable, of the wrong kind or mismatched."""
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """Keys that did not match when loading a state dict."""
+
+    missing: Tuple[str, ...]
+    unexpected: Tuple[str, ...]
+
+
+def save_checkpoint(path: PathLike, model: DRStereo, *,
+                    metadata: Optional[Mapping[str, Any]] = None,
+                    extra: Optional[Mapping[str, Any]] = None) -> Path:
+    """Write ``model`` (config + weights + metadata) to ``path`` atomically.
+
+    ``extra`` adds training state (optimiser, scheduler, RNG) under the same file.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload: Dict[str, Any] = {
+        'format': CHECKPOINT_FORMAT,
+        'version': CHECKPOINT_VERSION,
+        'config': model.config.to_dict(),
+        'state_dict': {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        'metadata': dict(metadata or {}),
+    }
+    if extra:
+        payload.update(extra)
+    tmp = path.with_name(path.name + '.tmp')
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return path
+
+
+def read_checkpoint(path: PathLike) -> Dict[str, Any]:
+    """Read and validate a checkpoint file, returning its payload dict."""
+    path = Path(path)
+    if not path.is_file():
+        msg = f'checkpoint {path} does not exist'
+        raise CheckpointError(msg)
+    try:
+        payload = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as exc:  # torch raises many types for corrupt files
+        msg = f'checkpoint {path} is unreadable (truncated or not a torch file): {exc}'
+        raise CheckpointError(msg) from exc
+    if not isinstance(payload, dict) or payload.get('format') != CHECKPOINT_FORMAT:
+        msg = (f'{path} is not a dr_stereo_ros checkpoint (no format tag); an official '
+               'IGEV-Stereo file loads with load_igev_checkpoint()')
+        raise CheckpointError(msg)
+    if payload.get('version') != CHECKPOINT_VERSION:
+        msg = f'{path}: unsupported checkpoint version {payload.get("version")!r}'
+        raise CheckpointError(msg)
+    for key in ('config', 'state_dict'):
+        if key not in payload:
+            msg = f'{path}: checkpoint has no {key!r} entry'
+            raise CheckpointError(msg)
+    return payload
+
+
+def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
+                    ) -> Tuple[DRStereo, Dict[str, Any]]:
+    """Build the network stored in ``path`` and load its weights strictly.
+
+    Args:
+        path: a file written by :func:`save_checkpoint`.
+        config: optional expected architecture; it must equal the stored one in every
+            field except the iteration counts, which it overrides.
+
+    Returns:
+        ``(model, metadata)`` with the model in eval mode on the CPU.
+    """
+    payload = read_checkpoint(path)
+    try:
+        stored = DRStereoConfig.from_dict(payload['config'])
+    except (TypeError, ValueError) as exc:
+        msg = f'{path}: invalid config in checkpoint: {exc}'
+        raise CheckpointError(msg) from exc
+    if config is not None:
+        arch = {k: v for k, v in config.to_dict().items()
+                if k not in ('train_iters', 'valid_iters')}
+        stored_arch = {k: v for k, v in stored.to_dict().items()
+                       if k not in ('train_iters', 'valid_iters')}
+        if arch != stored_arch:
+            diff = sorted(k for k in arch if arch[k] != stored_arch[k])
+            msg = f'{path}: checkpoint architecture differs from the requested config in {diff}'
+            raise CheckpointError(msg)
+        stored = stored.with_overrides(train_iters=config.train_iters,
+                                       valid_iters=config.valid_iters)
+    model = DRStereo(stored)
+    _load_state_strict(model, payload['state_dict'], str(path))
+    model.eval()
+    return model, dict(payload.get('metadata', {}))
+
+
+def _load_state_strict(model: DRStereo, state: Mapping[str, torch.Tensor],
+                       source: str) -> None:
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = sorted(k for k in set(own) & set(state)
+                    if tuple(own[k].shape) != tuple(state[k].shape))
+    if missing or unexpected or shapes:
+        parts = []
+        for label, keys in (('missing', missing), ('unexpected', unexpected),
+                            ('shape mismatch', shapes)):
+            if keys:
+                parts.append(f'{label}: {_preview(keys)}')
+        msg = f'{source}: weights do not match the network ({"; ".join(parts)})'
+        raise CheckpointError(msg)
+    model.load_state_dict(state, strict=True)
+
+
+def _preview(keys: List[str], limit: int = 5) -> str:
+    shown = ', '.join(keys[:limit])
+    return f'{shown} (+{len(keys) - limit} more)' if len(keys) > limit else shown
+
+
+def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> LoadReport:
+    """Load IGEV-Stereo weights into ``model``; only ``uec.*`` may be missing.
+
+    Strips a DataParallel ``module.`` prefix. Raises :class:`CheckpointError` when any
+    non-UEC key is missing, unexpected or of another shape.
+    """
+    state = {(k[len('module.'):] if k.startswith('module.') else k): v
+             for k, v in state.items()}
+    own = model.state_dict()
+    missing = tuple(sorted(set(own) - set(state)))
+    unexpected = tuple(sorted(set(state) - set(own)))
+    shapes = sorted(k for k in set(own) & set(state)
+                    if tuple(own[k].shape) != tuple(state[k].shape))
+    bad_missing = [k for k in missing if not k.startswith('uec.')]
+    if bad_missing or unexpected or shapes:
+        msg = ('IGEV-Stereo weights do not fit this network (use DRStereoConfig.paper()): '
+               f'missing {_preview(bad_missing)}; unexpected {_preview(list(unexpected))}; '
+               f'shape mismatch {_preview(shapes)}')
+        raise CheckpointError(msg)
+    model.load_state_dict(state, strict=False)
+    return LoadReport(missing=missing, unexpected=unexpected)
+
+
+def load_igev_checkpoint(path: PathLike, config: Optional[DRStereoConfig] = None
+                         ) -> Tuple[DRStereo, LoadReport]:
+    """Build a ``paper`` DR-Stereo and initialise it from an IGEV-Stereo checkpoint.
+
+    Returns the model (UEC randomly initialised) and the load report.
+    """
+    path = Path(path)
+    if not path.is_file():
+        msg = f'IGEV-Stereo checkpoint {path} does not exist'
+        raise CheckpointError(msg)
+    try:
+        state = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as exc:
+        msg = f'IGEV-Stereo checkpoint {path} is unreadable: {exc}'
+        raise CheckpointError(msg) from exc
+    if isinstance(state, dict) and 'state_dict' in state and isinstance(
+            state['state_dict'], dict):
+        state = state['state_dict']
+    if not isinstance(state, dict):
+        msg = f'{path} does not hold a state dict'
+        raise CheckpointError(msg)
+    model = DRStereo(config or DRStereoConfig.paper())
+    report = load_igev_state_dict(model, state)
+    return model, report

@@ -1,0 +1,141 @@
+"""Typed configuration of the DR-Stereo network."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any, Dict, Tuple
+
+
+@dataclass(frozen=True)
+class DRStereoConfig:
+    """Architecture and inference settings of a DR-Stereo network.
+
+    The defaults equal :meth:`paper`: IGEV-Stereo's dimensions plus the UEC head
+    (12.77 M parameters). :meth:`lite` is the CPU default: the same architecture with
+    narrower context/update networks, two GRU levels and fewer updates.
+
+    Attributes:
+        max_disp: largest disparity (full-resolution pixels) the cost volume covers;
+            the volume has ``max_disp // 4`` bins at 1/4 resolution.
+        hidden_dims: channels of the ConvGRU hidden states at 1/4, 1/8, 1/16
+            (finest first); only the first ``n_gru_layers`` are built.
+        n_gru_layers: number of ConvGRU levels (1..3).
+        corr_levels: levels of the geometry-encoding / correlation pyramid.
+        corr_radius: lookup radius r of G_f(d) (2r+1 taps per level).
+        gwc_groups: groups of the group-wise correlation volume.
+        context_widths: channels of the context encoder's first, second and later
+            stages (IGEV: 64, 96, 128).
+        context_stem_stride: stride of the context encoder's 7x7 stem. IGEV uses 1
+            (its first residual stage runs at full resolution, the costliest part of
+            the network on a CPU); 2 runs that stage at 1/2 resolution.
+        motion_dims: channels of the motion encoder's cost and disparity branches and
+            of its output (IGEV: 64, 64, 128).
+        disp_head_dim: hidden channels of the disparity head (IGEV: 256).
+        uec_dims: channels of UEC's two residual blocks (paper: 64, 32).
+        udr_step: UDR fine-tuning magnitude s, in 1/4-resolution pixels.
+        udc_modulation: UDC modulation factor m (1/4-resolution pixels); see
+            :func:`dr_stereo_ros.model.uncertainty.udc_update`.
+        train_iters: GRU updates during training.
+        valid_iters: GRU updates at inference.
+    """
+
+    max_disp: int = 192
+    hidden_dims: Tuple[int, int, int] = (128, 128, 128)
+    n_gru_layers: int = 3
+    corr_levels: int = 2
+    corr_radius: int = 4
+    gwc_groups: int = 8
+    context_widths: Tuple[int, int, int] = (64, 96, 128)
+    context_stem_stride: int = 1
+    motion_dims: Tuple[int, int, int] = (64, 64, 128)
+    disp_head_dim: int = 256
+    uec_dims: Tuple[int, int] = (64, 32)
+    udr_step: float = 2.0
+    udc_modulation: float = 4.0
+    train_iters: int = 22
+    valid_iters: int = 32
+
+    def __post_init__(self) -> None:
+        """Validate the settings so that a bad config fails at construction."""
+        if self.max_disp < 16 or self.max_disp % 16 != 0:
+            msg = f'max_disp must be a positive multiple of 16, got {self.max_disp}'
+            raise ValueError(msg)
+        if not 1 <= self.n_gru_layers <= 3:
+            msg = f'n_gru_layers must be 1, 2 or 3, got {self.n_gru_layers}'
+            raise ValueError(msg)
+        if len(self.hidden_dims) != 3 or min(self.hidden_dims) <= 0:
+            msg = f'hidden_dims must be three positive ints, got {self.hidden_dims}'
+            raise ValueError(msg)
+        if self.context_stem_stride not in (1, 2):
+            msg = f'context_stem_stride must be 1 or 2, got {self.context_stem_stride}'
+            raise ValueError(msg)
+        if self.corr_levels < 1 or self.corr_radius < 1:
+            msg = 'corr_levels and corr_radius must be >= 1'
+            raise ValueError(msg)
+        if self.gwc_groups < 1 or 96 % self.gwc_groups != 0:
+            msg = f'gwc_groups must divide the 96 matching channels, got {self.gwc_groups}'
+            raise ValueError(msg)
+        if self.udr_step < 0 or self.udc_modulation <= 0:
+            msg = 'udr_step must be >= 0 and udc_modulation > 0'
+            raise ValueError(msg)
+        if self.train_iters < 1 or self.valid_iters < 1:
+            msg = 'train_iters and valid_iters must be >= 1'
+            raise ValueError(msg)
+
+    @property
+    def disparity_bins(self) -> int:
+        """Number of disparity bins of the 1/4-resolution cost volume."""
+        return self.max_disp // 4
+
+    @property
+    def geo_channels(self) -> int:
+        """Channels of G_f(d): levels x taps x (8 geometry + 1 correlation)."""
+        return self.corr_levels * (2 * self.corr_radius + 1) * (8 + 1)
+
+    @classmethod
+    def paper(cls) -> 'DRStereoConfig':
+        """IGEV-Stereo's dimensions plus UEC: the accuracy/GPU preset (12.77 M)."""
+        return cls()
+
+    @classmethod
+    def lite(cls) -> 'DRStereoConfig':
+        """CPU default: same architecture, narrower and shallower (< 1/4 FLOPs)."""
+        return cls(
+            hidden_dims=(64, 64, 64),
+            n_gru_layers=2,
+            context_widths=(32, 48, 64),
+            context_stem_stride=2,
+            motion_dims=(48, 32, 64),
+            disp_head_dim=96,
+            uec_dims=(64, 32),
+            train_iters=8,
+            valid_iters=8,
+        )
+
+    @classmethod
+    def preset(cls, name: str) -> 'DRStereoConfig':
+        """Return the preset called ``name`` ('paper' or 'lite')."""
+        presets = {'paper': cls.paper, 'lite': cls.lite}
+        if name not in presets:
+            msg = f'unknown preset {name!r}; choose one of {sorted(presets)}'
+            raise ValueError(msg)
+        return presets[name]()
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain-dict form for checkpoints and JSON."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Dict[str, Any]) -> 'DRStereoConfig':
+        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            msg = f'unknown DRStereoConfig keys: {sorted(unknown)}'
+            raise ValueError(msg)
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return cls(**values)
+
+    def with_overrides(self, **changes: Any) -> 'DRStereoConfig':
+        """Return a copy with some fields changed (validated again)."""
+        return replace(self, **changes)

@@ -1,0 +1,172 @@
+"""Cost volumes: group-wise correlation, its 3-D regularisation, and G_f(d) lookups.
+
+The combined geometry encoding volume is built once per image pair and sampled at
+every update (as in RAFT-Stereo's ``CorrBlock1D`` and IGEV-Stereo).
+"""
+
+from __future__ import annotations
+
+from typing import List
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+from .layers import ConvBnAct, FeatureAttention
+
+
+def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: int,
+                                 groups: int) -> torch.Tensor:
+    """Group-wise correlation volume (B, groups, bins, H, W) of left-view features.
+
+    ``volume[:, g, d, y, x]`` is the mean over group ``g``'s channels of
+    ``left[..., y, x] * right[..., y, x - d]``; zero where ``x - d < 0``.
+    """
+    b, c, h, w = left.shape
+    if c % groups != 0:
+        msg = f'{c} feature channels cannot be split into {groups} groups'
+        raise ValueError(msg)
+    lg = left.view(b, groups, c // groups, h, w)
+    rg = right.view(b, groups, c // groups, h, w)
+    volume = left.new_zeros((b, groups, bins, h, w))
+    for d in range(min(bins, w)):
+        if d == 0:
+            volume[:, :, 0] = (lg * rg).mean(dim=2)
+        else:
+            volume[:, :, d, :, d:] = (lg[..., d:] * rg[..., :-d]).mean(dim=2)
+    return volume
+
+
+class CostAggregation(nn.Module):
+    """3-D hourglass regularising the cost volume, guided by image features.
+
+    Downsamples the volume three times (to 1/32 of the image), gating each scale with
+    the matching-feature pyramid, then upsamples back to 8 channels at 1/4
+    (IGEV-Stereo's ``hourglass``).
+    """
+
+    def __init__(self, ch: int = 8, feature_channels: tuple = (48, 64, 192, 160)) -> None:
+        """Create the hourglass for a ``ch``-channel volume."""
+        super().__init__()
+
+        def down(i: int, o: int) -> nn.Sequential:
+            return nn.Sequential(
+                ConvBnAct(i, o, three_d=True, kernel_size=3, padding=1, stride=2),
+                ConvBnAct(o, o, three_d=True, kernel_size=3, padding=1, stride=1))
+
+        def fuse(i: int, o: int) -> nn.Sequential:
+            return nn.Sequential(
+                ConvBnAct(i, o, three_d=True, kernel_size=1, padding=0, stride=1),
+                ConvBnAct(o, o, three_d=True, kernel_size=3, padding=1, stride=1),
+                ConvBnAct(o, o, three_d=True, kernel_size=3, padding=1, stride=1))
+
+        def up(i: int, o: int, last: bool = False) -> ConvBnAct:
+            return ConvBnAct(i, o, transposed=True, three_d=True, bn=not last,
+                             act=not last, kernel_size=4, padding=1, stride=2)
+
+        _, f8, f16, f32 = feature_channels
+        self.conv1 = down(ch, ch * 2)
+        self.conv2 = down(ch * 2, ch * 4)
+        self.conv3 = down(ch * 4, ch * 6)
+        self.conv3_up = up(ch * 6, ch * 4)
+        self.conv2_up = up(ch * 4, ch * 2)
+        self.conv1_up = up(ch * 2, 8, last=True)
+        self.agg_0 = fuse(ch * 8, ch * 4)
+        self.agg_1 = fuse(ch * 4, ch * 2)
+        self.feature_att_8 = FeatureAttention(ch * 2, f8)
+        self.feature_att_16 = FeatureAttention(ch * 4, f16)
+        self.feature_att_32 = FeatureAttention(ch * 6, f32)
+        self.feature_att_up_16 = FeatureAttention(ch * 4, f16)
+        self.feature_att_up_8 = FeatureAttention(ch * 2, f8)
+
+    def forward(self, volume: torch.Tensor, features: List[torch.Tensor]) -> torch.Tensor:
+        """Regularise ``volume`` (B, ch, D, H/4, W/4) with features [f4, f8, f16, f32]."""
+        c1 = self.feature_att_8(self.conv1(volume), features[1])
+        c2 = self.feature_att_16(self.conv2(c1), features[2])
+        c3 = self.feature_att_32(self.conv3(c2), features[3])
+        c2 = self.agg_0(torch.cat((self.conv3_up(c3), c2), dim=1))
+        c2 = self.feature_att_up_16(c2, features[2])
+        c1 = self.agg_1(torch.cat((self.conv2_up(c2), c1), dim=1))
+        c1 = self.feature_att_up_8(c1, features[1])
+        return self.conv1_up(c1)
+
+
+def disparity_regression(probability: torch.Tensor) -> torch.Tensor:
+    """Soft-argmin: expected disparity (B, 1, H, W) of a (B, D, H, W) distribution."""
+    bins = torch.arange(probability.shape[1], dtype=probability.dtype,
+                        device=probability.device).view(1, -1, 1, 1)
+    return (probability * bins).sum(dim=1, keepdim=True)
+
+
+def _linear_lookup(values: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
+    """Sample ``values`` (N, C, L) at fractional ``positions`` (N, K) -> (N, C, K).
+
+    Linear interpolation between the two neighbouring samples; a neighbour outside
+    ``[0, L-1]`` contributes zero (grid_sample's ``zeros`` padding with
+    ``align_corners=True``).
+    """
+    n, c, length = values.shape
+    x0 = torch.floor(positions)
+    frac = (positions - x0).to(values.dtype)
+    x0 = x0.long()
+    x1 = x0 + 1
+    out = values.new_zeros((n, c, positions.shape[1]))
+    for idx, weight in ((x0, 1.0 - frac), (x1, frac)):
+        valid = (idx >= 0) & (idx < length)
+        gathered = torch.gather(
+            values, 2, idx.clamp(0, length - 1).unsqueeze(1).expand(n, c, -1))
+        out = out + gathered * (weight * valid.to(values.dtype)).unsqueeze(1)
+    return out
+
+
+class GeometryLookup:
+    """Pyramid of the geometry encoding volume and all-pairs correlation.
+
+    ``lookup(disp)`` returns G_f(disp): for each pyramid level i and tap
+    ``k in [-r, r]``, the ``C`` geometry channels at disparity ``disp / 2**i + k`` and
+    the correlation of the left pixel with the right pixel at
+    ``(x - disp) / 2**i + k``; channels ordered level by level, geometry first (the
+    order IGEV-Stereo's motion encoder expects).
+    """
+
+    def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
+                 geo_volume: torch.Tensor, *, levels: int, radius: int) -> None:
+        """Build the pyramids from 1/4-resolution features and volume (float32)."""
+        b, c, d, h, w = geo_volume.shape
+        self.levels = levels
+        self.radius = radius
+        self.shape = (b, h, w)
+        geo = geo_volume.float().permute(0, 3, 4, 1, 2).reshape(b * h * w, c, d)
+        corr = torch.einsum('bchx,bchy->bhxy', match_left.float(), match_right.float())
+        corr = corr.reshape(b * h * w, 1, w)
+        self.geo_pyramid = [geo]
+        self.corr_pyramid = [corr]
+        for _ in range(levels - 1):
+            geo = F.avg_pool1d(geo, 2, stride=2)
+            corr = F.avg_pool1d(corr, 2, stride=2)
+            self.geo_pyramid.append(geo)
+            self.corr_pyramid.append(corr)
+        self.x_coords = torch.arange(w, device=geo.device, dtype=torch.float32).view(
+            1, 1, w).expand(b, h, w).reshape(-1, 1)
+        self.taps = torch.arange(-radius, radius + 1, device=geo.device,
+                                 dtype=torch.float32).view(1, -1)
+
+    @property
+    def channels(self) -> int:
+        """Number of channels returned by :meth:`lookup`."""
+        return self.levels * (2 * self.radius + 1) * (self.geo_pyramid[0].shape[1] + 1)
+
+    def lookup(self, disp: torch.Tensor) -> torch.Tensor:
+        """Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity."""
+        b, h, w = self.shape
+        d = disp.float().reshape(-1, 1)
+        parts = []
+        for i in range(self.levels):
+            scale = 2.0 ** i
+            geo = _linear_lookup(self.geo_pyramid[i], d / scale + self.taps)
+            corr = _linear_lookup(self.corr_pyramid[i],
+                                  (self.x_coords - d) / scale + self.taps)
+            parts.append(geo.reshape(b * h * w, -1))
+            parts.append(corr.reshape(b * h * w, -1))
+        out = torch.cat(parts, dim=1)
+        return out.view(b, h, w, -1).permute(0, 3, 1, 2).contiguous()

@@ -1,0 +1,198 @@
+"""DR-Stereo: IGEV-Stereo with UEC, UDR and UDC (paper §3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+from .backbone import FeatureNetwork
+from .config import DRStereoConfig
+from .context import ContextEncoder
+from .cost_volume import (CostAggregation, disparity_regression, GeometryLookup,
+                          groupwise_correlation_volume)
+from .layers import ConvBnAct, ConvInAct, FeatureAttention, UpConcat
+from .uncertainty import udc_update, udr_update, UncertaintyEstimator
+from .update import MultiLevelUpdate
+from .upsample import convex_upsample
+
+
+@dataclass
+class DRStereoOutput:
+    """What :meth:`DRStereo.forward` returns, in every mode.
+
+    All maps are (B, 1, H, W) at the input resolution; disparities are positive
+    left-view pixels, uncertainties in [0, 1].
+
+    Attributes:
+        disparity: the final disparity.
+        uncertainty: UEC uncertainty of ``disparity``.
+        disparity_init: soft-argmin initial disparity d_0 (training only, else None).
+        disparity_udr: d_0 after UDR (training only, else None).
+        disparity_iterations: d_UDC^i for i = 1..T in training; ``[disparity]`` at
+            inference.
+        uncertainty_iterations: U(d_UDC^i), aligned with ``disparity_iterations``.
+    """
+
+    disparity: torch.Tensor
+    uncertainty: torch.Tensor
+    disparity_init: Optional[torch.Tensor] = None
+    disparity_udr: Optional[torch.Tensor] = None
+    disparity_iterations: List[torch.Tensor] = field(default_factory=list)
+    uncertainty_iterations: List[torch.Tensor] = field(default_factory=list)
+
+
+def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
+    """Stem/spx block: conv-IN-LeakyReLU then conv-IN-ReLU (IGEV's ``stem_*``)."""
+    return nn.Sequential(
+        ConvInAct(in_ch, out_ch, kernel_size=3, stride=stride, padding=1),
+        nn.Conv2d(out_ch, out_ch, 3, 1, 1, bias=False),
+        nn.InstanceNorm2d(out_ch), nn.ReLU())
+
+
+class DRStereo(nn.Module):
+    """Iterative stereo network estimating disparity and its per-pixel uncertainty.
+
+    Module names of the IGEV-Stereo part equal IGEV-Stereo's checkpoint keys
+    (``feature``, ``stem_2``, ``stem_4``, ``conv``, ``desc``, ``corr_stem``,
+    ``corr_feature_att``, ``cost_agg``, ``classifier``, ``cnet``,
+    ``context_zqr_convs``, ``update_block``, ``spx*``); ``uec`` is DR-Stereo's head.
+    """
+
+    def __init__(self, config: Optional[DRStereoConfig] = None) -> None:
+        """Build the network with random weights (nothing is downloaded)."""
+        super().__init__()
+        self.config = config or DRStereoConfig.paper()
+        cfg = self.config
+        levels = cfg.n_gru_layers
+        hidden = tuple(cfg.hidden_dims)
+
+        self.feature = FeatureNetwork()
+        self.stem_2 = _in_block(3, 32, 2)
+        self.stem_4 = _in_block(32, 48, 2)
+        self.conv = ConvInAct(96, 96, kernel_size=3, padding=1, stride=1)
+        self.desc = nn.Conv2d(96, 96, kernel_size=1)
+
+        g = cfg.gwc_groups
+        self.corr_stem = ConvBnAct(g, 8, three_d=True, kernel_size=3, stride=1, padding=1)
+        self.corr_feature_att = FeatureAttention(8, 96)
+        self.cost_agg = CostAggregation(8, FeatureNetwork.out_channels)
+        self.classifier = nn.Conv3d(8, 1, 3, 1, 1, bias=False)
+
+        self.cnet = ContextEncoder(hidden, levels=levels, widths=cfg.context_widths,
+                                   stem_stride=cfg.context_stem_stride)
+        self.context_zqr_convs = nn.ModuleList(
+            nn.Conv2d(hidden[i], hidden[i] * 3, 3, padding=1) for i in range(levels))
+        geo_ch = cfg.geo_channels
+        self.update_block = MultiLevelUpdate(
+            geo_channels=geo_ch, hidden_dims=hidden, levels=levels,
+            motion_dims=cfg.motion_dims, head_dim=cfg.disp_head_dim)
+        self.uec = UncertaintyEstimator(geo_ch, cfg.uec_dims)
+
+        self.spx = nn.Sequential(nn.ConvTranspose2d(64, 9, kernel_size=4, stride=2,
+                                                    padding=1))
+        self.spx_2 = UpConcat(24, 32, deconv=True, instance_norm=True)
+        self.spx_4 = _in_block(96, 24, 1)
+        self.spx_2_gru = UpConcat(32, 32, deconv=True, instance_norm=False)
+        self.spx_gru = nn.Sequential(nn.ConvTranspose2d(64, 9, kernel_size=4, stride=2,
+                                                        padding=1))
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor,
+                iters: Optional[int] = None) -> DRStereoOutput:
+        """Estimate disparity and uncertainty for a rectified pair.
+
+        Args:
+            left: (B, 3, H, W) RGB in [0, 255], H and W multiples of 32.
+            right: same shape as ``left``.
+            iters: GRU updates; defaults to the config's train/valid iterations.
+        """
+        self._check_inputs(left, right)
+        cfg = self.config
+        iters = iters or (cfg.train_iters if self.training else cfg.valid_iters)
+        image1 = 2.0 * (left / 255.0) - 1.0
+        image2 = 2.0 * (right / 255.0) - 1.0
+
+        # Both views through the shared encoders in one batch.
+        both = torch.cat((image1, image2), dim=0)
+        feats = self.feature(both)
+        stem_2 = self.stem_2(both)
+        stem_4 = self.stem_4(stem_2)
+        b = left.shape[0]
+        feats[0] = torch.cat((feats[0], stem_4), dim=1)
+        features_left = [f[:b] for f in feats]
+        stem_2x = stem_2[:b]
+        match = self.desc(self.conv(feats[0]))
+        match_left, match_right = match[:b], match[b:]
+
+        volume = groupwise_correlation_volume(match_left, match_right,
+                                              cfg.disparity_bins, cfg.gwc_groups)
+        volume = self.corr_stem(volume)
+        volume = self.corr_feature_att(volume, features_left[0])
+        geo_volume = self.cost_agg(volume, features_left)
+        prob = F.softmax(self.classifier(geo_volume).squeeze(1).float(), dim=1)
+        disp = disparity_regression(prob)
+        del prob, volume
+
+        geo = GeometryLookup(match_left, match_right, geo_volume,
+                             levels=cfg.corr_levels, radius=cfg.corr_radius)
+
+        def uncertainty_of(d: torch.Tensor) -> torch.Tensor:
+            return self.uec(geo.lookup(d)).float()
+
+        out = DRStereoOutput(disparity=disp, uncertainty=disp)
+        if self.training:
+            spx = self.spx(self.spx_2(self.spx_4(features_left[0]), stem_2x))
+            spx_weights = F.softmax(spx.float(), dim=1)
+            out.disparity_init = convex_upsample(disp * 4.0, spx_weights)
+        disp = udr_update(disp, uncertainty_of, cfg.udr_step)
+        if self.training:
+            out.disparity_udr = convex_upsample(disp * 4.0, spx_weights)
+
+        hidden, context = self._context(left)
+        pending_mask: Optional[torch.Tensor] = None
+        for k in range(iters):
+            disp = disp.detach()
+            geo_feat = geo.lookup(disp)
+            unc = self.uec(geo_feat).float()
+            if pending_mask is not None:  # U(d_k) of the previous iteration's d_k
+                out.uncertainty_iterations.append(convex_upsample(unc, pending_mask))
+            hidden, mask_feat, delta = self.update_block(hidden, context, geo_feat, disp)
+            disp = udc_update(disp, delta.float(), unc, cfg.udc_modulation)
+            if self.training or k == iters - 1:
+                pending_mask = self._upsample_weights(mask_feat, stem_2x)
+                out.disparity_iterations.append(convex_upsample(disp * 4.0, pending_mask))
+        final_unc = uncertainty_of(disp.detach())
+        out.uncertainty_iterations.append(convex_upsample(final_unc, pending_mask))
+        out.disparity = out.disparity_iterations[-1]
+        out.uncertainty = out.uncertainty_iterations[-1]
+        return out
+
+    def _context(self, left: torch.Tensor):
+        """Initial hidden states and (z, r, q) context biases per GRU level."""
+        image1 = 2.0 * (left / 255.0) - 1.0
+        hidden, context = [], []
+        for (h, c), conv in zip(self.cnet(image1), self.context_zqr_convs):
+            hidden.append(torch.tanh(h))
+            context.append(conv(torch.relu(c)).chunk(3, dim=1))
+        return hidden, context
+
+    def _upsample_weights(self, mask_feat: torch.Tensor,
+                          stem_2x: torch.Tensor) -> torch.Tensor:
+        """Convex-upsampling weights (B, 9, H, W) from the GRU's mask features."""
+        return F.softmax(self.spx_gru(self.spx_2_gru(mask_feat, stem_2x)).float(), dim=1)
+
+    @staticmethod
+    def _check_inputs(left: torch.Tensor, right: torch.Tensor) -> None:
+        if left.dim() != 4 or left.shape[1] != 3:
+            msg = f'expected (B, 3, H, W) images, got {tuple(left.shape)}'
+            raise ValueError(msg)
+        if left.shape != right.shape:
+            msg = f'left {tuple(left.shape)} and right {tuple(right.shape)} differ'
+            raise ValueError(msg)
+        if left.shape[-2] % 32 or left.shape[-1] % 32:
+            msg = (f'image size {tuple(left.shape[-2:])} must be a multiple of 32; '
+                   'pad it (StereoEstimator does this for you)')
+            raise ValueError(msg)

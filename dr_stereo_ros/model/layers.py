@@ -1,0 +1,153 @@
+"""Convolution building blocks shared by the DR-Stereo sub-networks.
+
+Attribute names (``conv``, ``bn``, ``IN``, ``conv1``/``conv2``, ``feat_att``,
+``norm1``..``norm3``, ``downsample``) follow IGEV-Stereo's checkpoint keys.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+
+def _conv(in_ch: int, out_ch: int, *, transposed: bool, three_d: bool,
+          **kwargs: object) -> nn.Module:
+    """Build a bias-free (transposed) 2-D or 3-D convolution."""
+    if three_d:
+        cls = nn.ConvTranspose3d if transposed else nn.Conv3d
+    else:
+        cls = nn.ConvTranspose2d if transposed else nn.Conv2d
+    return cls(in_ch, out_ch, bias=False, **kwargs)
+
+
+class ConvBnAct(nn.Module):
+    """Convolution, optional BatchNorm, optional LeakyReLU (IGEV's ``BasicConv``)."""
+
+    def __init__(self, in_ch: int, out_ch: int, *, transposed: bool = False,
+                 three_d: bool = False, bn: bool = True, act: bool = True,
+                 **kwargs: object) -> None:
+        """Create the block; ``kwargs`` go to the convolution."""
+        super().__init__()
+        self.conv = _conv(in_ch, out_ch, transposed=transposed, three_d=three_d, **kwargs)
+        self.bn = nn.BatchNorm3d(out_ch) if three_d else nn.BatchNorm2d(out_ch)
+        self.use_bn = bn
+        self.use_act = act
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply conv, norm and activation."""
+        x = self.conv(x)
+        if self.use_bn:
+            x = self.bn(x)
+        if self.use_act:
+            x = F.leaky_relu(x, 0.01)
+        return x
+
+
+class ConvInAct(nn.Module):
+    """Convolution, InstanceNorm, LeakyReLU (IGEV's ``BasicConv_IN``)."""
+
+    def __init__(self, in_ch: int, out_ch: int, *, transposed: bool = False,
+                 norm: bool = True, act: bool = True, **kwargs: object) -> None:
+        """Create the block; ``kwargs`` go to the convolution."""
+        super().__init__()
+        self.conv = _conv(in_ch, out_ch, transposed=transposed, three_d=False, **kwargs)
+        self.IN = nn.InstanceNorm2d(out_ch)  # noqa: N815 (checkpoint key)
+        self.use_norm = norm
+        self.use_act = act
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply conv, norm and activation."""
+        x = self.conv(x)
+        if self.use_norm:
+            x = self.IN(x)
+        if self.use_act:
+            x = F.leaky_relu(x, 0.01)
+        return x
+
+
+class UpConcat(nn.Module):
+    """2x (de)convolution, resize to the skip tensor, concatenate, 3x3 conv.
+
+    IGEV's ``Conv2x`` (BatchNorm) and ``Conv2x_IN`` (InstanceNorm) with
+    ``concat=True, keep_concat=True``: the output has ``2 * out_ch`` channels.
+    """
+
+    def __init__(self, in_ch: int, out_ch: int, *, deconv: bool,
+                 instance_norm: bool) -> None:
+        """Create the block (``deconv``: transposed 4x4 stride 2, else 3x3 stride 2)."""
+        super().__init__()
+        kernel = 4 if deconv else 3
+        if instance_norm:
+            self.conv1 = ConvInAct(in_ch, out_ch, transposed=deconv, kernel_size=kernel,
+                                   stride=2, padding=1)
+            self.conv2 = ConvInAct(out_ch * 2, out_ch * 2, kernel_size=3, stride=1,
+                                   padding=1)
+        else:
+            self.conv1 = ConvBnAct(in_ch, out_ch, transposed=deconv, kernel_size=kernel,
+                                   stride=2, padding=1)
+            self.conv2 = ConvBnAct(out_ch * 2, out_ch * 2, kernel_size=3, stride=1,
+                                   padding=1)
+
+    def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        """Upsample ``x`` to ``skip``'s size and fuse both."""
+        x = self.conv1(x)
+        if x.shape[-2:] != skip.shape[-2:]:
+            x = F.interpolate(x, size=skip.shape[-2:], mode='nearest')
+        return self.conv2(torch.cat((x, skip), dim=1))
+
+
+class ResidualBlock(nn.Module):
+    """Two 3x3 convolutions with a (projected) identity shortcut."""
+
+    def __init__(self, in_ch: int, out_ch: int, *, norm: str = 'batch',
+                 stride: int = 1) -> None:
+        """Create the block; ``norm`` is 'batch', 'instance' or 'none'."""
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_ch, out_ch, kernel_size=3, padding=1, stride=stride)
+        self.conv2 = nn.Conv2d(out_ch, out_ch, kernel_size=3, padding=1)
+        self.norm1 = _norm2d(norm, out_ch)
+        self.norm2 = _norm2d(norm, out_ch)
+        self.downsample: Optional[nn.Module] = None
+        if stride != 1 or in_ch != out_ch:
+            self.norm3 = _norm2d(norm, out_ch)
+            self.downsample = nn.Sequential(
+                nn.Conv2d(in_ch, out_ch, kernel_size=1, stride=stride), self.norm3)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply the block."""
+        y = F.relu(self.norm1(self.conv1(x)))
+        y = F.relu(self.norm2(self.conv2(y)))
+        if self.downsample is not None:
+            x = self.downsample(x)
+        return F.relu(x + y)
+
+
+def _norm2d(kind: str, channels: int) -> nn.Module:
+    """Return a 2-D normalisation layer of the given kind."""
+    if kind == 'batch':
+        return nn.BatchNorm2d(channels)
+    if kind == 'instance':
+        return nn.InstanceNorm2d(channels)
+    if kind == 'none':
+        return nn.Identity()
+    msg = f'unknown norm {kind!r}'
+    raise ValueError(msg)
+
+
+class FeatureAttention(nn.Module):
+    """Excite a cost volume with a sigmoid gate computed from image features."""
+
+    def __init__(self, volume_ch: int, feature_ch: int) -> None:
+        """Create the gate (IGEV's ``FeatureAtt``)."""
+        super().__init__()
+        self.feat_att = nn.Sequential(
+            ConvBnAct(feature_ch, feature_ch // 2, kernel_size=1, stride=1, padding=0),
+            nn.Conv2d(feature_ch // 2, volume_ch, 1))
+
+    def forward(self, volume: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """Gate ``volume`` (B, C, D, H, W) with ``features`` (B, F, H, W)."""
+        gate = torch.sigmoid(self.feat_att(features)).unsqueeze(2)
+        return gate * volume

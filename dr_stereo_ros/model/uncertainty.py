@@ -1,0 +1,69 @@
+"""Cost-volume uncertainty (UEC) and the two uncertainty-driven disparity updates.
+
+Paper §3.1-3.2: ``U(d) = sigmoid(conv1x1(Res(Res(G_f(d)))))`` (UEC),
+``d + s * (U(d - s) - U(d + s))`` (UDR) and
+``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))`` (UDC).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Tuple
+
+import torch
+from torch import nn
+
+from .layers import ResidualBlock
+
+
+class UncertaintyEstimator(nn.Module):
+    """UEC: per-pixel probability that the disparity a G_f(d) was sampled at is wrong.
+
+    Two residual blocks (``geo_channels -> dims[0] -> dims[1]``, BatchNorm) and a
+    1x1 convolution with a sigmoid; 171,137 parameters for the paper's 162 channels.
+    """
+
+    def __init__(self, geo_channels: int, dims: Tuple[int, int] = (64, 32)) -> None:
+        """Create the head for ``geo_channels``-channel G_f features."""
+        super().__init__()
+        self.res1 = ResidualBlock(geo_channels, dims[0], norm='batch')
+        self.res2 = ResidualBlock(dims[0], dims[1], norm='batch')
+        self.head = nn.Conv2d(dims[1], 1, 1)
+
+    def forward(self, geo: torch.Tensor) -> torch.Tensor:
+        """Return U in [0, 1], shape (B, 1, H, W), for G_f features (B, C, H, W)."""
+        return torch.sigmoid(self.head(self.res2(self.res1(geo))))
+
+
+def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],
+               step: float) -> torch.Tensor:
+    """Uncertainty-based disparity rectification (UDR).
+
+    ``d + s * (U(d - s) - U(d + s))``: move each pixel towards whichever of the two
+    probes the UEC finds more certain, by at most ``s``.
+
+    Args:
+        disp: disparity (B, 1, H, W) in the units ``step`` is given in.
+        uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
+        step: the fine-tuning magnitude s.
+    """
+    if step == 0:
+        return disp
+    return disp + step * (uncertainty_of(disp - step) - uncertainty_of(disp + step))
+
+
+def udc_update(disp: torch.Tensor, delta: torch.Tensor, uncertainty: torch.Tensor,
+               modulation: float) -> torch.Tensor:
+    """Uncertainty-based disparity update conditioning (UDC).
+
+    ``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))``. ``m * tanh(. / m)`` is the identity
+    for small updates and saturates at ``m``, so one update moves a pixel by at most
+    ``1.5 m``; uncertain pixels are allowed larger steps than certain ones.
+
+    We use ``m = 4`` (1/4-resolution pixels; the paper gives no value). G_f(d) looks
+    up the cost volume only within the radius ``r = 4`` around ``d``: an update
+    larger than the window the GRU has seen is a guess, so UDC splits it into steps
+    of about that size over the following iterations (the paper's intent), while
+    typical refinements (< 1 px at 1/4 scale) pass through unchanged (tanh(0.25) is
+    within 2% of linear).
+    """
+    return disp + modulation * torch.tanh(delta / modulation) * (1.0 + 0.5 * uncertainty)

@@ -1,0 +1,111 @@
+"""Multi-level ConvGRU update operator (IGEV-Stereo's ``BasicMultiUpdateBlock``)."""
+
+from __future__ import annotations
+
+from typing import List, Sequence, Tuple
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+
+class ConvGRU(nn.Module):
+    """Convolutional GRU cell with additive context biases for z, r and q."""
+
+    def __init__(self, hidden: int, inputs: int) -> None:
+        """Create a cell with ``hidden`` state and ``inputs`` input channels."""
+        super().__init__()
+        self.convz = nn.Conv2d(hidden + inputs, hidden, 3, padding=1)
+        self.convr = nn.Conv2d(hidden + inputs, hidden, 3, padding=1)
+        self.convq = nn.Conv2d(hidden + inputs, hidden, 3, padding=1)
+
+    def forward(self, h: torch.Tensor, context: Sequence[torch.Tensor],
+                *inputs: torch.Tensor) -> torch.Tensor:
+        """Update ``h`` from ``inputs``; ``context`` is the (cz, cr, cq) triple."""
+        cz, cr, cq = context
+        x = torch.cat(inputs, dim=1)
+        hx = torch.cat((h, x), dim=1)
+        z = torch.sigmoid(self.convz(hx) + cz)
+        r = torch.sigmoid(self.convr(hx) + cr)
+        q = torch.tanh(self.convq(torch.cat((r * h, x), dim=1)) + cq)
+        return (1 - z) * h + z * q
+
+
+class MotionEncoder(nn.Module):
+    """Encode G_f(d) and the current disparity into GRU input features."""
+
+    def __init__(self, geo_channels: int, dims: Tuple[int, int, int]) -> None:
+        """Create the encoder; ``dims`` = (cost branch, disparity branch, output)."""
+        super().__init__()
+        c_dim, d_dim, out_dim = dims
+        self.convc1 = nn.Conv2d(geo_channels, c_dim, 1)
+        self.convc2 = nn.Conv2d(c_dim, c_dim, 3, padding=1)
+        self.convd1 = nn.Conv2d(1, d_dim, 7, padding=3)
+        self.convd2 = nn.Conv2d(d_dim, d_dim, 3, padding=1)
+        self.conv = nn.Conv2d(c_dim + d_dim, out_dim - 1, 3, padding=1)
+        self.out_channels = out_dim
+
+    def forward(self, disp: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
+        """Return (B, out_dim, H, W): features with the disparity appended."""
+        cost = F.relu(self.convc2(F.relu(self.convc1(geo))))
+        d = F.relu(self.convd2(F.relu(self.convd1(disp))))
+        out = F.relu(self.conv(torch.cat((cost, d), dim=1)))
+        return torch.cat((out, disp), dim=1)
+
+
+class DisparityHead(nn.Module):
+    """Two 3x3 convolutions from the 1/4 hidden state to a disparity update."""
+
+    def __init__(self, hidden: int, mid: int) -> None:
+        """Create the head."""
+        super().__init__()
+        self.conv1 = nn.Conv2d(hidden, mid, 3, padding=1)
+        self.conv2 = nn.Conv2d(mid, 1, 3, padding=1)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        """Return the raw update Delta d (B, 1, H, W)."""
+        return self.conv2(F.relu(self.conv1(h)))
+
+
+def _pool2x(x: torch.Tensor) -> torch.Tensor:
+    return F.avg_pool2d(x, 3, stride=2, padding=1)
+
+
+def _resize_like(x: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    return F.interpolate(x.float(), ref.shape[2:], mode='bilinear',
+                         align_corners=True).to(x.dtype)
+
+
+class MultiLevelUpdate(nn.Module):
+    """ConvGRUs at 1/16, 1/8 and 1/4 exchanging state coarse-to-fine and back."""
+
+    def __init__(self, *, geo_channels: int, hidden_dims: Sequence[int], levels: int,
+                 motion_dims: Tuple[int, int, int], head_dim: int) -> None:
+        """Create the operator for ``levels`` GRU levels (1..3)."""
+        super().__init__()
+        self.levels = levels
+        h4, h8, h16 = hidden_dims
+        self.encoder = MotionEncoder(geo_channels, motion_dims)
+        enc = self.encoder.out_channels
+        self.gru04 = ConvGRU(h4, enc + (h8 if levels > 1 else 0))
+        if levels > 1:
+            self.gru08 = ConvGRU(h8, h4 + (h16 if levels == 3 else 0))
+        if levels > 2:
+            self.gru16 = ConvGRU(h16, h8)
+        self.disp_head = DisparityHead(h4, head_dim)
+        self.mask_feat_4 = nn.Sequential(nn.Conv2d(h4, 32, 3, padding=1), nn.ReLU())
+
+    def forward(self, hidden: List[torch.Tensor], context: List[Sequence[torch.Tensor]],
+                geo: torch.Tensor, disp: torch.Tensor
+                ) -> Tuple[List[torch.Tensor], torch.Tensor, torch.Tensor]:
+        """One update; returns (new hidden states, mask features, raw Delta d)."""
+        hidden = list(hidden)
+        if self.levels == 3:
+            hidden[2] = self.gru16(hidden[2], context[2], _pool2x(hidden[1]))
+        if self.levels >= 2:
+            extra = [_resize_like(hidden[2], hidden[1])] if self.levels == 3 else []
+            hidden[1] = self.gru08(hidden[1], context[1], _pool2x(hidden[0]), *extra)
+        motion = self.encoder(disp, geo)
+        extra = [_resize_like(hidden[1], hidden[0])] if self.levels >= 2 else []
+        hidden[0] = self.gru04(hidden[0], context[0], motion, *extra)
+        return hidden, self.mask_feat_4(hidden[0]), self.disp_head(hidden[0])

@@ -1,0 +1,39 @@
+"""Build script for dr_stereo_ros (ament_python; also a plain pip package)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'dr_stereo_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    package_data={package_name: ['weights/*.pt', 'weights/*.json']},
+    include_package_data=True,
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    # Dependencies are pinned in requirements.txt (pip) and declared in package.xml
+    # (rosdep); colcon builds must not pull wheels, so nothing is listed here.
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='dr_stereo_ros developers',
+    maintainer_email='dr-stereo-ros@example.com',
+    description='ROS 2 stereo depth node running DR-Stereo with per-pixel uncertainty.',
+    license='MIT',
+    python_requires='>=3.10',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'dr_stereo_node = dr_stereo_ros.ros.node:main',
+            'dr-stereo-train = dr_stereo_ros.training.cli:main',
+            'dr-stereo-eval = dr_stereo_ros.evaluation.cli:main',
+            'dr-stereo-replay = dr_stereo_ros.replay.cli:main',
+            'dr-stereo-bench = dr_stereo_ros.tools.bench:main',
+        ],
+    },
+)
