@@ -26,7 +26,8 @@ def resolve_device(name: str) -> torch.device:
 
 
 def resolve_precision(name: str, device: torch.device) -> str:
-    """Return 'fp32', 'bf16' or 'fp16' for the requested precision on ``device``.
+    """
+    Return 'fp32', 'bf16' or 'fp16' for the requested precision on ``device``.
 
     'auto' is fp32 on the CPU (the reference path) and bf16 on CUDA devices that
     support it (fp16 otherwise). fp16 on the CPU is refused: its autocast kernels are

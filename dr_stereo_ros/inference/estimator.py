@@ -11,23 +11,23 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..model import DRStereo, DRStereoConfig
-from ..model.checkpoint import load_checkpoint
 from .devices import resolve_device, resolve_precision
 from .inputs import to_network_tensor, validate_pair
+from ..model import DRStereo, DRStereoConfig
+from ..model.checkpoint import load_checkpoint
 
 BUNDLED_WEIGHTS = Path(__file__).resolve().parent.parent / 'weights' / 'dr_stereo_lite.pt'
 
 
 @dataclass(frozen=True)
 class StereoResult:
-    """Output of :meth:`StereoEstimator.estimate` at the input resolution.
+    """
+    Output of :meth:`StereoEstimator.estimate` at the input resolution.
 
-    Attributes:
-        disparity: (H, W) float32 left-view disparity in pixels (>= 0).
-        uncertainty: (H, W) float32 UEC uncertainty in [0, 1] (1 = likely wrong).
-        timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
-            'total'.
+    :ivar disparity: (H, W) float32 left-view disparity in pixels (>= 0).
+    :ivar uncertainty: (H, W) float32 UEC uncertainty in [0, 1] (1 = likely wrong).
+    :ivar timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
+        'total'.
     """
 
     disparity: np.ndarray
@@ -36,20 +36,20 @@ class StereoResult:
 
 
 class StereoEstimator:
-    """Run DR-Stereo on rectified image pairs of any size.
+    """
+    Run DR-Stereo on rectified image pairs of any size.
 
-    Args:
-        checkpoint: a dr_stereo_ros checkpoint file; ``None`` builds a randomly
-            initialised network of ``config`` (useful only for tests and timing:
-            use :meth:`from_pretrained` for the bundled weights).
-        config: architecture when ``checkpoint`` is None (default ``lite``); with a
-            checkpoint it must match the stored architecture.
-        device: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'.
-        precision: 'auto' (see :func:`~.devices.resolve_precision`), 'fp32', 'bf16'
-            or 'fp16' (CUDA only).
-        iterations: GRU updates at inference (default: the config's ``valid_iters``).
-        downscale: run the network on the images resized by this factor (0, 1]; the
-            disparity is rescaled and both maps are resized back to the input size.
+    :param checkpoint: a dr_stereo_ros checkpoint file; ``None`` builds a randomly
+        initialised network of ``config`` (useful only for tests and timing:
+        use :meth:`from_pretrained` for the bundled weights).
+    :param config: architecture when ``checkpoint`` is None (default ``lite``); with a
+        checkpoint it must match the stored architecture.
+    :param device: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'.
+    :param precision: 'auto' (see :func:`~.devices.resolve_precision`), 'fp32', 'bf16'
+        or 'fp16' (CUDA only).
+    :param iterations: GRU updates at inference (default: the config's ``valid_iters``).
+    :param downscale: run the network on the images resized by this factor (0, 1]; the
+        disparity is rescaled and both maps are resized back to the input size.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
@@ -110,14 +110,13 @@ class StereoEstimator:
         self._downscale = value
 
     def estimate(self, left: np.ndarray, right: np.ndarray) -> StereoResult:
-        """Estimate disparity and uncertainty of a rectified pair.
+        """
+        Estimate disparity and uncertainty of a rectified pair.
 
-        Args:
-            left: (H, W, 3) uint8 RGB or (H, W) / (H, W, 1) uint8 mono image.
-            right: same shape and dtype as ``left``.
+        :param left: (H, W, 3) uint8 RGB or (H, W) / (H, W, 1) uint8 mono image.
+        :param right: same shape and dtype as ``left``.
 
-        Raises:
-            ValueError: on empty, mismatched, non-uint8 or wrongly shaped arrays.
+        :raises ValueError: on empty, mismatched, non-uint8 or wrongly shaped arrays.
         """
         t0 = time.perf_counter()
         validate_pair(left, right)

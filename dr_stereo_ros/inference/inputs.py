@@ -10,7 +10,8 @@ import torch.nn.functional as F
 
 
 def validate_pair(left: np.ndarray, right: np.ndarray) -> None:
-    """Raise ValueError unless ``left``/``right`` are a usable uint8 image pair.
+    """
+    Raise ValueError unless ``left``/``right`` are a usable uint8 image pair.
 
     Accepted: (H, W) or (H, W, 1) mono, (H, W, 3) RGB; both uint8, same shape,
     non-empty.

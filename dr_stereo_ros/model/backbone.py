@@ -1,4 +1,5 @@
-"""Multi-scale matching features: a MobileNetV2-100 encoder with a U-Net decoder.
+"""
+Multi-scale matching features: a MobileNetV2-100 encoder with a U-Net decoder.
 
 The encoder reproduces the layout of timm's ``mobilenetv2_100`` (the names of its
 modules are IGEV-Stereo's ``feature.*`` checkpoint keys) without depending on timm,
@@ -79,9 +80,11 @@ def _mobilenetv2_stages() -> List[nn.Sequential]:
 
 
 class FeatureNetwork(nn.Module):
-    """Features at 1/4, 1/8, 1/16 and 1/32 (48, 64, 192, 160 channels).
+    """
+    Features at 1/4, 1/8, 1/16 and 1/32 (48, 64, 192, 160 channels).
 
-    The encoder keeps MobileNetV2 stages 0..5; a decoder of transposed convolutions fuses them back to 1/4.
+    The encoder keeps MobileNetV2 stages 0..5; a decoder of transposed convolutions
+    fuses them back to 1/4.
     """
 
     out_channels: Tuple[int, int, int, int] = (48, 64, 192, 160)

@@ -1,4 +1,5 @@
-"""The one way to save and load DR-Stereo checkpoints.
+"""
+The one way to save and load DR-Stereo checkpoints.
 
 A checkpoint is one ``torch.save`` file holding a dict::
 
@@ -41,7 +42,8 @@ class LoadReport:
 def save_checkpoint(path: PathLike, model: DRStereo, *,
                     metadata: Optional[Mapping[str, Any]] = None,
                     extra: Optional[Mapping[str, Any]] = None) -> Path:
-    """Write ``model`` (config + weights + metadata) to ``path`` atomically.
+    """
+    Write ``model`` (config + weights + metadata) to ``path`` atomically.
 
     ``extra`` adds training state (optimiser, scheduler, RNG) under the same file.
     """
@@ -89,15 +91,14 @@ def read_checkpoint(path: PathLike) -> Dict[str, Any]:
 
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
                     ) -> Tuple[DRStereo, Dict[str, Any]]:
-    """Build the network stored in ``path`` and load its weights strictly.
+    """
+    Build the network stored in ``path`` and load its weights strictly.
 
-    Args:
-        path: a file written by :func:`save_checkpoint`.
-        config: optional expected architecture; it must equal the stored one in every
-            field except the iteration counts, which it overrides.
+    :param path: a file written by :func:`save_checkpoint`.
+    :param config: optional expected architecture; it must equal the stored one in every
+        field except the iteration counts, which it overrides.
 
-    Returns:
-        ``(model, metadata)`` with the model in eval mode on the CPU.
+    :return: ``(model, metadata)`` with the model in eval mode on the CPU.
     """
     payload = read_checkpoint(path)
     try:
@@ -146,7 +147,8 @@ def _preview(keys: List[str], limit: int = 5) -> str:
 
 
 def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> LoadReport:
-    """Load IGEV-Stereo weights into ``model``; only ``uec.*`` may be missing.
+    """
+    Load IGEV-Stereo weights into ``model``; only ``uec.*`` may be missing.
 
     Strips a DataParallel ``module.`` prefix. Raises :class:`CheckpointError` when any
     non-UEC key is missing, unexpected or of another shape.
@@ -170,7 +172,8 @@ def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> 
 
 def load_igev_checkpoint(path: PathLike, config: Optional[DRStereoConfig] = None
                          ) -> Tuple[DRStereo, LoadReport]:
-    """Build a ``paper`` DR-Stereo and initialise it from an IGEV-Stereo checkpoint.
+    """
+    Build a ``paper`` DR-Stereo and initialise it from an IGEV-Stereo checkpoint.
 
     Returns the model (UEC randomly initialised) and the load report.
     """

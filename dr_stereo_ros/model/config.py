@@ -8,35 +8,35 @@ from typing import Any, Dict, Tuple
 
 @dataclass(frozen=True)
 class DRStereoConfig:
-    """Architecture and inference settings of a DR-Stereo network.
+    """
+    Architecture and inference settings of a DR-Stereo network.
 
     The defaults equal :meth:`paper`: IGEV-Stereo's dimensions plus the UEC head
     (12.77 M parameters). :meth:`lite` is the CPU default: the same architecture with
     narrower context/update networks, two GRU levels and fewer updates.
 
-    Attributes:
-        max_disp: largest disparity (full-resolution pixels) the cost volume covers;
-            the volume has ``max_disp // 4`` bins at 1/4 resolution.
-        hidden_dims: channels of the ConvGRU hidden states at 1/4, 1/8, 1/16
-            (finest first); only the first ``n_gru_layers`` are built.
-        n_gru_layers: number of ConvGRU levels (1..3).
-        corr_levels: levels of the geometry-encoding / correlation pyramid.
-        corr_radius: lookup radius r of G_f(d) (2r+1 taps per level).
-        gwc_groups: groups of the group-wise correlation volume.
-        context_widths: channels of the context encoder's first, second and later
-            stages (IGEV: 64, 96, 128).
-        context_stem_stride: stride of the context encoder's 7x7 stem. IGEV uses 1
-            (its first residual stage runs at full resolution, the costliest part of
-            the network on a CPU); 2 runs that stage at 1/2 resolution.
-        motion_dims: channels of the motion encoder's cost and disparity branches and
-            of its output (IGEV: 64, 64, 128).
-        disp_head_dim: hidden channels of the disparity head (IGEV: 256).
-        uec_dims: channels of UEC's two residual blocks (paper: 64, 32).
-        udr_step: UDR fine-tuning magnitude s, in 1/4-resolution pixels.
-        udc_modulation: UDC modulation factor m (1/4-resolution pixels); see
-            :func:`dr_stereo_ros.model.uncertainty.udc_update`.
-        train_iters: GRU updates during training.
-        valid_iters: GRU updates at inference.
+    :ivar max_disp: largest disparity (full-resolution pixels) the cost volume covers;
+        the volume has ``max_disp // 4`` bins at 1/4 resolution.
+    :ivar hidden_dims: channels of the ConvGRU hidden states at 1/4, 1/8, 1/16
+        (finest first); only the first ``n_gru_layers`` are built.
+    :ivar n_gru_layers: number of ConvGRU levels (1..3).
+    :ivar corr_levels: levels of the geometry-encoding / correlation pyramid.
+    :ivar corr_radius: lookup radius r of G_f(d) (2r+1 taps per level).
+    :ivar gwc_groups: groups of the group-wise correlation volume.
+    :ivar context_widths: channels of the context encoder's first, second and later
+        stages (IGEV: 64, 96, 128).
+    :ivar context_stem_stride: stride of the context encoder's 7x7 stem. IGEV uses 1
+        (its first residual stage runs at full resolution, the costliest part of
+        the network on a CPU); 2 runs that stage at 1/2 resolution.
+    :ivar motion_dims: channels of the motion encoder's cost and disparity branches and
+        of its output (IGEV: 64, 64, 128).
+    :ivar disp_head_dim: hidden channels of the disparity head (IGEV: 256).
+    :ivar uec_dims: channels of UEC's two residual blocks (paper: 64, 32).
+    :ivar udr_step: UDR fine-tuning magnitude s, in 1/4-resolution pixels.
+    :ivar udc_modulation: UDC modulation factor m (1/4-resolution pixels); see
+        :func:`dr_stereo_ros.model.uncertainty.udc_update`.
+    :ivar train_iters: GRU updates during training.
+    :ivar valid_iters: GRU updates at inference.
     """
 
     max_disp: int = 192
@@ -84,12 +84,12 @@ class DRStereoConfig:
 
     @property
     def disparity_bins(self) -> int:
-        """Number of disparity bins of the 1/4-resolution cost volume."""
+        """Return the number of disparity bins of the 1/4-resolution cost volume."""
         return self.max_disp // 4
 
     @property
     def geo_channels(self) -> int:
-        """Channels of G_f(d): levels x taps x (8 geometry + 1 correlation)."""
+        """Return the channels of G_f(d): levels x taps x (8 geometry + 1 correlation)."""
         return self.corr_levels * (2 * self.corr_radius + 1) * (8 + 1)
 
     @classmethod

@@ -11,7 +11,8 @@ from .layers import ResidualBlock
 
 
 class ContextEncoder(nn.Module):
-    """Residual encoder with two heads per GRU level (IGEV's ``MultiBasicEncoder``).
+    """
+    Residual encoder with two heads per GRU level (IGEV's ``MultiBasicEncoder``).
 
     For each level (1/4, 1/8, 1/16, up to ``levels``) it returns the initial hidden
     state (``tanh``-ed by the caller) and the context features (``relu``-ed), both

@@ -1,4 +1,5 @@
-"""Cost volumes: group-wise correlation, its 3-D regularisation, and G_f(d) lookups.
+"""
+Cost volumes: group-wise correlation, its 3-D regularisation, and G_f(d) lookups.
 
 The combined geometry encoding volume is built once per image pair and sampled at
 every update (as in RAFT-Stereo's ``CorrBlock1D`` and IGEV-Stereo).
@@ -17,7 +18,8 @@ from .layers import ConvBnAct, FeatureAttention
 
 def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: int,
                                  groups: int) -> torch.Tensor:
-    """Group-wise correlation volume (B, groups, bins, H, W) of left-view features.
+    """
+    Group-wise correlation volume (B, groups, bins, H, W) of left-view features.
 
     ``volume[:, g, d, y, x]`` is the mean over group ``g``'s channels of
     ``left[..., y, x] * right[..., y, x - d]``; zero where ``x - d < 0``.
@@ -38,7 +40,8 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
 
 
 class CostAggregation(nn.Module):
-    """3-D hourglass regularising the cost volume, guided by image features.
+    """
+    3-D hourglass regularising the cost volume, guided by image features.
 
     Downsamples the volume three times (to 1/32 of the image), gating each scale with
     the matching-feature pyramid, then upsamples back to 8 channels at 1/4
@@ -99,7 +102,8 @@ def disparity_regression(probability: torch.Tensor) -> torch.Tensor:
 
 
 def _linear_lookup(values: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
-    """Sample ``values`` (N, C, L) at fractional ``positions`` (N, K) -> (N, C, K).
+    """
+    Sample ``values`` (N, C, L) at fractional ``positions`` (N, K) -> (N, C, K).
 
     Linear interpolation between the two neighbouring samples; a neighbour outside
     ``[0, L-1]`` contributes zero (grid_sample's ``zeros`` padding with
@@ -120,7 +124,8 @@ def _linear_lookup(values: torch.Tensor, positions: torch.Tensor) -> torch.Tenso
 
 
 class GeometryLookup:
-    """Pyramid of the geometry encoding volume and all-pairs correlation.
+    """
+    Pyramid of the geometry encoding volume and all-pairs correlation.
 
     ``lookup(disp)`` returns G_f(disp): for each pyramid level i and tap
     ``k in [-r, r]``, the ``C`` geometry channels at disparity ``disp / 2**i + k`` and
@@ -153,7 +158,7 @@ class GeometryLookup:
 
     @property
     def channels(self) -> int:
-        """Number of channels returned by :meth:`lookup`."""
+        """Return the number of channels :meth:`lookup` produces."""
         return self.levels * (2 * self.radius + 1) * (self.geo_pyramid[0].shape[1] + 1)
 
     def lookup(self, disp: torch.Tensor) -> torch.Tensor:

@@ -22,19 +22,19 @@ from .upsample import convex_upsample
 
 @dataclass
 class DRStereoOutput:
-    """What :meth:`DRStereo.forward` returns, in every mode.
+    """
+    What :meth:`DRStereo.forward` returns, in every mode.
 
     All maps are (B, 1, H, W) at the input resolution; disparities are positive
     left-view pixels, uncertainties in [0, 1].
 
-    Attributes:
-        disparity: the final disparity.
-        uncertainty: UEC uncertainty of ``disparity``.
-        disparity_init: soft-argmin initial disparity d_0 (training only, else None).
-        disparity_udr: d_0 after UDR (training only, else None).
-        disparity_iterations: d_UDC^i for i = 1..T in training; ``[disparity]`` at
-            inference.
-        uncertainty_iterations: U(d_UDC^i), aligned with ``disparity_iterations``.
+    :ivar disparity: the final disparity.
+    :ivar uncertainty: UEC uncertainty of ``disparity``.
+    :ivar disparity_init: soft-argmin initial disparity d_0 (training only, else None).
+    :ivar disparity_udr: d_0 after UDR (training only, else None).
+    :ivar disparity_iterations: d_UDC^i for i = 1..T in training; ``[disparity]`` at
+        inference.
+    :ivar uncertainty_iterations: U(d_UDC^i), aligned with ``disparity_iterations``.
     """
 
     disparity: torch.Tensor
@@ -54,7 +54,8 @@ def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
 
 
 class DRStereo(nn.Module):
-    """Iterative stereo network estimating disparity and its per-pixel uncertainty.
+    """
+    Iterative stereo network estimating disparity and its per-pixel uncertainty.
 
     Module names of the IGEV-Stereo part equal IGEV-Stereo's checkpoint keys
     (``feature``, ``stem_2``, ``stem_4``, ``conv``, ``desc``, ``corr_stem``,
@@ -102,12 +103,12 @@ class DRStereo(nn.Module):
 
     def forward(self, left: torch.Tensor, right: torch.Tensor,
                 iters: Optional[int] = None) -> DRStereoOutput:
-        """Estimate disparity and uncertainty for a rectified pair.
+        """
+        Estimate disparity and uncertainty for a rectified pair.
 
-        Args:
-            left: (B, 3, H, W) RGB in [0, 255], H and W multiples of 32.
-            right: same shape as ``left``.
-            iters: GRU updates; defaults to the config's train/valid iterations.
+        :param left: (B, 3, H, W) RGB in [0, 255], H and W multiples of 32.
+        :param right: same shape as ``left``.
+        :param iters: GRU updates; defaults to the config's train/valid iterations.
         """
         self._check_inputs(left, right)
         cfg = self.config
@@ -171,7 +172,7 @@ class DRStereo(nn.Module):
         return out
 
     def _context(self, left: torch.Tensor):
-        """Initial hidden states and (z, r, q) context biases per GRU level."""
+        """Return the initial hidden states and (z, r, q) context biases per level."""
         image1 = 2.0 * (left / 255.0) - 1.0
         hidden, context = [], []
         for (h, c), conv in zip(self.cnet(image1), self.context_zqr_convs):

@@ -1,4 +1,5 @@
-"""Convolution building blocks shared by the DR-Stereo sub-networks.
+"""
+Convolution building blocks shared by the DR-Stereo sub-networks.
 
 Attribute names (``conv``, ``bn``, ``IN``, ``conv1``/``conv2``, ``feat_att``,
 ``norm1``..``norm3``, ``downsample``) follow IGEV-Stereo's checkpoint keys.
@@ -69,7 +70,8 @@ class ConvInAct(nn.Module):
 
 
 class UpConcat(nn.Module):
-    """2x (de)convolution, resize to the skip tensor, concatenate, 3x3 conv.
+    """
+    2x (de)convolution, resize to the skip tensor, concatenate, 3x3 conv.
 
     IGEV's ``Conv2x`` (BatchNorm) and ``Conv2x_IN`` (InstanceNorm) with
     ``concat=True, keep_concat=True``: the output has ``2 * out_ch`` channels.

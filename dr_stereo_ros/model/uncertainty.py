@@ -1,4 +1,5 @@
-"""Cost-volume uncertainty (UEC) and the two uncertainty-driven disparity updates.
+"""
+Cost-volume uncertainty (UEC) and the two uncertainty-driven disparity updates.
 
 Paper §3.1-3.2: ``U(d) = sigmoid(conv1x1(Res(Res(G_f(d)))))`` (UEC),
 ``d + s * (U(d - s) - U(d + s))`` (UDR) and
@@ -16,7 +17,8 @@ from .layers import ResidualBlock
 
 
 class UncertaintyEstimator(nn.Module):
-    """UEC: per-pixel probability that the disparity a G_f(d) was sampled at is wrong.
+    """
+    UEC: per-pixel probability that the disparity a G_f(d) was sampled at is wrong.
 
     Two residual blocks (``geo_channels -> dims[0] -> dims[1]``, BatchNorm) and a
     1x1 convolution with a sigmoid; 171,137 parameters for the paper's 162 channels.
@@ -36,15 +38,15 @@ class UncertaintyEstimator(nn.Module):
 
 def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],
                step: float) -> torch.Tensor:
-    """Uncertainty-based disparity rectification (UDR).
+    """
+    Uncertainty-based disparity rectification (UDR).
 
     ``d + s * (U(d - s) - U(d + s))``: move each pixel towards whichever of the two
     probes the UEC finds more certain, by at most ``s``.
 
-    Args:
-        disp: disparity (B, 1, H, W) in the units ``step`` is given in.
-        uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
-        step: the fine-tuning magnitude s.
+    :param disp: disparity (B, 1, H, W) in the units ``step`` is given in.
+    :param uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
+    :param step: the fine-tuning magnitude s.
     """
     if step == 0:
         return disp
@@ -53,7 +55,8 @@ def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torc
 
 def udc_update(disp: torch.Tensor, delta: torch.Tensor, uncertainty: torch.Tensor,
                modulation: float) -> torch.Tensor:
-    """Uncertainty-based disparity update conditioning (UDC).
+    """
+    Uncertainty-based disparity update conditioning (UDC).
 
     ``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))``. ``m * tanh(. / m)`` is the identity
     for small updates and saturates at ``m``, so one update moves a pixel by at most

@@ -7,7 +7,8 @@ import torch.nn.functional as F
 
 
 def convex_upsample(low: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """Upsample ``low`` (B, 1, h, w) by 4 with per-pixel convex weights.
+    """
+    Upsample ``low`` (B, 1, h, w) by 4 with per-pixel convex weights.
 
     Each full-resolution pixel is a convex combination of the 3x3 neighbourhood of its
     1/4-resolution parent; ``weights`` (B, 9, 4h, 4w) are softmax-normalised logits.
