@@ -118,13 +118,14 @@ def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
         stored = stored.with_overrides(train_iters=config.train_iters,
                                        valid_iters=config.valid_iters)
     model = DRStereo(stored)
-    _load_state_strict(model, payload['state_dict'], str(path))
+    load_weights_strict(model, payload['state_dict'], str(path))
     model.eval()
     return model, dict(payload.get('metadata', {}))
 
 
-def _load_state_strict(model: DRStereo, state: Mapping[str, torch.Tensor],
-                       source: str) -> None:
+def load_weights_strict(model: DRStereo, state: Mapping[str, torch.Tensor],
+                        source: str) -> None:
+    """Load ``state`` into ``model``; any missing/unexpected/misshapen key is an error."""
     own = model.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))

@@ -73,6 +73,8 @@ class CostAggregation(nn.Module):
         self.conv3 = down(ch * 4, ch * 6)
         self.conv3_up = up(ch * 6, ch * 4)
         self.conv2_up = up(ch * 4, ch * 2)
+        # Like IGEV-Stereo's, the last deconvolution owns a BatchNorm it never applies
+        # (``bn=False``); it stays so that IGEV checkpoints load strictly.
         self.conv1_up = up(ch * 2, 8, last=True)
         self.agg_0 = fuse(ch * 8, ch * 4)
         self.agg_1 = fuse(ch * 4, ch * 2)
@@ -110,17 +112,16 @@ def _linear_lookup(values: torch.Tensor, positions: torch.Tensor) -> torch.Tenso
     ``align_corners=True``).
     """
     n, c, length = values.shape
+    k = positions.shape[1]
     x0 = torch.floor(positions)
     frac = (positions - x0).to(values.dtype)
-    x0 = x0.long()
-    x1 = x0 + 1
-    out = values.new_zeros((n, c, positions.shape[1]))
-    for idx, weight in ((x0, 1.0 - frac), (x1, frac)):
-        valid = (idx >= 0) & (idx < length)
-        gathered = torch.gather(
-            values, 2, idx.clamp(0, length - 1).unsqueeze(1).expand(n, c, -1))
-        out = out + gathered * (weight * valid.to(values.dtype)).unsqueeze(1)
-    return out
+    idx = torch.cat((x0, x0 + 1), dim=1).long()  # both neighbours in one gather
+    weight = torch.cat((1.0 - frac, frac), dim=1)
+    weight = weight * ((idx >= 0) & (idx < length)).to(values.dtype)
+    gathered = torch.gather(values, 2,
+                            idx.clamp(0, length - 1).unsqueeze(1).expand(n, c, 2 * k))
+    weighted = gathered * weight.unsqueeze(1)
+    return weighted[..., :k] + weighted[..., k:]
 
 
 class GeometryLookup:

@@ -1,0 +1,104 @@
+"""
+``dr-stereo-train``: train DR-Stereo, resume runs and export the shipped weights.
+
+Examples::
+
+    dr-stereo-train --run-dir runs/lite --preset lite --steps 20000
+    dr-stereo-train --run-dir runs/lite --minutes 90          # resume, stop after 90 min
+    dr-stereo-train --run-dir runs/lite --export dr_stereo_ros/weights/dr_stereo_lite.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+from typing import List, Optional
+
+import torch
+
+from .trainer import TrainConfig, Trainer
+from ..model.checkpoint import load_checkpoint, save_checkpoint
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``dr-stereo-train``."""
+    p = argparse.ArgumentParser(prog='dr-stereo-train', description=__doc__.split('\n')[1])
+    p.add_argument('--run-dir', type=Path, required=True,
+                   help='run directory (checkpoints, logs); an existing run resumes')
+    p.add_argument('--preset', choices=('lite', 'paper'), default='lite')
+    p.add_argument('--steps', type=int, default=TrainConfig.steps)
+    p.add_argument('--batch-size', type=int, default=TrainConfig.batch_size)
+    p.add_argument('--crop', type=int, nargs=2, default=TrainConfig.crop,
+                   metavar=('H', 'W'))
+    p.add_argument('--lr', type=float, default=TrainConfig.lr)
+    p.add_argument('--train-iters', type=int, default=None)
+    p.add_argument('--precision', choices=('bf16', 'fp32'), default='bf16')
+    p.add_argument('--max-disparity', type=int, default=TrainConfig.max_disparity)
+    p.add_argument('--checkpoint-minutes', type=float, default=TrainConfig.checkpoint_minutes)
+    p.add_argument('--validate-every', type=int, default=TrainConfig.validate_every)
+    p.add_argument('--workers', type=int, default=TrainConfig.num_workers)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--threads', type=int, default=None, help='torch CPU threads')
+    p.add_argument('--minutes', type=float, default=None,
+                   help='stop (with a checkpoint) after this many minutes')
+    p.add_argument('--init-from', type=Path, default=None,
+                   help='official IGEV-Stereo checkpoint to start from (paper preset)')
+    p.add_argument('--export', type=Path, default=None,
+                   help="write the run's best (else last) weights to this file and exit")
+    p.add_argument('--no-progress', action='store_true')
+    return p
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the command line; return the exit code."""
+    args = build_parser().parse_args(argv)
+    if args.export is not None:
+        return _export(args.run_dir, args.export)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = TrainConfig(
+        preset=args.preset, steps=args.steps, batch_size=args.batch_size,
+        crop=tuple(args.crop), lr=args.lr, train_iters=args.train_iters,
+        precision=args.precision, checkpoint_minutes=args.checkpoint_minutes,
+        validate_every=args.validate_every, seed=args.seed, num_workers=args.workers,
+        max_disparity=args.max_disparity)
+    train_set, val_set, data_meta = _synthetic_data(config)
+    trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta)
+    if not trainer.resume() and args.init_from is not None:
+        trainer.init_from_igev(args.init_from)
+    state = trainer.train(max_minutes=args.minutes, progress=not args.no_progress)
+    print(f'stopped at step {state.step}/{config.steps}; checkpoint {trainer.last_path}')
+    return 0
+
+
+def _synthetic_data(config: TrainConfig):
+    from .synthetic import SyntheticConfig, SyntheticStereo
+    height, width = config.crop
+    synth = SyntheticConfig(height=height, width=width)
+    train = SyntheticStereo(synth, length=config.steps * config.batch_size + 1000,
+                            seed=config.seed)
+    val = SyntheticStereo(synth, length=1000, seed=12345)
+    meta = {'training_data': 'dr_stereo_ros.training.synthetic procedural scenes '
+                             f'({height}x{width}, seed {config.seed}); no real data',
+            'synthetic_config': repr(synth)}
+    return train, val, meta
+
+
+def _export(run_dir: Path, target: Path) -> int:
+    source = run_dir / 'best.pt'
+    if not source.is_file():
+        source = run_dir / 'last.pt'
+    if not source.is_file():
+        print(f'error: no checkpoint in {run_dir}', file=sys.stderr)
+        return 2
+    model, metadata = load_checkpoint(source)
+    metadata['exported_from'] = str(source)
+    save_checkpoint(target, model, metadata=metadata)
+    size_mb = target.stat().st_size / 1e6
+    print(f'exported {source} -> {target} ({size_mb:.1f} MB)')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

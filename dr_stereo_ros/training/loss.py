@@ -1,0 +1,100 @@
+"""
+The DR loss of DR-Stereo (paper §3.3-3.4).
+
+``w_DR(d) = exp(-alpha |d - d_gt|) + beta`` weights every disparity term towards
+pixels that are already nearly right; ``L_total = L_init + L_UDR + L_UDC +
+sum_i L_UEC(d_UDC^i)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict
+
+import torch
+import torch.nn.functional as F
+
+from ..model import DRStereoOutput
+
+
+@dataclass(frozen=True)
+class DRLossConfig:
+    """
+    Constants of the DR loss; the defaults are the paper's.
+
+    :ivar alpha: decay of the rectification weight with the error (1/8).
+    :ivar beta: floor of the rectification weight (1/10).
+    :ivar gamma: sequence weight base for the GRU iterations (0.9).
+    :ivar uncertainty_slope: a of U_gt = sigmoid(a |d_gt - d| - thr) (1.5).
+    :ivar uncertainty_threshold: thr of U_gt (3.0).
+    :ivar max_disparity: GT disparities at or above this are ignored.
+    """
+
+    alpha: float = 1.0 / 8.0
+    beta: float = 1.0 / 10.0
+    gamma: float = 0.9
+    uncertainty_slope: float = 1.5
+    uncertainty_threshold: float = 3.0
+    max_disparity: float = 192.0
+
+
+def rectification_weight(disp: torch.Tensor, gt: torch.Tensor, alpha: float,
+                         beta: float) -> torch.Tensor:
+    """Return w_DR = exp(-alpha |d - d_gt|) + beta (treated as a constant weight)."""
+    return (torch.exp(-alpha * (disp - gt).abs()) + beta).detach()
+
+
+def uncertainty_target(disp: torch.Tensor, gt: torch.Tensor, slope: float = 1.5,
+                       threshold: float = 3.0) -> torch.Tensor:
+    """Return U_gt(d) = sigmoid(a |d_gt - d| - thr), the soft 'is wrong' label."""
+    return torch.sigmoid(slope * (gt - disp.detach()).abs() - threshold)
+
+
+def _masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    count = mask.sum()
+    return (values * mask).sum() / count.clamp_min(1.0)
+
+
+def dr_loss(output: DRStereoOutput, gt: torch.Tensor, valid: torch.Tensor,
+            config: DRLossConfig = DRLossConfig()) -> Dict[str, torch.Tensor]:
+    """
+    Compute the DR loss and its parts for one training forward pass.
+
+    :param output: the network's training-mode output (all intermediates present).
+    :param gt: ground-truth disparity (B, 1, H, W).
+    :param valid: (B, 1, H, W) mask of pixels with ground truth.
+    :return: dict with 'total', 'init', 'udr', 'udc', 'uec' (scalars) and 'epe'
+        (final-disparity end-point error on the masked pixels, for logging).
+    :raises ValueError: if the output lacks the training intermediates.
+    """
+    if output.disparity_init is None or output.disparity_udr is None:
+        msg = 'dr_loss needs a training-mode output (call model.train() first)'
+        raise ValueError(msg)
+    mask = (valid.bool() & (gt < config.max_disparity) & torch.isfinite(gt)).float()
+    gt = torch.where(mask.bool(), gt, torch.zeros_like(gt))
+    a, b = config.alpha, config.beta
+
+    def weighted_smooth_l1(d: torch.Tensor) -> torch.Tensor:
+        per_pixel = F.smooth_l1_loss(d, gt, reduction='none')
+        return _masked_mean(rectification_weight(d, gt, a, b) * per_pixel, mask)
+
+    loss_init = weighted_smooth_l1(output.disparity_init)
+    loss_udr = weighted_smooth_l1(output.disparity_udr)
+    iterations = output.disparity_iterations
+    total_iters = len(iterations)
+    loss_udc = gt.new_zeros(())
+    for i, d in enumerate(iterations, start=1):
+        weight = config.gamma ** (total_iters - i)
+        per_pixel = rectification_weight(d, gt, a, b) * (d - gt).abs()
+        loss_udc = loss_udc + weight * _masked_mean(per_pixel, mask)
+    loss_uec = gt.new_zeros(())
+    for d, u in zip(iterations, output.uncertainty_iterations):
+        target = uncertainty_target(d, gt, config.uncertainty_slope,
+                                    config.uncertainty_threshold)
+        per_pixel = F.smooth_l1_loss(u, target, reduction='none')
+        loss_uec = loss_uec + _masked_mean(per_pixel, mask)
+    total = loss_init + loss_udr + loss_udc + loss_uec
+    with torch.no_grad():
+        epe = _masked_mean((output.disparity - gt).abs(), mask)
+    return {'total': total, 'init': loss_init, 'udr': loss_udr, 'udc': loss_udc,
+            'uec': loss_uec, 'epe': epe}

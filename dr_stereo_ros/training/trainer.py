@@ -1,0 +1,326 @@
+"""
+Training loop for DR-Stereo: AdamW + one-cycle, DR loss, bf16 autocast, exact resume.
+
+Data order is a pure function of the step (sample ``step * batch + j`` of a
+deterministic dataset), so resuming from a checkpoint replays exactly what an
+uninterrupted run would have seen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import json
+import math
+from pathlib import Path
+import random
+import time
+from typing import Any, Callable, Dict, Iterator, List, Optional
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from .loss import dr_loss, DRLossConfig
+from ..model import DRStereo, DRStereoConfig
+from ..model.checkpoint import (load_igev_checkpoint, load_weights_strict, read_checkpoint,
+                                save_checkpoint)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """
+    Settings of one training run.
+
+    :ivar preset: network preset ('lite' or 'paper').
+    :ivar steps: total optimiser steps (the one-cycle schedule spans them).
+    :ivar batch_size: pairs per step.
+    :ivar crop: (height, width) of training crops; multiples of 32.
+    :ivar lr: peak learning rate.
+    :ivar weight_decay: AdamW weight decay.
+    :ivar pct_start: fraction of steps spent warming up.
+    :ivar train_iters: GRU updates per forward pass (None: the preset's).
+    :ivar precision: 'bf16' (autocast) or 'fp32'.
+    :ivar checkpoint_minutes: wall-clock interval between checkpoints.
+    :ivar validate_every: steps between validations (0: never).
+    :ivar val_samples: synthetic validation pairs (fixed seed, never real test data).
+    :ivar seed: RNG seed of data order and initialisation.
+    :ivar num_workers: data-loading worker processes.
+    :ivar grad_clip: gradient-norm clip.
+    :ivar max_disparity: maximum disparity of the network and the loss mask.
+    """
+
+    preset: str = 'lite'
+    steps: int = 20000
+    batch_size: int = 2
+    crop: tuple = (256, 320)
+    lr: float = 4e-4
+    weight_decay: float = 1e-5
+    pct_start: float = 0.03
+    train_iters: Optional[int] = None
+    precision: str = 'bf16'
+    checkpoint_minutes: float = 5.0
+    validate_every: int = 500
+    val_samples: int = 16
+    seed: int = 0
+    num_workers: int = 1
+    grad_clip: float = 1.0
+    max_disparity: int = 192
+
+    def model_config(self) -> DRStereoConfig:
+        """Return the network configuration this run trains."""
+        cfg = DRStereoConfig.preset(self.preset).with_overrides(max_disp=self.max_disparity)
+        if self.train_iters is not None:
+            cfg = cfg.with_overrides(train_iters=self.train_iters)
+        return cfg
+
+
+class _StepSampler(Sampler):
+    """Indices ``start, start+1, ...`` (each step consumes ``batch_size`` of them)."""
+
+    def __init__(self, start: int, stop: int) -> None:
+        self.start, self.stop = start, stop
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(range(self.start, self.stop))
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass
+class TrainState:
+    """Mutable state of a run: step count and the history of logged metrics."""
+
+    step: int = 0
+    best_val: float = math.inf
+    history: List[Dict[str, float]] = field(default_factory=list)
+
+
+class Trainer:
+    """
+    Train a DR-Stereo network on a deterministic stereo dataset.
+
+    :param config: run settings.
+    :param run_dir: directory for ``last.pt`` (resumable), ``best.pt`` (best
+        validation, weights only), ``train.log`` and ``metrics.jsonl``.
+    :param train_set: dataset whose item ``i`` is a dict with 'left', 'right'
+        (3, H, W) in [0, 255], 'disparity' and 'valid' (1, H, W).
+    :param val_set: optional validation dataset of the same form.
+    """
+
+    def __init__(self, config: TrainConfig, run_dir: Path, train_set: Dataset,
+                 val_set: Optional[Dataset] = None,
+                 metadata: Optional[Dict[str, Any]] = None) -> None:
+        """Create model, optimiser and schedule; nothing is loaded yet."""
+        self.config = config
+        self.run_dir = Path(run_dir)
+        self.train_set = train_set
+        self.val_set = val_set
+        self.metadata = dict(metadata or {})
+        _seed_everything(config.seed)
+        self.model = DRStereo(config.model_config())
+        self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr,
+                                           weight_decay=config.weight_decay, eps=1e-8)
+        self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
+            self.optimizer, config.lr, total_steps=config.steps + 100,
+            pct_start=config.pct_start, cycle_momentum=False, anneal_strategy='linear')
+        self.state = TrainState()
+
+    # ----------------------------------------------------------------- resume / init
+    @property
+    def last_path(self) -> Path:
+        """Return the path of the resumable checkpoint."""
+        return self.run_dir / 'last.pt'
+
+    def init_from_igev(self, path: Path) -> None:
+        """Initialise the IGEV part from an official IGEV-Stereo checkpoint."""
+        source, report = load_igev_checkpoint(path, self.model.config)
+        self.model.load_state_dict(source.state_dict())
+        self._log(f'initialised from IGEV-Stereo {path}; missing (UEC) '
+                  f'{len(report.missing)} keys')
+
+    def resume(self) -> bool:
+        """Load ``last.pt`` if present; return whether a run was resumed."""
+        if not self.last_path.is_file():
+            return False
+        payload = read_checkpoint(self.last_path)
+        training = payload.get('training')
+        if not training:
+            msg = f'{self.last_path} has no training state; cannot resume'
+            raise ValueError(msg)
+        if training['config'] != _config_dict(self.config):
+            msg = (f'{self.last_path} was written by a run with different settings; use '
+                   'another --run-dir or the same settings')
+            raise ValueError(msg)
+        load_weights_strict(self.model, payload['state_dict'], str(self.last_path))
+        self.optimizer.load_state_dict(training['optimizer'])
+        self.scheduler.load_state_dict(training['scheduler'])
+        self.state = TrainState(step=training['step'], best_val=training['best_val'],
+                                history=list(training.get('history', [])))
+        torch.set_rng_state(training['torch_rng'])
+        random.setstate(_tuple_state(training['python_rng']))
+        np.random.set_state(_numpy_state(training['numpy_rng']))
+        self._log(f'resumed {self.last_path} at step {self.state.step}')
+        return True
+
+    def save(self) -> Path:
+        """Write the resumable checkpoint ``last.pt``."""
+        np_state = np.random.get_state()
+        training = {
+            'config': _config_dict(self.config),
+            'step': self.state.step,
+            'best_val': self.state.best_val,
+            'history': self.state.history[-200:],
+            'optimizer': self.optimizer.state_dict(),
+            'scheduler': self.scheduler.state_dict(),
+            'torch_rng': torch.get_rng_state(),
+            'python_rng': _listify(random.getstate()),
+            'numpy_rng': [np_state[0], torch.from_numpy(np_state[1].astype(np.int64)),
+                          int(np_state[2]), int(np_state[3]), float(np_state[4])],
+        }
+        return save_checkpoint(self.last_path, self.model, metadata=self._metadata(),
+                               extra={'training': training})
+
+    # ------------------------------------------------------------------------ train
+    def train(self, *, max_steps: Optional[int] = None, max_minutes: Optional[float] = None,
+              progress: bool = True,
+              on_step: Optional[Callable[[int, Dict[str, float]], None]] = None
+              ) -> TrainState:
+        """
+        Train until ``config.steps`` (or ``max_steps`` more steps / ``max_minutes``).
+
+        Checkpoints every ``checkpoint_minutes`` and at the end.
+        """
+        cfg = self.config
+        target = cfg.steps
+        if max_steps is not None:
+            target = min(cfg.steps, self.state.step + max_steps)
+        if self.state.step >= target:
+            return self.state
+        loader = DataLoader(
+            self.train_set, batch_size=cfg.batch_size, num_workers=cfg.num_workers,
+            sampler=_StepSampler(self.state.step * cfg.batch_size, target * cfg.batch_size),
+            drop_last=True, persistent_workers=False)
+        bar = _progress(self.state.step, target, progress)
+        started = last_ckpt = time.monotonic()
+        self.model.train()
+        for batch in loader:
+            metrics = self._step(batch)
+            self.state.step += 1
+            bar.update(1)
+            bar.set_postfix(loss=f'{metrics["total"]:.3f}', epe=f'{metrics["epe"]:.2f}')
+            if self.state.step % 10 == 0 or self.state.step == target:
+                self._record(metrics)
+            if on_step is not None:
+                on_step(self.state.step, metrics)
+            if cfg.validate_every and self.val_set is not None and \
+                    self.state.step % cfg.validate_every == 0:
+                self.validate()
+            now = time.monotonic()
+            if now - last_ckpt > 60.0 * cfg.checkpoint_minutes:
+                self.save()
+                last_ckpt = now
+            if max_minutes is not None and now - started > 60.0 * max_minutes:
+                break
+        bar.close()
+        self.save()
+        return self.state
+
+    def _step(self, batch: Dict[str, torch.Tensor]) -> Dict[str, float]:
+        cfg = self.config
+        left, right = batch['left'], batch['right']
+        gt, valid = batch['disparity'], batch['valid']
+        with torch.autocast('cpu', dtype=torch.bfloat16, enabled=cfg.precision == 'bf16'):
+            output = self.model(left, right)
+        losses = dr_loss(output, gt, valid, self.loss_config)
+        self.optimizer.zero_grad(set_to_none=True)
+        losses['total'].backward()
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.scheduler.step()
+        out = {k: float(v.detach()) for k, v in losses.items()}
+        out['lr'] = float(self.scheduler.get_last_lr()[0])
+        return out
+
+    @torch.no_grad()
+    def validate(self) -> Dict[str, float]:
+        """Evaluate on the validation set; keep ``best.pt`` by its bad-2 rate."""
+        if self.val_set is None:
+            return {}
+        self.model.eval()
+        errors, bad2, count = 0.0, 0.0, 0.0
+        for i in range(min(self.config.val_samples, len(self.val_set))):
+            item = self.val_set[i]
+            out = self.model(item['left'][None], item['right'][None])
+            mask = item['valid'][None].bool() & (item['disparity'][None] <
+                                                 self.config.max_disparity)
+            err = (out.disparity - item['disparity'][None]).abs()[mask]
+            errors += float(err.sum())
+            bad2 += float((err > 2.0).sum())
+            count += float(mask.sum())
+        self.model.train()
+        result = {'val_epe': errors / max(count, 1.0), 'val_bad2': bad2 / max(count, 1.0)}
+        self._record(result)
+        if result['val_bad2'] < self.state.best_val:
+            self.state.best_val = result['val_bad2']
+            save_checkpoint(self.run_dir / 'best.pt', self.model,
+                            metadata=self._metadata(result))
+        self._log(f'step {self.state.step}: val EPE {result["val_epe"]:.3f} '
+                  f'bad-2 {100 * result["val_bad2"]:.2f}%')
+        return result
+
+    # ---------------------------------------------------------------------- logging
+    def _metadata(self, extra: Optional[Dict[str, float]] = None) -> Dict[str, Any]:
+        meta = dict(self.metadata)
+        meta.update({'steps': self.state.step, 'train_config': _config_dict(self.config)})
+        if extra:
+            meta['validation'] = extra
+        return meta
+
+    def _record(self, metrics: Dict[str, float]) -> None:
+        row = {'step': self.state.step, 'time': time.time(), **metrics}
+        self.state.history.append(row)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.run_dir / 'metrics.jsonl', 'a', encoding='utf-8') as fh:
+            fh.write(json.dumps(row) + '\n')
+
+    def _log(self, line: str) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        stamp = time.strftime('%Y-%m-%d %H:%M:%S')
+        with open(self.run_dir / 'train.log', 'a', encoding='utf-8') as fh:
+            fh.write(f'{stamp} {line}\n')
+
+
+def _progress(start: int, total: int, enabled: bool):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=start, disable=not enabled, unit='step',
+                dynamic_ncols=True, desc='train')
+
+
+def _config_dict(config: TrainConfig) -> Dict[str, Any]:
+    data = asdict(config)
+    data['crop'] = list(config.crop)
+    return data
+
+
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _listify(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_listify(v) for v in value]
+    return value
+
+
+def _tuple_state(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tuple_state(v) for v in value)
+    return value
+
+
+def _numpy_state(value: List[Any]) -> tuple:
+    return (value[0], value[1].numpy().astype(np.uint32), value[2], value[3], value[4])

@@ -1,0 +1,101 @@
+"""StereoEstimator: input handling, sizes, errors and downscaling."""
+
+from dr_stereo_ros.inference import StereoEstimator
+from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model.checkpoint import save_checkpoint
+import numpy as np
+import pytest
+import torch
+
+
+@pytest.fixture(scope='module')
+def estimator():
+    torch.manual_seed(0)
+    return StereoEstimator(config=DRStereoConfig.lite(), device='cpu', iterations=2)
+
+
+def _image(h, w, channels=3, seed=0):
+    rng = np.random.default_rng(seed)
+    shape = (h, w, channels) if channels else (h, w)
+    return rng.integers(0, 256, shape, dtype=np.uint8)
+
+
+def test_odd_size_rgb_gives_input_sized_maps(estimator):
+    left = _image(97, 131)
+    result = estimator.estimate(left, np.roll(left, -4, axis=1))
+    assert result.disparity.shape == (97, 131) and result.disparity.dtype == np.float32
+    assert result.uncertainty.shape == (97, 131) and result.uncertainty.dtype == np.float32
+    assert float(result.disparity.min()) >= 0.0
+    assert 0.0 <= float(result.uncertainty.min()) <= float(result.uncertainty.max()) <= 1.0
+    assert set(result.timings) == {'preprocess', 'network', 'postprocess', 'total'}
+    assert result.timings['total'] >= result.timings['network'] > 0
+
+
+def test_mono_input_equals_gray_replicated_rgb(estimator):
+    mono = _image(40, 70, channels=0)
+    a = estimator.estimate(mono, mono)
+    b = estimator.estimate(np.repeat(mono[..., None], 3, 2), np.repeat(mono[..., None], 3, 2))
+    c = estimator.estimate(mono[..., None], mono[..., None])
+    assert np.array_equal(a.disparity, b.disparity)
+    assert np.array_equal(a.disparity, c.disparity)
+
+
+def test_downscaled_inference_returns_input_resolution(estimator):
+    left = _image(96, 128)
+    estimator.downscale = 0.5
+    try:
+        result = estimator.estimate(left, left)
+    finally:
+        estimator.downscale = 1.0
+    assert result.disparity.shape == (96, 128)
+
+
+@pytest.mark.parametrize('left,right,match', [
+    (np.zeros((10, 12, 3), np.uint8), np.zeros((10, 14, 3), np.uint8), 'differ in shape'),
+    (np.zeros((10, 12, 3), np.float32), np.zeros((10, 12, 3), np.float32), 'dtype'),
+    (np.zeros((10, 12, 4), np.uint8), np.zeros((10, 12, 4), np.uint8), 'shape'),
+    (np.zeros((0, 12, 3), np.uint8), np.zeros((0, 12, 3), np.uint8), 'empty'),
+    ([[1, 2]], [[1, 2]], 'numpy array'),
+])
+def test_bad_inputs_raise_value_error(estimator, left, right, match):
+    with pytest.raises(ValueError, match=match):
+        estimator.estimate(left, right)
+
+
+def test_settings_are_validated(estimator):
+    with pytest.raises(ValueError, match='iterations'):
+        estimator.iterations = 0
+    with pytest.raises(ValueError, match='downscale'):
+        estimator.downscale = 1.5
+    with pytest.raises(ValueError, match='precision'):
+        StereoEstimator(precision='int3')
+    with pytest.raises(ValueError, match='fp16'):
+        StereoEstimator(device='cpu', precision='fp16')
+
+
+def test_checkpoint_loading_and_description(tmp_path):
+    torch.manual_seed(5)
+    model = DRStereo(DRStereoConfig.lite())
+    path = save_checkpoint(tmp_path / 'w.pt', model, metadata={'steps': 1})
+    est = StereoEstimator(path, device='cpu', iterations=1)
+    assert est.metadata == {'steps': 1}
+    assert 'w.pt' in est.describe() and 'cpu' in est.describe()
+    left = _image(32, 32)
+    direct = est.estimate(left, left).disparity
+    with torch.no_grad():
+        ref = model.eval()(torch.from_numpy(left).permute(2, 0, 1)[None].float(),
+                           torch.from_numpy(left).permute(2, 0, 1)[None].float(),
+                           iters=1).disparity[0, 0].clamp_min(0).numpy()
+    assert np.allclose(direct, ref, atol=1e-5)
+
+
+def test_bf16_precision_runs_close_to_fp32():
+    torch.manual_seed(0)
+    est = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', iterations=2)
+    left = _image(64, 64)
+    right = np.roll(left, -3, axis=1)
+    fp32 = est.estimate(left, right)
+    est.precision = 'bf16'
+    bf16 = est.estimate(left, right)
+    assert np.isfinite(bf16.disparity).all()
+    assert float(np.abs(bf16.uncertainty - fp32.uncertainty).mean()) < 0.05

@@ -1,0 +1,120 @@
+"""Tests of the DR-Stereo network: presets, shapes, gradients, determinism."""
+
+from dr_stereo_ros.model import DRStereo, DRStereoConfig, DRStereoOutput
+import pytest
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+
+def _pair(batch=1, height=64, width=96, shift=6, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    left = torch.rand(batch, 3, height, width, generator=gen) * 255
+    right = torch.roll(left, -shift, dims=3)
+    return left, right
+
+
+def _count(module):
+    return sum(p.numel() for p in module.parameters())
+
+
+def test_paper_preset_parameter_counts():
+    """IGEV-Stereo's 12,598,114 parameters plus the 171,137 of UEC (12.77 M)."""
+    model = DRStereo(DRStereoConfig.paper())
+    assert _count(model.uec) == 171_137
+    assert _count(model) - _count(model.uec) == 12_598_114
+    assert _count(model.feature) == pytest.approx(2.12e6, rel=0.01)
+    assert _count(model.cnet) == pytest.approx(4.32e6, rel=0.01)
+    assert _count(model.update_block) == pytest.approx(4.11e6, rel=0.01)
+    assert _count(model.context_zqr_convs) == pytest.approx(1.33e6, rel=0.01)
+    assert _count(model.cost_agg) == pytest.approx(0.43e6, rel=0.01)
+    assert DRStereoConfig.paper().geo_channels == 162
+
+
+def test_lite_preset_is_at_most_a_quarter_of_paper_flops():
+    """Each preset at its own default updates, on the same input size."""
+    left, right = _pair(height=64, width=128)
+    flops = {}
+    for name in ('paper', 'lite'):
+        model = DRStereo(DRStereoConfig.preset(name)).eval()
+        counter = FlopCounterMode(display=False)
+        with torch.no_grad(), counter:
+            model(left, right)
+        flops[name] = counter.get_total_flops()
+    assert flops['lite'] <= 0.25 * flops['paper']
+
+
+def test_eval_output_shapes_and_ranges():
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite()).eval()
+    left, right = _pair(batch=2)
+    with torch.no_grad():
+        out = model(left, right, iters=3)
+    assert isinstance(out, DRStereoOutput)
+    assert out.disparity.shape == (2, 1, 64, 96)
+    assert out.uncertainty.shape == (2, 1, 64, 96)
+    assert float(out.uncertainty.min()) >= 0.0 and float(out.uncertainty.max()) <= 1.0
+    assert out.disparity_init is None and out.disparity_udr is None
+    assert len(out.disparity_iterations) == 1 and len(out.uncertainty_iterations) == 1
+    assert torch.isfinite(out.disparity).all()
+
+
+def test_training_output_has_every_intermediate_and_same_type():
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite().with_overrides(train_iters=3)).train()
+    out = model(*_pair())
+    assert isinstance(out, DRStereoOutput)
+    assert out.disparity_init.shape == out.disparity_udr.shape == (1, 1, 64, 96)
+    assert len(out.disparity_iterations) == 3 == len(out.uncertainty_iterations)
+    assert out.disparity is out.disparity_iterations[-1]
+    assert out.uncertainty is out.uncertainty_iterations[-1]
+
+
+def test_gradient_reaches_every_parameter():
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite().with_overrides(train_iters=2)).train()
+    out = model(*_pair())
+    loss = out.disparity_init.mean() + out.disparity_udr.mean()
+    for d, u in zip(out.disparity_iterations, out.uncertainty_iterations):
+        loss = loss + d.mean() + u.mean()
+    loss.backward()
+    missing = [n for n, p in model.named_parameters()
+               if p.grad is None or not torch.isfinite(p.grad).all() or
+               float(p.grad.abs().sum()) == 0.0]
+    # IGEV-Stereo's last hourglass deconvolution has a BatchNorm it never applies;
+    # it is kept so that IGEV checkpoints load (and counted in its 12,598,114).
+    assert missing == ['cost_agg.conv1_up.bn.weight', 'cost_agg.conv1_up.bn.bias']
+
+
+def test_cpu_fp32_inference_is_deterministic():
+    torch.manual_seed(1)
+    model = DRStereo(DRStereoConfig.lite()).eval()
+    left, right = _pair()
+    with torch.no_grad():
+        a = model(left, right, iters=2)
+        b = model(left, right, iters=2)
+    assert torch.equal(a.disparity, b.disparity)
+    assert torch.equal(a.uncertainty, b.uncertainty)
+
+
+@pytest.mark.parametrize('shape', [(1, 3, 60, 96), (1, 1, 64, 96)])
+def test_network_rejects_unpadded_or_wrong_channel_input(shape):
+    model = DRStereo(DRStereoConfig.lite()).eval()
+    with pytest.raises(ValueError):
+        model(torch.zeros(shape), torch.zeros(shape))
+
+
+def test_network_rejects_mismatched_views():
+    model = DRStereo(DRStereoConfig.lite()).eval()
+    with pytest.raises(ValueError, match='differ'):
+        model(torch.zeros(1, 3, 64, 96), torch.zeros(1, 3, 64, 128))
+
+
+def test_config_validation_and_round_trip():
+    cfg = DRStereoConfig.lite()
+    assert DRStereoConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match='max_disp'):
+        DRStereoConfig(max_disp=100)
+    with pytest.raises(ValueError, match='unknown preset'):
+        DRStereoConfig.preset('huge')
+    with pytest.raises(ValueError, match='unknown DRStereoConfig keys'):
+        DRStereoConfig.from_dict({'bogus': 1})

@@ -1,0 +1,76 @@
+"""Trainer: the loss falls on tiny crops and resuming continues exactly."""
+
+from dr_stereo_ros.model.checkpoint import load_checkpoint
+from dr_stereo_ros.training.trainer import TrainConfig, Trainer
+import pytest
+import torch
+from torch.utils.data import Dataset
+
+
+class ShiftedTextures(Dataset):
+    """Random textures with a constant known disparity: item i is a pure function of i."""
+
+    def __init__(self, length=64, height=64, width=96):
+        self.length, self.height, self.width = length, height, width
+
+    def __len__(self):
+        return self.length
+
+    def __getitem__(self, index):
+        gen = torch.Generator().manual_seed(index % 4)
+        shift = 4 + index % 4
+        wide = torch.rand(3, self.height, self.width + shift, generator=gen) * 255
+        left = wide[:, :, shift:]
+        right = wide[:, :, :self.width]
+        disparity = torch.full((1, self.height, self.width), float(shift))
+        return {'left': left.contiguous(), 'right': right.contiguous(),
+                'disparity': disparity, 'valid': torch.ones_like(disparity, dtype=torch.bool)}
+
+
+def _config(**kw):
+    base = {'preset': 'lite', 'steps': 40, 'batch_size': 1, 'crop': (64, 96), 'lr': 1e-3,
+            'train_iters': 2, 'precision': 'fp32', 'validate_every': 0, 'num_workers': 0,
+            'checkpoint_minutes': 1e6}
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_a_few_steps_lower_the_loss(tmp_path):
+    torch.set_num_threads(2)
+    trainer = Trainer(_config(), tmp_path, ShiftedTextures())
+    losses = []
+    trainer.train(max_steps=24, progress=False,
+                  on_step=lambda step, m: losses.append(m['total']))
+    assert len(losses) == 24
+    first, last = sum(losses[:4]) / 4, sum(losses[-4:]) / 4
+    assert last < 0.8 * first, (first, last)
+    assert (tmp_path / 'last.pt').is_file()
+    model, meta = load_checkpoint(tmp_path / 'last.pt')
+    assert meta['steps'] == 24
+
+
+def test_resume_continues_exactly(tmp_path):
+    data = ShiftedTextures()
+    straight = Trainer(_config(), tmp_path / 'a', data)
+    straight.train(max_steps=4, progress=False)
+
+    first = Trainer(_config(), tmp_path / 'b', data)
+    first.train(max_steps=2, progress=False)
+    resumed = Trainer(_config(), tmp_path / 'b', data)
+    assert resumed.resume()
+    assert resumed.state.step == 2
+    resumed.train(max_steps=2, progress=False)
+
+    a, b = straight.model.state_dict(), resumed.model.state_dict()
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert resumed.scheduler.get_last_lr() == straight.scheduler.get_last_lr()
+
+
+def test_resume_refuses_a_run_with_other_settings(tmp_path):
+    data = ShiftedTextures()
+    Trainer(_config(), tmp_path, data).train(max_steps=1, progress=False)
+    other = Trainer(_config(lr=5e-4), tmp_path, data)
+    with pytest.raises(ValueError, match='different settings'):
+        other.resume()
