@@ -89,3 +89,13 @@ def test_igev_state_dict_that_does_not_fit_is_refused(tmp_path):
     torch.save(lite.state_dict(), path)
     with pytest.raises(CheckpointError, match='do not fit'):
         load_igev_checkpoint(path)
+
+
+def test_half_precision_checkpoint_is_smaller_and_loads_as_float32(tmp_path, lite_model):
+    full = save_checkpoint(tmp_path / 'full.pt', lite_model)
+    half = save_checkpoint(tmp_path / 'half.pt', lite_model, half_precision=True)
+    assert half.stat().st_size < 0.6 * full.stat().st_size
+    model, _ = load_checkpoint(half)
+    weight = model.state_dict()['uec.head.weight']
+    assert weight.dtype == torch.float32
+    assert torch.allclose(weight, lite_model.state_dict()['uec.head.weight'], atol=1e-3)

@@ -41,11 +41,14 @@ class LoadReport:
 
 def save_checkpoint(path: PathLike, model: DRStereo, *,
                     metadata: Optional[Mapping[str, Any]] = None,
-                    extra: Optional[Mapping[str, Any]] = None) -> Path:
+                    extra: Optional[Mapping[str, Any]] = None,
+                    half_precision: bool = False) -> Path:
     """
     Write ``model`` (config + weights + metadata) to ``path`` atomically.
 
-    ``extra`` adds training state (optimiser, scheduler, RNG) under the same file.
+    :param extra: training state (optimiser, scheduler, RNG) stored in the same file.
+    :param half_precision: store floating-point weights as float16 (half the size, for
+        shipped weights; loading casts them back to the model's float32).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -53,7 +56,7 @@ def save_checkpoint(path: PathLike, model: DRStereo, *,
         'format': CHECKPOINT_FORMAT,
         'version': CHECKPOINT_VERSION,
         'config': model.config.to_dict(),
-        'state_dict': {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        'state_dict': {k: _stored(v, half_precision) for k, v in model.state_dict().items()},
         'metadata': dict(metadata or {}),
     }
     if extra:
@@ -62,6 +65,11 @@ def save_checkpoint(path: PathLike, model: DRStereo, *,
     torch.save(payload, tmp)
     tmp.replace(path)
     return path
+
+
+def _stored(tensor: torch.Tensor, half: bool) -> torch.Tensor:
+    tensor = tensor.detach().cpu()
+    return tensor.half() if half and tensor.is_floating_point() else tensor
 
 
 def read_checkpoint(path: PathLike) -> Dict[str, Any]:

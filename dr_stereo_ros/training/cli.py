@@ -44,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='stop (with a checkpoint) after this many minutes')
     p.add_argument('--init-from', type=Path, default=None,
                    help='official IGEV-Stereo checkpoint to start from (paper preset)')
+    p.add_argument('--init-weights', type=Path, default=None,
+                   help='dr_stereo_ros checkpoint to warm-start a new run from')
     p.add_argument('--export', type=Path, default=None,
                    help="write the run's best (else last) weights to this file and exit")
     p.add_argument('--no-progress', action='store_true')
@@ -65,8 +67,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         max_disparity=args.max_disparity)
     train_set, val_set, data_meta = _synthetic_data(config)
     trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta)
-    if not trainer.resume() and args.init_from is not None:
-        trainer.init_from_igev(args.init_from)
+    if not trainer.resume():
+        if args.init_from is not None:
+            trainer.init_from_igev(args.init_from)
+        elif args.init_weights is not None:
+            trainer.init_from_checkpoint(args.init_weights)
     state = trainer.train(max_minutes=args.minutes, progress=not args.no_progress)
     print(f'stopped at step {state.step}/{config.steps}; checkpoint {trainer.last_path}')
     return 0
@@ -94,7 +99,7 @@ def _export(run_dir: Path, target: Path) -> int:
         return 2
     model, metadata = load_checkpoint(source)
     metadata['exported_from'] = str(source)
-    save_checkpoint(target, model, metadata=metadata)
+    save_checkpoint(target, model, metadata=metadata, half_precision=True)
     size_mb = target.stat().st_size / 1e6
     print(f'exported {source} -> {target} ({size_mb:.1f} MB)')
     return 0

@@ -22,8 +22,8 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .loss import dr_loss, DRLossConfig
 from ..model import DRStereo, DRStereoConfig
-from ..model.checkpoint import (load_igev_checkpoint, load_weights_strict, read_checkpoint,
-                                save_checkpoint)
+from ..model.checkpoint import (load_checkpoint, load_igev_checkpoint, load_weights_strict,
+                                read_checkpoint, save_checkpoint)
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,13 @@ class Trainer:
         self.model.load_state_dict(source.state_dict())
         self._log(f'initialised from IGEV-Stereo {path}; missing (UEC) '
                   f'{len(report.missing)} keys')
+
+    def init_from_checkpoint(self, path: Path) -> None:
+        """Warm-start the weights from a dr_stereo_ros checkpoint (same architecture)."""
+        source, meta = load_checkpoint(path, config=self.model.config)
+        self.model.load_state_dict(source.state_dict())
+        self.metadata['initialised_from'] = {'path': str(path), 'steps': meta.get('steps')}
+        self._log(f'initialised from {path} (its steps: {meta.get("steps")})')
 
     def resume(self) -> bool:
         """Load ``last.pt`` if present; return whether a run was resumed."""
