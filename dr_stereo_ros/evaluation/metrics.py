@@ -1,0 +1,249 @@
+"""
+Disparity and uncertainty metrics on numpy arrays.
+
+Every pixel with valid ground truth counts. A prediction that is NaN, infinite or
+otherwise missing (a *hole*) is an error for every threshold metric (bad-tau, D1),
+contributes the error of predicting disparity 0 (``|gt|``) to the EPE, and has an
+infinite error for the uncertainty metrics (its ground-truth uncertainty is 1). A
+sparse method therefore cannot look better by leaving hard pixels out; ``density``
+reports how much it left out.
+
+Ground truth is valid where it is finite and, when given, where ``valid`` is true.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, Optional, Tuple
+
+import numpy as np
+
+# Paper Eq. 2: U_gt = sigmoid(a * |d_gt - d| - thr), best with a = 1.5, thr = 3.0.
+PUE_SLOPE = 1.5
+PUE_OFFSET = 3.0
+
+
+def valid_ground_truth(gt: np.ndarray, valid: Optional[np.ndarray] = None) -> np.ndarray:
+    """
+    Return the mask of pixels whose ground truth counts: finite and ``valid``.
+
+    :param gt: (H, W) ground-truth disparity.
+    :param valid: optional (H, W) bool mask of further restrictions.
+    :raises ValueError: when the shapes differ.
+    """
+    gt = np.asarray(gt)
+    mask = np.isfinite(gt)
+    if valid is not None:
+        valid = np.asarray(valid, bool)
+        if valid.shape != gt.shape:
+            msg = f'valid mask shape {valid.shape} differs from ground truth {gt.shape}'
+            raise ValueError(msg)
+        mask &= valid
+    return mask
+
+
+def _errors(pred: np.ndarray, gt: np.ndarray,
+            valid: Optional[np.ndarray]) -> Tuple[np.ndarray, np.ndarray]:
+    """Absolute errors (inf for holes) and ground truth on the counted pixels."""
+    pred = np.asarray(pred, np.float64)
+    gt = np.asarray(gt, np.float64)
+    if pred.shape != gt.shape:
+        msg = f'prediction shape {pred.shape} differs from ground truth {gt.shape}'
+        raise ValueError(msg)
+    mask = valid_ground_truth(gt, valid)
+    if not mask.any():
+        msg = 'no pixel has valid ground truth'
+        raise ValueError(msg)
+    p, g = pred[mask], gt[mask]
+    err = np.abs(p - g)
+    err[~np.isfinite(p)] = np.inf
+    return err, g
+
+
+def endpoint_error(pred: np.ndarray, gt: np.ndarray,
+                   valid: Optional[np.ndarray] = None) -> float:
+    """
+    Return the mean absolute disparity error (EPE) over valid-GT pixels.
+
+    A hole contributes ``|gt|`` (the error of predicting disparity 0).
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity; non-finite marks no ground truth.
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    err, g = _errors(pred, gt, valid)
+    holes = ~np.isfinite(err)
+    err[holes] = np.abs(g[holes])
+    return float(err.mean())
+
+
+def bad_pixel_rate(pred: np.ndarray, gt: np.ndarray, threshold: float,
+                   valid: Optional[np.ndarray] = None) -> float:
+    """
+    Return the fraction of valid-GT pixels with ``|d - gt| > threshold`` or a hole.
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity.
+    :param threshold: error threshold tau in pixels.
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    err, _ = _errors(pred, gt, valid)
+    return float(np.mean(err > threshold))
+
+
+def d1_error(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None) -> float:
+    """
+    Return KITTI's D1: fraction of pixels with error > 3 px and > 5 % of gt, or a hole.
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity.
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    err, g = _errors(pred, gt, valid)
+    return float(np.mean((err > 3.0) & (err > 0.05 * np.abs(g))))
+
+
+def density(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None) -> float:
+    """
+    Return the fraction of valid-GT pixels that have a finite prediction.
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity.
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    err, _ = _errors(pred, gt, valid)
+    return float(np.mean(np.isfinite(err)))
+
+
+def disparity_metrics(pred: np.ndarray, gt: np.ndarray,
+                      valid: Optional[np.ndarray] = None) -> Dict[str, float]:
+    """
+    Return EPE, bad-1/2/3, D1 and density in one dict.
+
+    Keys: ``epe``, ``bad1``, ``bad2``, ``bad3``, ``d1``, ``density`` (rates are
+    fractions in [0, 1]).
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity.
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    err, g = _errors(pred, gt, valid)
+    finite = np.isfinite(err)
+    epe_err = np.where(finite, err, np.abs(g))
+    return {
+        'epe': float(epe_err.mean()),
+        'bad1': float(np.mean(err > 1.0)),
+        'bad2': float(np.mean(err > 2.0)),
+        'bad3': float(np.mean(err > 3.0)),
+        'd1': float(np.mean((err > 3.0) & (err > 0.05 * np.abs(g)))),
+        'density': float(np.mean(finite)),
+    }
+
+
+def sparsification_curve(is_error: np.ndarray, score: np.ndarray,
+                         steps: int = 20) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return the error rate left after removing pixels in order of decreasing score.
+
+    Point ``k`` removes the fraction ``k / steps`` (k = 0 .. steps-1) of the pixels
+    with the highest ``score`` and reports the error rate of the rest. Pixels with
+    equal scores are removed in random order, in expectation (so a constant score
+    gives a flat curve at the overall error rate). NaN scores rank highest.
+
+    :param is_error: (N,) bool, which pixels are errors.
+    :param score: (N,) removal priority (an uncertainty, or the true error for the
+        oracle).
+    :param steps: number of curve points.
+    :return: (fractions, error_rates), both of shape (steps,).
+    :raises ValueError: on empty or mismatched inputs or ``steps < 1``.
+    """
+    is_error = np.asarray(is_error, bool).ravel()
+    score = np.asarray(score, np.float64).ravel()
+    if is_error.size == 0 or is_error.shape != score.shape:
+        msg = f'need equal, non-empty inputs, got {is_error.shape} and {score.shape}'
+        raise ValueError(msg)
+    if steps < 1:
+        msg = f'steps must be >= 1, got {steps}'
+        raise ValueError(msg)
+    score = np.where(np.isnan(score), np.inf, score)
+    order = np.argsort(-score, kind='stable')
+    sorted_score = score[order]
+    sorted_err = is_error[order].astype(np.float64)
+    n = is_error.size
+    # Cumulative errors at the end of each group of equal scores; linear in between.
+    ends = np.flatnonzero(np.append(sorted_score[1:] != sorted_score[:-1], True)) + 1
+    cum = np.cumsum(sorted_err)[ends - 1]
+    removed_counts = np.concatenate([[0], ends]).astype(np.float64)
+    removed_errors = np.concatenate([[0.0], cum])
+    fractions = np.arange(steps, dtype=np.float64) / steps
+    k = np.floor(fractions * n)
+    errors_removed = np.interp(k, removed_counts, removed_errors)
+    rates = (sorted_err.sum() - errors_removed) / (n - k)
+    return fractions, np.clip(rates, 0.0, 1.0)
+
+
+def sparsification_auc(is_error: np.ndarray, score: np.ndarray, steps: int = 20) -> float:
+    """
+    Return the normalised area under :func:`sparsification_curve` (its mean).
+
+    A random ordering gives the overall error rate; the oracle gives the minimum.
+
+    :param is_error: (N,) bool, which pixels are errors.
+    :param score: (N,) removal priority.
+    :param steps: number of curve points.
+    :raises ValueError: on empty or mismatched inputs.
+    """
+    return float(sparsification_curve(is_error, score, steps)[1].mean())
+
+
+def ground_truth_uncertainty(abs_error: np.ndarray, slope: float = PUE_SLOPE,
+                             offset: float = PUE_OFFSET) -> np.ndarray:
+    """
+    Return the paper's U_gt = sigmoid(slope * |d_gt - d| - offset) (1 for holes).
+
+    :param abs_error: absolute disparity errors (inf for holes).
+    :param slope: the paper's ``a``.
+    :param offset: the paper's ``thr``.
+    """
+    z = slope * np.asarray(abs_error, np.float64) - offset
+    with np.errstate(over='ignore'):
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+def uncertainty_metrics(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarray,
+                        valid: Optional[np.ndarray] = None, *, threshold: float = 2.0,
+                        steps: int = 20) -> Dict[str, float]:
+    """
+    Return the sparsification AUC of the bad-``threshold`` rate and the PUE.
+
+    Keys: ``auc`` (ordering by ``uncertainty``), ``oracle_auc`` (ordering by the
+    true error), ``random_auc`` (= the error rate), ``pue`` (mean ``|U - U_gt|``;
+    a non-finite ``U`` counts as the worst value, ``|U - U_gt| = 1``).
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity.
+    :param uncertainty: (H, W) predicted uncertainty in [0, 1].
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :param threshold: bad-pixel threshold defining an error (px).
+    :param steps: sparsification curve points.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    uncertainty = np.asarray(uncertainty, np.float64)
+    if uncertainty.shape != np.shape(gt):
+        msg = f'uncertainty shape {uncertainty.shape} differs from ground truth {np.shape(gt)}'
+        raise ValueError(msg)
+    err, _ = _errors(pred, gt, valid)
+    u = uncertainty[valid_ground_truth(gt, valid)]
+    is_error = err > threshold
+    u_gt = ground_truth_uncertainty(err)
+    pue = np.where(np.isfinite(u), np.abs(u - u_gt), 1.0)
+    return {
+        'auc': sparsification_auc(is_error, u, steps),
+        'oracle_auc': sparsification_auc(is_error, err, steps),
+        'random_auc': float(is_error.mean()),
+        'pue': float(pue.mean()),
+    }

@@ -1,0 +1,47 @@
+"""
+The held-out real pair: Middlebury 2014 Motorcycle from scikit-image.
+
+``skimage.data.stereo_motorcycle()`` ships the pair at quarter resolution (741x500)
+with ground-truth disparity (invalid pixels are ``inf``, although its docstring says
+NaN; 92.6 % are valid). It is for evaluation only: never train, tune or select on it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .pairs import StereoCalibration, StereoPairWithGT
+
+# Calibration of the quarter-resolution pair (skimage docstring; Middlebury calib / 4).
+MOTORCYCLE_CALIBRATION = StereoCalibration(
+    fx=994.978, fy=994.978, cx_left=311.193, cx_right=342.279, cy=254.877,
+    baseline=0.193001, width=741, height=500)
+MOTORCYCLE_SIZE = (500, 741)
+
+
+def load_motorcycle() -> StereoPairWithGT:
+    """
+    Load Middlebury 2014 Motorcycle (quarter size) with its GT and calibration.
+
+    :return: pair named 'motorcycle'; invalid GT is NaN in ``disparity`` and false in
+        ``valid``.
+    :raises RuntimeError: when the installed scikit-image ships a different pair.
+    """
+    from skimage import data as skdata  # lazy: scikit-image is slow to import
+
+    left, right, disparity = skdata.stereo_motorcycle()
+    if left.shape[:2] != MOTORCYCLE_SIZE or disparity.shape[:2] != MOTORCYCLE_SIZE:
+        msg = (f'unexpected stereo_motorcycle size {left.shape} / {disparity.shape}; '
+               f'expected {MOTORCYCLE_SIZE} (H, W)')
+        raise RuntimeError(msg)
+    disparity = np.asarray(disparity, np.float32)
+    if disparity.ndim == 3:
+        disparity = disparity[..., 0]
+    valid = np.isfinite(disparity) & (disparity > 0)
+    disparity = np.where(valid, disparity, np.nan).astype(np.float32)
+    return StereoPairWithGT(
+        'motorcycle', np.ascontiguousarray(left, np.uint8),
+        np.ascontiguousarray(right, np.uint8), disparity, valid,
+        calibration=MOTORCYCLE_CALIBRATION,
+        metadata={'dataset': 'middlebury2014', 'scene': 'Motorcycle', 'scale': 0.25,
+                  'source': 'skimage.data.stereo_motorcycle'})

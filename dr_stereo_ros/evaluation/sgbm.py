@@ -1,0 +1,200 @@
+"""
+OpenCV semi-global block matching: the classical baseline.
+
+stereo_image_proc computes disparity with this algorithm, so it is what ROS users
+compare against. Outputs are float32 pixels with NaN where SGBM gives no answer
+(its ``minDisparity - 1`` code: left border, uniqueness / left-right check and
+speckle filter rejections).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import time
+from typing import Callable, Tuple
+
+import cv2
+import numpy as np
+
+_MODES = {
+    'sgbm': cv2.STEREO_SGBM_MODE_SGBM,
+    'hh': cv2.STEREO_SGBM_MODE_HH,
+    '3way': cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    'hh4': cv2.STEREO_SGBM_MODE_HH4,
+}
+
+
+@dataclass(frozen=True)
+class SGBMConfig:
+    """
+    StereoSGBM settings (P1 = 8*cn*b^2 and P2 = 32*cn*b^2, as OpenCV suggests).
+
+    :ivar num_disparities: disparity search range; rounded up to a multiple of 16.
+    :ivar block_size: odd matching block size.
+    :ivar min_disparity: smallest disparity searched.
+    :ivar uniqueness_ratio: margin (%) by which the best cost must win.
+    :ivar speckle_window_size: largest speckle (px) removed; 0 disables the filter.
+    :ivar speckle_range: largest disparity step inside a speckle (px).
+    :ivar disp12_max_diff: left-right consistency tolerance (px); < 0 disables it.
+    :ivar pre_filter_cap: clipping of the x-derivative prefilter.
+    :ivar mode: 'sgbm' (5 directions), 'hh' (8), '3way' or 'hh4'.
+    :ivar grayscale: match on gray images (as stereo_image_proc's mono input).
+    """
+
+    num_disparities: int = 64
+    block_size: int = 5
+    min_disparity: int = 0
+    uniqueness_ratio: int = 10
+    speckle_window_size: int = 100
+    speckle_range: int = 2
+    disp12_max_diff: int = 1
+    pre_filter_cap: int = 63
+    mode: str = '3way'
+    grayscale: bool = False
+
+    def __post_init__(self) -> None:
+        """Validate the settings."""
+        if self.num_disparities < 1:
+            msg = f'num_disparities must be >= 1, got {self.num_disparities}'
+            raise ValueError(msg)
+        if self.block_size < 1 or self.block_size % 2 == 0:
+            msg = f'block_size must be odd and >= 1, got {self.block_size}'
+            raise ValueError(msg)
+        if self.mode not in _MODES:
+            msg = f'mode must be one of {sorted(_MODES)}, got {self.mode!r}'
+            raise ValueError(msg)
+
+    @property
+    def search_range(self) -> int:
+        """Return num_disparities rounded up to a multiple of 16."""
+        return round_up_disparities(self.num_disparities)
+
+
+def round_up_disparities(value: float) -> int:
+    """
+    Return the smallest multiple of 16 that is >= ``value`` (and >= 16).
+
+    :param value: a disparity range in pixels.
+    """
+    return max(16, 16 * int(math.ceil(float(value) / 16.0)))
+
+
+def disparities_for(gt: np.ndarray, minimum: int = 64) -> int:
+    """
+    Return a search range that covers the finite ground truth (at least ``minimum``).
+
+    :param gt: ground-truth disparity (non-finite ignored).
+    :param minimum: smallest range returned.
+    """
+    finite = np.asarray(gt)[np.isfinite(gt)]
+    top = float(finite.max()) if finite.size else 0.0
+    return round_up_disparities(max(float(minimum), top))
+
+
+class SGBMBaseline:
+    """
+    A configured StereoSGBM matcher.
+
+    :param config: matcher settings.
+    """
+
+    def __init__(self, config: SGBMConfig = SGBMConfig()) -> None:
+        """Build the OpenCV matcher."""
+        self.config = config
+        self._matchers = {}
+
+    def compute(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """
+        Return the left-view disparity of a rectified pair, NaN where invalid.
+
+        :param left: (H, W, 3) uint8 RGB or (H, W) uint8 image.
+        :param right: same shape and dtype as ``left``.
+        :raises ValueError: on mismatched or non-uint8 inputs.
+        """
+        left, right = self._prepare(left), self._prepare(right)
+        if left.shape != right.shape:
+            msg = f'left {left.shape} and right {right.shape} differ'
+            raise ValueError(msg)
+        channels = 1 if left.ndim == 2 else left.shape[2]
+        raw = self._matcher(channels).compute(left, right)
+        disparity = raw.astype(np.float32) / 16.0
+        disparity[raw < self.config.min_disparity * 16] = np.nan
+        return disparity
+
+    def compute_timed(self, left: np.ndarray, right: np.ndarray) -> Tuple[np.ndarray, float]:
+        """
+        Return the disparity and the milliseconds :meth:`compute` took.
+
+        :param left: left image (see :meth:`compute`).
+        :param right: right image.
+        """
+        t0 = time.perf_counter()
+        disparity = self.compute(left, right)
+        return disparity, 1e3 * (time.perf_counter() - t0)
+
+    def describe(self) -> str:
+        """Return one line naming the settings."""
+        c = self.config
+        colour = 'gray' if c.grayscale else 'colour'
+        return (f'OpenCV StereoSGBM {c.mode}, {c.search_range} disparities, block '
+                f'{c.block_size}, {colour}')
+
+    def _prepare(self, image: np.ndarray) -> np.ndarray:
+        image = np.asarray(image)
+        if image.dtype != np.uint8:
+            msg = f'SGBM needs uint8 images, got {image.dtype}'
+            raise ValueError(msg)
+        if image.ndim == 3 and image.shape[2] == 1:
+            image = image[..., 0]
+        if self.config.grayscale and image.ndim == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        return np.ascontiguousarray(image)
+
+    def _matcher(self, channels: int):
+        if channels not in self._matchers:
+            c = self.config
+            area = c.block_size * c.block_size
+            self._matchers[channels] = cv2.StereoSGBM_create(
+                minDisparity=c.min_disparity, numDisparities=c.search_range,
+                blockSize=c.block_size, P1=8 * channels * area, P2=32 * channels * area,
+                disp12MaxDiff=c.disp12_max_diff, preFilterCap=c.pre_filter_cap,
+                uniquenessRatio=c.uniqueness_ratio,
+                speckleWindowSize=c.speckle_window_size, speckleRange=c.speckle_range,
+                mode=_MODES[c.mode])
+        return self._matchers[channels]
+
+
+def sgbm_disparity(left: np.ndarray, right: np.ndarray,
+                   config: SGBMConfig = SGBMConfig()) -> np.ndarray:
+    """
+    Return SGBM's left-view disparity (float32 px, NaN invalid) for one pair.
+
+    :param left: (H, W, 3) uint8 RGB or (H, W) uint8 image.
+    :param right: same shape and dtype as ``left``.
+    :param config: matcher settings.
+    """
+    return SGBMBaseline(config).compute(left, right)
+
+
+def median_runtime_ms(function: Callable[[], object], repeats: int = 5,
+                      warmup: int = 1) -> float:
+    """
+    Return the median wall time of ``function()`` in milliseconds.
+
+    :param function: the call to time (no arguments).
+    :param repeats: timed calls.
+    :param warmup: untimed calls first.
+    :raises ValueError: when ``repeats < 1``.
+    """
+    if repeats < 1:
+        msg = f'repeats must be >= 1, got {repeats}'
+        raise ValueError(msg)
+    for _ in range(max(0, warmup)):
+        function()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        function()
+        times.append(1e3 * (time.perf_counter() - t0))
+    return float(np.median(times))

@@ -1,0 +1,109 @@
+"""Metrics against hand-computed tiny cases."""
+
+import math
+
+from dr_stereo_ros.evaluation import metrics
+import numpy as np
+import pytest
+
+# Errors 0, 0.5, 3 and a hole; one pixel without ground truth (inf).
+PRED = np.array([[1.0, 2.0, 3.0, np.nan, 5.0]])
+GT = np.array([[1.0, 2.5, 6.0, 4.0, np.inf]])
+
+
+def test_threshold_metrics_count_holes_as_errors():
+    assert metrics.bad_pixel_rate(PRED, GT, 1.0) == pytest.approx(0.5)
+    assert metrics.bad_pixel_rate(PRED, GT, 2.0) == pytest.approx(0.5)
+    # |3 - 6| = 3 is not > 3: only the hole is bad at tau = 3.
+    assert metrics.bad_pixel_rate(PRED, GT, 3.0) == pytest.approx(0.25)
+    assert metrics.d1_error(PRED, GT) == pytest.approx(0.25)
+    assert metrics.density(PRED, GT) == pytest.approx(0.75)
+    # The hole contributes |gt| = 4: (0 + 0.5 + 3 + 4) / 4.
+    assert metrics.endpoint_error(PRED, GT) == pytest.approx(1.875)
+
+
+def test_infinite_prediction_is_a_hole_too():
+    pred = np.array([[np.inf, -np.inf, 2.0]])
+    gt = np.array([[1.0, 1.0, 2.0]])
+    assert metrics.bad_pixel_rate(pred, gt, 100.0) == pytest.approx(2 / 3)
+    assert metrics.density(pred, gt) == pytest.approx(1 / 3)
+
+
+def test_d1_needs_both_absolute_and_relative_error():
+    pred = np.array([[104.0, 1.0, 20.0]])
+    gt = np.array([[100.0, 5.0, 23.5]])
+    # 4 px on 100 is 4 % (< 5 %): not D1; 4 px on 5 is D1; 3.5 px on 23.5 is D1.
+    assert metrics.d1_error(pred, gt) == pytest.approx(2 / 3)
+
+
+def test_valid_mask_restricts_the_ground_truth():
+    valid = np.array([[True, True, False, False, True]])
+    assert metrics.bad_pixel_rate(PRED, GT, 1.0, valid) == pytest.approx(0.0)
+    assert metrics.endpoint_error(PRED, GT, valid) == pytest.approx(0.25)
+    with pytest.raises(ValueError, match='no pixel'):
+        metrics.endpoint_error(PRED, GT, np.zeros_like(valid))
+    with pytest.raises(ValueError, match='shape'):
+        metrics.endpoint_error(PRED[:, :3], GT)
+
+
+def test_disparity_metrics_dict_matches_the_single_functions():
+    rng = np.random.default_rng(0)
+    gt = rng.uniform(1, 50, (8, 9))
+    pred = gt + rng.normal(0, 2.5, gt.shape)
+    pred[0, :3] = np.nan
+    out = metrics.disparity_metrics(pred, gt)
+    assert out['epe'] == pytest.approx(metrics.endpoint_error(pred, gt))
+    for tau in (1, 2, 3):
+        assert out[f'bad{tau}'] == pytest.approx(metrics.bad_pixel_rate(pred, gt, tau))
+    assert out['d1'] == pytest.approx(metrics.d1_error(pred, gt))
+    assert out['density'] == pytest.approx(1 - 3 / 72)
+
+
+def test_sparsification_curve_by_hand():
+    is_error = np.array([True, False, True, False])
+    good_order = np.array([0.9, 0.1, 0.8, 0.2])
+    fractions, rates = metrics.sparsification_curve(is_error, good_order, steps=2)
+    np.testing.assert_allclose(fractions, [0.0, 0.5])
+    np.testing.assert_allclose(rates, [0.5, 0.0])
+    assert metrics.sparsification_auc(is_error, good_order, steps=2) == pytest.approx(0.25)
+    assert metrics.sparsification_auc(is_error, -good_order, steps=2) == pytest.approx(0.75)
+    # Ties are removed in random order in expectation: a constant score is flat.
+    assert metrics.sparsification_auc(is_error, np.zeros(4), steps=2) == pytest.approx(0.5)
+    # Four steps: remove 0, 1, 2, 3 pixels; one tie group {0.9, 0.9} holds an error
+    # and a non-error, so removing one of them removes half an error.
+    score = np.array([0.9, 0.9, 0.5, 0.1])
+    _, rates = metrics.sparsification_curve(is_error, score, steps=4)
+    np.testing.assert_allclose(rates, [0.5, 1.5 / 3, 0.5, 0.0])
+
+
+def test_uncertainty_metrics_oracle_random_and_pue():
+    pred = np.array([[0.0, 0.0, 0.0, np.nan]])
+    gt = np.array([[0.0, 5.0, 1.0, 2.0]])  # errors 0, 5, 1, hole
+    unc = np.array([[0.0, 1.0, 0.5, 0.8]])
+    out = metrics.uncertainty_metrics(pred, gt, unc, threshold=2.0, steps=4)
+    # Errors: pixels 1 and 3 (rate 0.5). Uncertainty order 1, 3, 2, 0 is perfect.
+    assert out['random_auc'] == pytest.approx(0.5)
+    oracle = (0.5 + 1 / 3 + 0.0 + 0.0) / 4
+    assert out['oracle_auc'] == pytest.approx(oracle)
+    assert out['auc'] == pytest.approx(oracle)
+
+    def sig(z):
+        return 1 / (1 + math.exp(-z))
+
+    expected_pue = (abs(0 - sig(-3)) + abs(1 - sig(1.5 * 5 - 3)) + abs(0.5 - sig(1.5 - 3))
+                    + abs(0.8 - 1.0)) / 4
+    assert out['pue'] == pytest.approx(expected_pue)
+
+
+def test_ground_truth_uncertainty_is_one_half_at_two_pixels():
+    u = metrics.ground_truth_uncertainty(np.array([2.0, 0.0, np.inf]))
+    np.testing.assert_allclose(u, [0.5, 1 / (1 + math.exp(3.0)), 1.0])
+
+
+def test_random_uncertainty_auc_is_close_to_the_error_rate():
+    rng = np.random.default_rng(1)
+    is_error = rng.random(20000) < 0.3
+    auc = metrics.sparsification_auc(is_error, rng.random(20000), steps=20)
+    assert auc == pytest.approx(is_error.mean(), abs=0.01)
+    oracle = metrics.sparsification_auc(is_error, is_error.astype(float), steps=20)
+    assert oracle < 0.5 * auc
