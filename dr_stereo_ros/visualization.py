@@ -25,7 +25,8 @@ def apply_colormap(values: np.ndarray, vmin: float, vmax: float,
     """
     Return (H, W, 3) uint8 RGB of ``values`` through an OpenCV colour map.
 
-    ``vmin`` maps to the colour map's first entry, ``vmax`` to its last. Values outside the range are clipped; non-finite values are black.
+    ``vmin`` maps to the colour map's first entry, ``vmax`` to its last. Values outside
+    the range are clipped; non-finite values are black.
 
     :param values: (H, W) array.
     :param vmin: value of the first colour.
