@@ -1,1 +1,41 @@
-"""processing."""
+"""
+The ROS-free processing core shared by the node and bag replay.
+
+Typical use (bag replay does exactly this; the node adds threads and topics)::
+
+    config = settings_from_parameters(load_parameters_file('config/dr_stereo.yaml'))
+    processor = StereoProcessor(create_estimator(config.model, config.processing),
+                                config.processing)
+    sync = StereoSynchronizer(config.sync)
+    classes = MessageClasses.from_typestore(typestore)
+    for synced in sync.add(Slot.LEFT_IMAGE, msg):
+        try:
+            result = processor.process_set(synced)
+        except InputError as exc:
+            ...  # exc.reason: a Reason; nothing can be published for this set
+        messages = build_output_messages(result, classes)  # {Output: message}
+"""
+
+from .camera import stereo_calibration, StereoCalibration
+from .counters import ReasonCounter, WindowStats
+from .depth import depth_from_disparity, gate_by_uncertainty, points_from_depth
+from .errors import InputError, Issue, Reason
+from .image_codec import decode_image, DecodedImage, encode_compressed, image_fields
+from .loading import create_estimator
+from .messages import build_output_messages, MessageClasses
+from .parameters import (load_parameters_file, PARAMETERS, ParameterSpec,
+                         settings_from_parameters, StereoConfig)
+from .processor import ALL_OUTPUTS, HeaderData, Output, ProcessingResult, StereoProcessor
+from .settings import ModelSettings, ProcessingSettings
+from .sync import Slot, StereoSynchronizer, SyncedSet, SyncSettings, SyncStats
+
+__all__ = [
+    'ALL_OUTPUTS', 'DecodedImage', 'HeaderData', 'InputError', 'Issue', 'MessageClasses',
+    'ModelSettings', 'Output', 'PARAMETERS', 'ParameterSpec', 'ProcessingResult',
+    'ProcessingSettings', 'Reason', 'ReasonCounter', 'Slot', 'StereoCalibration',
+    'StereoConfig', 'StereoProcessor', 'StereoSynchronizer', 'SyncSettings', 'SyncStats',
+    'SyncedSet', 'WindowStats', 'build_output_messages', 'create_estimator',
+    'decode_image', 'depth_from_disparity', 'encode_compressed', 'gate_by_uncertainty',
+    'image_fields', 'load_parameters_file', 'points_from_depth', 'settings_from_parameters',
+    'stereo_calibration',
+]

@@ -1,0 +1,48 @@
+"""Create the :class:`StereoEstimator` of a :class:`ModelSettings`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Optional
+
+from .settings import ModelSettings, ProcessingSettings
+from ..inference import BUNDLED_WEIGHTS, StereoEstimator
+from ..model import DRStereoConfig
+
+RANDOM_WEIGHTS_WARNING = (
+    'NO TRAINED WEIGHTS: checkpoint is empty and the bundled weights {path} are not '
+    'installed, so a RANDOMLY INITIALISED lite network is running. Its disparity, '
+    'uncertainty and depth are meaningless; this only exercises the plumbing. Set the '
+    'checkpoint parameter to a trained dr_stereo_ros checkpoint.')
+
+
+def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettings] = None,
+                     *, warn: Callable[[str], None] = print) -> StereoEstimator:
+    """
+    Load the network ``model`` names.
+
+    An empty checkpoint loads the bundled weights; when those are missing, ``warn``
+    is called with :data:`RANDOM_WEIGHTS_WARNING` and a randomly initialised lite
+    network is returned (check ``estimator.checkpoint is None``).
+
+    :param model: checkpoint, device and precision.
+    :param processing: initial iterations and downscale (default settings if None).
+    :param warn: receives the warning about random weights.
+    :raises FileNotFoundError: when a non-empty checkpoint does not exist.
+    :raises ValueError: for an unusable device/precision or checkpoint.
+    """
+    processing = processing or ProcessingSettings()
+    kwargs = {'device': model.device, 'precision': model.precision,
+              'iterations': processing.iterations or None,
+              'downscale': processing.downscale}
+    if model.checkpoint:
+        if not Path(model.checkpoint).is_file():
+            msg = (f'checkpoint {model.checkpoint!r} does not exist; give a dr_stereo_ros '
+                   'checkpoint file or leave it empty for the bundled weights')
+            raise FileNotFoundError(msg)
+        return StereoEstimator(model.checkpoint, **kwargs)
+    try:
+        return StereoEstimator.from_pretrained(**kwargs)
+    except FileNotFoundError:
+        warn(RANDOM_WEIGHTS_WARNING.format(path=BUNDLED_WEIGHTS))
+        return StereoEstimator(None, DRStereoConfig.lite(), **kwargs)

@@ -1,0 +1,204 @@
+"""
+The node's parameters, ROS-free: names, defaults, ranges, and settings from them.
+
+One table serves the node (which declares these with descriptors) and bag replay
+(which reads the same ``--params-file`` YAML), so both use the same values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Tuple, Union
+
+import yaml
+
+from .settings import ModelSettings, ProcessingSettings
+from .sync import SyncSettings
+from ..inference.devices import PRECISIONS
+
+NODE_NAME = 'dr_stereo_node'
+IMAGE_TRANSPORTS = ('raw', 'compressed')
+#: Parameters ROS itself adds or reads (ignored by :func:`settings_from_parameters`).
+ROS_PARAMETER_PREFIXES = ('qos_overrides.', 'use_sim_time', 'start_type_description_service')
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """
+    One parameter: default (which fixes its type), range and description.
+
+    :ivar name: parameter name.
+    :ivar default: default value; bool, int, float or str.
+    :ivar description: what it does (shown by ``ros2 param describe``).
+    :ivar read_only: True when a change needs a restart (the node refuses it).
+    :ivar minimum: inclusive lower bound of numbers, or None.
+    :ivar maximum: inclusive upper bound of numbers, or None.
+    :ivar choices: allowed strings, or empty for any.
+    """
+
+    name: str
+    default: Union[bool, int, float, str]
+    description: str
+    read_only: bool = False
+    minimum: Optional[float] = None
+    maximum: Optional[float] = None
+    choices: Tuple[str, ...] = ()
+
+    def validate(self, value: Any) -> Union[bool, int, float, str]:
+        """
+        Return ``value`` converted to this parameter's type.
+
+        :raises ValueError: for a wrong type or a value out of range.
+        """
+        kind = type(self.default)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not kind:
+            msg = (f'parameter {self.name!r} must be {kind.__name__}, got '
+                   f'{type(value).__name__} {value!r}')
+            raise ValueError(msg)
+        if kind in (int, float):
+            if not math.isfinite(value) or (
+                    self.minimum is not None and value < self.minimum) or (
+                    self.maximum is not None and value > self.maximum):
+                msg = (f'parameter {self.name!r} = {value!r} is outside '
+                       f'[{self.minimum}, {self.maximum}]')
+                raise ValueError(msg)
+        if self.choices and value not in self.choices:
+            msg = f'parameter {self.name!r} = {value!r} is not one of {self.choices}'
+            raise ValueError(msg)
+        return value
+
+
+PARAMETERS: Tuple[ParameterSpec, ...] = (
+    ParameterSpec('checkpoint', '', 'DR-Stereo checkpoint file; empty = the bundled weights '
+                  '(a randomly initialised lite network, with a warning, if none are '
+                  'installed)', read_only=True),
+    ParameterSpec('device', 'auto', "torch device: 'auto' (CUDA if available), 'cpu', "
+                  "'cuda' or 'cuda:N'", read_only=True),
+    ParameterSpec('precision', 'auto', "'auto' (fp32 on CPU, bf16/fp16 on CUDA), 'fp32', "
+                  "'bf16' or 'fp16' (CUDA only)", read_only=True, choices=PRECISIONS),
+    ParameterSpec('image_transport', 'raw', "'raw' subscribes to .../image_rect "
+                  "(sensor_msgs/Image), 'compressed' to .../image_rect/compressed "
+                  '(sensor_msgs/CompressedImage, jpeg or png)', read_only=True,
+                  choices=IMAGE_TRANSPORTS),
+    ParameterSpec('iterations', 0, 'GRU refinement updates per pair (fewer = faster, '
+                  "coarser); 0 = the network's default", minimum=0, maximum=64),
+    ParameterSpec('downscale', 1.0, 'run the network on images resized by this factor; '
+                  'outputs stay at input resolution', minimum=0.05, maximum=1.0),
+    ParameterSpec('max_disparity', 0.0, 'disparities x_l - x_r (input pixels) above this '
+                  "are invalid; 0 = the network's range (max_disp / downscale)",
+                  minimum=0.0, maximum=8192.0),
+    ParameterSpec('uncertainty_threshold', 0.5, 'depth_filtered (and points2) keep pixels '
+                  'whose uncertainty is at most this; 1 keeps all', minimum=0.0,
+                  maximum=1.0),
+    ParameterSpec('min_depth', 0.0, 'metres; closer depths are published as -Inf '
+                  '(REP 117); 0 = no limit', minimum=0.0, maximum=1e4),
+    ParameterSpec('max_depth', 0.0, 'metres; farther depths are published as +Inf '
+                  '(REP 117); 0 = no limit', minimum=0.0, maximum=1e6),
+    ParameterSpec('publish_points', False, 'also publish points2, an organised xyz+rgb '
+                  'PointCloud2 of depth_filtered'),
+    ParameterSpec('approximate_sync', False, 'pair left/right stamps up to '
+                  'approximate_sync_tolerance_seconds apart instead of equal stamps'),
+    ParameterSpec('approximate_sync_tolerance_seconds', 0.0, 'largest stamp difference '
+                  'that pairs in approximate sync (keep below half the frame period)',
+                  minimum=0.0, maximum=10.0),
+    ParameterSpec('queue_size', 5, 'messages kept per input while waiting for partners',
+                  minimum=1, maximum=100),
+)
+
+SPECS: Dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+def defaults() -> Dict[str, Any]:
+    """Return every parameter's default value."""
+    return {spec.name: spec.default for spec in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    """
+    All settings from one set of parameter values.
+
+    :ivar model: what :func:`~.loading.create_estimator` loads.
+    :ivar processing: the :class:`~.processor.StereoProcessor` settings.
+    :ivar sync: the :class:`~.sync.StereoSynchronizer` settings.
+    :ivar image_transport: 'raw' or 'compressed' (the node's subscriptions).
+    """
+
+    model: ModelSettings = field(default_factory=ModelSettings)
+    processing: ProcessingSettings = field(default_factory=ProcessingSettings)
+    sync: SyncSettings = field(default_factory=SyncSettings)
+    image_transport: str = 'raw'
+
+
+def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
+    """
+    Build the settings from parameter values (missing ones take their default).
+
+    :raises ValueError: for unknown names, wrong types or values out of range.
+    """
+    unknown = sorted(name for name in values if name not in SPECS
+                     and not name.startswith(ROS_PARAMETER_PREFIXES))
+    if unknown:
+        msg = f'unknown parameters {unknown}; known: {sorted(SPECS)}'
+        raise ValueError(msg)
+    v = defaults()
+    v.update({name: SPECS[name].validate(value) for name, value in values.items()
+              if name in SPECS})
+    return StereoConfig(
+        model=ModelSettings(checkpoint=v['checkpoint'], device=v['device'],
+                            precision=v['precision']),
+        processing=ProcessingSettings(
+            iterations=v['iterations'], downscale=v['downscale'],
+            max_disparity=v['max_disparity'],
+            uncertainty_threshold=v['uncertainty_threshold'], min_depth=v['min_depth'],
+            max_depth=v['max_depth'], publish_points=v['publish_points']),
+        sync=SyncSettings(approximate=v['approximate_sync'],
+                          tolerance_seconds=v['approximate_sync_tolerance_seconds'],
+                          queue_size=v['queue_size']),
+        image_transport=v['image_transport'])
+
+
+def load_parameters_file(path: Union[str, Path], node_name: str = NODE_NAME) -> Dict[str, Any]:
+    """
+    Read a ROS 2 ``--params-file`` YAML and return this node's parameters.
+
+    Entries under ``/**`` apply first, then those under ``node_name`` (with or
+    without a leading slash or namespace). Nested keys are joined with dots.
+
+    :raises ValueError: when the file is not a ROS 2 parameter file.
+    """
+    with open(path, encoding='utf-8') as stream:
+        data = yaml.safe_load(stream) or {}
+    if not isinstance(data, dict):
+        msg = f'{path}: expected a mapping of node names to ros__parameters'
+        raise ValueError(msg)
+    params: Dict[str, Any] = {}
+    matched = False
+    for key in sorted(data, key=lambda k: k != '/**'):
+        name = str(key).rsplit('/', 1)[-1]
+        if key == '/**' or name == node_name:
+            section = data[key]
+            if not isinstance(section, dict) or 'ros__parameters' not in section:
+                msg = f'{path}: {key!r} has no ros__parameters mapping'
+                raise ValueError(msg)
+            params.update(_flatten(section['ros__parameters'] or {}))
+            matched = True
+    if not matched:
+        msg = f'{path}: no section for node {node_name!r} (or /**)'
+        raise ValueError(msg)
+    return params
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = '') -> Dict[str, Any]:
+    flat: Dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat

@@ -1,0 +1,84 @@
+"""Frozen settings of the model and of the processing core."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from ..inference.devices import PRECISIONS
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """
+    Which network to load and where; changing any of these needs a reload.
+
+    :ivar checkpoint: a checkpoint file; empty = the bundled weights (a randomly
+        initialised lite network, with a loud warning, when there are none).
+    :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'.
+    :ivar precision: 'auto', 'fp32', 'bf16' or 'fp16' (CUDA only).
+    """
+
+    checkpoint: str = ''
+    device: str = 'auto'
+    precision: str = 'auto'
+
+    def __post_init__(self) -> None:
+        """Validate the precision name (devices are checked when loading)."""
+        if self.precision not in PRECISIONS:
+            msg = f'precision must be one of {PRECISIONS}, got {self.precision!r}'
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True)
+class ProcessingSettings:
+    """
+    Settings of :class:`~.processor.StereoProcessor`, all changeable between sets.
+
+    :ivar iterations: GRU updates per pair; 0 = the network's default
+        (``valid_iters`` of its config).
+    :ivar downscale: the network runs on images resized by this factor in (0, 1];
+        outputs stay at input resolution.
+    :ivar max_disparity: disparities (x_l - x_r, input pixels) above this are
+        invalid; 0 = the network's range, ``max_disp / downscale``.
+    :ivar uncertainty_threshold: ``depth_filtered`` is NaN where the uncertainty
+        exceeds this (1 keeps every pixel).
+    :ivar min_depth: metres; closer depths become -Inf (REP 117); 0 disables.
+    :ivar max_depth: metres; farther depths become +Inf (REP 117); 0 disables.
+    :ivar publish_points: whether the ``points2`` cloud is produced.
+    """
+
+    iterations: int = 0
+    downscale: float = 1.0
+    max_disparity: float = 0.0
+    uncertainty_threshold: float = 0.5
+    min_depth: float = 0.0
+    max_depth: float = 0.0
+    publish_points: bool = False
+
+    def __post_init__(self) -> None:
+        """Reject values the processor cannot use, saying which and why."""
+        if self.iterations < 0:
+            msg = f'iterations must be >= 0 (0 = network default), got {self.iterations}'
+            raise ValueError(msg)
+        if not 0.0 < self.downscale <= 1.0:
+            msg = f'downscale must be in (0, 1], got {self.downscale}'
+            raise ValueError(msg)
+        if not (self.max_disparity >= 0 and math.isfinite(self.max_disparity)):
+            msg = f'max_disparity must be >= 0 (0 = automatic), got {self.max_disparity}'
+            raise ValueError(msg)
+        if not 0.0 <= self.uncertainty_threshold <= 1.0:
+            msg = f'uncertainty_threshold must be in [0, 1], got {self.uncertainty_threshold}'
+            raise ValueError(msg)
+        if self.min_depth < 0 or self.max_depth < 0:
+            msg = f'min_depth and max_depth must be >= 0, got {self.min_depth}, {self.max_depth}'
+            raise ValueError(msg)
+        if self.max_depth and self.max_depth <= self.min_depth:
+            msg = (f'max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth}); '
+                   'use 0 for no limit')
+            raise ValueError(msg)
+
+    @property
+    def depth_limits(self):
+        """Return (min_depth, max_depth) with 0 mapped to 'no limit'."""
+        return self.min_depth, self.max_depth if self.max_depth > 0 else math.inf

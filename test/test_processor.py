@@ -1,0 +1,247 @@
+"""Tests of StereoProcessor and the output messages it leads to."""
+
+from types import SimpleNamespace
+
+from dr_stereo_ros.inference import StereoEstimator, StereoResult
+from dr_stereo_ros.processing import (build_output_messages, InputError, MessageClasses,
+                                      Output, ProcessingSettings, Reason, StereoProcessor)
+from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
+import numpy as np
+import pytest
+from rosbags.typesys import get_typestore, Stores
+from stereo_messages import (camera_info, image_msg, MOTORCYCLE_B, MOTORCYCLE_DOFFS,
+                             MOTORCYCLE_F, motorcycle_infos, textured_pair)
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+CLASSES = MessageClasses.from_typestore(TYPESTORE)
+H, W = 16, 24
+STAMP = 1_234_000_000_567
+
+
+class FakeEstimator:
+    """Return a fixed disparity/uncertainty; record the settings it ran with."""
+
+    def __init__(self, disparity, uncertainty):
+        """Keep the maps to return."""
+        self.disparity, self.uncertainty = disparity, uncertainty
+        self.config = SimpleNamespace(max_disp=192)
+        self.iterations, self.downscale = None, 1.0
+        self.calls = []
+
+    def estimate(self, left, right):
+        """Return the stored maps."""
+        self.calls.append((left.shape, right.shape, self.iterations, self.downscale))
+        return StereoResult(self.disparity.copy(), self.uncertainty.copy(), {})
+
+
+def ramp():
+    """Return a disparity ramp 0..~70 px and an uncertainty ramp 0..1 (H x W)."""
+    disparity = np.tile(np.linspace(0, 70, W, dtype=np.float32), (H, 1))
+    uncertainty = np.tile(np.linspace(0, 1, H, dtype=np.float32)[:, None], (1, W))
+    return disparity, uncertainty
+
+
+def stereo_set(encoding='rgb8', infos=True):
+    """Return (left, right, left_info, right_info) rosbags messages."""
+    left, right = textured_pair(H, W, colour=encoding != 'mono8')
+    lm = image_msg(CLASSES, left, encoding, STAMP, 'left_optical')
+    rm = image_msg(CLASSES, right, encoding, STAMP, 'right_optical')
+    li, ri = motorcycle_infos(CLASSES, H, W, STAMP) if infos else (None, None)
+    return lm, rm, li, ri
+
+
+def processor(**settings):
+    """Return a processor over a FakeEstimator with the ramps."""
+    return StereoProcessor(FakeEstimator(*ramp()), ProcessingSettings(**settings))
+
+
+def test_motorcycle_depth_disparity_convention_and_gating():
+    """Disparity is pre-adjusted (d + doffs); depth = f*B/(d + doffs); gating by U."""
+    proc = processor(uncertainty_threshold=0.5)
+    result = proc.process(*stereo_set())
+    raw, unc = ramp()
+    np.testing.assert_allclose(result.disparity, raw + MOTORCYCLE_DOFFS, rtol=1e-6)
+    expected = MOTORCYCLE_F * MOTORCYCLE_B / (raw.astype(np.float64) + MOTORCYCLE_DOFFS)
+    np.testing.assert_allclose(result.depth, expected, rtol=1e-5)
+    np.testing.assert_allclose(result.depth, MOTORCYCLE_F * MOTORCYCLE_B / result.disparity,
+                               rtol=1e-5)
+    gated = unc > 0.5
+    assert 0 < gated.sum() < gated.size
+    assert np.isnan(result.depth_filtered[gated]).all()
+    np.testing.assert_array_equal(result.depth_filtered[~gated], result.depth[~gated])
+    np.testing.assert_array_equal(result.uncertainty, unc)
+    assert result.issues == () and result.skipped == {}
+    assert result.outputs == frozenset(Output) - {Output.POINTS}
+
+
+def test_messages_fields_headers_and_serialisation():
+    """Every message carries the left header; DisparityImage fields are consistent."""
+    result = processor(publish_points=True).process(*stereo_set())
+    msgs = build_output_messages(result, CLASSES)
+    assert set(msgs) == set(Output)
+    for out, msg in msgs.items():
+        assert msg.header.frame_id == 'left_optical', out
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1234, 567)
+        TYPESTORE.serialize_cdr(msg, msg.__msgtype__)  # writable to a bag
+    disp = msgs[Output.DISPARITY]
+    assert disp.image.header.frame_id == 'left_optical'
+    assert disp.image.encoding == '32FC1' and (disp.image.height, disp.image.width) == (H, W)
+    assert disp.f == pytest.approx(MOTORCYCLE_F) and disp.t == pytest.approx(MOTORCYCLE_B)
+    assert disp.min_disparity == pytest.approx(MOTORCYCLE_DOFFS)
+    assert disp.max_disparity == pytest.approx(192 + MOTORCYCLE_DOFFS)
+    assert 0 < disp.delta_d < 1e-4
+    roi = disp.valid_window
+    assert (roi.x_offset, roi.y_offset, roi.width, roi.height) == (0, 0, W, H)
+    published = decode_image(disp.image).pixels
+    np.testing.assert_array_equal(published, result.disparity)
+    depth = decode_image(msgs[Output.DEPTH]).pixels
+    np.testing.assert_allclose(depth, disp.f * disp.t / published, rtol=1e-5)
+    for out in (Output.UNCERTAINTY, Output.DEPTH, Output.DEPTH_FILTERED):
+        assert msgs[out].encoding == '32FC1' and msgs[out].step == 4 * W
+    info = msgs[Output.DEPTH_INFO]
+    np.testing.assert_array_equal(info.p, stereo_set()[2].p)
+    assert (info.width, info.height) == (W, H)
+
+
+def test_point_cloud_matches_gated_depth():
+    """points2 is organised, xyz of depth_filtered plus the left image's colour."""
+    result = processor(publish_points=True, uncertainty_threshold=0.5).process(*stereo_set())
+    cloud = build_output_messages(result, CLASSES, [Output.POINTS])[Output.POINTS]
+    assert (cloud.height, cloud.width, cloud.point_step) == (H, W, 16)
+    assert [f.name for f in cloud.fields] == ['x', 'y', 'z', 'rgb']
+    pts = np.frombuffer(cloud.data.tobytes(), dtype='<f4').reshape(H, W, 4)
+    z = result.depth_filtered
+    np.testing.assert_array_equal(np.isnan(pts[..., 2]), ~np.isfinite(z))
+    v, u = 2, 5
+    x_expected = (u - 40.0) * z[v, u] / MOTORCYCLE_F
+    assert pts[v, u, 0] == pytest.approx(x_expected, rel=1e-5)
+    assert pts[v, u, 1] == pytest.approx((v - 30.0) * z[v, u] / MOTORCYCLE_F, rel=1e-5)
+    left_rgb = decode_image(stereo_set()[0]).pixels[v, u].astype(np.uint32)
+    packed = int(pts[v, u, 3:4].view(np.uint32)[0])
+    assert packed == (left_rgb[0] << 16 | left_rgb[1] << 8 | left_rgb[2])
+
+
+def test_limits_and_max_disparity():
+    """Disparities above max_disparity are invalid; depth limits give -Inf/+Inf."""
+    f_b = MOTORCYCLE_F * MOTORCYCLE_B
+    proc = processor(max_disparity=50.0, min_depth=2.5, max_depth=5.0)
+    result = proc.process(*stereo_set())
+    raw, _ = ramp()
+    over = raw > 50.0
+    assert np.isnan(result.disparity[over]).all() and np.isnan(result.depth[over]).all()
+    assert (result.uncertainty[over] == 1.0).all()
+    z = f_b / (raw.astype(np.float64) + MOTORCYCLE_DOFFS)
+    assert (result.depth[(z > 5.0) & ~over] == np.inf).all()
+    assert (result.depth[(z < 2.5) & ~over] == -np.inf).all()
+    assert result.max_disparity == pytest.approx(50.0 + MOTORCYCLE_DOFFS)
+
+
+@pytest.mark.parametrize('infos, reason', [
+    ('missing', Reason.CAMERA_INFO_MISSING),
+    ('fx_zero', Reason.FX_ZERO),
+    ('zero_baseline', Reason.ZERO_BASELINE),
+    ('wrong_size', Reason.INFO_SIZE_MISMATCH),
+])
+def test_bad_calibration_keeps_disparity_skips_depth(infos, reason):
+    """Without a usable calibration, disparity and uncertainty still come out."""
+    left, right, li, ri = stereo_set()
+    if infos == 'missing':
+        li = ri = None
+    elif infos == 'fx_zero':
+        li = camera_info(CLASSES, H, W, fx=0.0)
+    elif infos == 'zero_baseline':
+        ri = camera_info(CLASSES, H, W)
+    else:
+        li, ri = motorcycle_infos(CLASSES, H + 1, W)
+    result = processor().process(left, right, li, ri)
+    assert [issue.reason for issue in result.issues] == [reason]
+    assert result.skipped == {out: reason for out in
+                              (Output.DEPTH, Output.DEPTH_INFO, Output.DEPTH_FILTERED)}
+    assert result.outputs == {Output.DISPARITY, Output.UNCERTAINTY}
+    np.testing.assert_array_equal(result.disparity, ramp()[0])
+    msgs = build_output_messages(result, CLASSES)
+    assert set(msgs) == {Output.DISPARITY, Output.UNCERTAINTY}
+    assert msgs[Output.DISPARITY].f == 0.0 and msgs[Output.DISPARITY].t == 0.0
+
+
+@pytest.mark.parametrize('case, reason', [
+    ('encoding', Reason.ENCODING_MISMATCH),
+    ('size', Reason.SIZE_MISMATCH),
+    ('unknown', Reason.UNKNOWN_ENCODING),
+    ('empty', Reason.EMPTY_IMAGE),
+    ('data', Reason.DATA_SIZE),
+])
+def test_unusable_images_raise(case, reason):
+    """Pairs that cannot be processed raise InputError and run no network."""
+    left, right, li, ri = stereo_set()
+    l_px, r_px = textured_pair(H, W)
+    if case == 'encoding':
+        right = image_msg(CLASSES, r_px[..., 0].copy(), 'mono8', STAMP)
+    elif case == 'size':
+        right = image_msg(CLASSES, r_px[:-2], 'rgb8', STAMP)
+    elif case == 'unknown':
+        left.encoding = 'yuv422'
+    elif case == 'empty':
+        left = image_msg(CLASSES, l_px[:0], 'rgb8', STAMP)
+    else:
+        left = image_msg(CLASSES, l_px, 'rgb8', STAMP, step=3 * W + 1)
+    proc = processor()
+    with pytest.raises(InputError) as info:
+        proc.process(left, right, li, ri)
+    assert info.value.reason is reason
+    assert proc.estimator.calls == []
+
+
+def test_non_finite_pixels_are_masked():
+    """Report NaN pixels (32FC1) and invalidate their disparities, left and right."""
+    left, right = (p[..., 1].astype(np.float32) / 255 for p in textured_pair(H, W))
+    left[3, 4] = np.nan
+    right[6, 10] = np.inf
+    li, ri = motorcycle_infos(CLASSES, H, W, STAMP)
+    fake = FakeEstimator(np.full((H, W), 2.0, np.float32), np.zeros((H, W), np.float32))
+    proc = StereoProcessor(fake)
+    result = proc.process(image_msg(CLASSES, left, '32FC1', STAMP),
+                          image_msg(CLASSES, right, '32FC1', STAMP), li, ri)
+    assert [i.reason for i in result.issues] == [Reason.NON_FINITE_PIXELS]
+    invalid = np.isnan(result.disparity)
+    assert invalid[3, 4] and invalid[6, 12]  # right (6, 10) is seen from left x = 12
+    assert invalid.sum() == 2
+    assert result.uncertainty[3, 4] == 1.0 and np.isnan(result.depth[6, 12])
+
+
+def test_lazy_outputs_and_settings_reach_the_estimator():
+    """Only what is asked is computed; iterations/downscale are applied per set."""
+    proc = processor(iterations=3, downscale=0.5)
+    only_info = proc.process(*stereo_set(), outputs=[Output.DEPTH_INFO])
+    assert proc.estimator.calls == [] and only_info.outputs == {Output.DEPTH_INFO}
+    only_disp = proc.process(*stereo_set(), outputs=[Output.DISPARITY])
+    assert only_disp.depth is None and only_disp.left_info is None
+    assert proc.estimator.calls == [((H, W, 3), (H, W, 3), 3, 0.5)]
+    proc.settings = ProcessingSettings(iterations=0)
+    proc.process(*stereo_set(), outputs=[Output.UNCERTAINTY])
+    assert proc.estimator.calls[-1][2:] == (None, 1.0)
+    assert proc.max_disparity() == 192.0
+    assert proc.max_disparity(ProcessingSettings(downscale=0.5)) == 384.0
+    with pytest.raises(TypeError):
+        proc.settings = {'iterations': 2}
+
+
+def test_real_network_raw_and_compressed():
+    """A real (random) lite network: mono8 and png-compressed rgb8, outputs full size."""
+    estimator = StereoEstimator(device='cpu', iterations=1)
+    proc = StereoProcessor(estimator, ProcessingSettings(iterations=1, downscale=0.5))
+    left, right, li, ri = stereo_set('mono8')
+    result = proc.process(left, right, li, ri)
+    assert result.disparity.shape == (H, W) and result.uncertainty.shape == (H, W)
+    assert np.isfinite(result.disparity).all()
+    assert ((0 <= result.uncertainty) & (result.uncertainty <= 1)).all()
+    l_px, r_px = textured_pair(H, W)
+    compressed = []
+    for px in (l_px, r_px):
+        fmt, data = encode_compressed(px, 'rgb8', 'png')
+        compressed.append(SimpleNamespace(
+            header=left.header, format=fmt, data=np.frombuffer(data, np.uint8)))
+    result = proc.process(*compressed, li, ri)
+    assert result.depth.shape == (H, W) and result.header.frame_id == 'left_optical'
+    expected = MOTORCYCLE_F * MOTORCYCLE_B / result.disparity.astype(np.float64)
+    np.testing.assert_allclose(result.depth, expected, rtol=1e-5)
