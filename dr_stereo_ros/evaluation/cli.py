@@ -1,0 +1,241 @@
+"""
+``dr-stereo-eval``: DR-Stereo and OpenCV SGBM side by side on pairs with ground truth.
+
+Examples::
+
+    dr-stereo-eval --pair motorcycle                 # bundled weights, held-out pair
+    dr-stereo-eval --checkpoint run/best.pt --dataset kitti2015 --root ~/kitti --json
+    dr-stereo-eval --random-init --dataset synthetic --limit 5 --save previews/
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+from .evaluate import evaluate_pairs
+from .sgbm import SGBMConfig
+from .sources import DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED
+from ..inference.devices import PRECISIONS
+from ..training.synthetic import SyntheticConfig
+
+_TABLE_COLUMNS = (
+    ('EPE', 'epe', '{:.2f}'), ('bad-1', 'bad1', '{:.1%}'), ('bad-2', 'bad2', '{:.1%}'),
+    ('bad-3', 'bad3', '{:.1%}'), ('D1', 'd1', '{:.1%}'), ('density', 'density', '{:.1%}'),
+    ('AUC', 'auc', '{:.3f}'), ('oracle', 'oracle_auc', '{:.3f}'),
+    ('random', 'random_auc', '{:.3f}'), ('PUE', 'pue', '{:.3f}'), ('ms', 'runtime_ms', '{:.0f}'),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``dr-stereo-eval``."""
+    parser = argparse.ArgumentParser(
+        prog='dr-stereo-eval', description=__doc__.split('\n\n')[0].strip('` \n'),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    weights = parser.add_mutually_exclusive_group()
+    weights.add_argument('--checkpoint', help='dr_stereo_ros checkpoint (default: the '
+                         'bundled weights)')
+    weights.add_argument('--random-init', action='store_true',
+                         help='randomly initialised network (tests and timing only)')
+    parser.add_argument('--preset', choices=('lite', 'paper'), default='lite',
+                        help='architecture for --random-init')
+    data = parser.add_mutually_exclusive_group()
+    data.add_argument('--pair', choices=('motorcycle',),
+                      help='built-in pair (default: motorcycle)')
+    data.add_argument('--dataset', choices=DATASET_NAMES,
+                      help=f'dataset reader; synthetic = generator seed '
+                      f'{SYNTHETIC_VALIDATION_SEED}')
+    parser.add_argument('--root', help='dataset directory')
+    parser.add_argument('--split', choices=('train', 'test'), default=None,
+                        help='SceneFlow split (default: test)')
+    parser.add_argument('--limit', type=int, default=None, help='evaluate at most N pairs')
+    parser.add_argument('--synthetic-size', default='256x320', metavar='HxW',
+                        help='image size of the synthetic validation pairs')
+    parser.add_argument('--iterations', type=int, default=None,
+                        help="GRU updates (default: the config's valid_iters)")
+    parser.add_argument('--downscale', type=float, default=1.0,
+                        help='run the network on images resized by this factor')
+    parser.add_argument('--precision', choices=PRECISIONS, default='auto')
+    parser.add_argument('--device', default='auto', help="'auto', 'cpu', 'cuda[:N]'")
+    parser.add_argument('--sgbm-disparities', default='auto', metavar='N|auto',
+                        help='SGBM search range (auto: 64, or more if the GT needs it)')
+    parser.add_argument('--no-sgbm', action='store_true', help='skip the SGBM baseline')
+    parser.add_argument('--auc-threshold', type=float, default=2.0,
+                        help='bad-pixel threshold (px) of the sparsification AUC')
+    parser.add_argument('--no-warmup', action='store_true',
+                        help='time the first network call too')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--save', metavar='DIR', help='write colourised PNGs here')
+    return parser
+
+
+def make_estimator(args: argparse.Namespace):
+    """
+    Build the StereoEstimator the options ask for.
+
+    :param args: parsed options.
+    :raises FileNotFoundError: when the bundled weights are missing.
+    """
+    # Imported here so that --help and option errors do not pay torch's start-up.
+    from ..inference import StereoEstimator
+    from ..model import DRStereoConfig
+
+    options = {'device': args.device, 'precision': args.precision,
+               'iterations': args.iterations, 'downscale': args.downscale}
+    if args.random_init:
+        config = DRStereoConfig.paper() if args.preset == 'paper' else DRStereoConfig.lite()
+        return StereoEstimator(config=config, **options)
+    if args.checkpoint:
+        return StereoEstimator(args.checkpoint, **options)
+    try:
+        return StereoEstimator.from_pretrained(**options)
+    except FileNotFoundError as err:
+        msg = (f'{err}. No bundled DR-Stereo weights are installed yet: pass '
+               '--checkpoint PATH, or --random-init for a test run.')
+        raise FileNotFoundError(msg) from err
+
+
+def run(args: argparse.Namespace) -> Dict[str, Any]:
+    """
+    Evaluate as the options say and return :func:`evaluate_pairs`' result.
+
+    :param args: parsed options.
+    :raises ValueError: on inconsistent options.
+    :raises FileNotFoundError: on missing weights or dataset files.
+    """
+    if args.limit is not None and args.limit < 1:
+        msg = f'--limit must be >= 1, got {args.limit}'
+        raise ValueError(msg)
+    reader_options = {}
+    if args.dataset == 'sceneflow':
+        reader_options['split'] = args.split or 'test'
+    elif args.split is not None:
+        msg = '--split applies to --dataset sceneflow only'
+        raise ValueError(msg)
+    pairs, count = open_pairs(pair=args.pair, dataset=args.dataset, root=args.root,
+                              limit=args.limit,
+                              synthetic_config=_synthetic_config(args.synthetic_size),
+                              **reader_options)
+    sgbm = None if args.no_sgbm else _sgbm_option(args.sgbm_disparities)
+    estimator = make_estimator(args)
+    result = evaluate_pairs(estimator, pairs, sgbm=sgbm, auc_threshold=args.auc_threshold,
+                            warmup=not args.no_warmup, save_dir=args.save)
+    result['settings'].update({'pairs_requested': count, 'downscale': args.downscale,
+                               'iterations': estimator.iterations,
+                               'precision': estimator.precision,
+                               'device': str(estimator.device)})
+    return result
+
+
+def format_table(result: Dict[str, Any]) -> str:
+    """
+    Return the human-readable report of an :func:`evaluate_pairs` result.
+
+    :param result: the result dict.
+    """
+    lines = [f"model: {result['model']['name']}"]
+    if result['sgbm'] is not None:
+        lines.append(f"SGBM:  {result['sgbm']['name']}")
+    names = ', '.join(p['name'] for p in result['pairs'][:5])
+    more = '' if result['count'] <= 5 else f", ... ({result['count']} pairs)"
+    lines.append(f'pairs: {names}{more}')
+    threshold = result['settings']['auc_threshold']
+    lines.append('(rates over every valid-GT pixel, holes count as errors; AUC of the '
+                 f'bad-{threshold:g} rate)')
+    lines.append('')
+    rows = []
+    if result['count'] > 1:
+        for p in result['pairs'][:20]:
+            rows.append((p['name'], 'DR-Stereo', p['model']))
+            if p['sgbm'] is not None:
+                rows.append((p['name'], 'SGBM', p['sgbm']))
+    label = 'mean' if result['count'] > 1 else result['pairs'][0]['name']
+    rows.append((label, 'DR-Stereo', result['model']))
+    if result['sgbm'] is not None:
+        rows.append((label, 'SGBM', result['sgbm']))
+    header = ['pair', 'method'] + [c[0] for c in _TABLE_COLUMNS]
+    table: List[List[str]] = [header]
+    for pair_name, method, scores in rows:
+        table.append([pair_name, method] + [_cell(scores.get(key), fmt)
+                                            for _, key, fmt in _TABLE_COLUMNS])
+    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
+    for i, row in enumerate(table):
+        cells = [row[0].ljust(widths[0]), row[1].ljust(widths[1])]
+        cells += [c.rjust(w) for c, w in zip(row[2:], widths[2:])]
+        lines.append('  '.join(cells))
+        if i == 0:
+            lines.append('-' * len(lines[-1]))
+    return '\n'.join(lines)
+
+
+def to_json(result: Dict[str, Any]) -> str:
+    """
+    Return ``result`` as strict JSON (non-finite numbers become null).
+
+    :param result: the result dict.
+    """
+    return json.dumps(_finite(result), indent=2, allow_nan=False)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run ``dr-stereo-eval``; return the process exit code.
+
+    :param argv: arguments (default: ``sys.argv[1:]``).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = run(args)
+    except (FileNotFoundError, ValueError) as err:
+        print(f'dr-stereo-eval: error: {err}', file=sys.stderr)
+        return 2
+    print(to_json(result) if args.json else format_table(result))
+    return 0
+
+
+def _cell(value: Optional[float], fmt: str) -> str:
+    if value is None or not math.isfinite(value):
+        return '-'
+    return fmt.format(value)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _synthetic_config(text: str) -> SyntheticConfig:
+    try:
+        height, width = (int(v) for v in text.lower().split('x'))
+    except ValueError as err:
+        msg = f'--synthetic-size must look like 256x320, got {text!r}'
+        raise ValueError(msg) from err
+    default = SyntheticConfig()
+    # Disparity ranges scale with the width (the defaults are for 320 px).
+    scale = min(1.0, width / default.width)
+    return SyntheticConfig(height=height, width=width,
+                           max_disparity=default.max_disparity * scale,
+                           typical_max_disparity=default.typical_max_disparity * scale)
+
+
+def _sgbm_option(text: str):
+    if str(text) == 'auto':
+        return 'auto'
+    try:
+        return SGBMConfig(num_disparities=int(text))
+    except ValueError as err:
+        msg = f"--sgbm-disparities must be 'auto' or a positive integer, got {text!r}"
+        raise ValueError(msg) from err
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,185 @@
+"""
+Evaluate a stereo estimator and the SGBM baseline side by side on pairs with GT.
+
+:func:`evaluate_pairs` is what ``dr-stereo-eval`` and the trainer's validation
+call: it runs the estimator (anything with ``estimate(left, right)`` returning
+disparity and uncertainty, e.g. :class:`~dr_stereo_ros.inference.StereoEstimator`)
+and OpenCV SGBM on the same pairs and returns plain, JSON-ready dicts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import re
+import time
+from typing import Any, Dict, Iterable, List, Optional, Union
+
+import numpy as np
+
+from .metrics import disparity_metrics, uncertainty_metrics
+from .pairs import StereoPairWithGT
+from .sgbm import disparities_for, round_up_disparities, SGBMBaseline, SGBMConfig
+from .. import visualization as vis
+
+DISPARITY_KEYS = ('epe', 'bad1', 'bad2', 'bad3', 'd1', 'density')
+UNCERTAINTY_KEYS = ('auc', 'oracle_auc', 'random_auc', 'pue')
+METRIC_KEYS = DISPARITY_KEYS + UNCERTAINTY_KEYS + ('runtime_ms',)
+
+
+def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
+                   sgbm: Union[str, SGBMConfig, None] = 'auto', auc_threshold: float = 2.0,
+                   sparsification_steps: int = 20, warmup: bool = True,
+                   save_dir: Optional[Union[str, Path]] = None,
+                   max_error: float = 8.0) -> Dict[str, Any]:
+    """
+    Run the estimator and SGBM on every pair and compute all metrics.
+
+    Result layout::
+
+        {'count': N, 'settings': {...},
+         'model': {'name': ..., 'epe': ..., 'bad1': ..., ..., 'runtime_ms': ...},
+         'sgbm': {'name': ..., 'epe': ..., ...} or None,
+         'pairs': [{'name': ..., 'height': H, 'width': W,
+                    'model': {metric: value}, 'sgbm': {metric: value} or None}, ...]}
+
+    Aggregates are means over pairs. Rates are fractions in [0, 1]. SGBM has no
+    uncertainty, so its uncertainty metrics are None. See
+    :mod:`~dr_stereo_ros.evaluation.metrics` for how holes count.
+
+    :param estimator: object with ``estimate(left, right)`` returning an object with
+        ``disparity``, ``uncertainty`` and (optionally) ``timings['total']`` in ms, and
+        optionally ``describe()``.
+    :param pairs: pairs with ground truth.
+    :param sgbm: 'auto' (64 disparities, more where the GT or the dataset's ndisp
+        needs them), an explicit :class:`SGBMConfig`, or None to skip the baseline.
+    :param auc_threshold: bad-pixel threshold (px) of the sparsification AUC.
+    :param sparsification_steps: points of the sparsification curve.
+    :param warmup: run the estimator once on the first pair before timing.
+    :param save_dir: when set, write colourised PNGs of every pair there.
+    :param max_error: error (px) shown with the last colour in error maps.
+    :raises ValueError: when ``pairs`` is empty or ``sgbm`` is not understood.
+    """
+    if not (sgbm is None or sgbm == 'auto' or isinstance(sgbm, SGBMConfig)):
+        msg = f"sgbm must be 'auto', an SGBMConfig or None, got {sgbm!r}"
+        raise ValueError(msg)
+    save_path = None if save_dir is None else Path(save_dir)
+    results: List[Dict[str, Any]] = []
+    sgbm_names = set()
+    for index, pair in enumerate(pairs):
+        if index == 0 and warmup:
+            estimator.estimate(pair.left, pair.right)
+        entry: Dict[str, Any] = {'name': pair.name, 'height': pair.size[0],
+                                 'width': pair.size[1]}
+        t0 = time.perf_counter()
+        result = estimator.estimate(pair.left, pair.right)
+        wall_ms = 1e3 * (time.perf_counter() - t0)
+        model = disparity_metrics(result.disparity, pair.disparity, pair.valid)
+        model.update(uncertainty_metrics(result.disparity, pair.disparity,
+                                         result.uncertainty, pair.valid,
+                                         threshold=auc_threshold,
+                                         steps=sparsification_steps))
+        model['runtime_ms'] = float(getattr(result, 'timings', {}).get('total', wall_ms))
+        entry['model'] = model
+        sgbm_disp = None
+        if sgbm is not None:
+            matcher = SGBMBaseline(_sgbm_config(sgbm, pair))
+            matcher.compute(pair.left, pair.right)  # warm-up (allocations)
+            sgbm_disp, sgbm_ms = matcher.compute_timed(pair.left, pair.right)
+            scores: Dict[str, Any] = disparity_metrics(sgbm_disp, pair.disparity, pair.valid)
+            scores.update(dict.fromkeys(UNCERTAINTY_KEYS))
+            scores['runtime_ms'] = sgbm_ms
+            scores['num_disparities'] = matcher.config.search_range
+            entry['sgbm'] = scores
+            sgbm_names.add(matcher.describe())
+        else:
+            entry['sgbm'] = None
+        if save_path is not None:
+            entry['files'] = save_previews(save_path, pair, result.disparity,
+                                           result.uncertainty, sgbm_disp, max_error)
+        results.append(entry)
+    if not results:
+        msg = 'no pairs to evaluate'
+        raise ValueError(msg)
+    describe = getattr(estimator, 'describe', None)
+    summary = {
+        'count': len(results),
+        'settings': {'auc_threshold': auc_threshold,
+                     'sparsification_steps': sparsification_steps,
+                     'pue_ground_truth': 'sigmoid(1.5 * |d_gt - d| - 3.0)',
+                     'holes': 'every valid-GT pixel counts; a hole is an error'},
+        'model': {'name': describe() if callable(describe) else type(estimator).__name__,
+                  **_mean(r['model'] for r in results)},
+        'sgbm': None,
+        'pairs': results,
+    }
+    if sgbm is not None:
+        name = '; '.join(sorted(sgbm_names)) if len(sgbm_names) <= 3 else \
+            f'OpenCV StereoSGBM ({len(sgbm_names)} search ranges)'
+        summary['sgbm'] = {'name': name, **_mean(r['sgbm'] for r in results)}
+    return summary
+
+
+def _sgbm_config(sgbm: Union[str, SGBMConfig], pair: StereoPairWithGT) -> SGBMConfig:
+    if isinstance(sgbm, SGBMConfig):
+        return sgbm
+    ndisp = pair.metadata.get('ndisp') if pair.metadata else None
+    if ndisp:
+        return SGBMConfig(num_disparities=round_up_disparities(ndisp))
+    return SGBMConfig(num_disparities=disparities_for(pair.disparity[pair.valid]))
+
+
+def _mean(rows: Iterable[Dict[str, Any]]) -> Dict[str, Optional[float]]:
+    rows = list(rows)
+    out: Dict[str, Optional[float]] = {}
+    for key in METRIC_KEYS:
+        values = [r[key] for r in rows if r.get(key) is not None]
+        out[key] = float(np.mean(values)) if values else None
+    return out
+
+
+def save_previews(directory: Path, pair: StereoPairWithGT, disparity: np.ndarray,
+                  uncertainty: np.ndarray, sgbm_disparity: Optional[np.ndarray] = None,
+                  max_error: float = 8.0) -> Dict[str, str]:
+    """
+    Write colourised PNGs of one pair; model and SGBM share the colour scales.
+
+    Files: ``<name>_left.png``, ``_gt.png``, ``_model_disparity.png``,
+    ``_model_error.png``, ``_model_uncertainty.png``, ``_sgbm_disparity.png``,
+    ``_sgbm_error.png`` (with SGBM) and ``_panel.png`` (all of them, labelled).
+
+    :param directory: output directory (created).
+    :param pair: the pair and its ground truth.
+    :param disparity: the model's disparity.
+    :param uncertainty: the model's uncertainty in [0, 1].
+    :param sgbm_disparity: SGBM's disparity (NaN holes), or None.
+    :param max_error: error (px) of the last error colour.
+    :return: kind -> file path.
+    """
+    stem = re.sub(r'[^A-Za-z0-9_.-]+', '_', pair.name).strip('_') or 'pair'
+    gt_finite = pair.disparity[pair.valid]
+    vmax = float(gt_finite.max()) if gt_finite.size else float(np.nanmax(disparity))
+    images = {
+        'left': pair.left,
+        'gt': vis.colourize_disparity(pair.disparity, 0.0, vmax),
+        'model_disparity': vis.colourize_disparity(disparity, 0.0, vmax),
+        'model_error': vis.colourize_error(np.abs(disparity - pair.disparity), max_error,
+                                           pair.valid),
+        'model_uncertainty': vis.colourize_uncertainty(uncertainty),
+    }
+    if sgbm_disparity is not None:
+        images['sgbm_disparity'] = vis.colourize_disparity(sgbm_disparity, 0.0, vmax)
+        images['sgbm_error'] = vis.colourize_error(np.abs(sgbm_disparity - pair.disparity),
+                                                   max_error, pair.valid)
+    files = {kind: str(vis.write_png(directory / f'{stem}_{kind}.png', image))
+             for kind, image in images.items()}
+    labels = {'left': 'left', 'gt': 'ground truth', 'model_disparity': 'DR-Stereo',
+              'model_error': f'DR-Stereo error (0-{max_error:g} px)',
+              'model_uncertainty': 'DR-Stereo uncertainty', 'sgbm_disparity': 'SGBM',
+              'sgbm_error': f'SGBM error (0-{max_error:g} px)'}
+    order = ['left', 'gt', 'model_disparity', 'model_error', 'model_uncertainty',
+             'sgbm_disparity', 'sgbm_error']
+    kinds = [k for k in order if k in images]
+    panel = vis.side_by_side([images[k] for k in kinds], [labels[k] for k in kinds],
+                             columns=4 if len(kinds) > 4 else len(kinds))
+    files['panel'] = str(vis.write_png(directory / f'{stem}_panel.png', panel))
+    return files

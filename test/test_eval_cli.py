@@ -1,0 +1,123 @@
+"""Tests of evaluate_pairs and the dr-stereo-eval CLI on tiny synthetic pairs."""
+
+from dataclasses import dataclass, field
+import json
+from typing import Dict
+
+from dr_stereo_ros.evaluation import cli, metrics
+from dr_stereo_ros.evaluation.evaluate import evaluate_pairs, METRIC_KEYS
+from dr_stereo_ros.evaluation.sgbm import SGBMBaseline, SGBMConfig
+from dr_stereo_ros.evaluation.sources import synthetic_pairs
+from dr_stereo_ros.inference import estimator as estimator_module
+from dr_stereo_ros.training.synthetic import SyntheticConfig
+import numpy as np
+import pytest
+import torch
+
+TINY = SyntheticConfig(height=48, width=80, max_disparity=24.0, typical_max_disparity=16.0,
+                       min_objects=2, max_objects=4)
+
+
+@dataclass
+class _Result:
+    disparity: np.ndarray
+    uncertainty: np.ndarray
+    timings: Dict[str, float] = field(default_factory=lambda: {'total': 12.5})
+
+
+class _FakeEstimator:
+    """Return the GT from a lookup, perturbed: +0.5 px, a 5 px band and a hole."""
+
+    def __init__(self, pairs):
+        self.gt = {p.left.tobytes(): p.disparity for p in pairs}
+        self.calls = 0
+
+    def estimate(self, left, right):
+        self.calls += 1
+        disp = self.gt[left.tobytes()].copy() + 0.5
+        disp[:5] += 5.0
+        disp[-3:, :7] = np.nan
+        unc = np.zeros_like(disp)
+        unc[:5] = 0.9
+        return _Result(disp, unc)
+
+    def describe(self):
+        return 'fake'
+
+
+def test_evaluate_pairs_matches_metrics_module(tmp_path):
+    pairs = list(synthetic_pairs(2, config=TINY))
+    fake = _FakeEstimator(pairs)
+    result = evaluate_pairs(fake, pairs, sgbm=SGBMConfig(num_disparities=32),
+                            save_dir=tmp_path)
+    assert fake.calls == 3  # one warm-up call
+    assert result['count'] == 2 and result['model']['name'] == 'fake'
+    for entry, pair in zip(result['pairs'], pairs):
+        pred = fake.estimate(pair.left, pair.right)
+        expected = metrics.disparity_metrics(pred.disparity, pair.disparity, pair.valid)
+        expected.update(metrics.uncertainty_metrics(pred.disparity, pair.disparity,
+                                                    pred.uncertainty, pair.valid))
+        for key, value in expected.items():
+            assert entry['model'][key] == pytest.approx(value), key
+        assert entry['model']['runtime_ms'] == 12.5
+        sgbm = SGBMBaseline(SGBMConfig(num_disparities=32)).compute(pair.left, pair.right)
+        sgbm_expected = metrics.disparity_metrics(sgbm, pair.disparity, pair.valid)
+        for key, value in sgbm_expected.items():
+            assert entry['sgbm'][key] == pytest.approx(value), key
+        assert entry['sgbm']['auc'] is None and entry['sgbm']['runtime_ms'] > 0
+        assert (tmp_path / f'{pair.name}_panel.png').is_file()
+        assert (tmp_path / f'{pair.name}_sgbm_error.png').is_file()
+    # The 5 px band and the hole are errors; uncertainty flags the band, so the AUC
+    # beats a random ordering.
+    model = result['model']
+    assert 0.0 < model['oracle_auc'] <= model['auc'] < model['random_auc']
+    assert model['density'] < 1.0
+    for key in METRIC_KEYS:
+        values = [e['model'][key] for e in result['pairs']]
+        assert model[key] == pytest.approx(np.mean(values)), key
+    with pytest.raises(ValueError, match='no pairs'):
+        evaluate_pairs(fake, [], sgbm=None)
+
+
+def test_cli_json_with_a_random_network(tmp_path, capsys):
+    args = ['--random-init', '--dataset', 'synthetic', '--limit', '1', '--synthetic-size',
+            '48x80', '--iterations', '1', '--precision', 'fp32', '--device', 'cpu',
+            '--sgbm-disparities', '32', '--json', '--save', str(tmp_path)]
+    torch.manual_seed(0)
+    assert cli.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['count'] == 1 and len(out['pairs']) == 1
+    assert set(METRIC_KEYS) <= set(out['model']) and set(METRIC_KEYS) <= set(out['sgbm'])
+    assert out['settings']['iterations'] == 1 and out['settings']['device'] == 'cpu'
+    assert 0.0 <= out['model']['bad2'] <= 1.0 and out['model']['density'] == 1.0
+    assert out['model']['oracle_auc'] <= out['model']['random_auc'] + 1e-9
+    # The same random network (same seed) and SGBM give the same numbers via metrics.py.
+    pair = next(synthetic_pairs(1, config=cli._synthetic_config('48x80')))
+    torch.manual_seed(0)
+    args_ns = cli.build_parser().parse_args(args)
+    result = cli.make_estimator(args_ns).estimate(pair.left, pair.right)
+    expected = metrics.disparity_metrics(result.disparity, pair.disparity, pair.valid)
+    assert out['model']['epe'] == pytest.approx(expected['epe'], rel=1e-4)
+    assert out['model']['bad2'] == pytest.approx(expected['bad2'], abs=1e-3)
+    sgbm = SGBMBaseline(SGBMConfig(num_disparities=32)).compute(pair.left, pair.right)
+    assert out['sgbm']['bad2'] == pytest.approx(
+        metrics.bad_pixel_rate(sgbm, pair.disparity, 2.0, pair.valid))
+    assert out['pairs'][0]['sgbm']['num_disparities'] == 32
+    assert sorted(p.name for p in tmp_path.iterdir())[0] == 'synthetic_0000_gt.png'
+
+
+def test_table_output_and_option_errors(capsys, monkeypatch, tmp_path):
+    pairs = list(synthetic_pairs(1, config=TINY))
+    result = evaluate_pairs(_FakeEstimator(pairs), pairs, sgbm='auto', warmup=False)
+    table = cli.format_table(result)
+    assert 'DR-Stereo' in table and 'SGBM' in table and 'bad-2' in table
+    assert f"{result['model']['bad2']:.1%}" in table
+    assert result['pairs'][0]['sgbm']['num_disparities'] == 64
+    assert cli.main(['--dataset', 'kitti2015', '--random-init']) == 2
+    assert '--root' in capsys.readouterr().err
+    monkeypatch.setattr(estimator_module, 'BUNDLED_WEIGHTS', tmp_path / 'missing.pt')
+    assert cli.main(['--dataset', 'synthetic', '--limit', '1', '--synthetic-size', '32x48']) == 2
+    err = capsys.readouterr().err
+    assert '--checkpoint' in err and 'missing.pt' in err
+    assert cli.to_json({'a': float('nan'), 'b': [1.0, float('inf')]}) == \
+        '{\n  "a": null,\n  "b": [\n    1.0,\n    null\n  ]\n}'
