@@ -18,6 +18,15 @@ TINY = SyntheticConfig(height=48, width=80, max_disparity=24.0, typical_max_disp
                        min_objects=2, max_objects=4)
 
 
+@pytest.fixture
+def one_thread():
+    """Run torch on one thread (tiny tensors; avoids oversubscribing shared cores)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @dataclass
 class _Result:
     disparity: np.ndarray
@@ -79,10 +88,10 @@ def test_evaluate_pairs_matches_metrics_module(tmp_path):
         evaluate_pairs(fake, [], sgbm=None)
 
 
-def test_cli_json_with_a_random_network(tmp_path, capsys):
+def test_cli_json_with_a_random_network(tmp_path, capsys, one_thread):
     args = ['--random-init', '--dataset', 'synthetic', '--limit', '1', '--synthetic-size',
             '48x80', '--iterations', '1', '--precision', 'fp32', '--device', 'cpu',
-            '--sgbm-disparities', '32', '--json', '--save', str(tmp_path)]
+            '--sgbm-disparities', '32', '--no-warmup', '--json', '--save', str(tmp_path)]
     torch.manual_seed(0)
     assert cli.main(args) == 0
     out = json.loads(capsys.readouterr().out)
@@ -106,7 +115,7 @@ def test_cli_json_with_a_random_network(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir())[0] == 'synthetic_0000_gt.png'
 
 
-def test_table_output_and_option_errors(capsys, monkeypatch, tmp_path):
+def test_table_output_and_option_errors(capsys, monkeypatch, tmp_path, one_thread):
     pairs = list(synthetic_pairs(1, config=TINY))
     result = evaluate_pairs(_FakeEstimator(pairs), pairs, sgbm='auto', warmup=False)
     table = cli.format_table(result)
