@@ -51,14 +51,15 @@ class DRStereoConfig:
     disp_head_dim: int = 256
     uec_dims: Tuple[int, int] = (64, 32)
     udr_step: float = 2.0
-    udc_modulation: float = 4.0
+    udc_modulation: float = 2.0
     train_iters: int = 22
     valid_iters: int = 32
 
     def __post_init__(self) -> None:
         """Validate the settings so that a bad config fails at construction."""
-        if self.max_disp < 16 or self.max_disp % 16 != 0:
-            msg = f'max_disp must be a positive multiple of 16, got {self.max_disp}'
+        if self.max_disp < 32 or self.max_disp % 32 != 0:
+            # max_disp / 4 bins are halved three times by the 3-D hourglass.
+            msg = f'max_disp must be a positive multiple of 32, got {self.max_disp}'
             raise ValueError(msg)
         if not 1 <= self.n_gru_layers <= 3:
             msg = f'n_gru_layers must be 1, 2 or 3, got {self.n_gru_layers}'

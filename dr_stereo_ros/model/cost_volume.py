@@ -114,7 +114,7 @@ def _linear_lookup(values: torch.Tensor, positions: torch.Tensor) -> torch.Tenso
     n, c, length = values.shape
     k = positions.shape[1]
     x0 = torch.floor(positions)
-    frac = (positions - x0).to(values.dtype)
+    frac = positions - x0
     idx = torch.cat((x0, x0 + 1), dim=1).long()  # both neighbours in one gather
     weight = torch.cat((1.0 - frac, frac), dim=1)
     weight = weight * ((idx >= 0) & (idx < length)).to(values.dtype)
@@ -138,12 +138,18 @@ class GeometryLookup:
     def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
                  geo_volume: torch.Tensor, *, levels: int, radius: int) -> None:
         """Build the pyramids from 1/4-resolution features and volume (float32)."""
+        with torch.autocast(geo_volume.device.type, enabled=False):
+            self._build(match_left.float(), match_right.float(), geo_volume.float(), levels,
+                        radius)
+
+    def _build(self, match_left: torch.Tensor, match_right: torch.Tensor,
+               geo_volume: torch.Tensor, levels: int, radius: int) -> None:
         b, c, d, h, w = geo_volume.shape
         self.levels = levels
         self.radius = radius
         self.shape = (b, h, w)
-        geo = geo_volume.float().permute(0, 3, 4, 1, 2).reshape(b * h * w, c, d)
-        corr = torch.einsum('bchx,bchy->bhxy', match_left.float(), match_right.float())
+        geo = geo_volume.permute(0, 3, 4, 1, 2).reshape(b * h * w, c, d)
+        corr = torch.einsum('bchx,bchy->bhxy', match_left, match_right)
         corr = corr.reshape(b * h * w, 1, w)
         self.geo_pyramid = [geo]
         self.corr_pyramid = [corr]
@@ -163,7 +169,11 @@ class GeometryLookup:
         return self.levels * (2 * self.radius + 1) * (self.geo_pyramid[0].shape[1] + 1)
 
     def lookup(self, disp: torch.Tensor) -> torch.Tensor:
-        """Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity."""
+        """Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity (fp32)."""
+        with torch.autocast(disp.device.type, enabled=False):
+            return self._lookup(disp)
+
+    def _lookup(self, disp: torch.Tensor) -> torch.Tensor:
         b, h, w = self.shape
         d = disp.float().reshape(-1, 1)
         parts = []

@@ -141,7 +141,9 @@ class DRStereo(nn.Module):
                              levels=cfg.corr_levels, radius=cfg.corr_radius)
 
         def uncertainty_of(d: torch.Tensor) -> torch.Tensor:
-            return self.uec(geo.lookup(d)).float()
+            # ``d`` may stack several probes of the batch along dim 0.
+            feats = [geo.lookup(chunk) for chunk in d.split(left.shape[0])]
+            return self.uec(torch.cat(feats, 0)).float()
 
         out = DRStereoOutput(disparity=disp, uncertainty=disp)
         if self.training:
@@ -159,14 +161,17 @@ class DRStereo(nn.Module):
             geo_feat = geo.lookup(disp)
             unc = self.uec(geo_feat).float()
             if pending_mask is not None:  # U(d_k) of the previous iteration's d_k
-                out.uncertainty_iterations.append(convex_upsample(unc, pending_mask))
+                # The upsampling weights are the disparity's: the uncertainty loss
+                # must not shape them.
+                out.uncertainty_iterations.append(
+                    convex_upsample(unc, pending_mask.detach()))
             hidden, mask_feat, delta = self.update_block(hidden, context, geo_feat, disp)
             disp = udc_update(disp, delta.float(), unc, cfg.udc_modulation)
             if self.training or k == iters - 1:
                 pending_mask = self._upsample_weights(mask_feat, stem_2x)
                 out.disparity_iterations.append(convex_upsample(disp * 4.0, pending_mask))
         final_unc = uncertainty_of(disp.detach())
-        out.uncertainty_iterations.append(convex_upsample(final_unc, pending_mask))
+        out.uncertainty_iterations.append(convex_upsample(final_unc, pending_mask.detach()))
         out.disparity = out.disparity_iterations[-1]
         out.uncertainty = out.uncertainty_iterations[-1]
         return out

@@ -50,7 +50,10 @@ def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torc
     """
     if step == 0:
         return disp
-    return disp + step * (uncertainty_of(disp - step) - uncertainty_of(disp + step))
+    # Both probes in one batch: one UEC call, and in training one set of BatchNorm
+    # statistics for both (as at inference, where running statistics are used).
+    below, above = uncertainty_of(torch.cat((disp - step, disp + step), 0)).chunk(2)
+    return disp + step * (below - above)
 
 
 def udc_update(disp: torch.Tensor, delta: torch.Tensor, uncertainty: torch.Tensor,
@@ -62,11 +65,12 @@ def udc_update(disp: torch.Tensor, delta: torch.Tensor, uncertainty: torch.Tenso
     for small updates and saturates at ``m``, so one update moves a pixel by at most
     ``1.5 m``; uncertain pixels are allowed larger steps than certain ones.
 
-    We use ``m = 4`` (1/4-resolution pixels; the paper gives no value). G_f(d) looks
+    We use ``m = 2`` (1/4-resolution pixels; the paper gives no value). G_f(d) looks
     up the cost volume only within the radius ``r = 4`` around ``d``: an update
-    larger than the window the GRU has seen is a guess, so UDC splits it into steps
-    of about that size over the following iterations (the paper's intent), while
-    typical refinements (< 1 px at 1/4 scale) pass through unchanged (tanh(0.25) is
-    within 2% of linear).
+    larger than the window the GRU has seen is a guess. With ``m = 2`` the largest
+    step, ``1.5 m = 3``, stays inside that window, so UDC splits a large correction
+    into steps the GRU can verify at the next lookup (the paper's intent), while
+    typical refinements (< 0.5 px at 1/4 scale) pass through almost unchanged
+    (``2 tanh(0.25) = 0.49``). The authors' later code uses the same value.
     """
     return disp + modulation * torch.tanh(delta / modulation) * (1.0 + 0.5 * uncertainty)

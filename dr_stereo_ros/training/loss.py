@@ -24,7 +24,9 @@ class DRLossConfig:
 
     :ivar alpha: decay of the rectification weight with the error (1/8).
     :ivar beta: floor of the rectification weight (1/10).
-    :ivar gamma: sequence weight base for the GRU iterations (0.9).
+    :ivar gamma: sequence weight base for the GRU iterations (0.9). As in the paper,
+        iteration i of T is weighted ``gamma ** (T - i)``; IGEV-Stereo's code instead
+        rescales the base to ``0.9 ** (15 / (T - 1))``.
     :ivar uncertainty_slope: a of U_gt = sigmoid(a |d_gt - d| - thr) (1.5).
     :ivar uncertainty_threshold: thr of U_gt (3.0).
     :ivar max_disparity: GT disparities at or above this are ignored.
