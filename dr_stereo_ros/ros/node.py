@@ -1,0 +1,341 @@
+"""
+``dr_stereo_node``: the ROS 2 stereo depth node (thin glue over the processing core).
+
+Subscribes to ``left/image_rect``, ``right/image_rect``, ``left/camera_info`` and
+``right/camera_info`` (``.../image_rect/compressed`` with ``image_transport:
+compressed``), synchronises them, and lets a worker thread run the newest set
+through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
+``disparity``, ``uncertainty``, ``depth``, ``depth/camera_info``,
+``depth_filtered`` and ``points2`` (only outputs with subscribers are computed)
+and ``/diagnostics`` at 1 Hz.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from typing import Any, Dict, FrozenSet, List
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2
+from stereo_msgs.msg import DisparityImage
+
+from .messages import rclpy_message_classes
+from .worker import LatestWorker
+from ..processing import (build_output_messages, create_estimator, InputError, Output,
+                          PARAMETERS, ParameterSpec, Reason, ReasonCounter,
+                          settings_from_parameters, Slot, StereoProcessor,
+                          StereoSynchronizer, SyncedSet, SyncStats, WindowStats)
+from ..processing.parameters import NODE_NAME
+
+OUTPUT_TYPES = {
+    Output.DISPARITY: DisparityImage, Output.UNCERTAINTY: Image, Output.DEPTH: Image,
+    Output.DEPTH_INFO: CameraInfo, Output.DEPTH_FILTERED: Image, Output.POINTS: PointCloud2,
+}
+INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
+                Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
+#: Counter key for unexpected exceptions while processing a set.
+PROCESSING_ERROR = 'processing_error'
+LOG_THROTTLE_SECONDS = 5.0
+STATS_WINDOW_SECONDS = 5.0
+
+
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(name=spec.name, description=spec.description,
+                                     read_only=spec.read_only)
+    if spec.choices:
+        descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    if isinstance(spec.default, float):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    return descriptor
+
+
+class DrStereoNode(Node):
+    """
+    The DR-Stereo depth node.
+
+    :param node_name: ROS node name.
+    :param kwargs: passed to :class:`rclpy.node.Node` (namespace,
+        parameter_overrides, cli_args, context...).
+    :raises ValueError: for invalid parameter values (the node does not start).
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        """Declare parameters, load the network and wire topics, worker and timer."""
+        super().__init__(node_name, **kwargs)
+        for spec in PARAMETERS:
+            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        self._config = settings_from_parameters(self._parameter_values())
+        self._estimator = create_estimator(self._config.model, self._config.processing,
+                                           warn=self.get_logger().error)
+        self._processor = StereoProcessor(self._estimator, self._config.processing)
+        self._classes = rclpy_message_classes()
+        self._sync_lock = threading.Lock()
+        self._sync = StereoSynchronizer(self._config.sync, on_time_jump=self._on_time_jump)
+        self._bad_input = ReasonCounter([r.value for r in Reason] + [PROCESSING_ERROR],
+                                        throttle_seconds=LOG_THROTTLE_SECONDS)
+        self._input_rates = {slot: WindowStats(STATS_WINDOW_SECONDS) for slot in Slot}
+        self._set_rate = WindowStats(STATS_WINDOW_SECONDS)
+        self._output_rate = WindowStats(STATS_WINDOW_SECONDS)
+        self._latency = WindowStats(STATS_WINDOW_SECONDS)
+        self._compute = WindowStats(STATS_WINDOW_SECONDS)
+        self._counts_lock = threading.Lock()
+        self.counts = {'sets': 0, 'submitted': 0, 'dropped': 0, 'processed': 0,
+                       'rejected': 0, 'no_subscribers': 0}
+        self._last_bad_total = 0
+        self._last_dropped = 0
+        output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
+        overrides = QoSOverridingOptions.with_default_policies()
+        self._publishers_by_output = {
+            out: self.create_publisher(OUTPUT_TYPES[out], out.value, output_qos,
+                                       qos_overriding_options=overrides)
+            for out in Output}
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._worker = LatestWorker(self._process, on_error=self._on_worker_error,
+                                    name='dr_stereo_worker')
+        self._subscriptions_by_slot = self._subscribe(self._config.image_transport)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics)
+        weights = self._estimator.checkpoint or 'RANDOM WEIGHTS'
+        self.get_logger().info(
+            f'{self._estimator.describe()}; weights {weights}; inputs '
+            f'{", ".join(self._input_topic(s) for s in Slot)} '
+            f'({"approximate" if self._config.sync.approximate else "exact"} sync)')
+        self._warn_zero_tolerance(self._config.sync)
+
+    # --- wiring -------------------------------------------------------------
+    def _input_topic(self, slot: Slot) -> str:
+        topic = INPUT_TOPICS[slot]
+        if slot in (Slot.LEFT_IMAGE, Slot.RIGHT_IMAGE) and \
+                self._config.image_transport == 'compressed':
+            topic += '/compressed'
+        return topic
+
+    def _subscribe(self, transport: str) -> Dict[Slot, Any]:
+        image_type = CompressedImage if transport == 'compressed' else Image
+        overrides = QoSOverridingOptions.with_default_policies()
+        subscriptions = {}
+        for slot in Slot:
+            msg_type = CameraInfo if slot in (Slot.LEFT_INFO, Slot.RIGHT_INFO) else image_type
+            subscriptions[slot] = self.create_subscription(
+                msg_type, self._input_topic(slot),
+                lambda msg, slot=slot: self._on_message(slot, msg),
+                qos_profile_sensor_data, qos_overriding_options=overrides)
+        return subscriptions
+
+    def _parameter_values(self) -> Dict[str, Any]:
+        return {spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS}
+
+    # --- parameters ------------------------------------------------------------
+    def _check_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        values = self._parameter_values()
+        values.update({p.name: p.value for p in params if p.name in values})
+        try:
+            settings_from_parameters(values)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: List[Parameter]) -> None:
+        config = settings_from_parameters(self._parameter_values())
+        self._processor.settings = config.processing
+        if config.sync != self._config.sync:
+            with self._sync_lock:
+                self._sync.configure(config.sync)
+            self._warn_zero_tolerance(config.sync)
+        self._config = config
+        names = ', '.join(f'{p.name}={p.value!r}' for p in params)
+        self.get_logger().info(f'parameters changed: {names}')
+
+    def _warn_zero_tolerance(self, sync) -> None:
+        if sync.approximate and sync.tolerance_seconds == 0.0:
+            self.get_logger().warning(
+                'approximate_sync is true but approximate_sync_tolerance_seconds is 0: only '
+                'identical stamps pair; set a tolerance below half the frame period')
+
+    # --- input -----------------------------------------------------------------
+    def _on_message(self, slot: Slot, msg: Any) -> None:
+        now = time.monotonic()
+        self._input_rates[slot].add(now)
+        with self._sync_lock:
+            sets = self._sync.add(slot, msg)
+        for synced in sets:
+            self._on_set(synced, now)
+
+    def _on_time_jump(self, slot: Slot, previous_ns: int, stamp_ns: int) -> None:
+        self._report(Reason.TIME_JUMP_BACKWARDS.value,
+                     f'{self._input_topic(slot)} stamp went back from {previous_ns * 1e-9:.3f} '
+                     f'to {stamp_ns * 1e-9:.3f} s (looping bag or restarted driver); '
+                     'synchronisation was reset')
+
+    def _wanted_outputs(self) -> FrozenSet[Output]:
+        wanted = {out for out, pub in self._publishers_by_output.items()
+                  if pub.get_subscription_count() > 0}
+        if not self._processor.settings.publish_points:
+            wanted.discard(Output.POINTS)
+        return frozenset(wanted)
+
+    def _on_set(self, synced: SyncedSet, now: float) -> None:
+        self._set_rate.add(now)
+        with self._counts_lock:
+            self.counts['sets'] += 1
+        if not self._wanted_outputs():
+            with self._counts_lock:
+                self.counts['no_subscribers'] += 1
+            return
+        replaced = self._worker.submit(synced)
+        with self._counts_lock:
+            self.counts['submitted'] += 1
+            self.counts['dropped'] += replaced is not None
+
+    # --- worker ----------------------------------------------------------------
+    def _process(self, synced: SyncedSet) -> None:
+        wanted = self._wanted_outputs()
+        if not wanted:
+            with self._counts_lock:
+                self.counts['no_subscribers'] += 1
+            return
+        started = time.monotonic()
+        try:
+            result = self._processor.process_set(synced, outputs=wanted)
+        except InputError as exc:
+            with self._counts_lock:
+                self.counts['rejected'] += 1
+            self._report(exc.reason.value, f'{exc.args[0]}; set skipped')
+            return
+        for issue in result.issues:
+            self._report(issue.reason.value, issue.message)
+        messages = build_output_messages(result, self._classes, wanted)
+        for out, msg in messages.items():
+            self._publishers_by_output[out].publish(msg)
+        done = time.monotonic()
+        latency_ns = self.get_clock().now().nanoseconds - result.header.stamp_ns
+        self._latency.add(done, latency_ns * 1e-6)
+        self._compute.add(done, 1e3 * (done - started))
+        self._output_rate.add(done)
+        with self._counts_lock:
+            self.counts['processed'] += 1
+
+    def _on_worker_error(self, exc: Exception) -> None:
+        self._report(PROCESSING_ERROR, f'unexpected {type(exc).__name__}: {exc}')
+
+    def _report(self, reason: str, message: str) -> None:
+        suppressed = self._bad_input.record(reason, time.monotonic())
+        if suppressed is None:
+            return
+        more = f' (+{suppressed} more since the last report)' if suppressed else ''
+        self.get_logger().warning(f'bad input [{reason}]: {message}{more}')
+
+    def bad_input_counts(self) -> Dict[str, int]:
+        """Return the bad-input counters per reason."""
+        return self._bad_input.counts()
+
+    @property
+    def processor(self) -> StereoProcessor:
+        """Return the processing core (its estimator and settings)."""
+        return self._processor
+
+    @property
+    def idle(self) -> bool:
+        """Return True when the worker has nothing waiting or running."""
+        return self._worker.idle
+
+    @property
+    def sync_stats(self) -> SyncStats:
+        """Return a copy of the synchroniser's counters."""
+        with self._sync_lock:
+            return dataclasses.replace(self._sync.stats)
+
+    def output_subscribers(self) -> Dict[Output, int]:
+        """Return the number of subscribers of each output topic."""
+        return {out: pub.get_subscription_count()
+                for out, pub in self._publishers_by_output.items()}
+
+    # --- diagnostics -----------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        self._diagnostics_pub.publish(self.diagnostics())
+
+    def diagnostics(self) -> DiagnosticArray:
+        """Return the current DiagnosticArray (published every second)."""
+        now = time.monotonic()
+        with self._counts_lock:
+            counts = dict(self.counts)
+        sync_stats = self.sync_stats
+        bad = self._bad_input.counts()
+        bad_total = sum(bad.values())
+        values = {f'input_rate_hz.{self._input_topic(s)}': f'{w.rate(now):.2f}'
+                  for s, w in self._input_rates.items()}
+        values.update({
+            'synced_rate_hz': f'{self._set_rate.rate(now):.2f}',
+            'output_rate_hz': f'{self._output_rate.rate(now):.2f}',
+            'latency_ms.mean': f'{self._latency.mean(now):.1f}',
+            'latency_ms.max': f'{self._latency.maximum(now):.1f}',
+            'processing_ms.mean': f'{self._compute.mean(now):.1f}',
+            'sets_synced': str(counts['sets']), 'sets_processed': str(counts['processed']),
+            'sets_dropped': str(counts['dropped']), 'sets_rejected': str(counts['rejected']),
+            'sets_without_subscribers': str(counts['no_subscribers']),
+            'sets_without_camera_info': str(sync_stats.incomplete_sets),
+            'images_unmatched': str(sync_stats.dropped_images),
+            'sync_resets': str(sync_stats.resets),
+        })
+        values.update({f'bad_input.{reason}': str(n) for reason, n in sorted(bad.items())})
+        values.update({
+            'device': str(self._estimator.device), 'precision': self._estimator.precision,
+            'weights': str(self._estimator.checkpoint or 'random initialisation'),
+            'iterations': str(self._estimator.iterations),
+            'downscale': f'{self._estimator.downscale:g}',
+        })
+        problems = []
+        if self._estimator.checkpoint is None:
+            problems.append('random weights')
+        if bad_total > self._last_bad_total:
+            problems.append(f'{bad_total - self._last_bad_total} bad inputs')
+        if counts['dropped'] > self._last_dropped:
+            problems.append(f'{counts["dropped"] - self._last_dropped} sets dropped')
+        self._last_bad_total, self._last_dropped = bad_total, counts['dropped']
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            name=f'{self.get_fully_qualified_name()}: stereo depth',
+            message='; '.join(problems) or 'ok', hardware_id=str(self._estimator.device),
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        return array
+
+    def destroy_node(self) -> None:
+        """Stop the worker, then destroy the node."""
+        self._worker.stop()
+        super().destroy_node()
+
+
+def main(args: Any = None) -> None:
+    """Run the node until shutdown (``ros2 run dr_stereo_ros dr_stereo_node``)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DrStereoNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
