@@ -21,7 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -93,8 +93,8 @@ class DrStereoNode(Node):
         self._latency = WindowStats(STATS_WINDOW_SECONDS)
         self._compute = WindowStats(STATS_WINDOW_SECONDS)
         self._counts_lock = threading.Lock()
-        self.counts = {'sets': 0, 'submitted': 0, 'dropped': 0, 'processed': 0,
-                       'rejected': 0, 'no_subscribers': 0}
+        self._counts = {'sets': 0, 'submitted': 0, 'dropped': 0, 'processed': 0,
+                        'rejected': 0, 'no_subscribers': 0}
         self._last_bad_total = 0
         self._last_dropped = 0
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
@@ -192,29 +192,29 @@ class DrStereoNode(Node):
     def _on_set(self, synced: SyncedSet, now: float) -> None:
         self._set_rate.add(now)
         with self._counts_lock:
-            self.counts['sets'] += 1
+            self._counts['sets'] += 1
         if not self._wanted_outputs():
             with self._counts_lock:
-                self.counts['no_subscribers'] += 1
+                self._counts['no_subscribers'] += 1
             return
         replaced = self._worker.submit(synced)
         with self._counts_lock:
-            self.counts['submitted'] += 1
-            self.counts['dropped'] += replaced is not None
+            self._counts['submitted'] += 1
+            self._counts['dropped'] += replaced is not None
 
     # --- worker ----------------------------------------------------------------
     def _process(self, synced: SyncedSet) -> None:
         wanted = self._wanted_outputs()
         if not wanted:
             with self._counts_lock:
-                self.counts['no_subscribers'] += 1
+                self._counts['no_subscribers'] += 1
             return
         started = time.monotonic()
         try:
             result = self._processor.process_set(synced, outputs=wanted)
         except InputError as exc:
             with self._counts_lock:
-                self.counts['rejected'] += 1
+                self._counts['rejected'] += 1
             self._report(exc.reason.value, f'{exc.args[0]}; set skipped')
             return
         for issue in result.issues:
@@ -228,7 +228,7 @@ class DrStereoNode(Node):
         self._compute.add(done, 1e3 * (done - started))
         self._output_rate.add(done)
         with self._counts_lock:
-            self.counts['processed'] += 1
+            self._counts['processed'] += 1
 
     def _on_worker_error(self, exc: Exception) -> None:
         self._report(PROCESSING_ERROR, f'unexpected {type(exc).__name__}: {exc}')
@@ -248,6 +248,18 @@ class DrStereoNode(Node):
     def processor(self) -> StereoProcessor:
         """Return the processing core (its estimator and settings)."""
         return self._processor
+
+    @property
+    def counts(self) -> Dict[str, int]:
+        """
+        Return a copy of the set counters.
+
+        'sets' synced, 'submitted' to the worker, 'dropped' (replaced by a newer set
+        before processing), 'processed' (published), 'rejected' (unusable input) and
+        'no_subscribers' (skipped: no output had a subscriber).
+        """
+        with self._counts_lock:
+            return dict(self._counts)
 
     @property
     def idle(self) -> bool:
@@ -272,8 +284,7 @@ class DrStereoNode(Node):
     def diagnostics(self) -> DiagnosticArray:
         """Return the current DiagnosticArray (published every second)."""
         now = time.monotonic()
-        with self._counts_lock:
-            counts = dict(self.counts)
+        counts = self.counts
         sync_stats = self.sync_stats
         bad = self._bad_input.counts()
         bad_total = sum(bad.values())
@@ -325,15 +336,20 @@ class DrStereoNode(Node):
 def main(args: Any = None) -> None:
     """Run the node until shutdown (``ros2 run dr_stereo_ros dr_stereo_node``)."""
     rclpy.init(args=args)
+    # The executor exists before the (slow) node start, so that Ctrl-C at any time
+    # after the startup log line lands in spin() or in this try block.
+    executor = SingleThreadedExecutor()
     node = None
     try:
         node = DrStereoNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
 
 
