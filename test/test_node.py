@@ -23,6 +23,7 @@ from dr_stereo_ros.ros.node import DrStereoNode, OUTPUT_TYPES
 import numpy as np
 import pytest
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -470,3 +471,14 @@ def test_console_entry_point_with_params_file(tmp_path):
     log = ''.join(lines)
     assert '3 iterations, downscale 0.5' in log
     assert 'RANDOMLY INITIALISED' in log and 'Traceback' not in log
+
+
+def test_unusable_configuration_fails_at_start(ros):
+    """A missing checkpoint or an out-of-range value stops the node with a clear error."""
+    context = ros[0]
+    with pytest.raises(FileNotFoundError, match='does not exist'):
+        DrStereoNode(context=context, namespace='broken', parameter_overrides=[
+            Parameter('checkpoint', value='/no/such/checkpoint.pt')])
+    with pytest.raises(InvalidParameterValueException, match='downscale'):
+        DrStereoNode(context=context, namespace='broken2', parameter_overrides=[
+            Parameter('downscale', value=3.0)])

@@ -13,6 +13,7 @@ and ``/diagnostics`` at 1 Hz.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import threading
 import time
 from typing import Any, Dict, FrozenSet, List
@@ -21,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -333,8 +335,13 @@ class DrStereoNode(Node):
         super().destroy_node()
 
 
-def main(args: Any = None) -> None:
-    """Run the node until shutdown (``ros2 run dr_stereo_ros dr_stereo_node``)."""
+def main(args: Any = None) -> int:
+    """
+    Run the node until shutdown (``ros2 run dr_stereo_ros dr_stereo_node``).
+
+    :return: 0 after a normal shutdown, 1 when the node could not start (a bad
+        parameter, a missing checkpoint, an unavailable device).
+    """
     rclpy.init(args=args)
     # The executor exists before the (slow) node start, so that Ctrl-C at any time
     # after the startup log line lands in spin() or in this try block.
@@ -346,12 +353,16 @@ def main(args: Any = None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ValueError, FileNotFoundError, ParameterException) as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
+        return 1
     finally:
         if node is not None:
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
