@@ -1,0 +1,10 @@
+# Fixed settings of the synthetic bag's references and tests (CPU fp32, bundled weights).
+# Also a valid --params-file for dr_stereo_node (the bag's images are raw rgb8).
+dr_stereo_node:
+  ros__parameters:
+    checkpoint: ''
+    device: cpu
+    precision: fp32
+    image_transport: raw
+    iterations: 4
+    downscale: 1.0

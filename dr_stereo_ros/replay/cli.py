@@ -1,0 +1,143 @@
+"""
+``dr-stereo-replay``: DR-Stereo over a rosbag2 bag, offline or live.
+
+Offline (the default) reads INPUT_BAG, runs every synchronised stereo set
+through the node's processing core and writes the outputs to OUTPUT_BAG::
+
+    dr-stereo-replay bags/motorcycle output/motorcycle_out --preview output/previews
+
+``--live`` publishes INPUT_BAG's stereo topics over ROS for a running
+``dr_stereo_node`` instead, like ``ros2 bag play`` with the topics remapped to
+the node's input names::
+
+    dr-stereo-replay --live bags/synthetic --rate 0.5 --namespace /stereo
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import List, Optional, Sequence
+
+from .errors import ReplayError
+from .topics import TopicChoice
+from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``dr-stereo-replay``."""
+    description = ('Run DR-Stereo over a rosbag2 bag (mcap or sqlite3, raw or compressed '
+                   'images), offline into a new bag or live over ROS.')
+    parser = argparse.ArgumentParser(prog='dr-stereo-replay', description=description)
+    parser.add_argument('input_bag', help='rosbag2 directory (or .mcap / .db3 file)')
+    parser.add_argument('output_bag', nargs='?',
+                        help='bag to create (offline; must not exist)')
+    parser.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '
+                        'config/dr_stereo.yaml); default: the node defaults')
+    for side in ('left', 'right'):
+        parser.add_argument(f'--{side}-topic', help=f'{side} image topic (Image or '
+                            'CompressedImage); default: found from types and names')
+        parser.add_argument(f'--{side}-info-topic', help=f'{side} CameraInfo topic; '
+                            'default: found from types and names')
+    offline = parser.add_argument_group('offline')
+    offline.add_argument('--preview', metavar='DIR',
+                         help='write colourised disparity/uncertainty/depth PNGs per frame')
+    offline.add_argument('--limit', type=int, metavar='N',
+                         help='stop after N synchronised sets')
+    offline.add_argument('--storage', choices=('mcap', 'sqlite3'),
+                         help="output storage (default: the input's)")
+    offline.add_argument('--output-namespace', help='namespace of the output topics '
+                         '(default: the one the image topics share, e.g. /stereo)')
+    offline.add_argument('--json', action='store_true',
+                         help='print the report as JSON instead of text')
+    offline.add_argument('--no-progress', action='store_true', help='no progress bar')
+    live = parser.add_argument_group('live')
+    live.add_argument('--live', action='store_true',
+                      help='publish INPUT_BAG over ROS instead of processing it')
+    live.add_argument('--rate', type=float, default=1.0,
+                      help='playback speed factor (default 1: as recorded)')
+    live.add_argument('--loop', action='store_true', help='play the bag again and again')
+    live.add_argument('--namespace', default='',
+                      help="namespace of the node's inputs (e.g. /stereo)")
+    live.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+                      help='wait up to this long for subscribers before playing')
+    return parser
+
+
+def _config(params_file: Optional[str]) -> StereoConfig:
+    if not params_file:
+        return StereoConfig()
+    return settings_from_parameters(load_parameters_file(params_file))
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run ``dr-stereo-replay``.
+
+    :param argv: arguments (default ``sys.argv[1:]``); ROS arguments after
+        ``--ros-args`` are passed to rclpy in ``--live`` mode.
+    :return: 0 on success, 1 on a replay error (the message says what and where),
+        2 on a usage error.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: List[str] = []
+    if '--ros-args' in argv:
+        index = argv.index('--ros-args')
+        argv, ros_args = argv[:index], argv[index:]
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.live == (args.output_bag is not None):
+        parser.error('give OUTPUT_BAG (offline) or --live, not both'
+                     if args.live else 'OUTPUT_BAG is required unless --live is given')
+    if args.limit is not None and args.limit < 1:
+        parser.error('--limit must be >= 1')
+    choice = TopicChoice(args.left_topic, args.right_topic, args.left_info_topic,
+                         args.right_info_topic)
+    try:
+        config = _config(args.params_file)
+        if args.live:
+            return _live(args, choice, ros_args)
+        return _offline(args, config, choice)
+    except (ValueError, OSError) as exc:
+        print(f'dr-stereo-replay: error: {exc}', file=sys.stderr)
+        return 1
+
+
+def _live(args: argparse.Namespace, choice: TopicChoice, ros_args: List[str]) -> int:
+    from .live import LiveSettings, play_bag  # lazy: needs rclpy
+
+    settings = LiveSettings(rate=args.rate, loop=args.loop, namespace=args.namespace,
+                            wait_for_subscribers=args.wait_for_subscribers)
+    try:
+        play_bag(args.input_bag, settings, choice, args=['dr-stereo-replay'] + ros_args,
+                 log=lambda m: print(m, file=sys.stderr, flush=True))
+    except ReplayError as exc:
+        print(f'dr-stereo-replay: error: {exc}', file=sys.stderr)
+        return 1
+    return 0
+
+
+def _offline(args: argparse.Namespace, config: StereoConfig, choice: TopicChoice) -> int:
+    from .offline import replay_bag  # lazy: keeps --help fast (torch)
+
+    def warn(message: str) -> None:
+        print(f'warning: {message}', file=sys.stderr, flush=True)
+
+    try:
+        report = replay_bag(args.input_bag, args.output_bag, config=config, topics=choice,
+                            storage=args.storage, output_namespace=args.output_namespace,
+                            preview_dir=args.preview, limit=args.limit,
+                            progress=not args.no_progress and not args.json, warn=warn)
+    except ReplayError as exc:
+        if exc.report is not None and (args.json or exc.report.pairs):
+            print(json.dumps(exc.report.to_dict(), indent=2) if args.json
+                  else exc.report.summary())
+        print(f'dr-stereo-replay: error: {exc}', file=sys.stderr)
+        return 1
+    print(json.dumps(report.to_dict(), indent=2) if args.json else report.summary())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

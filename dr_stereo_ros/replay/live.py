@@ -1,0 +1,161 @@
+"""
+``dr-stereo-replay --live``: publish a bag's stereo topics over ROS, like ``ros2 bag play``.
+
+The four stereo inputs are remapped to the node's input names
+(``left/image_rect`` or ``left/image_rect/compressed``, ``right/...``,
+``left/camera_info``, ``right/camera_info``) under ``namespace``, and published
+as recorded (serialised bytes, stamps unchanged) at the recorded log-time
+spacing divided by ``rate``. Other topics are not published. This is the only
+module of :mod:`dr_stereo_ros.replay` that needs rclpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import importlib
+from pathlib import Path
+import time
+from typing import Any, Callable, Dict, Optional, Union
+
+from .bag import open_reader, read_messages, topic_types
+from .errors import ReplayError
+from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
+from ..processing.sync import Slot
+
+#: The node's input names per slot (relative: they resolve in ``namespace``).
+NODE_INPUTS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
+               Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
+
+
+@dataclass(frozen=True)
+class LiveSettings:
+    """
+    How to play a bag live.
+
+    :ivar rate: playback speed factor (2 = twice as fast), > 0.
+    :ivar loop: start again at the end (stamps then jump back, as with a looping
+        ``ros2 bag play``).
+    :ivar namespace: where the node's input names resolve (e.g. '/stereo').
+    :ivar wait_for_subscribers: seconds to wait for a subscriber on every topic
+        before starting (0 = start at once).
+    :ivar qos_depth: history depth of the (reliable) publishers.
+    """
+
+    rate: float = 1.0
+    loop: bool = False
+    namespace: str = ''
+    wait_for_subscribers: float = 0.0
+    qos_depth: int = 10
+
+    def __post_init__(self) -> None:
+        """Reject a non-positive rate, a negative wait or an empty history."""
+        if not self.rate > 0:
+            msg = f'rate must be > 0, got {self.rate}'
+            raise ValueError(msg)
+        if self.wait_for_subscribers < 0 or self.qos_depth < 1:
+            msg = 'wait_for_subscribers must be >= 0 and qos_depth >= 1'
+            raise ValueError(msg)
+
+
+def node_topic(slot: Slot, msgtype: str, namespace: str) -> str:
+    """Return the node input topic a bag topic of ``slot`` and ``msgtype`` maps to."""
+    name = NODE_INPUTS[slot]
+    if msgtype == COMPRESSED_IMAGE_TYPE:
+        name += '/compressed'
+    return f'{namespace.rstrip("/")}/{name}' if namespace else name
+
+
+def _message_class(msgtype: str) -> Any:
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
+             topics: TopicChoice = TopicChoice(), *, args: Any = None,
+             log: Callable[[str], None] = print) -> int:
+    """
+    Publish the stereo topics of a bag until its end (or forever with ``loop``).
+
+    :param path: the bag.
+    :param settings: rate, loop, namespace, waiting.
+    :param topics: stereo topics given explicitly (the others are found).
+    :param args: ROS arguments for ``rclpy.init`` (e.g. ``--ros-args ...``).
+    :param log: receives progress lines.
+    :return: the number of messages published.
+    :raises ReplayError: for an unusable bag or topics.
+    """
+    import rclpy  # lazy: offline replay must work without a ROS middleware
+    from rclpy.duration import Duration
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    reader = open_reader(path)
+    try:
+        stereo = find_stereo_topics(topic_types(reader), topics)
+        types = topic_types(reader)
+        slots = stereo.slots()
+        remap = {topic: node_topic(slot, str(types[topic]), settings.namespace)
+                 for topic, slot in slots.items()}
+        connections = [c for c in reader.connections if c.topic in slots]
+        context = rclpy.Context()
+        rclpy.init(args=args, context=context)
+        published = 0
+        try:
+            node = rclpy.create_node('dr_stereo_replay', context=context)
+            qos = QoSProfile(depth=settings.qos_depth, reliability=ReliabilityPolicy.RELIABLE)
+            publishers = {topic: node.create_publisher(_message_class(str(types[topic])),
+                                                       remap[topic], qos)
+                          for topic in slots}
+            log('publishing ' + ', '.join(f'{t} -> {p.topic_name}'
+                                          for t, p in publishers.items()))
+            _wait_for_subscribers(publishers, settings.wait_for_subscribers, log)
+            while True:
+                published += _play_once(reader, connections, publishers, settings.rate,
+                                        context)
+                if not settings.loop or not context.ok():
+                    break
+            for publisher in publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=5))
+            node.destroy_node()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            rclpy.try_shutdown(context=context)
+        log(f'published {published} messages')
+        return published
+    finally:
+        reader.close()
+
+
+def _wait_for_subscribers(publishers: Dict[str, Any], timeout: float,
+                          log: Callable[[str], None]) -> None:
+    deadline = time.monotonic() + timeout
+    while timeout > 0:
+        waiting = [p.topic_name for p in publishers.values() if not p.get_subscription_count()]
+        if not waiting:
+            return
+        if time.monotonic() > deadline:
+            log(f'no subscriber on {", ".join(waiting)} after {timeout:g} s; starting anyway')
+            return
+        time.sleep(0.02)
+
+
+def _play_once(reader: Any, connections: Any, publishers: Dict[str, Any], rate: float,
+               context: Any) -> int:
+    count = 0
+    first_log: Optional[int] = None
+    start = time.monotonic()
+    for connection, log_time, data in read_messages(reader, connections):
+        if not context.ok():
+            break
+        if first_log is None:
+            first_log = log_time
+        delay = start + (log_time - first_log) * 1e-9 / rate - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        publishers[connection.topic].publish(bytes(data))
+        count += 1
+    if count == 0:
+        msg = f'{reader.path}: the stereo topics hold no messages'
+        raise ReplayError(msg)
+    return count

@@ -1,0 +1,222 @@
+"""
+Offline bag replay over the node's processing core.
+
+The bag's stereo topics go, in log-time order, through the same
+:class:`~dr_stereo_ros.processing.StereoSynchronizer` and
+:class:`~dr_stereo_ros.processing.StereoProcessor` as the live node, and
+every synchronised set is processed (nothing is dropped: there is no clock to
+keep up with). Outputs are written with the input stamps, at the left image's
+log time, to a new bag under the node's output topic names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+import time
+from typing import Any, Callable, Dict, Optional, Union
+
+import numpy as np
+from tqdm import tqdm
+
+from .bag import (bag_storage, BagWriter, deserialize, jazzy_typestore, open_reader,
+                  read_messages, topic_types)
+from .errors import ReplayError
+from .report import ReplayReport
+from .topics import find_stereo_topics, TopicChoice
+from ..processing import (build_output_messages, create_estimator, InputError,
+                          MessageClasses, ProcessingResult, Slot, StereoConfig,
+                          StereoProcessor, StereoSynchronizer, SyncedSet)
+from ..visualization import colourize_depth, colourize_disparity, colourize_uncertainty, \
+    write_png
+
+UNMATCHED_IMAGE = 'unmatched_image'
+TIME_JUMP = 'time_jump_backwards'
+
+
+def output_topic(namespace: str, name: str) -> str:
+    """Return the absolute topic of output ``name`` (e.g. 'depth') under ``namespace``."""
+    return namespace.rstrip('/') + '/' + name
+
+
+def write_previews(directory: Union[str, Path], index: int, result: ProcessingResult) -> None:
+    """
+    Write colourised disparity, uncertainty and depth PNGs of one processed set.
+
+    Files are ``NNNNNN_disparity.png``, ``NNNNNN_uncertainty.png`` and
+    ``NNNNNN_depth.png`` (``index`` zero-padded); depth is coloured between its
+    2nd and 98th percentiles.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    stem = f'{index:06d}'
+    if result.disparity is not None:
+        write_png(directory / f'{stem}_disparity.png', colourize_disparity(result.disparity))
+    if result.uncertainty is not None:
+        write_png(directory / f'{stem}_uncertainty.png',
+                  colourize_uncertainty(result.uncertainty))
+    if result.depth is not None:
+        finite = result.depth[np.isfinite(result.depth)]
+        near, far = (np.percentile(finite, [2, 98]) if finite.size else (0.0, 1.0))
+        far = max(float(far), float(near) + 1e-3)
+        write_png(directory / f'{stem}_depth.png',
+                  colourize_depth(result.depth, max(0.0, float(near)), far))
+
+
+class _Replay:
+    """One replay's state (kept out of the public function to stay short)."""
+
+    def __init__(self, processor: StereoProcessor, writer: BagWriter, classes: MessageClasses,
+                 report: ReplayReport, namespace: str, preview_dir: Optional[Path],
+                 on_result: Optional[Callable[[ProcessingResult], None]]) -> None:
+        self.processor = processor
+        self.writer = writer
+        self.classes = classes
+        self.report = report
+        self.namespace = namespace
+        self.preview_dir = preview_dir
+        self.on_result = on_result
+        self.log_times: Dict[int, int] = {}
+        self.network_ms = 0.0
+
+    def process(self, synced: SyncedSet) -> None:
+        report = self.report
+        report.pairs += 1
+        log_time = self.log_times.pop(synced.stamp_ns, synced.stamp_ns)
+        for stamp in [s for s in self.log_times if s < synced.stamp_ns]:
+            del self.log_times[stamp]
+        try:
+            result = self.processor.process_set(synced)
+        except InputError as exc:
+            report.count_skip(exc.reason.value)
+            report.warnings.append(f'set at stamp {synced.stamp_ns} ns skipped: {exc}')
+            return
+        for issue in result.issues:
+            report.count_issue(issue.reason.value)
+        for out, msg in build_output_messages(result, self.classes).items():
+            self.writer.write(output_topic(self.namespace, out.value), msg, log_time)
+        report.outputs_written = dict(self.writer.counts)
+        if self.preview_dir is not None:
+            write_previews(self.preview_dir, report.processed, result)
+        self.network_ms += result.timings.get('network', 0.0)
+        report.processed += 1
+        report.network_ms = self.network_ms / report.processed
+        if self.on_result is not None:
+            self.on_result(result)
+
+
+def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
+               config: StereoConfig = StereoConfig(), topics: TopicChoice = TopicChoice(),
+               estimator: Any = None, storage: Optional[str] = None,
+               output_namespace: Optional[str] = None,
+               preview_dir: Optional[Union[str, Path]] = None, limit: Optional[int] = None,
+               progress: bool = False, warn: Callable[[str], None] = print,
+               on_result: Optional[Callable[[ProcessingResult], None]] = None) -> ReplayReport:
+    """
+    Replay ``input_bag`` through DR-Stereo and write the outputs to ``output_bag``.
+
+    :param input_bag: rosbag2 directory (or .mcap / .db3 file), mcap or sqlite3.
+    :param output_bag: the new bag to write (must not exist).
+    :param config: settings (e.g. from ``--params-file``); ``image_transport`` is
+        ignored (the bag's message types decide).
+    :param topics: input topics given explicitly; the others are found in the bag.
+    :param estimator: a ready :class:`~dr_stereo_ros.inference.StereoEstimator`;
+        None loads ``config.model`` (bundled weights by default).
+    :param storage: output storage, 'mcap' or 'sqlite3'; None = the input's.
+    :param output_namespace: namespace of the output topics; None = the namespace
+        the two image topics share (e.g. '/stereo' gives '/stereo/disparity').
+    :param preview_dir: write colourised PNGs per processed set there.
+    :param limit: stop after this many synchronised sets.
+    :param progress: show a tqdm progress bar (on stderr).
+    :param warn: receives warnings (random weights, skipped sets).
+    :param on_result: called with each :class:`ProcessingResult`, in order.
+    :return: the report.
+    :raises ReplayError: for an unreadable, corrupt or truncated bag, missing or
+        ambiguous topics, wrong message types or an existing output; its
+        ``report`` holds what was done, and the output bag written so far is
+        closed and readable.
+    """
+    input_bag, output_bag = Path(input_bag), Path(output_bag)
+    report = ReplayReport(str(input_bag), str(output_bag))
+    report.settings = dataclasses.asdict(config.processing)
+    writer = None
+    reader = None
+    try:
+        if output_bag.exists():
+            msg = f'output bag {str(output_bag)!r} exists already; remove it or choose another'
+            raise ReplayError(msg)
+        reader = open_reader(input_bag)
+        available = topic_types(reader)
+        stereo = find_stereo_topics(available, topics)
+        report.topics = stereo.as_dict()
+        report.ignored_topics = {t: info.msgcount for t, info in reader.topics.items()
+                                 if t not in stereo.slots()}
+        report.storage = storage or bag_storage(input_bag)
+        report.output_namespace = output_namespace or stereo.namespace()
+        if estimator is None:
+            estimator = create_estimator(config.model, config.processing,
+                                         warn=lambda m: _warn(report, warn, m))
+        report.weights = str(estimator.checkpoint or 'RANDOM WEIGHTS')
+        typestore = jazzy_typestore()
+        writer = BagWriter(output_bag, report.storage, typestore)
+        slots = stereo.slots()
+        replay = _Replay(StereoProcessor(estimator, config.processing), writer,
+                         MessageClasses.from_typestore(typestore), report,
+                         report.output_namespace, Path(preview_dir) if preview_dir else None,
+                         on_result)
+        sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: report.count_skip(
+            TIME_JUMP))
+        connections = [c for c in reader.connections if c.topic in slots]
+        total = sum(c.msgcount for c in connections)
+        started = time.perf_counter()
+
+        def room() -> bool:
+            return limit is None or report.pairs < limit
+
+        with tqdm(total=total, disable=not progress, unit='msg', desc='replay') as bar:
+            for connection, log_time, data in read_messages(reader, connections):
+                if not room():
+                    break
+                topic = connection.topic
+                msg = deserialize(typestore, data, connection.msgtype, topic, log_time)
+                report.messages_read[topic] = report.messages_read.get(topic, 0) + 1
+                slot = slots[topic]
+                if slot is Slot.LEFT_IMAGE:
+                    stamp = msg.header.stamp
+                    replay.log_times[int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)] = \
+                        log_time
+                for synced in sync.add(slot, msg):
+                    if room():
+                        replay.process(synced)
+                bar.update(1)
+                bar.set_postfix(pairs=report.pairs)
+            for synced in sync.flush() if room() else ():
+                if room():
+                    replay.process(synced)
+        report.count_skip(UNMATCHED_IMAGE, sync.stats.dropped_images)
+        report.seconds = time.perf_counter() - started
+    except ReplayError as exc:
+        report.error = str(exc)
+        exc.report = report
+        raise
+    finally:
+        if writer is not None:
+            writer.close()
+            report.outputs_written = dict(writer.counts)
+        if reader is not None and reader.is_open:
+            reader.close()
+    if report.pairs and not report.processed:
+        report.error = (f'none of the {report.pairs} synchronised sets could be processed: '
+                        + ', '.join(f'{r} x{n}' for r, n in sorted(report.skipped.items())))
+        raise ReplayError(report.error, report)
+    if not report.pairs:
+        report.error = (f'no synchronised stereo set in {input_bag}: '
+                        f'{report.messages_read} messages read on the inputs '
+                        '(stamps never matched? try approximate_sync in --params-file)')
+        raise ReplayError(report.error, report)
+    return report
+
+
+def _warn(report: ReplayReport, warn: Callable[[str], None], message: str) -> None:
+    report.warnings.append(message)
+    warn(message)

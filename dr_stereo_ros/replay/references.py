@@ -1,0 +1,174 @@
+"""
+Reference outputs of the sample bags: read an output bag, store, load, compare.
+
+A reference file (``.npz``) holds, for some frames of a bag, the disparity,
+uncertainty and depth images an offline replay wrote, optionally on a
+sub-sampled grid (every ``stride``-th row and column) to keep the repository
+small, plus the parameters and weights that produced them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import json
+from pathlib import Path
+from typing import Any, Dict, Mapping, Sequence, Union
+
+import numpy as np
+
+from .bag import deserialize, jazzy_typestore, open_reader, read_messages
+from .errors import ReplayError
+from ..processing.image_codec import decode_image
+
+#: The outputs stored in references: (output name, attribute holding the Image).
+REFERENCE_OUTPUTS = ('disparity', 'uncertainty', 'depth')
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """
+    How close two float images must be.
+
+    A pixel agrees when both values are NaN, both are the same infinity, or
+    ``|a - b| <= atol + rtol * |b|``. The images agree when at least
+    ``min_fraction`` of the pixels do.
+
+    :ivar atol: absolute tolerance.
+    :ivar rtol: relative tolerance.
+    :ivar min_fraction: fraction of pixels that must agree, in (0, 1].
+    """
+
+    atol: float
+    rtol: float = 0.0
+    min_fraction: float = 0.999
+
+    def agreement(self, actual: np.ndarray, expected: np.ndarray) -> float:
+        """
+        Return the fraction of pixels of ``actual`` that agree with ``expected``.
+
+        :raises ValueError: when the shapes differ.
+        """
+        actual = np.asarray(actual, np.float64)
+        expected = np.asarray(expected, np.float64)
+        if actual.shape != expected.shape:
+            msg = f'shape {actual.shape} differs from the reference {expected.shape}'
+            raise ValueError(msg)
+        with np.errstate(invalid='ignore'):
+            close = np.abs(actual - expected) <= self.atol + self.rtol * np.abs(expected)
+        same_special = (np.isnan(actual) & np.isnan(expected)) | (
+            np.isinf(actual) & (actual == expected))
+        return float(np.mean(close | same_special))
+
+
+#: Tolerances of the reference tests (bags/README.md explains them).
+TOLERANCES: Dict[str, Tolerance] = {
+    'disparity': Tolerance(atol=1e-2, rtol=1e-4, min_fraction=0.995),
+    'uncertainty': Tolerance(atol=2e-3, min_fraction=0.995),
+    'depth': Tolerance(atol=1e-4, rtol=1e-3, min_fraction=0.995),
+}
+
+
+def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[int, np.ndarray]]:
+    """
+    Return {output: {stamp ns: float32 image}} of the reference outputs in ``bag``.
+
+    :param bag: an output bag of :func:`~.offline.replay_bag`.
+    :param namespace: its output namespace (e.g. '/stereo').
+    :raises ReplayError: when the bag cannot be read.
+    """
+    typestore = jazzy_typestore()
+    topics = {namespace.rstrip('/') + '/' + name: name for name in REFERENCE_OUTPUTS}
+    frames: Dict[str, Dict[int, np.ndarray]] = {name: {} for name in REFERENCE_OUTPUTS}
+    reader = open_reader(bag)
+    try:
+        connections = [c for c in reader.connections if c.topic in topics]
+        for connection, log_time, data in read_messages(reader, connections):
+            msg = deserialize(typestore, data, connection.msgtype, connection.topic, log_time)
+            image = msg.image if connection.topic.endswith('/disparity') else msg
+            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            frames[topics[connection.topic]][stamp] = np.array(decode_image(image).pixels,
+                                                               np.float32)
+    finally:
+        reader.close()
+    return frames
+
+
+@dataclass(frozen=True)
+class Reference:
+    """
+    Stored reference outputs of one bag.
+
+    :ivar stamps: (N,) int64 stamps (ns) of the stored frames.
+    :ivar images: {output: (N, h, w) float32} on the stored grid.
+    :ivar stride: the grid: every ``stride``-th row and column of the full image.
+    :ivar metadata: parameters, weights and versions that produced them.
+    """
+
+    stamps: np.ndarray
+    images: Dict[str, np.ndarray]
+    stride: int
+    metadata: Dict[str, Any]
+
+    def grid(self, image: np.ndarray) -> np.ndarray:
+        """Return ``image`` (full resolution) on this reference's grid."""
+        return image[::self.stride, ::self.stride]
+
+
+def save_reference(path: Union[str, Path], frames: Mapping[str, Mapping[int, np.ndarray]],
+                   stamps: Sequence[int], *, stride: int = 1,
+                   metadata: Mapping[str, Any] = ()) -> Path:
+    """
+    Write the reference of ``frames`` (from :func:`read_output_images`) at ``stamps``.
+
+    :raises ReplayError: when a stamp is missing from an output.
+    """
+    path = Path(path)
+    arrays = {}
+    for name in REFERENCE_OUTPUTS:
+        missing = [s for s in stamps if s not in frames[name]]
+        if missing:
+            msg = f'no {name} output for stamps {missing}; cannot write {path}'
+            raise ReplayError(msg)
+        arrays[name] = np.stack([frames[name][s][::stride, ::stride] for s in stamps])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, stamps=np.asarray(stamps, np.int64), stride=np.int64(stride),
+                        metadata=np.array(json.dumps(dict(metadata), sort_keys=True)),
+                        **arrays)
+    return path
+
+
+def load_reference(path: Union[str, Path]) -> Reference:
+    """
+    Read a reference written by :func:`save_reference`.
+
+    :raises FileNotFoundError: when it does not exist (make it with
+        ``python scripts/make_sample_bags.py --references``).
+    """
+    path = Path(path)
+    if not path.is_file():
+        msg = (f'reference {path} does not exist; create it with '
+               '`python scripts/make_sample_bags.py --references`')
+        raise FileNotFoundError(msg)
+    with np.load(path, allow_pickle=False) as data:
+        return Reference(stamps=data['stamps'], stride=int(data['stride']),
+                         images={name: data[name] for name in REFERENCE_OUTPUTS},
+                         metadata=json.loads(str(data['metadata'])))
+
+
+def compare_to_reference(frames: Mapping[str, Mapping[int, np.ndarray]],
+                         reference: Reference,
+                         tolerances: Mapping[str, Tolerance] = TOLERANCES
+                         ) -> Dict[str, Dict[int, float]]:
+    """
+    Return {output: {stamp: fraction of agreeing pixels}} for every reference frame.
+
+    A frame missing from ``frames`` gets 0.0.
+    """
+    scores: Dict[str, Dict[int, float]] = {}
+    for name in REFERENCE_OUTPUTS:
+        scores[name] = {}
+        for i, stamp in enumerate(int(s) for s in reference.stamps):
+            image = frames[name].get(stamp)
+            scores[name][stamp] = 0.0 if image is None else tolerances[name].agreement(
+                reference.grid(image), reference.images[name][i])
+    return scores
