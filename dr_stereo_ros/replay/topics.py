@@ -139,6 +139,13 @@ def find_stereo_topics(available: Mapping[str, Optional[str]],
         when a topic cannot be found or is ambiguous (the message lists the
         candidates and the flag to pass).
     """
+    for given, allowed, flag in (
+            (choice.left_image, IMAGE_TYPES, '--left-topic'),
+            (choice.right_image, IMAGE_TYPES, '--right-topic'),
+            (choice.left_info, (CAMERA_INFO_TYPE,), '--left-info-topic'),
+            (choice.right_info, (CAMERA_INFO_TYPE,), '--right-info-topic')):
+        if given is not None:
+            _check_given(given, allowed, flag, available)
     images = {}
     for side, given, flag in (('left', choice.left_image, '--left-topic'),
                               ('right', choice.right_image, '--right-topic')):

@@ -1,0 +1,240 @@
+"""Offline bag replay: topics, outputs, stamps, report, CLI and every error case."""
+
+import json
+
+from dr_stereo_ros.inference import StereoEstimator
+from dr_stereo_ros.model import DRStereoConfig
+from dr_stereo_ros.processing import encode_compressed, MessageClasses
+from dr_stereo_ros.processing.image_codec import decode_image
+from dr_stereo_ros.replay import find_stereo_topics, replay_bag, ReplayError, TopicChoice
+from dr_stereo_ros.replay.bag import BagWriter, jazzy_typestore
+from dr_stereo_ros.replay.cli import main
+from dr_stereo_ros.replay.references import read_output_images
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from stereo_messages import header, image_msg, motorcycle_infos, textured_pair
+import torch
+
+H, W = 48, 64
+STAMP0 = 1_000 * 1_000_000_000
+PERIOD = 100_000_000
+TYPESTORE = jazzy_typestore()
+CLASSES = MessageClasses.from_typestore(TYPESTORE)
+OUTPUTS = ('disparity', 'uncertainty', 'depth', 'depth/camera_info', 'depth_filtered')
+
+
+@pytest.fixture(scope='module')
+def estimator():
+    """Return a small random network (plumbing only), one update, CPU fp32."""
+    torch.manual_seed(0)
+    return StereoEstimator(None, DRStereoConfig.lite(), device='cpu', precision='fp32',
+                           iterations=1)
+
+
+def write_bag(path, frames=3, storage='mcap', compressed=False, right_size=None,
+              skip=(), extra=None):
+    """
+    Write a small stereo bag under /cam; return its left-image log times.
+
+    ``right_size`` maps frame index to a (h, w) right image size; ``skip`` names
+    inputs to leave out ('right', 'left_info', ...); ``extra`` is (topic, msg).
+    """
+    writer = BagWriter(path, storage, TYPESTORE)
+    left_px, right_px = textured_pair(H, W)
+    suffix = '/compressed' if compressed else ''
+    log_times = []
+    try:
+        for i in range(frames):
+            stamp = STAMP0 + i * PERIOD
+            left_info, right_info = motorcycle_infos(CLASSES, H, W, stamp)
+            right = right_px
+            if right_size and i in right_size:
+                right = np.zeros(right_size[i] + (3,), np.uint8)
+            msgs = {'left_info': ('/cam/left/camera_info', left_info),
+                    'right_info': ('/cam/right/camera_info', right_info),
+                    'left': ('/cam/left/image_rect' + suffix, image(left_px, stamp, compressed)),
+                    'right': ('/cam/right/image_rect' + suffix,
+                              image(right, stamp, compressed))}
+            for k, (name, (topic, msg)) in enumerate(msgs.items()):
+                if name not in skip:
+                    writer.write(topic, msg, stamp + 1_000_000 * (k + 1))
+            log_times.append(stamp + 3_000_000)
+            if extra is not None:
+                writer.write(extra[0], extra[1], stamp + 9_000_000)
+    finally:
+        writer.close()
+    return log_times
+
+
+def image(pixels, stamp, compressed):
+    """Return an rgb8 Image (or png CompressedImage) typestore message."""
+    if not compressed:
+        return image_msg(CLASSES, pixels, 'rgb8', stamp, 'left_optical')
+    fmt, data = encode_compressed(pixels, 'rgb8', 'png')
+    return TYPESTORE.types['sensor_msgs/msg/CompressedImage'](
+        header=header(CLASSES, stamp, 'left_optical'), format=fmt,
+        data=np.frombuffer(data, np.uint8).copy())
+
+
+def bag_messages(path):
+    """Return {topic: [(log time, message)]} of a bag (it must open: readable)."""
+    out = {}
+    with Reader(path) as reader:
+        for conn, log_time, data in reader.messages():
+            msg = TYPESTORE.deserialize_cdr(data, conn.msgtype)
+            out.setdefault(conn.topic, []).append((log_time, msg))
+    return out
+
+
+def stamp_of(msg):
+    """Return a message's header stamp in ns."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def test_topics_found_from_types_and_names():
+    """Rectified beats raw, raw beats compressed, infos follow their image's prefix."""
+    available = {
+        '/a/left/image_raw': 'sensor_msgs/msg/Image',
+        '/a/left/image_rect': 'sensor_msgs/msg/Image',
+        '/a/left/image_rect/compressed': 'sensor_msgs/msg/CompressedImage',
+        '/a/right/image_rect/compressed': 'sensor_msgs/msg/CompressedImage',
+        '/a/left/camera_info': 'sensor_msgs/msg/CameraInfo',
+        '/b/left/camera_info': 'sensor_msgs/msg/CameraInfo',
+        '/a/right/camera_info': 'sensor_msgs/msg/CameraInfo',
+        '/a/leftover': 'std_msgs/msg/String',
+    }
+    topics = find_stereo_topics(available)
+    assert topics.left_image == '/a/left/image_rect'
+    assert topics.right_image == '/a/right/image_rect/compressed'
+    assert topics.left_info == '/a/left/camera_info'
+    assert topics.right_type == 'sensor_msgs/msg/CompressedImage'
+    assert topics.namespace() == '/a'
+    chosen = find_stereo_topics(available, TopicChoice(left_image='/a/left/image_raw'))
+    assert chosen.left_image == '/a/left/image_raw'
+
+
+@pytest.mark.parametrize('available, choice, message', [
+    ({'/l/image': 'sensor_msgs/msg/Image'}, TopicChoice(), 'no left image topic found'),
+    ({'/left/a': 'sensor_msgs/msg/Image', '/left/b': 'sensor_msgs/msg/Image',
+      '/right/a': 'sensor_msgs/msg/Image'}, TopicChoice(), 'several left image topics'),
+    ({'/x': 'std_msgs/msg/String'}, TopicChoice(left_image='/x'), "message type 'std_msgs"),
+    ({}, TopicChoice(right_info='/nope'), "'/nope' (--right-info-topic) is not in the bag"),
+])
+def test_topic_errors_say_what_and_which_flag(available, choice, message):
+    """Missing, ambiguous or mistyped topics give an actionable error."""
+    with pytest.raises(ReplayError, match='--') as info:
+        find_stereo_topics(available, choice)
+    assert message in str(info.value)
+
+
+@pytest.mark.parametrize('storage, compressed', [('mcap', False), ('sqlite3', True)])
+def test_replay_writes_every_output_with_input_stamps(tmp_path, estimator, storage,
+                                                      compressed):
+    """Each synced set gives every output, stamped as its input, at its log time."""
+    log_times = write_bag(tmp_path / 'in', storage=storage, compressed=compressed)
+    report = replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator,
+                        preview_dir=tmp_path / 'previews')
+    assert (report.pairs, report.processed, report.skipped) == (3, 3, {})
+    assert report.storage == storage and report.output_namespace == '/cam'
+    assert report.outputs_written == {f'/cam/{o}': 3 for o in OUTPUTS}
+    msgs = bag_messages(tmp_path / 'out')
+    assert sorted(msgs) == sorted(f'/cam/{o}' for o in OUTPUTS)
+    for topic, items in msgs.items():
+        assert [t for t, _ in items] == log_times, topic
+        assert [stamp_of(m) for _, m in items] == [STAMP0 + i * PERIOD for i in range(3)]
+    depth = decode_image(msgs['/cam/depth'][0][1]).pixels
+    assert depth.shape == (H, W)
+    assert next((tmp_path / 'out').glob('*.mcap' if storage == 'mcap' else '*.db3'))
+    names = sorted(p.name for p in (tmp_path / 'previews').iterdir())
+    assert len(names) == 9 and names[0] == '000000_depth.png'
+    frames = read_output_images(tmp_path / 'out', '/cam')
+    assert sorted(frames['disparity']) == [STAMP0 + i * PERIOD for i in range(3)]
+
+
+def test_cli_json_report_limit_and_storage(tmp_path, capsys):
+    """The CLI prints a JSON report; --limit stops early; --storage overrides."""
+    write_bag(tmp_path / 'in', frames=3, storage='sqlite3')
+    params = tmp_path / 'p.yaml'
+    params.write_text('dr_stereo_node:\n  ros__parameters:\n    iterations: 1\n'
+                      '    device: cpu\n    precision: fp32\n')
+    rc = main([str(tmp_path / 'in'), str(tmp_path / 'out'), '--params-file', str(params),
+               '--limit', '2', '--storage', 'mcap', '--json', '--output-namespace', '/x'])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    report = json.loads(captured.out)
+    assert report['pairs'] == 2 and report['processed'] == 2 and report['storage'] == 'mcap'
+    assert report['outputs_written']['/x/disparity'] == 2
+    assert report['settings']['iterations'] == 1 and report['seconds_per_pair'] > 0
+    assert list((tmp_path / 'out').glob('*.mcap'))
+
+
+def test_mismatched_sizes_skip_that_set_only(tmp_path, estimator):
+    """A set with left/right size mismatch is skipped with its reason; others go on."""
+    write_bag(tmp_path / 'in', right_size={1: (H, W + 8)})
+    report = replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert (report.pairs, report.processed) == (3, 2)
+    assert report.skipped == {'size_mismatch': 1}
+    assert len(bag_messages(tmp_path / 'out')['/cam/disparity']) == 2
+
+
+def test_no_usable_set_is_an_error_with_a_readable_empty_bag(tmp_path, estimator, capsys):
+    """When every set is rejected the replay fails, and the output bag still opens."""
+    write_bag(tmp_path / 'in', frames=2, right_size={0: (H + 2, W), 1: (H + 2, W)})
+    with pytest.raises(ReplayError, match='none of the 2 synchronised sets') as info:
+        replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert info.value.report.skipped == {'size_mismatch': 2}
+    assert bag_messages(tmp_path / 'out') == {}
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_truncated_bag_is_a_clear_error_and_the_partial_output_is_readable(
+        tmp_path, estimator, storage):
+    """A bag cut short gives an error naming it; what was written stays readable."""
+    write_bag(tmp_path / 'in', frames=6, storage=storage)
+    data_file = next(p for p in (tmp_path / 'in').iterdir() if p.suffix in ('.mcap', '.db3'))
+    data = data_file.read_bytes()
+    data_file.write_bytes(data[:len(data) * 2 // 3])
+    with pytest.raises(ReplayError, match='corrupt or truncated') as info:
+        replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert str(tmp_path / 'in') in str(info.value)
+    if (tmp_path / 'out').exists():
+        written = bag_messages(tmp_path / 'out')
+        assert info.value.report.outputs_written == {t: len(m) for t, m in written.items()}
+
+
+def test_missing_topic_and_unknown_type_fail_through_the_cli(tmp_path, capsys):
+    """Exit code 1 and a message that names the topic, the type and the flag."""
+    string = TYPESTORE.types['std_msgs/msg/String'](data='hello')
+    write_bag(tmp_path / 'in', frames=1, skip=('right',), extra=('/cam/note', string))
+    assert main([str(tmp_path / 'in'), str(tmp_path / 'out'), '--no-progress']) == 1
+    err = capsys.readouterr().err
+    assert 'no right image topic found' in err and '--right-topic' in err
+    assert main([str(tmp_path / 'in'), str(tmp_path / 'out2'), '--right-topic',
+                 '/cam/note']) == 1
+    err = capsys.readouterr().err
+    assert "'/cam/note' (--right-topic) has message type 'std_msgs/msg/String'" in err
+    assert not (tmp_path / 'out').exists() and not (tmp_path / 'out2').exists()
+
+
+def test_unusable_paths(tmp_path, estimator, capsys):
+    """A missing input, a directory that is no bag, an existing output."""
+    with pytest.raises(ReplayError, match='does not exist'):
+        replay_bag(tmp_path / 'nothing', tmp_path / 'out', estimator=estimator)
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(ReplayError, match='no .mcap or .db3 file'):
+        replay_bag(tmp_path / 'empty', tmp_path / 'out', estimator=estimator)
+    write_bag(tmp_path / 'in', frames=1)
+    (tmp_path / 'out').mkdir()
+    with pytest.raises(ReplayError, match='exists already'):
+        replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / 'in')])
+    assert 'OUTPUT_BAG is required' in capsys.readouterr().err
+
+
+def test_missing_camera_info_topic(tmp_path, estimator):
+    """A bag without one of the camera_info topics is an error naming it and the flag."""
+    write_bag(tmp_path / 'in', frames=2, skip=('right_info',))
+    with pytest.raises(ReplayError, match='no right camera_info topic found.*--right-info'):
+        replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
