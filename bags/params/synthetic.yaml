@@ -1,6 +1,6 @@
 # Fixed settings of the synthetic bag's references and tests (CPU fp32, bundled weights).
 # Also a valid --params-file for dr_stereo_node (the bag's images are raw rgb8).
-dr_stereo_node:
+/**/dr_stereo_node:  # any namespace (the tests run it in /stereo)
   ros__parameters:
     checkpoint: ''
     device: cpu

@@ -1,0 +1,157 @@
+"""
+Live replay: ``dr-stereo-replay --live`` feeds a running ``dr_stereo_node`` over DDS.
+
+The node runs in its own process with the bag's parameters file; the player is a
+second process; this process subscribes to the outputs and compares them with an
+offline replay of the same bag (same weights and settings).
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS
+from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model.checkpoint import save_checkpoint
+from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
+from dr_stereo_ros.processing.image_codec import decode_image
+from dr_stereo_ros.replay import replay_bag
+from dr_stereo_ros.replay.references import read_output_images, TOLERANCES
+from dr_stereo_ros.replay.samples import SYNTHETIC
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from stereo_msgs.msg import DisparityImage
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+BAGS = ROOT / 'bags'
+NAMESPACE = '/stereo'
+TIMEOUT = 90.0
+#: Playback speed: 5 Hz recorded -> one set every 1.3 s, slower than inference here,
+#: so the node's newest-wins worker drops nothing.
+RATE = 0.15
+INPUTS = ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info')
+
+
+class Collector:
+    """Subscribe to disparity, uncertainty and depth; keep images by stamp."""
+
+    def __init__(self, node):
+        """Create the subscriptions on ``node``."""
+        qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+        self.cond = threading.Condition()
+        self.frames = {'disparity': {}, 'uncertainty': {}, 'depth': {}}
+        self.subs = [
+            node.create_subscription(DisparityImage, f'{NAMESPACE}/disparity',
+                                     lambda m: self._store('disparity', m.image), qos),
+            node.create_subscription(Image, f'{NAMESPACE}/uncertainty',
+                                     lambda m: self._store('uncertainty', m), qos),
+            node.create_subscription(Image, f'{NAMESPACE}/depth',
+                                     lambda m: self._store('depth', m), qos)]
+
+    def _store(self, name, image):
+        stamp = image.header.stamp.sec * 1_000_000_000 + image.header.stamp.nanosec
+        with self.cond:
+            self.frames[name][stamp] = np.array(decode_image(image).pixels, np.float32)
+            self.cond.notify_all()
+
+    def wait_for(self, stamps, timeout):
+        """Return True once every output arrived for every stamp (False at the deadline)."""
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while not all(s in f for f in self.frames.values() for s in stamps):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self.cond.wait(remaining)
+            return True
+
+
+def start(args, env):
+    """Start a process whose output is collected in a list by a reader thread."""
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=env)
+    lines = []
+    thread = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    thread.start()
+    return proc, lines
+
+
+def stop(proc):
+    """Interrupt a process, then kill it if it does not exit."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
+    """Every frame of the synthetic bag, played live, equals the offline replay."""
+    params_file = SYNTHETIC.params(BAGS)
+    params = load_parameters_file(params_file)
+    extra = []
+    if not BUNDLED_WEIGHTS.is_file():  # before weights are installed: a fixed random net
+        torch.manual_seed(0)
+        checkpoint = save_checkpoint(tmp_path / 'random.pt', DRStereo(DRStereoConfig.lite()))
+        params['checkpoint'] = str(checkpoint)
+        extra = ['-p', f'checkpoint:={checkpoint}']
+    config = settings_from_parameters(params)
+    offline = replay_bag(SYNTHETIC.path(BAGS), tmp_path / 'offline', config=config)
+    expected = read_output_images(tmp_path / 'offline', offline.output_namespace)
+    stamps = SYNTHETIC.stamps()
+
+    env = dict(os.environ)
+    overrides = []
+    for topic in INPUTS:
+        prefix = f'qos_overrides.{NAMESPACE}/{topic}.subscription.'
+        overrides += ['-p', prefix + 'reliability:=reliable', '-p', prefix + 'depth:=10']
+    node_proc, node_log = start(
+        [sys.executable, '-m', 'dr_stereo_ros.ros.node', '--ros-args', '-r',
+         f'__ns:={NAMESPACE}', '--params-file', str(params_file)] + extra + overrides, env)
+    player = None
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    harness = rclpy.create_node('live_replay_harness', context=context)
+    collector = Collector(harness)
+    executor.add_node(harness)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        deadline = time.monotonic() + TIMEOUT
+        while not all(harness.count_publishers(f'{NAMESPACE}/{name}')
+                      for name in collector.frames):
+            assert node_proc.poll() is None, ''.join(node_log)
+            assert time.monotonic() < deadline, 'node did not come up:\n' + ''.join(node_log)
+            time.sleep(0.05)
+        time.sleep(1.0)  # let the node see our subscriptions too (its outputs are lazy)
+        player, player_log = start(
+            [sys.executable, '-m', 'dr_stereo_ros.replay.cli', '--live',
+             str(SYNTHETIC.path(BAGS)), '--namespace', NAMESPACE, '--rate', str(RATE),
+             '--wait-for-subscribers', str(TIMEOUT)], env)
+        assert player.wait(timeout=TIMEOUT) == 0, ''.join(player_log)
+        assert 'published 20 messages' in ''.join(player_log), ''.join(player_log)
+        assert collector.wait_for(stamps, TIMEOUT), (
+            f'got {[sorted(f) for f in collector.frames.values()]}\n' + ''.join(node_log))
+    finally:
+        if player is not None:
+            stop(player)
+        stop(node_proc)
+        executor.shutdown(timeout_sec=5)
+        harness.destroy_node()
+        rclpy.try_shutdown(context=context)
+    for name, tolerance in TOLERANCES.items():
+        for stamp in stamps:
+            agreement = tolerance.agreement(collector.frames[name][stamp],
+                                            expected[name][stamp])
+            assert agreement >= tolerance.min_fraction, (name, stamp, agreement)
