@@ -28,8 +28,8 @@ BAGS = ROOT / 'bags'
 REFRESH = 'python scripts/make_sample_bags.py --references'
 #: Median |Z - Z_gt| (m) on pixels with GT, Motorcycle bag at its fixed settings
 #: (bundled weights; bags/README.md gives the measured value). The scene is at
-#: 2-4.5 m; a broken pipeline (wrong doffs, baseline, scaling) is off by > 0.5 m.
-MOTORCYCLE_MEDIAN_DEPTH_ERROR_M = 0.25
+#: 2.2-4.6 m; random weights give 1.9 m, ignoring doffs (f*B/d) 3.3 m.
+MOTORCYCLE_MEDIAN_DEPTH_ERROR_M = 1.0
 
 
 def raw_messages(path):

@@ -60,11 +60,13 @@ class Tolerance:
         return float(np.mean(close | same_special))
 
 
-#: Tolerances of the reference tests (bags/README.md explains them).
+#: Tolerances of the reference tests: about 10x the largest difference measured
+#: between CPU code paths (thread counts, AVX-512/AVX2/SSE kernels); up to 0.1 % of
+#: the pixels may differ more (bags/README.md explains them).
 TOLERANCES: Dict[str, Tolerance] = {
-    'disparity': Tolerance(atol=1e-2, rtol=1e-4, min_fraction=0.995),
-    'uncertainty': Tolerance(atol=2e-3, min_fraction=0.995),
-    'depth': Tolerance(atol=1e-4, rtol=1e-3, min_fraction=0.995),
+    'disparity': Tolerance(atol=1e-3, rtol=1e-5),
+    'uncertainty': Tolerance(atol=1e-4),
+    'depth': Tolerance(atol=1e-4, rtol=1e-4),
 }
 
 
