@@ -1,6 +1,7 @@
 """Offline bag replay: topics, outputs, stamps, report, CLI and every error case."""
 
 import json
+import sqlite3
 
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
@@ -262,3 +263,20 @@ def test_reference_round_trip_and_tolerances(tmp_path):
     assert TOLERANCES['depth'].agreement(np.zeros((2, 2)), np.full((2, 2), np.nan)) == 0.0
     with pytest.raises(FileNotFoundError, match='make_sample_bags.py --references'):
         load_reference(tmp_path / 'missing.npz')
+
+
+def test_corrupt_message_mid_bag_keeps_the_outputs_written_so_far(tmp_path, estimator):
+    """A message that does not deserialize stops the replay; earlier outputs stay readable."""
+    write_bag(tmp_path / 'in', frames=3, storage='sqlite3')
+    database = next((tmp_path / 'in').glob('*.db3'))
+    with sqlite3.connect(database) as db:
+        topic_id = db.execute("SELECT id FROM topics WHERE name = '/cam/right/image_rect'"
+                              ).fetchone()[0]
+        last = db.execute('SELECT MAX(id) FROM messages WHERE topic_id = ?',
+                          (topic_id,)).fetchone()[0]
+        db.execute('UPDATE messages SET data = ? WHERE id = ?', (b'\x00\x01\x00\x00\x07', last))
+    with pytest.raises(ReplayError, match='corrupt message on /cam/right/image_rect') as info:
+        replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert info.value.report.processed == 2
+    written = bag_messages(tmp_path / 'out')
+    assert {t: len(m) for t, m in written.items()} == {f'/cam/{o}': 2 for o in OUTPUTS}

@@ -13,6 +13,7 @@ import struct
 from typing import Any, Dict, Iterator, Optional, Tuple, Union
 
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 
 from .errors import ReplayError
@@ -64,7 +65,8 @@ def open_reader(path: Union[str, Path]) -> Reader:
         raise ReplayError(msg) from exc
     except STORAGE_ERRORS as exc:
         msg = (f'{path}: cannot open the bag, it looks corrupt or truncated '
-               f'({type(exc).__name__}: {exc})')
+               f'({type(exc).__name__}: {exc}); a recording cut short has no index: '
+               'try `mcap recover` (mcap) or `ros2 bag reindex`')
         raise ReplayError(msg) from exc
     return reader
 
@@ -110,7 +112,8 @@ def deserialize(typestore: Any, data: bytes, msgtype: str, topic: str, timestamp
     """
     try:
         return typestore.deserialize_cdr(bytearray(data), msgtype)
-    except (struct.error, ValueError, IndexError, KeyError, AssertionError) as exc:
+    except (SerdeError, struct.error, ValueError, IndexError, KeyError,
+            AssertionError) as exc:
         msg = (f'corrupt message on {topic} at log time {timestamp} ns: cannot deserialize '
                f'{len(data)} bytes as {msgtype} ({type(exc).__name__}: {exc})')
         raise ReplayError(msg) from exc

@@ -32,6 +32,8 @@ from ..visualization import colourize_depth, colourize_disparity, colourize_unce
 
 UNMATCHED_IMAGE = 'unmatched_image'
 TIME_JUMP = 'time_jump_backwards'
+#: Skipped-set messages kept in the report (the counts are always complete).
+MAX_WARNINGS = 20
 
 
 def output_topic(namespace: str, name: str) -> str:
@@ -89,7 +91,8 @@ class _Replay:
             result = self.processor.process_set(synced)
         except InputError as exc:
             report.count_skip(exc.reason.value)
-            report.warnings.append(f'set at stamp {synced.stamp_ns} ns skipped: {exc}')
+            if len(report.warnings) < MAX_WARNINGS:
+                report.warnings.append(f'set at stamp {synced.stamp_ns} ns skipped: {exc}')
             return
         for issue in result.issues:
             report.count_issue(issue.reason.value)
