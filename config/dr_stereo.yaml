@@ -1,7 +1,7 @@
 # Defaults of dr_stereo_node (see dr_stereo_ros/processing/parameters.py for ranges).
 #   ros2 run dr_stereo_ros dr_stereo_node --ros-args --params-file config/dr_stereo.yaml
 # dr-stereo-replay reads the same file (--params-file).
-dr_stereo_node:
+/**/dr_stereo_node:  # in any namespace (a bare "dr_stereo_node:" only matches /dr_stereo_node)
   ros__parameters:
     # --- model (read-only: a change needs a restart) ---
     checkpoint: ''          # empty = bundled weights (random lite network + warning if none)
