@@ -7,6 +7,8 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
+from ..processing.depth import depth_from_disparity
+
 
 @dataclass(frozen=True)
 class StereoCalibration:
@@ -80,11 +82,11 @@ class StereoCalibration:
 
         :param disparity: (H, W) disparity in px; non-finite marks invalid pixels.
         """
-        d = np.asarray(disparity, np.float64) + self.doffs
-        with np.errstate(divide='ignore', invalid='ignore'):
-            depth = self.fx * self.baseline / d
-        depth[~np.isfinite(d) | (d <= 0)] = np.nan
-        return depth.astype(np.float32)
+        depth = depth_from_disparity(disparity, self.fx, self.baseline,
+                                     principal_offset=self.cx_left - self.cx_right)
+        # Ground truth has no 'out of range': REP 117's +/-Inf become undefined here.
+        depth[~np.isfinite(depth)] = np.nan
+        return depth
 
     def scaled(self, factor: float) -> 'StereoCalibration':
         """
