@@ -15,6 +15,7 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.processing.errors import Reason
 from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
 from dr_stereo_ros.processing.processor import Output
@@ -381,8 +382,12 @@ def test_drops_counted_when_inputs_outpace_inference(ros):
     values = {kv.key: kv.value for kv in status.values}
     assert int(values['sets_dropped']) >= dropped
     assert values['device'] == 'cpu' and values['precision'] == 'fp32'
-    assert values['weights'] == 'random initialisation'
-    assert status.level == DiagnosticStatus.WARN and 'random weights' in status.message
+    if BUNDLED_WEIGHTS.is_file():  # the node runs the shipped weights
+        assert values['weights'] == str(BUNDLED_WEIGHTS)
+        assert 'random weights' not in status.message
+    else:
+        assert values['weights'] == 'random initialisation'
+        assert status.level == DiagnosticStatus.WARN and 'random weights' in status.message
     assert int(values['bad_input.size_mismatch']) == node.bad_input_counts()['size_mismatch']
     for key in ('input_rate_hz.left/image_rect', 'output_rate_hz', 'latency_ms.mean'):
         assert math.isfinite(float(values[key])), key
@@ -470,7 +475,11 @@ def test_console_entry_point_with_params_file(tmp_path):
     reader.join(5)
     log = ''.join(lines)
     assert '3 iterations, downscale 0.5' in log
-    assert 'RANDOMLY INITIALISED' in log and 'Traceback' not in log
+    assert 'Traceback' not in log
+    if BUNDLED_WEIGHTS.is_file():
+        assert 'dr_stereo_lite.pt' in log and 'RANDOMLY INITIALISED' not in log
+    else:
+        assert 'RANDOMLY INITIALISED' in log
 
 
 def test_unusable_configuration_fails_at_start(ros):
