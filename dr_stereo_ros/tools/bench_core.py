@@ -1,0 +1,425 @@
+"""
+The benchmark run: every variant and OpenCV SGBM timed side by side, round-robin.
+
+Machines here are shared and noisy, so no variant runs its repeats back to back:
+each round calls every row once (starting one row later each round), and a row
+with fewer repeats (the slow random-init ``paper`` network) is spread evenly
+over the rounds. Drifts in the machine's speed then hit every row alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import os
+import platform
+import sys
+import time
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from .bench_data import bench_image, BenchImage
+from .bench_stats import gemm_gflops, latency_stats
+from .bench_variants import build_estimator, ModelSource, uncompiled, Variant
+from ..evaluation.metrics import disparity_metrics
+from ..evaluation.motorcycle import load_motorcycle
+from ..evaluation.sgbm import SGBMBaseline, SGBMConfig
+from ..inference import StereoEstimator
+
+SCHEMA = 'dr_stereo_bench/1'
+ACCURACY_KEYS = ('epe', 'bad1', 'bad2', 'bad3', 'd1', 'density')
+#: The issue's targets for the default settings (issue 6).
+TARGET_TIME_RATIO = 3.0
+TARGET_BAD2_POINTS = 2.0
+
+
+@dataclass(frozen=True)
+class ModelPlan:
+    """
+    The variants of one network.
+
+    :ivar source: weights and architecture.
+    :ivar variants: settings timed for it.
+    :ivar repeats: timed calls per row, or None for :attr:`BenchSettings.repeats`.
+    """
+
+    source: ModelSource
+    variants: Tuple[Variant, ...]
+    repeats: Optional[int] = None
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """
+    What one benchmark run measures.
+
+    :ivar plans: the networks and their variants.
+    :ivar sizes: image size specs (see :mod:`.bench_data`).
+    :ivar repeats: timed calls per row (SGBM included).
+    :ivar warmup: untimed calls per row first (a compiled row always gets one).
+    :ivar device: torch device, or None for the estimator's default ('auto').
+    :ivar sgbm: the baseline's settings.
+    :ivar gemm_size: side of the square matrix product that measures the peak.
+    :ivar count_flops: count the network's FLOPs (two extra short runs per size).
+    """
+
+    plans: Tuple[ModelPlan, ...]
+    sizes: Tuple[str, ...] = ('motorcycle', '640x480')
+    repeats: int = 10
+    warmup: int = 1
+    device: Optional[str] = None
+    sgbm: SGBMConfig = field(default_factory=SGBMConfig)
+    gemm_size: int = 2048
+    count_flops: bool = True
+
+    def __post_init__(self) -> None:
+        """Reject empty or impossible settings."""
+        if not self.plans or not self.sizes:
+            msg = 'need at least one model plan and one size'
+            raise ValueError(msg)
+        repeats = [self.repeats] + [p.repeats for p in self.plans if p.repeats is not None]
+        if min(repeats) < 1 or self.warmup < 0 or self.gemm_size < 1:
+            msg = 'repeats and gemm_size must be >= 1 and warmup >= 0'
+            raise ValueError(msg)
+
+
+@dataclass
+class _Row:
+    """A timed row while the run is in progress (mutable, internal)."""
+
+    kind: str
+    image: BenchImage
+    call: Callable[[], Any]
+    repeats: int
+    source: Optional[ModelSource] = None
+    variant: Optional[Variant] = None
+    estimator: Optional[StereoEstimator] = None
+    times_ms: List[float] = field(default_factory=list)
+    network_ms: List[float] = field(default_factory=list)
+    accuracy: Optional[Dict[str, float]] = None
+    rounds: frozenset = frozenset()
+
+
+def run_benchmark(settings: BenchSettings,
+                  log: Callable[[str], None] = lambda line: None) -> Dict[str, Any]:
+    """
+    Run the whole benchmark and return its JSON-ready result.
+
+    Layout: ``schema``, ``settings``, ``machine``, ``peak_gflops`` (best matmul
+    GFLOP/s per precision, measured before and after the timed rounds),
+    ``images``, ``rows`` (one per network variant and size, and one SGBM row per
+    size), ``unavailable`` (variants that could not run, with the reason) and
+    ``summary`` (the default settings against the issue's targets, or None).
+
+    :param settings: what to measure.
+    :param log: receives progress lines.
+    :raises FileNotFoundError: when bundled weights or a checkpoint are missing.
+    """
+    pair = load_motorcycle()
+    images = [bench_image(spec, pair) for spec in settings.sizes]
+    device = torch.device(settings.device or ('cuda' if torch.cuda.is_available() else 'cpu'))
+    log(f'matmul peak ({settings.gemm_size}^2) ...')
+    peak_before = measure_peak(settings.gemm_size, device)
+    sgbm = SGBMBaseline(settings.sgbm)
+    rows: List[_Row] = []
+    unavailable: List[Dict[str, str]] = []
+    for image in images:
+        rows.append(_Row('sgbm', image, _sgbm_call(sgbm, image), settings.repeats))
+    for plan in settings.plans:
+        for image in images:
+            for variant in plan.variants:
+                estimator = build_estimator(plan.source, variant, settings.device)
+                rows.append(_Row('model', image, _model_call(estimator, image),
+                                 plan.repeats or settings.repeats, plan.source, variant,
+                                 estimator))
+    log(f'{len(rows)} rows; warm-up ...')
+    rows = [row for row in rows if _warm_up(row, settings.warmup, unavailable, log)]
+    _schedule(rows)
+    total_rounds = max(row.repeats for row in rows)
+    for round_index in range(total_rounds):
+        log(f'round {round_index + 1}/{total_rounds}')
+        shift = round_index % len(rows)
+        for row in rows[shift:] + rows[:shift]:
+            if round_index in row.rounds:
+                _timed_call(row)
+    peak_after = measure_peak(settings.gemm_size, device)
+    peak = {key: max(peak_before[key], peak_after[key]) for key in peak_before}
+    flops = _FlopCache(settings.device) if settings.count_flops else None
+    if flops is not None:
+        log('counting FLOPs ...')
+    result_rows = [_row_result(row, rows, peak, flops) for row in rows]
+    result = {
+        'schema': SCHEMA,
+        'settings': _settings_dict(settings),
+        'machine': machine_info(device),
+        'peak_gflops': {'best': peak, 'before': peak_before, 'after': peak_after,
+                        'matrix_size': settings.gemm_size},
+        'images': [{'name': im.name, 'method': im.method, 'height': im.size[0],
+                    'width': im.size[1], 'ground_truth': im.has_ground_truth}
+                   for im in images],
+        'rows': result_rows,
+        'unavailable': unavailable,
+    }
+    result['summary'] = summarize_targets(result_rows)
+    return result
+
+
+def measure_peak(size: int, device: torch.device) -> Dict[str, float]:
+    """
+    Return the best matmul GFLOP/s per precision on ``device``.
+
+    :param size: matrix side.
+    :param device: where the products run.
+    """
+    peak = {'fp32': gemm_gflops(size, torch.float32, device),
+            'bf16': gemm_gflops(size, torch.bfloat16, device)}
+    if device.type == 'cuda':
+        peak['fp16'] = gemm_gflops(size, torch.float16, device)
+    return peak
+
+
+def machine_info(device: torch.device) -> Dict[str, Any]:
+    """Return what the times depend on: CPU, threads, library versions, device."""
+    cpu = platform.processor() or platform.machine()
+    flags: List[str] = []
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as stream:
+            for line in stream:
+                if line.startswith('model name') and ':' in line:
+                    cpu = line.split(':', 1)[1].strip()
+                elif line.startswith('flags') and ':' in line:
+                    flags = line.split(':', 1)[1].split()
+                    break
+    except OSError:
+        pass
+    info = {
+        'cpu': cpu, 'cpu_count': os.cpu_count(),
+        'amx': sorted(f for f in flags if f.startswith('amx')),
+        'torch_threads': torch.get_num_threads(), 'opencv_threads': cv2.getNumThreads(),
+        'omp_num_threads': os.environ.get('OMP_NUM_THREADS'),
+        'torch': torch.__version__, 'opencv': cv2.__version__, 'numpy': np.__version__,
+        'python': sys.version.split()[0], 'device': str(device),
+        'mkldnn': bool(torch.backends.mkldnn.is_available()),
+    }
+    if device.type == 'cuda':
+        info['gpu'] = torch.cuda.get_device_name(device)
+    return info
+
+
+def _sgbm_call(sgbm: SGBMBaseline, image: BenchImage) -> Callable[[], Any]:
+    return lambda: sgbm.compute(image.left, image.right)
+
+
+def _model_call(estimator: StereoEstimator, image: BenchImage) -> Callable[[], Any]:
+    return lambda: estimator.estimate(image.left, image.right)
+
+
+def _warm_up(row: _Row, warmup: int, unavailable: List[Dict[str, str]],
+             log: Callable[[str], None]) -> bool:
+    """Run the untimed calls; return False (and record why) when a compile fails."""
+    calls = max(warmup, 1) if row.variant is not None and row.variant.compiled else warmup
+    try:
+        for _ in range(calls):
+            row.call()
+    except Exception as exc:  # inductor fails in many ways (no compiler, codegen, ...)
+        if row.variant is None or not row.variant.compiled:
+            raise
+        reason = failure_reason(exc)
+        unavailable.append({'preset': row.source.preset, 'variant': row.variant.name,
+                            'size': row.image.name, 'reason': f'unavailable: {reason}'})
+        log(f'{row.source.preset} {row.variant.name} {row.image.name}: unavailable: {reason}')
+        return False
+    return True
+
+
+def failure_reason(exc: BaseException) -> str:
+    """Return 'Type: first line of the message' (at most 200 characters of it)."""
+    lines = str(exc).strip().splitlines()
+    return f'{type(exc).__name__}: {lines[0][:200]}' if lines else type(exc).__name__
+
+
+def _schedule(rows: Sequence[_Row]) -> None:
+    """Give each row its rounds: all of them, or ``repeats`` spread evenly."""
+    total = max(row.repeats for row in rows)
+    for row in rows:
+        row.rounds = frozenset(int(i * total / row.repeats) for i in range(row.repeats))
+
+
+def _timed_call(row: _Row) -> None:
+    t0 = time.perf_counter()
+    output = row.call()
+    row.times_ms.append(1e3 * (time.perf_counter() - t0))
+    if row.kind == 'model':
+        row.network_ms.append(float(output.timings['network']))
+        disparity = output.disparity
+    else:
+        disparity = output
+    if row.accuracy is None and row.image.has_ground_truth and (
+            row.kind == 'sgbm' or row.source.trained):
+        row.accuracy = disparity_metrics(disparity, row.image.disparity, row.image.valid)
+
+
+class _FlopCache:
+    """FLOPs of the network per (weights, size, downscale): base + per update."""
+
+    def __init__(self, device: Optional[str]) -> None:
+        self._device = device
+        self._cache: Dict[Tuple[ModelSource, str, float], Tuple[float, float]] = {}
+
+    def gflops(self, source: ModelSource, image: BenchImage, downscale: float,
+               iterations: int) -> float:
+        key = (source, image.name, downscale)
+        if key not in self._cache:
+            self._cache[key] = count_gflops_per_update(source, image, downscale, self._device)
+        base, per_update = self._cache[key]
+        return base + iterations * per_update
+
+
+def count_gflops_per_update(source: ModelSource, image: BenchImage, downscale: float,
+                            device: Optional[str] = None) -> Tuple[float, float]:
+    """
+    Return (GFLOPs without updates, GFLOPs per GRU update) of one pair.
+
+    ``FlopCounterMode`` counts the convolutions and matrix products (2 FLOPs per
+    multiply-add; elementwise work is not counted) of a run with 1 and with 2
+    updates; every update runs the same layers on the same sizes, so the cost of
+    N updates is ``base + N * per_update``.
+
+    :param source: the network.
+    :param image: the input pair.
+    :param downscale: the network's input scale.
+    :param device: torch device, or None for the default.
+    """
+    estimator = build_estimator(source, Variant(precision='fp32', iterations=1,
+                                                downscale=downscale), device)
+    counts = []
+    for iterations in (1, 2):
+        estimator.iterations = iterations
+        counts.append(count_gflops(estimator, image))
+    per_update = counts[1] - counts[0]
+    return counts[0] - per_update, per_update
+
+
+def count_gflops(estimator: StereoEstimator, image: BenchImage) -> float:
+    """
+    Return the GFLOPs ``FlopCounterMode`` counts in one :meth:`estimate` call.
+
+    :param estimator: an estimator (a compiled network is counted uncompiled).
+    :param image: the input pair.
+    """
+    compiled = estimator.model
+    estimator.model = uncompiled(compiled)
+    try:
+        with FlopCounterMode(display=False) as counter:
+            estimator.estimate(image.left, image.right)
+    finally:
+        estimator.model = compiled
+    return counter.get_total_flops() / 1e9
+
+
+def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
+                flops: Optional[_FlopCache]) -> Dict[str, Any]:
+    stats = latency_stats(row.times_ms)
+    sgbm = next(r for r in rows if r.kind == 'sgbm' and r.image is row.image)
+    sgbm_median = latency_stats(sgbm.times_ms).median_ms
+    out: Dict[str, Any] = {
+        'kind': row.kind, 'size': row.image.name, **stats.to_dict(),
+        'x_sgbm': stats.median_ms / sgbm_median,
+        'times_ms': [round(t, 3) for t in row.times_ms],
+        'accuracy': row.accuracy,
+    }
+    if row.kind == 'sgbm':
+        out.update({'preset': 'sgbm', 'variant': 'sgbm', 'weights': None,
+                    'precision': None, 'iterations': None, 'downscale': None,
+                    'channels_last': False, 'compiled': False, 'network_median_ms': None,
+                    'accuracy_na': None if row.accuracy is not None else 'no ground truth',
+                    'gflops': None, 'gflops_per_s': None, 'peak_fraction': None})
+        return out
+    estimator = row.estimator
+    out.update({
+        'preset': row.source.preset, 'variant': row.variant.name,
+        'weights': row.source.weights, 'precision': estimator.precision,
+        'iterations': estimator.iterations, 'downscale': estimator.downscale,
+        'channels_last': row.variant.channels_last, 'compiled': row.variant.compiled,
+        'network_median_ms': latency_stats(row.network_ms).median_ms,
+        'accuracy_na': None if row.accuracy is not None else (
+            'random init' if not row.source.trained else 'no ground truth'),
+        'gflops': None, 'gflops_per_s': None, 'peak_fraction': None,
+    })
+    if flops is not None:
+        gflops = flops.gflops(row.source, row.image, estimator.downscale,
+                              estimator.iterations)
+        rate = gflops / (stats.median_ms / 1e3)
+        out.update({'gflops': gflops, 'gflops_per_s': rate,
+                    'peak_fraction': rate / peak[estimator.precision]
+                    if estimator.precision in peak else None})
+    return out
+
+
+def summarize_targets(rows: Sequence[Dict[str, Any]], preset: str = 'lite',
+                      size: Optional[str] = None) -> Optional[Dict[str, Any]]:
+    """
+    Compare the default settings with SGBM and the most accurate variant.
+
+    The issue's targets: the default ``from_pretrained()`` settings within
+    :data:`TARGET_TIME_RATIO` x SGBM's time, with a bad-2 below SGBM's and within
+    :data:`TARGET_BAD2_POINTS` percentage points of the most accurate variant.
+
+    :param rows: the result rows.
+    :param preset: the network whose default is judged.
+    :param size: the image size it is judged on (default: 'motorcycle' when
+        measured, else the first size with ground truth, else the first size).
+    :return: None when the rows lack the default variant or SGBM at ``size``.
+    """
+    if size is None:
+        sizes = [r['size'] for r in rows if r['kind'] == 'sgbm']
+        scored = [r['size'] for r in rows if r['kind'] == 'sgbm' and r['accuracy']]
+        size = 'motorcycle' if 'motorcycle' in sizes else (scored or sizes or [None])[0]
+    default = next((r for r in rows if r['kind'] == 'model' and r['preset'] == preset
+                    and r['variant'] == 'default' and r['size'] == size), None)
+    sgbm = next((r for r in rows if r['kind'] == 'sgbm' and r['size'] == size), None)
+    if default is None or sgbm is None:
+        return None
+    summary: Dict[str, Any] = {
+        'preset': preset, 'size': size, 'weights': default['weights'],
+        'precision': default['precision'], 'iterations': default['iterations'],
+        'downscale': default['downscale'], 'median_ms': default['median_ms'],
+        'sgbm_median_ms': sgbm['median_ms'], 'x_sgbm': default['x_sgbm'],
+        'time_ok': default['x_sgbm'] <= TARGET_TIME_RATIO,
+        'bad2': None, 'sgbm_bad2': None, 'best_variant': None, 'best_bad2': None,
+        'beats_sgbm': None, 'points_from_best': None, 'accuracy_ok': None,
+    }
+    if default['accuracy'] is None or sgbm['accuracy'] is None:
+        return summary
+    scored = [r for r in rows if r['kind'] == 'model' and r['preset'] == preset
+              and r['size'] == size and r['accuracy'] is not None]
+    best = min(scored, key=lambda r: r['accuracy']['bad2'])
+    bad2, sgbm_bad2 = default['accuracy']['bad2'], sgbm['accuracy']['bad2']
+    points = 100.0 * (bad2 - best['accuracy']['bad2'])
+    summary.update({
+        'bad2': bad2, 'sgbm_bad2': sgbm_bad2, 'best_variant': best['variant'],
+        'best_bad2': best['accuracy']['bad2'], 'beats_sgbm': bad2 < sgbm_bad2,
+        'points_from_best': points, 'accuracy_ok': bad2 < sgbm_bad2 and
+        points <= TARGET_BAD2_POINTS,
+    })
+    return summary
+
+
+def _settings_dict(settings: BenchSettings) -> Dict[str, Any]:
+    return {
+        'sizes': list(settings.sizes), 'repeats': settings.repeats,
+        'warmup': settings.warmup, 'device': settings.device,
+        'gemm_size': settings.gemm_size, 'count_flops': settings.count_flops,
+        'sgbm': {'description': SGBMBaseline(settings.sgbm).describe(),
+                 'num_disparities': settings.sgbm.search_range,
+                 'block_size': settings.sgbm.block_size, 'mode': settings.sgbm.mode},
+        'plans': [{'preset': p.source.preset, 'weights': p.source.weights,
+                   'repeats': p.repeats or settings.repeats,
+                   'variants': [v.name for v in p.variants]} for p in settings.plans],
+        'order': 'round-robin: each round calls every row once, starting one row later',
+        'flops': 'FlopCounterMode (convolutions and matrix products, 2 per multiply-add) '
+                 'at 1 and 2 updates, linear in updates',
+    }

@@ -1,0 +1,120 @@
+"""Latency statistics and the matmul peak of the benchmark."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+import time
+from typing import Any, Dict, Sequence
+
+import numpy as np
+import torch
+
+
+@dataclass(frozen=True)
+class LatencyStats:
+    """
+    Summary of repeated wall times.
+
+    :ivar count: number of timed calls.
+    :ivar median_ms: median wall time.
+    :ivar p90_ms: 90th percentile (linear interpolation between samples).
+    :ivar mean_ms: mean wall time.
+    :ivar min_ms: fastest call.
+    :ivar pairs_per_s: sequential throughput, ``count / total seconds``.
+    """
+
+    count: int
+    median_ms: float
+    p90_ms: float
+    mean_ms: float
+    min_ms: float
+    pairs_per_s: float
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Return the plain-dict form (JSON-ready)."""
+        return asdict(self)
+
+
+def median(values: Sequence[float]) -> float:
+    """
+    Return the median of ``values``.
+
+    :param values: at least one number.
+    :raises ValueError: when ``values`` is empty.
+    """
+    return percentile(values, 50.0)
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """
+    Return the ``q``-th percentile of ``values`` (linear interpolation, as numpy).
+
+    :param values: at least one number.
+    :param q: percentile in [0, 100].
+    :raises ValueError: when ``values`` is empty or ``q`` is out of range.
+    """
+    data = np.asarray(values, dtype=np.float64)
+    if data.size == 0:
+        msg = 'need at least one value'
+        raise ValueError(msg)
+    if not 0.0 <= q <= 100.0:
+        msg = f'percentile must be in [0, 100], got {q}'
+        raise ValueError(msg)
+    return float(np.percentile(data, q))
+
+
+def latency_stats(times_ms: Sequence[float]) -> LatencyStats:
+    """
+    Summarise wall times in milliseconds.
+
+    :param times_ms: one wall time per timed call.
+    :raises ValueError: when ``times_ms`` is empty or holds a non-positive time.
+    """
+    data = np.asarray(times_ms, dtype=np.float64)
+    if data.size == 0:
+        msg = 'need at least one time'
+        raise ValueError(msg)
+    if not np.all(data > 0):
+        msg = f'times must be > 0 ms, got {data.min()}'
+        raise ValueError(msg)
+    return LatencyStats(count=int(data.size), median_ms=median(data),
+                        p90_ms=percentile(data, 90.0), mean_ms=float(data.mean()),
+                        min_ms=float(data.min()), pairs_per_s=float(1e3 * data.size / data.sum()))
+
+
+def gemm_gflops(size: int, dtype: torch.dtype, device: torch.device, *,
+                repeats: int = 5, warmup: int = 2) -> float:
+    """
+    Return the best GFLOP/s of a ``size`` x ``size`` matrix product in ``dtype``.
+
+    The best of ``repeats`` calls is the machine's attainable peak for this shape
+    (2 * size^3 floating-point operations per call).
+
+    :param size: matrix side.
+    :param dtype: element type (torch.float32, torch.bfloat16, torch.float16).
+    :param device: where the product runs.
+    :param repeats: timed calls.
+    :param warmup: untimed calls first.
+    :raises ValueError: for a size or repeats below 1.
+    """
+    if size < 1 or repeats < 1:
+        msg = f'size and repeats must be >= 1, got {size} and {repeats}'
+        raise ValueError(msg)
+    generator = torch.Generator().manual_seed(0)
+    a = torch.randn(size, size, generator=generator).to(device=device, dtype=dtype)
+    b = torch.randn(size, size, generator=generator).to(device=device, dtype=dtype)
+    best = float('inf')
+    with torch.inference_mode():
+        for index in range(warmup + repeats):
+            _synchronize(device)
+            t0 = time.perf_counter()
+            torch.matmul(a, b)
+            _synchronize(device)
+            if index >= warmup:
+                best = min(best, time.perf_counter() - t0)
+    return 2.0 * size ** 3 / best / 1e9
+
+
+def _synchronize(device: torch.device) -> None:
+    if device.type == 'cuda':
+        torch.cuda.synchronize(device)

@@ -1,0 +1,263 @@
+"""
+Benchmark variants: how a :class:`StereoEstimator` is configured for one timed row.
+
+A variant is written as tokens joined by ``+``:
+
+- ``default``: nothing overridden (exactly ``StereoEstimator.from_pretrained()``);
+- ``fp32`` / ``bf16`` / ``fp16`` / ``auto``: the estimator's precision (autocast);
+- ``itN``: N GRU updates instead of the config's ``valid_iters``;
+- ``dsX``: run the network on the images resized by X (outputs at input size);
+- ``cl``: channels_last memory format for the 2-D (de)convolutions (the 3-D cost
+  aggregation keeps its layout: channels_last is a rank-4 format);
+- ``compile``: ``torch.compile`` of the network (inductor; may be unavailable).
+
+e.g. ``bf16+ds0.5+it6``. Tokens not given keep the estimator's defaults.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple
+
+import torch
+from torch import nn
+
+from ..inference import StereoEstimator
+from ..inference.devices import PRECISIONS
+from ..model import DRStereoConfig
+
+#: Variants timed for a model with weights (the accuracy of each is measured too).
+DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+it16', 'bf16', 'bf16+cl', 'fp32+it4',
+                    'fp32+ds0.5', 'bf16+it4', 'bf16+ds0.5', 'bf16+it6+ds0.5')
+#: Variants timed for a random-init ``paper`` network (slow: keep the list short).
+PAPER_VARIANTS = ('fp32', 'bf16', 'bf16+ds0.5')
+#: Added to each preset's list by ``--compile``.
+COMPILE_VARIANTS = ('fp32+compile', 'bf16+compile')
+_CONV_2D = (nn.Conv2d, nn.ConvTranspose2d)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """
+    One estimator configuration.
+
+    :ivar precision: 'auto', 'fp32', 'bf16', 'fp16', or None for the default.
+    :ivar iterations: GRU updates, or None for the config's ``valid_iters``.
+    :ivar downscale: network input scale in (0, 1], or None for the default (1).
+    :ivar channels_last: 2-D convolution weights in channels_last format.
+    :ivar compiled: wrap the network in ``torch.compile``.
+    """
+
+    precision: Optional[str] = None
+    iterations: Optional[int] = None
+    downscale: Optional[float] = None
+    channels_last: bool = False
+    compiled: bool = False
+
+    def __post_init__(self) -> None:
+        """Reject values the estimator would refuse, at construction."""
+        if self.precision is not None and self.precision not in PRECISIONS:
+            msg = f'unknown precision {self.precision!r}; choose one of {PRECISIONS}'
+            raise ValueError(msg)
+        if self.iterations is not None and self.iterations < 1:
+            msg = f'iterations must be >= 1, got {self.iterations}'
+            raise ValueError(msg)
+        if self.downscale is not None and not 0.0 < self.downscale <= 1.0:
+            msg = f'downscale must be in (0, 1], got {self.downscale}'
+            raise ValueError(msg)
+
+    @property
+    def name(self) -> str:
+        """Return the canonical spec (``parse_variant(v.name) == v``)."""
+        tokens = []
+        if self.precision is not None:
+            tokens.append(self.precision)
+        if self.iterations is not None:
+            tokens.append(f'it{self.iterations}')
+        if self.downscale is not None:
+            tokens.append(f'ds{self.downscale:g}')
+        if self.channels_last:
+            tokens.append('cl')
+        if self.compiled:
+            tokens.append('compile')
+        return '+'.join(tokens) or 'default'
+
+    def estimator_kwargs(self) -> Dict[str, Any]:
+        """Return the :class:`StereoEstimator` keyword arguments this variant sets."""
+        kwargs: Dict[str, Any] = {}
+        if self.precision is not None:
+            kwargs['precision'] = self.precision
+        if self.iterations is not None:
+            kwargs['iterations'] = self.iterations
+        if self.downscale is not None:
+            kwargs['downscale'] = self.downscale
+        return kwargs
+
+
+def parse_variant(spec: str) -> Variant:
+    """
+    Return the :class:`Variant` of a spec such as ``'bf16+ds0.5+it6'``.
+
+    :param spec: tokens joined by '+' (see the module docstring).
+    :raises ValueError: for an unknown, repeated or malformed token.
+    """
+    spec = spec.strip()
+    if spec == 'default':
+        return Variant()
+    values: Dict[str, Any] = {}
+    for token in spec.split('+'):
+        token = token.strip()
+        if token in PRECISIONS:
+            key, value = 'precision', token
+        elif token.startswith('it') and token[2:].isdigit():
+            key, value = 'iterations', int(token[2:])
+        elif token.startswith('ds'):
+            key, value = 'downscale', _parse_float(token[2:], spec)
+        elif token == 'cl':
+            key, value = 'channels_last', True
+        elif token == 'compile':
+            key, value = 'compiled', True
+        else:
+            msg = (f'unknown token {token!r} in variant {spec!r}; use default, a precision '
+                   f'{PRECISIONS}, itN, dsX, cl or compile joined by +')
+            raise ValueError(msg)
+        if key in values:
+            msg = f'variant {spec!r} sets {key} twice'
+            raise ValueError(msg)
+        values[key] = value
+    return Variant(**values)
+
+
+def parse_variants(specs: str) -> Tuple[Variant, ...]:
+    """
+    Return the variants of a comma-separated list, duplicates removed, order kept.
+
+    :param specs: e.g. ``'default,bf16,bf16+ds0.5'``.
+    :raises ValueError: for an empty list or a bad spec.
+    """
+    variants: Dict[str, Variant] = {}
+    for spec in specs.split(','):
+        if spec.strip():
+            variant = parse_variant(spec)
+            variants.setdefault(variant.name, variant)
+    if not variants:
+        msg = f'no variant in {specs!r}'
+        raise ValueError(msg)
+    return tuple(variants.values())
+
+
+def _parse_float(text: str, spec: str) -> float:
+    try:
+        return float(text)
+    except ValueError as exc:
+        msg = f'bad downscale {text!r} in variant {spec!r}; e.g. ds0.5'
+        raise ValueError(msg) from exc
+
+
+@dataclass(frozen=True)
+class ModelSource:
+    """
+    Which network a benchmark row runs.
+
+    :ivar preset: architecture name ('lite' or 'paper').
+    :ivar checkpoint: a checkpoint file; None with ``bundled`` False is a random
+        initialisation (seeded, so every variant gets the same weights).
+    :ivar bundled: the weights shipped in the package (``from_pretrained``).
+    :ivar seed: torch seed of a random initialisation.
+    """
+
+    preset: str
+    checkpoint: Optional[Path] = None
+    bundled: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        """Check the preset name and that at most one weight source is given."""
+        DRStereoConfig.preset(self.preset)
+        if self.bundled and self.checkpoint is not None:
+            msg = 'give either bundled weights or a checkpoint, not both'
+            raise ValueError(msg)
+
+    @property
+    def trained(self) -> bool:
+        """Return True when the network has weights (its accuracy means something)."""
+        return self.bundled or self.checkpoint is not None
+
+    @property
+    def weights(self) -> str:
+        """Return a short name of the weights."""
+        if self.bundled:
+            return 'bundled'
+        if self.checkpoint is not None:
+            return self.checkpoint.name
+        return 'random init'
+
+
+def build_estimator(source: ModelSource, variant: Variant,
+                    device: Optional[str] = None) -> StereoEstimator:
+    """
+    Return a fresh estimator of ``source`` configured as ``variant``.
+
+    ``compile`` wraps the network lazily: a failing compiler raises on the first
+    :meth:`~StereoEstimator.estimate`, not here.
+
+    :param source: weights and architecture.
+    :param variant: settings.
+    :param device: torch device, or None for the estimator's default ('auto').
+    :raises FileNotFoundError: when the bundled weights or the checkpoint are missing.
+    """
+    kwargs = variant.estimator_kwargs()
+    if device is not None:
+        kwargs['device'] = device
+    if source.bundled:
+        estimator = StereoEstimator.from_pretrained(**kwargs)
+    elif source.checkpoint is not None:
+        estimator = StereoEstimator(source.checkpoint, **kwargs)
+    else:
+        torch.manual_seed(source.seed)
+        estimator = StereoEstimator(None, DRStereoConfig.preset(source.preset), **kwargs)
+    if source.trained and _preset_name(estimator.config) != source.preset:
+        # A checkpoint of another architecture would be reported under a wrong name.
+        msg = (f'{source.weights} is not a {source.preset!r} network; pass it with the '
+               'matching preset')
+        raise ValueError(msg)
+    if variant.channels_last:
+        to_channels_last_2d(estimator.model)
+    if variant.compiled:
+        estimator.model = torch.compile(estimator.model)
+    return estimator
+
+
+def _preset_name(config: DRStereoConfig) -> str:
+    """Return the preset whose dimensions ``config`` has (iterations may differ)."""
+    for name in ('lite', 'paper'):
+        preset = DRStereoConfig.preset(name)
+        if config.with_overrides(train_iters=preset.train_iters,
+                                 valid_iters=preset.valid_iters) == preset:
+            return name
+    return 'custom'
+
+
+def to_channels_last_2d(model: nn.Module) -> int:
+    """
+    Put the weights of every 2-D (transposed) convolution in channels_last, in place.
+
+    ``model.to(memory_format=torch.channels_last)`` fails on the rank-5 weights of
+    the 3-D convolutions, so only the 2-D modules are converted; their outputs then
+    come out channels_last, and the layout follows the data from there.
+
+    :param model: the network.
+    :return: the number of modules converted.
+    """
+    converted = 0
+    for module in model.modules():
+        if isinstance(module, _CONV_2D):
+            module.to(memory_format=torch.channels_last)
+            converted += 1
+    return converted
+
+
+def uncompiled(model: nn.Module) -> nn.Module:
+    """Return the module ``torch.compile`` wrapped, or ``model`` itself."""
+    return getattr(model, '_orig_mod', model)

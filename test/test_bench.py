@@ -1,0 +1,228 @@
+"""dr-stereo-bench on tiny inputs: statistics, variants, result layout (no timing asserts)."""
+
+import json
+
+from dr_stereo_ros.evaluation.sgbm import SGBMConfig
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS
+from dr_stereo_ros.tools import bench
+from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops, count_gflops_per_update,
+                                            ModelPlan, run_benchmark, summarize_targets)
+from dr_stereo_ros.tools.bench_data import bench_image, parse_size
+from dr_stereo_ros.tools.bench_report import format_markdown, format_table, verdict
+from dr_stereo_ros.tools.bench_stats import latency_stats, median, percentile
+from dr_stereo_ros.tools.bench_variants import (build_estimator, ModelSource, parse_variant,
+                                                parse_variants, Variant)
+import numpy as np
+import pytest
+import torch
+
+TINY = '96x64'
+RANDOM_LITE = ModelSource('lite')
+
+
+@pytest.fixture(scope='module')
+def tiny_image():
+    """Return the 96x64 left-edge crop of Motorcycle (with its ground truth)."""
+    return bench_image(TINY)
+
+
+@pytest.fixture(scope='module')
+def tiny_result():
+    """Return a 2-round run of three random-init lite variants and SGBM."""
+    variants = (Variant(), parse_variant('bf16+it2'), parse_variant('fp32+it1+ds0.5+cl'))
+    settings = BenchSettings(plans=(ModelPlan(RANDOM_LITE, variants, repeats=1),),
+                             sizes=(TINY,), repeats=2, warmup=0, gemm_size=64,
+                             sgbm=SGBMConfig(num_disparities=64))
+    return run_benchmark(settings)
+
+
+def test_median_and_p90_of_known_lists():
+    """Median and linearly interpolated percentiles, as numpy computes them."""
+    assert median([3.0, 1.0, 2.0]) == 2.0
+    assert median([4.0, 1.0, 2.0, 3.0]) == 2.5
+    assert percentile(list(range(1, 11)), 90.0) == pytest.approx(9.1)
+    assert percentile([5.0], 90.0) == 5.0
+    stats = latency_stats([100.0, 200.0, 300.0])
+    assert (stats.count, stats.median_ms, stats.min_ms) == (3, 200.0, 100.0)
+    assert stats.p90_ms == pytest.approx(280.0)
+    assert stats.pairs_per_s == pytest.approx(3 / 0.6)
+    with pytest.raises(ValueError):
+        median([])
+    with pytest.raises(ValueError):
+        percentile([1.0], 101.0)
+    with pytest.raises(ValueError):
+        latency_stats([1.0, 0.0])
+
+
+def test_variant_specs_round_trip_and_reject_bad_tokens():
+    """Specs parse into settings and print back canonically; mistakes are errors."""
+    variant = parse_variant('bf16+ds0.5+it6')
+    assert variant == Variant(precision='bf16', iterations=6, downscale=0.5)
+    assert variant.name == 'bf16+it6+ds0.5'
+    assert parse_variant(variant.name) == variant
+    assert parse_variant('default') == Variant() and Variant().name == 'default'
+    assert parse_variant('fp32+cl+compile') == Variant('fp32', channels_last=True,
+                                                       compiled=True)
+    assert [v.name for v in parse_variants('fp32, bf16,fp32')] == ['fp32', 'bf16']
+    assert Variant().estimator_kwargs() == {}
+    for bad in ('fp64', 'bf16+fp32', 'it0', 'ds2', 'dsx', 'bf16++it4'):
+        with pytest.raises(ValueError):
+            parse_variant(bad)
+
+
+def test_sizes_are_crops_with_ground_truth_or_resizes_without():
+    """A WxH inside the pair is a crop (left edge, GT kept); a larger one a resize."""
+    assert parse_size('motorcycle') is None and parse_size('640x480') == (480, 640)
+    with pytest.raises(ValueError):
+        parse_size('640')
+    crop = bench_image('640x480')
+    assert crop.size == (480, 640) and crop.method == 'crop' and crop.has_ground_truth
+    full = bench_image('motorcycle')
+    np.testing.assert_array_equal(crop.left, full.left[10:490, :640])
+    assert crop.calibration.cy == pytest.approx(full.calibration.cy - 10)
+    big = bench_image('800x600')
+    assert big.method == 'resize' and big.size == (600, 800) and not big.has_ground_truth
+
+
+def test_variants_configure_the_estimator(tiny_image):
+    """bf16 sets the precision, dsX keeps the output at input size, cl converts 2-D convs."""
+    default = build_estimator(RANDOM_LITE, Variant(), 'cpu')
+    assert default.precision == 'fp32' and default.downscale == 1.0
+    assert default.iterations == default.config.valid_iters
+    bf16 = build_estimator(RANDOM_LITE, parse_variant('bf16+it2'), 'cpu')
+    assert bf16.precision == 'bf16' and bf16.iterations == 2
+    small = build_estimator(RANDOM_LITE, parse_variant('it1+ds0.5+cl'), 'cpu')
+    assert small.downscale == 0.5
+    result = small.estimate(tiny_image.left, tiny_image.right)
+    assert result.disparity.shape == tiny_image.size == result.uncertainty.shape
+    convs = [m for m in small.model.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert convs and all(m.weight.is_contiguous(memory_format=torch.channels_last)
+                         for m in convs)
+    conv3d = next(m for m in small.model.modules() if isinstance(m, torch.nn.Conv3d))
+    assert conv3d.weight.is_contiguous()
+    # Random init with the same seed: every variant runs the same weights.
+    for (name, a), b in zip(default.model.state_dict().items(),
+                            bf16.model.state_dict().values()):
+        assert torch.equal(a, b), name
+
+
+def test_flops_are_linear_in_updates(tiny_image):
+    """The base + N * per-update extrapolation equals a direct count at 3 updates."""
+    base, per_update = count_gflops_per_update(RANDOM_LITE, tiny_image, 1.0, 'cpu')
+    assert base > 0 and per_update > 0
+    estimator = build_estimator(RANDOM_LITE, parse_variant('fp32+it3'), 'cpu')
+    assert count_gflops(estimator, tiny_image) == pytest.approx(base + 3 * per_update,
+                                                                rel=1e-9)
+
+
+def test_run_result_layout_with_sgbm_in_the_same_run(tiny_result):
+    """Rows, SGBM, peak, FLOPs and summary are filled; the result is JSON."""
+    result = json.loads(json.dumps(tiny_result))
+    assert result['schema'] == 'dr_stereo_bench/1'
+    assert set(result['peak_gflops']['best']) >= {'fp32', 'bf16'}
+    assert result['images'] == [{'name': TINY, 'method': 'crop', 'height': 64, 'width': 96,
+                                 'ground_truth': True}]
+    rows = result['rows']
+    assert [r['kind'] for r in rows] == ['sgbm', 'model', 'model', 'model']
+    sgbm = rows[0]
+    assert sgbm['count'] == 2 and sgbm['x_sgbm'] == pytest.approx(1.0)
+    assert 0.0 <= sgbm['accuracy']['bad2'] <= 1.0 and 'density' in sgbm['accuracy']
+    models = {r['variant']: r for r in rows[1:]}
+    assert list(models) == ['default', 'bf16+it2', 'fp32+it1+ds0.5+cl']
+    assert models['bf16+it2']['precision'] == 'bf16' and models['bf16+it2']['iterations'] == 2
+    assert models['fp32+it1+ds0.5+cl']['downscale'] == 0.5
+    assert models['fp32+it1+ds0.5+cl']['channels_last'] is True
+    for row in models.values():
+        assert row['count'] == 1 and len(row['times_ms']) == 1  # paper-style spread
+        assert row['accuracy'] is None and row['accuracy_na'] == 'random init'
+        assert row['gflops'] > 0 and row['gflops_per_s'] > 0 and row['peak_fraction'] > 0
+        assert row['median_ms'] <= row['p90_ms'] and row['x_sgbm'] > 0
+    assert models['default']['gflops'] > models['fp32+it1+ds0.5+cl']['gflops']
+    summary = result['summary']
+    assert summary['size'] == TINY and summary['bad2'] is None
+    assert summary['time_ok'] == (summary['x_sgbm'] <= 3.0)
+
+
+def test_table_markdown_and_verdict_text(tiny_result):
+    """The tables list every row with N/A accuracy for random init; the verdict is one line."""
+    table = format_table(tiny_result)
+    lines = table.splitlines()
+    assert 'median ms' in lines[2] and 'bad-2 %' in lines[2] and '% peak' in lines[2]
+    body = [line for line in lines if line.strip().startswith(('sgbm', 'lite'))]
+    assert len(body) == 4 and all('N/A' in line for line in body[1:])
+    assert 'N/A' not in body[0]
+    markdown = format_markdown(tiny_result)
+    pipes = [line for line in markdown.splitlines() if line.startswith('|')]
+    assert len(pipes) == 2 + 4 and pipes[1].startswith('|---|')
+    assert 'Default StereoEstimator.from_pretrained()' in markdown
+    assert 'bad-2 N/A' in verdict(tiny_result['summary'])
+
+
+def test_targets_pass_and_fail():
+    """The verdict compares time with SGBM and bad-2 with SGBM and the best variant."""
+    def row(kind, variant, ms, bad2):
+        return {'kind': kind, 'preset': 'lite' if kind == 'model' else 'sgbm',
+                'variant': variant, 'size': 'motorcycle', 'median_ms': ms,
+                'x_sgbm': ms / 50.0, 'accuracy': {'bad2': bad2}, 'weights': 'bundled',
+                'precision': 'bf16', 'iterations': 6, 'downscale': 0.5}
+    rows = [row('sgbm', 'sgbm', 50.0, 0.18), row('model', 'default', 140.0, 0.12),
+            row('model', 'fp32+it16', 900.0, 0.105)]
+    summary = summarize_targets(rows)
+    assert summary['time_ok'] and summary['beats_sgbm'] and summary['accuracy_ok']
+    assert summary['best_variant'] == 'fp32+it16'
+    assert summary['points_from_best'] == pytest.approx(1.5)
+    assert 'FAIL' not in verdict(summary)
+    rows[1] = row('model', 'default', 200.0, 0.15)
+    summary = summarize_targets(rows)
+    assert not summary['time_ok'] and summary['beats_sgbm'] and not summary['accuracy_ok']
+    assert verdict(summary).count('FAIL') == 2
+    assert summarize_targets(rows[:1]) is None
+
+
+def test_cli_writes_json(tmp_path, capsys):
+    """dr-stereo-bench runs a tiny configuration end to end and writes its JSON."""
+    out = tmp_path / 'bench.json'
+    argv = ['--presets', 'lite', '--random-init', '--variants', 'it1', '--sizes', TINY,
+            '--repeats', '1', '--warmup', '0', '--gemm-size', '64', '--no-flops',
+            '--threads', str(torch.get_num_threads()), '--json', str(out), '--markdown']
+    assert bench.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert '| sgbm | sgbm | 96x64 |' in printed
+    result = json.loads(out.read_text())
+    assert [r['variant'] for r in result['rows']] == ['sgbm', 'it1']
+    assert result['rows'][1]['gflops'] is None
+    with pytest.raises(SystemExit):
+        bench.main(['--presets', 'fast'])
+    with pytest.raises(SystemExit):
+        bench.main(['--variants', 'bf16+warp'])
+
+
+def test_quick_fills_only_options_not_given():
+    """--quick shrinks repeats and sizes unless they are given explicitly."""
+    args = bench.build_parser().parse_args(['--quick', '--repeats', '4'])
+    options = bench.resolve_options(args)
+    assert options['repeats'] == 4 and options['warmup'] == 0 and options['sizes'] == '128x96'
+    options = bench.resolve_options(bench.build_parser().parse_args([]))
+    assert options['repeats'] == 10 and options['sizes'] == 'motorcycle,640x480'
+
+
+def test_node_settings_map_to_parameters():
+    """A node variant becomes node parameters; layout/compile options are refused."""
+    from dr_stereo_ros.tools.bench_node import node_parameters, NodeBenchSettings
+    values = node_parameters(NodeBenchSettings(variant=parse_variant('bf16+it6+ds0.5')))
+    assert values == {'checkpoint': '', 'device': 'auto', 'precision': 'bf16',
+                      'iterations': 6, 'downscale': 0.5}
+    with pytest.raises(ValueError):
+        NodeBenchSettings(variant=parse_variant('bf16+cl'))
+
+
+@pytest.mark.skipif(not BUNDLED_WEIGHTS.is_file(), reason='bundled weights not installed')
+def test_bundled_weights_get_an_accuracy():
+    """With weights, every model row on a pair with GT carries bad-2, EPE and density."""
+    settings = BenchSettings(plans=(ModelPlan(ModelSource('lite', bundled=True),
+                                              (parse_variant('it1'),)),),
+                             sizes=(TINY,), repeats=1, warmup=0, gemm_size=64,
+                             count_flops=False)
+    rows = run_benchmark(settings)['rows']
+    assert rows[1]['weights'] == 'bundled' and rows[1]['accuracy_na'] is None
+    assert set(rows[1]['accuracy']) >= {'bad2', 'epe', 'density'}
