@@ -4,6 +4,7 @@ import json
 
 from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
+from dr_stereo_ros.inference.devices import resolve_precision
 from dr_stereo_ros.tools import bench
 from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops, count_gflops_per_update,
                                             ModelPlan, run_benchmark, summarize_targets)
@@ -87,7 +88,8 @@ def test_sizes_are_crops_with_ground_truth_or_resizes_without():
 def test_variants_configure_the_estimator(tiny_image):
     """bf16 sets the precision, dsX keeps the output at input size, cl converts 2-D convs."""
     default = build_estimator(RANDOM_LITE, Variant(), 'cpu')
-    assert default.precision == 'fp32' and default.downscale == 1.0
+    assert default.precision == resolve_precision('auto', torch.device('cpu'))
+    assert default.downscale == 1.0
     assert default.iterations == default.config.valid_iters
     bf16 = build_estimator(RANDOM_LITE, parse_variant('bf16+it2'), 'cpu')
     assert bf16.precision == 'bf16' and bf16.iterations == 2

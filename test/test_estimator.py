@@ -77,7 +77,7 @@ def test_checkpoint_loading_and_description(tmp_path):
     torch.manual_seed(5)
     model = DRStereo(DRStereoConfig.lite())
     path = save_checkpoint(tmp_path / 'w.pt', model, metadata={'steps': 1})
-    est = StereoEstimator(path, device='cpu', iterations=1)
+    est = StereoEstimator(path, device='cpu', precision='fp32', iterations=1)
     assert est.metadata == {'steps': 1}
     assert 'w.pt' in est.describe() and 'cpu' in est.describe()
     left = _image(32, 32)
@@ -89,13 +89,47 @@ def test_checkpoint_loading_and_description(tmp_path):
     assert np.allclose(direct, ref, atol=1e-5)
 
 
-def test_bf16_precision_runs_close_to_fp32():
+def test_bf16_on_cpu_casts_the_weights_once_and_stays_close_to_fp32():
     torch.manual_seed(0)
-    est = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', iterations=2)
+    model = DRStereo(DRStereoConfig.lite())
+    fp32 = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='fp32',
+                           iterations=2)
+    fp32.model.load_state_dict(model.state_dict())
+    bf16 = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='bf16',
+                           iterations=2)
+    bf16.model.load_state_dict(model.state_dict())
+    assert bf16.precision == 'bf16' and fp32.precision == 'fp32'
+    assert {p.dtype for p in bf16.model.parameters()} == {torch.bfloat16}
+    assert {p.dtype for p in fp32.model.parameters()} == {torch.float32}
     left = _image(64, 64)
     right = np.roll(left, -3, axis=1)
-    fp32 = est.estimate(left, right)
-    est.precision = 'bf16'
-    bf16 = est.estimate(left, right)
-    assert np.isfinite(bf16.disparity).all()
-    assert float(np.abs(bf16.uncertainty - fp32.uncertainty).mean()) < 0.05
+    a = fp32.estimate(left, right)
+    b = bf16.estimate(left, right)
+    assert b.disparity.dtype == np.float32 and np.isfinite(b.disparity).all()
+    assert float(np.abs(b.uncertainty - a.uncertainty).mean()) < 0.05
+    assert float(np.abs(b.disparity - a.disparity).mean()) < 0.5
+    with pytest.raises(AttributeError):
+        bf16.precision = 'fp32'  # fixed at construction: the weights were cast
+
+
+def test_auto_precision_follows_the_cpu(monkeypatch):
+    from dr_stereo_ros.inference import devices
+    cpu = torch.device('cpu')
+    monkeypatch.setattr(devices, 'cpu_has_fast_bf16', lambda: True)
+    assert devices.resolve_precision('auto', cpu) == 'bf16'
+    monkeypatch.setattr(devices, 'cpu_has_fast_bf16', lambda: False)
+    assert devices.resolve_precision('auto', cpu) == 'fp32'
+    assert devices.resolve_precision('bf16', cpu) == 'bf16'
+
+
+@pytest.mark.parametrize('flags, expected', [
+    ('fpu sse avx512f amx_bf16 amx_tile', True),
+    ('fpu sse avx512f avx512_bf16', True),
+    ('fpu sse avx2 avx512f', False),
+])
+def test_fast_bf16_is_read_from_the_cpu_flags(tmp_path, flags, expected):
+    from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
+    info = tmp_path / 'cpuinfo'
+    info.write_text(f'processor\t: 0\nflags\t\t: {flags}\n')
+    assert cpu_has_fast_bf16.__wrapped__(info) is expected
+    assert cpu_has_fast_bf16.__wrapped__(tmp_path / 'missing') is False

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+from pathlib import Path
+
 import torch
 
 PRECISIONS = ('auto', 'fp32', 'bf16', 'fp16')
+
+# CPU flags of the matrix units oneDNN uses for bf16 convolutions and matmuls.
+_FAST_BF16_FLAGS = frozenset({'amx_bf16', 'avx512_bf16'})
 
 
 def resolve_device(name: str) -> torch.device:
@@ -29,8 +35,9 @@ def resolve_precision(name: str, device: torch.device) -> str:
     """
     Return 'fp32', 'bf16' or 'fp16' for the requested precision on ``device``.
 
-    'auto' is fp32 on the CPU (the reference path) and bf16 on CUDA devices that
-    support it (fp16 otherwise). fp16 on the CPU is refused: its autocast kernels are
+    'auto' is bf16 on CPUs with bf16 matrix units (AMX or AVX512-BF16, see
+    :func:`cpu_has_fast_bf16`) and fp32 on other CPUs; on CUDA it is bf16 where the
+    device supports it, fp16 otherwise. fp16 on the CPU is refused: its kernels are
     slow and inaccurate there.
     """
     if name not in PRECISIONS:
@@ -39,8 +46,32 @@ def resolve_precision(name: str, device: torch.device) -> str:
     if name == 'auto':
         if device.type == 'cuda':
             return 'bf16' if torch.cuda.is_bf16_supported() else 'fp16'
-        return 'fp32'
+        return 'bf16' if cpu_has_fast_bf16() else 'fp32'
     if name == 'fp16' and device.type == 'cpu':
         msg = "precision 'fp16' is only supported on CUDA; use 'bf16' or 'fp32' on CPU"
         raise ValueError(msg)
     return name
+
+
+@lru_cache(maxsize=1)
+def cpu_has_fast_bf16(cpuinfo: Path = Path('/proc/cpuinfo')) -> bool:
+    """
+    Return True when this CPU has bf16 matrix units (AMX-BF16 or AVX512-BF16).
+
+    On such CPUs oneDNN runs bf16 convolutions in hardware and the whole network in
+    bf16 is markedly faster than fp32 at unchanged accuracy (``dr-stereo-bench``). The
+    flags are read from ``cpuinfo`` (Linux); elsewhere, or when PyTorch's oneDNN
+    build cannot run bf16, the answer is False and 'auto' stays fp32.
+
+    :param cpuinfo: the kernel's CPU description file.
+    """
+    if not torch.backends.mkldnn.is_available():
+        return False
+    try:
+        text = cpuinfo.read_text(errors='replace')
+    except OSError:
+        return False
+    for line in text.splitlines():
+        if line.startswith('flags'):
+            return bool(_FAST_BF16_FLAGS & set(line.partition(':')[2].split()))
+    return False

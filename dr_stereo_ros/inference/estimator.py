@@ -45,8 +45,10 @@ class StereoEstimator:
     :param config: architecture when ``checkpoint`` is None (default ``lite``); with a
         checkpoint it must match the stored architecture.
     :param device: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'.
-    :param precision: 'auto' (see :func:`~.devices.resolve_precision`), 'fp32', 'bf16'
-        or 'fp16' (CUDA only).
+    :param precision: 'auto' (see :func:`~.devices.resolve_precision`: bf16 on CPUs
+        with AMX/AVX512-BF16 and on CUDA, else fp32), 'fp32', 'bf16' or 'fp16' (CUDA
+        only). bf16 on the CPU casts the weights once and runs the whole network in
+        bf16; on CUDA, bf16/fp16 use autocast over fp32 weights.
     :param iterations: GRU updates at inference (default: the config's ``valid_iters``).
     :param downscale: run the network on the images resized by this factor (0, 1]; the
         disparity is rescaled and both maps are resized back to the input size.
@@ -64,8 +66,13 @@ class StereoEstimator:
             model = DRStereo(config or DRStereoConfig.lite())
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
         self.device = resolve_device(device)
-        self.precision = resolve_precision(precision, self.device)
+        self._precision = resolve_precision(precision, self.device)
         self.model = model.to(self.device).eval()
+        if self._precision == 'bf16' and self.device.type == 'cpu':
+            # Weights and buffers are cast once: the whole network then runs in bf16
+            # (geometry lookups, softmaxes and upsampling stay fp32, see the model),
+            # instead of autocast re-casting the weights on every call.
+            self.model.to(torch.bfloat16)
         self.iterations = iterations
         self.downscale = downscale
 
@@ -82,6 +89,11 @@ class StereoEstimator:
     def config(self) -> DRStereoConfig:
         """Architecture of the loaded network."""
         return self.model.config
+
+    @property
+    def precision(self) -> str:
+        """Numeric precision the network runs in: 'fp32', 'bf16' or 'fp16'."""
+        return self._precision
 
     @property
     def iterations(self) -> int:

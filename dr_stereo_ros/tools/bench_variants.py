@@ -4,7 +4,8 @@ Benchmark variants: how a :class:`StereoEstimator` is configured for one timed r
 A variant is written as tokens joined by ``+``:
 
 - ``default``: nothing overridden (exactly ``StereoEstimator.from_pretrained()``);
-- ``fp32`` / ``bf16`` / ``fp16`` / ``auto``: the estimator's precision (autocast);
+- ``fp32`` / ``bf16`` / ``fp16`` / ``auto``: the estimator's precision (on the CPU,
+  bf16 casts the whole network; on CUDA it is autocast);
 - ``itN``: N GRU updates instead of the config's ``valid_iters``;
 - ``dsX``: run the network on the images resized by X (outputs at input size);
 - ``cl``: channels_last memory format for the 2-D (de)convolutions (the 3-D cost
