@@ -1,6 +1,7 @@
-"""Tests of the stereo calibration read from two CameraInfos."""
+"""Tests of the stereo calibration type and of reading it from two CameraInfos."""
 
-from dr_stereo_ros.processing.camera import stereo_calibration
+from dr_stereo_ros.evaluation import pairs
+from dr_stereo_ros.processing.camera import stereo_calibration, StereoCalibration
 from dr_stereo_ros.processing.errors import InputError, Reason
 from dr_stereo_ros.processing.messages import MessageClasses
 import numpy as np
@@ -22,6 +23,63 @@ def test_motorcycle_calibration():
     assert calib.principal_offset == pytest.approx(-MOTORCYCLE_DOFFS)
     assert calib.focal_baseline == pytest.approx(MOTORCYCLE_F * MOTORCYCLE_B)
     assert (calib.width, calib.height) == (96, 64)
+
+
+def test_one_calibration_type_for_the_node_and_the_evaluation():
+    """The evaluation code re-exports the processing core's class."""
+    assert pairs.StereoCalibration is StereoCalibration
+
+
+def test_calibration_from_infos_round_trips_through_projection():
+    """P of each side rebuilt from the calibration equals the CameraInfo's P."""
+    left, right = motorcycle_infos(CLASSES, 64, 96, cx_left=50.0)
+    calib = stereo_calibration(left, right, (64, 96))
+    np.testing.assert_allclose(calib.projection('left').reshape(-1), left.p)
+    np.testing.assert_allclose(calib.projection('right').reshape(-1), right.p, rtol=1e-12)
+    assert calib.doffs == pytest.approx(MOTORCYCLE_DOFFS)
+    # Z = f * B / (d + doffs): a disparity of 100 - doffs px is f * B / 100 m.
+    depth = calib.depth_from_disparity(np.array([[100.0 - MOTORCYCLE_DOFFS, 0.0]]))
+    assert depth[0, 0] == pytest.approx(MOTORCYCLE_F * MOTORCYCLE_B / 100.0)
+    assert depth[0, 1] == pytest.approx(MOTORCYCLE_F * MOTORCYCLE_B / MOTORCYCLE_DOFFS)
+
+
+def test_calibration_values_matrices_and_scaling():
+    """K, P, f*B, the offsets, depth and a resize of a hand-made calibration."""
+    calib = StereoCalibration(fx=500.0, fy=520.0, cx_left=319.5, cx_right=339.5, cy=239.5,
+                              baseline=0.12, width=640, height=480)
+    assert calib.focal_baseline == pytest.approx(60.0)
+    assert calib.principal_offset == pytest.approx(-20.0)
+    assert calib.doffs == pytest.approx(20.0)
+    np.testing.assert_allclose(calib.intrinsics('left'),
+                               [[500, 0, 319.5], [0, 520, 239.5], [0, 0, 1]])
+    np.testing.assert_allclose(calib.projection('right'),
+                               [[500, 0, 339.5, -60.0], [0, 520, 239.5, 0], [0, 0, 1, 0]])
+    # 60 / (40 + 20) = 1 m, 60 / (10 + 20) = 2 m; d + doffs <= 0 and NaN are undefined.
+    np.testing.assert_allclose(
+        calib.depth_from_disparity(np.array([40.0, 10.0, -20.0, -30.0, np.nan])),
+        [1.0, 2.0, np.nan, np.nan, np.nan])
+    half = calib.scaled(0.5)
+    assert (half.fx, half.fy, half.baseline) == (250.0, 260.0, 0.12)
+    assert (half.cx_left, half.cx_right, half.cy) == (159.5, 169.5, 119.5)
+    assert (half.width, half.height) == (320, 240)
+    assert calib.scaled(1e-4).width == 1  # never an empty image
+    with pytest.raises(ValueError, match='factor'):
+        calib.scaled(0.0)
+    with pytest.raises(ValueError, match='side'):
+        calib.projection('middle')
+
+
+@pytest.mark.parametrize('field, value', [
+    ('fx', 0.0), ('fx', -500.0), ('fy', -520.0), ('baseline', 0.0), ('baseline', -0.1),
+    ('width', 0), ('height', 0)])
+def test_calibration_rejects_impossible_values(field, value):
+    """Construction refuses fx, fy, baseline <= 0 and an empty size with ValueError."""
+    values = {'fx': 500.0, 'fy': 500.0, 'cx_left': 10.0, 'cx_right': 10.0, 'cy': 10.0,
+              'baseline': 0.1, 'width': 20, 'height': 20}
+    values[field] = value
+    with pytest.raises(ValueError) as info:
+        StereoCalibration(**values)
+    assert not isinstance(info.value, InputError)
 
 
 def _expect(reason, left, right, size=(64, 96)):
@@ -51,6 +109,20 @@ def test_uncalibrated_and_bad_baselines():
     nan = camera_info(CLASSES, 64, 96)
     nan.p[0] = np.nan
     _expect(Reason.FX_ZERO, nan, right)
+
+
+def test_negative_focal_length_is_an_input_error():
+    """A negative fx or fy in P is fx_zero, before the calibration is built."""
+    left, right = motorcycle_infos(CLASSES, 64, 96)
+    # Both cameras mirrored with a matching P[3]: B = -P_r[3] / P_r[0] would be > 0.
+    sides = ((40.0, 0.0), (40.0 + MOTORCYCLE_DOFFS, MOTORCYCLE_F * MOTORCYCLE_B))
+    mirrored = [camera_info(CLASSES, 64, 96, fx=-MOTORCYCLE_F, cx=cx, tx=tx) for cx, tx in sides]
+    assert 'negative focal length' in _expect(Reason.FX_ZERO, *mirrored)
+    flipped = camera_info(CLASSES, 64, 96)
+    flipped.p[5] = -MOTORCYCLE_F
+    assert 'left camera_info' in _expect(Reason.FX_ZERO, flipped, right)
+    # Still an InputError when the image size is empty.
+    _expect(Reason.EMPTY_IMAGE, left, right, size=(0, 96))
 
 
 def test_not_rectified():

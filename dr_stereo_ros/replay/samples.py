@@ -25,9 +25,8 @@ from .errors import ReplayError
 from .offline import replay_bag
 from .references import read_output_images, save_reference
 from ..evaluation.motorcycle import load_motorcycle
-from ..evaluation.pairs import StereoCalibration
 from ..processing import (create_estimator, encode_compressed, HeaderData, load_parameters_file,
-                          MessageClasses, settings_from_parameters)
+                          MessageClasses, settings_from_parameters, StereoCalibration)
 from ..processing.messages import header_message, image_message
 from ..training.synthetic import render_pair, SyntheticConfig
 

@@ -15,7 +15,7 @@ from typing import Dict, Tuple, Union
 import cv2
 import numpy as np
 
-from ..evaluation.pairs import StereoCalibration
+from ..processing.camera import StereoCalibration
 
 PathLike = Union[str, Path]
 
