@@ -19,6 +19,7 @@ from typing import Any, Dict, List, Optional, Sequence
 from .evaluate import evaluate_pairs
 from .sgbm import SGBMConfig
 from .sources import DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED
+from ..help_text import doc_description
 from ..inference.devices import PRECISIONS
 from ..training.synthetic import SyntheticConfig
 
@@ -33,7 +34,7 @@ _TABLE_COLUMNS = (
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``dr-stereo-eval``."""
     parser = argparse.ArgumentParser(
-        prog='dr-stereo-eval', description=__doc__.split('\n\n')[0].strip('` \n'),
+        prog='dr-stereo-eval', description=doc_description(__doc__),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     weights = parser.add_mutually_exclusive_group()
     weights.add_argument('--checkpoint', help='dr_stereo_ros checkpoint (default: the '

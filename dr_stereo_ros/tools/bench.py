@@ -30,6 +30,7 @@ from .bench_variants import (COMPILE_VARIANTS, DEFAULT_VARIANTS, ModelSource, PA
                              parse_variant, parse_variants)
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
+from ..help_text import doc_description
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -41,7 +42,7 @@ DEFAULTS = {'repeats': 10, 'paper_repeats': 3, 'warmup': 1, 'sizes': 'motorcycle
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``dr-stereo-bench``."""
     parser = argparse.ArgumentParser(
-        prog='dr-stereo-bench', description=__doc__.split('\n\n')[0].strip('` \n'),
+        prog='dr-stereo-bench', description=doc_description(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=__doc__.split('\n\n', 1)[1])
     parser.add_argument('--presets', default='lite,paper',

@@ -18,12 +18,13 @@ from typing import List, Optional
 import torch
 
 from .trainer import TrainConfig, Trainer
+from ..help_text import doc_description
 from ..model.checkpoint import load_checkpoint, save_checkpoint
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``dr-stereo-train``."""
-    p = argparse.ArgumentParser(prog='dr-stereo-train', description=__doc__.split('\n')[1])
+    p = argparse.ArgumentParser(prog='dr-stereo-train', description=doc_description(__doc__))
     p.add_argument('--run-dir', type=Path, required=True,
                    help='run directory (checkpoints, logs); an existing run resumes')
     p.add_argument('--preset', choices=('lite', 'paper'), default='lite')
