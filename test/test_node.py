@@ -16,6 +16,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
+from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
 from dr_stereo_ros.processing.errors import Reason
 from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
 from dr_stereo_ros.processing.processor import Output
@@ -381,7 +382,9 @@ def test_drops_counted_when_inputs_outpace_inference(ros):
     (status,) = [s for s in array.status if s.name.startswith('/stereo/dr_stereo_node')]
     values = {kv.key: kv.value for kv in status.values}
     assert int(values['sets_dropped']) >= dropped
-    assert values['device'] == 'cpu' and values['precision'] == 'fp32'
+    # precision 'auto': bf16 on CPUs with bf16 matrix units, fp32 elsewhere
+    assert values['device'] == 'cpu'
+    assert values['precision'] == ('bf16' if cpu_has_fast_bf16() else 'fp32')
     if BUNDLED_WEIGHTS.is_file():  # the node runs the shipped weights
         assert values['weights'] == str(BUNDLED_WEIGHTS)
         assert 'random weights' not in status.message

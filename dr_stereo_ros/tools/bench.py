@@ -30,7 +30,7 @@ from .bench_variants import (COMPILE_VARIANTS, DEFAULT_VARIANTS, ModelSource, PA
                              parse_variant, parse_variants)
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
-from ..help_text import doc_description
+from ..help_text import doc_description, plain_text
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='dr-stereo-bench', description=doc_description(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=__doc__.split('\n\n', 1)[1])
+        epilog=plain_text(__doc__.split('\n\n', 1)[1]))
     parser.add_argument('--presets', default='lite,paper',
                         help='networks: lite (bundled weights) and/or paper (random init, '
                         'speed only)')
