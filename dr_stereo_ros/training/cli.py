@@ -101,9 +101,35 @@ def _export(run_dir: Path, target: Path) -> int:
     model, metadata = load_checkpoint(source)
     metadata['exported_from'] = str(source)
     save_checkpoint(target, model, metadata=metadata, half_precision=True)
+    # The held-out real pair is evaluated on the exported (float16) file and only
+    # recorded: the checkpoint was chosen on the synthetic validation set above.
+    metadata['motorcycle'] = _motorcycle_record(target)
+    save_checkpoint(target, model, metadata=metadata, half_precision=True)
     size_mb = target.stat().st_size / 1e6
     print(f'exported {source} -> {target} ({size_mb:.1f} MB)')
+    record = metadata['motorcycle']
+    print(f"Motorcycle (recorded, not used for selection): bad-2 {100 * record['bad2']:.1f} % "
+          f"(SGBM {100 * record['sgbm_bad2']:.1f} %), EPE {record['epe']:.2f} "
+          f"(SGBM {record['sgbm_epe']:.2f}), uncertainty AUC {record['auc']:.3f} "
+          f"(oracle {record['oracle_auc']:.3f}, random {record['random_auc']:.3f})")
     return 0
+
+
+def _motorcycle_record(weights: Path) -> dict:
+    """Return the held-out Motorcycle metrics of ``weights`` and of SGBM, same run."""
+    from ..evaluation.evaluate import evaluate_pairs
+    from ..evaluation.motorcycle import load_motorcycle
+    from ..inference import StereoEstimator
+
+    estimator = StereoEstimator(weights, device='cpu')
+    summary = evaluate_pairs(estimator, [load_motorcycle()], warmup=False)
+    ours, sgbm = summary['model'], summary['sgbm']
+    record = {key: ours[key] for key in ('epe', 'bad1', 'bad2', 'bad3', 'density', 'auc',
+                                         'oracle_auc', 'random_auc', 'pue')}
+    record.update({f'sgbm_{key}': sgbm[key] for key in ('epe', 'bad2', 'bad3', 'density')})
+    record['settings'] = estimator.describe()
+    record['command'] = 'dr-stereo-eval --pair motorcycle'
+    return record
 
 
 if __name__ == '__main__':

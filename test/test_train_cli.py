@@ -1,0 +1,30 @@
+"""``dr-stereo-train --export``: the shipped-weights file and its recorded numbers."""
+
+from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model.checkpoint import read_checkpoint, save_checkpoint
+from dr_stereo_ros.training import cli
+import pytest
+import torch
+
+
+def test_export_writes_half_precision_weights_with_motorcycle_record(tmp_path, capsys):
+    torch.manual_seed(0)
+    run = tmp_path / 'run'
+    run.mkdir()
+    save_checkpoint(run / 'best.pt', DRStereo(DRStereoConfig.lite()),
+                    metadata={'steps': 7, 'validation': {'val_bad2': 0.5}})
+    target = tmp_path / 'weights.pt'
+    assert cli.main(['--run-dir', str(run), '--export', str(target)]) == 0
+    meta = read_checkpoint(target)['metadata']
+    assert meta['steps'] == 7 and meta['exported_from'] == str(run / 'best.pt')
+    record = meta['motorcycle']
+    # SGBM's numbers do not depend on the network: the same run's baseline.
+    assert record['sgbm_bad2'] == pytest.approx(0.187, abs=0.01)
+    assert record['sgbm_density'] < 1.0 and record['density'] == 1.0
+    assert 0.0 <= record['oracle_auc'] <= record['random_auc'] <= 1.0
+    assert 'Motorcycle (recorded, not used for selection)' in capsys.readouterr().out
+
+
+def test_export_without_checkpoint_fails_with_message(tmp_path, capsys):
+    assert cli.main(['--run-dir', str(tmp_path), '--export', str(tmp_path / 'w.pt')]) == 2
+    assert 'no checkpoint' in capsys.readouterr().err
