@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--workers', type=int, default=TrainConfig.num_workers)
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--threads', type=int, default=None, help='torch CPU threads')
+    p.add_argument('--device', default='auto',
+                   help="'auto' (CUDA when available), 'cpu', 'cuda' or 'cuda:N'; a run "
+                   'may resume on another device')
     p.add_argument('--minutes', type=float, default=None,
                    help='stop (with a checkpoint) after this many minutes')
     p.add_argument('--init-from', type=Path, default=None,
@@ -67,7 +70,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         validate_every=args.validate_every, seed=args.seed, num_workers=args.workers,
         max_disparity=args.max_disparity)
     train_set, val_set, data_meta = _synthetic_data(config)
-    trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta)
+    trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta,
+                      device=args.device)
     if not trainer.resume():
         if args.init_from is not None:
             trainer.init_from_igev(args.init_from)

@@ -3,7 +3,8 @@ Training loop for DR-Stereo: AdamW + one-cycle, DR loss, bf16 autocast, exact re
 
 Data order is a pure function of the step (sample ``step * batch + j`` of a
 deterministic dataset), so resuming from a checkpoint replays exactly what an
-uninterrupted run would have seen.
+uninterrupted run would have seen. The run's device (CPU or CUDA) is not one of its
+settings: a run started on one may resume on the other.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .loss import dr_loss, DRLossConfig
+from ..inference.devices import resolve_device
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import (load_checkpoint, load_igev_checkpoint, load_weights_strict,
                                 read_checkpoint, save_checkpoint)
@@ -106,19 +108,25 @@ class Trainer:
     :param train_set: dataset whose item ``i`` is a dict with 'left', 'right'
         (3, H, W) in [0, 255], 'disparity' and 'valid' (1, H, W).
     :param val_set: optional validation dataset of the same form.
+    :param metadata: extra metadata stored in every checkpoint (e.g. the data source).
+    :param device: 'auto' (CUDA when available), 'cpu', 'cuda' or 'cuda:N'. bf16
+        autocast runs on the CPU and on CUDA devices with bf16 (others train fp32).
     """
 
     def __init__(self, config: TrainConfig, run_dir: Path, train_set: Dataset,
                  val_set: Optional[Dataset] = None,
-                 metadata: Optional[Dict[str, Any]] = None) -> None:
+                 metadata: Optional[Dict[str, Any]] = None, *, device: str = 'cpu') -> None:
         """Create model, optimiser and schedule; nothing is loaded yet."""
         self.config = config
         self.run_dir = Path(run_dir)
         self.train_set = train_set
         self.val_set = val_set
         self.metadata = dict(metadata or {})
+        self.device = resolve_device(device)
+        self.autocast_bf16 = config.precision == 'bf16' and (
+            self.device.type == 'cpu' or torch.cuda.is_bf16_supported())
         _seed_everything(config.seed)
-        self.model = DRStereo(config.model_config())
+        self.model = DRStereo(config.model_config()).to(self.device)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr,
                                            weight_decay=config.weight_decay, eps=1e-8)
@@ -166,6 +174,8 @@ class Trainer:
         self.state = TrainState(step=training['step'], best_val=training['best_val'],
                                 history=list(training.get('history', [])))
         torch.set_rng_state(training['torch_rng'])
+        if self.device.type == 'cuda' and training.get('cuda_rng') is not None:
+            torch.cuda.set_rng_state(training['cuda_rng'], self.device)
         random.setstate(_tuple_state(training['python_rng']))
         np.random.set_state(_numpy_state(training['numpy_rng']))
         self._log(f'resumed {self.last_path} at step {self.state.step}')
@@ -182,6 +192,8 @@ class Trainer:
             'optimizer': self.optimizer.state_dict(),
             'scheduler': self.scheduler.state_dict(),
             'torch_rng': torch.get_rng_state(),
+            'cuda_rng': (torch.cuda.get_rng_state(self.device)
+                         if self.device.type == 'cuda' else None),
             'python_rng': _listify(random.getstate()),
             'numpy_rng': [np_state[0], torch.from_numpy(np_state[1].astype(np.int64)),
                           int(np_state[2]), int(np_state[3]), float(np_state[4])],
@@ -208,7 +220,8 @@ class Trainer:
         loader = DataLoader(
             self.train_set, batch_size=cfg.batch_size, num_workers=cfg.num_workers,
             sampler=_StepSampler(self.state.step * cfg.batch_size, target * cfg.batch_size),
-            drop_last=True, persistent_workers=False)
+            drop_last=True, persistent_workers=False,
+            pin_memory=self.device.type == 'cuda')
         bar = _progress(self.state.step, target, progress)
         started = last_ckpt = time.monotonic()
         self.model.train()
@@ -236,9 +249,10 @@ class Trainer:
 
     def _step(self, batch: Dict[str, torch.Tensor]) -> Dict[str, float]:
         cfg = self.config
-        left, right = batch['left'], batch['right']
-        gt, valid = batch['disparity'], batch['valid']
-        with torch.autocast('cpu', dtype=torch.bfloat16, enabled=cfg.precision == 'bf16'):
+        left, right, gt, valid = (batch[key].to(self.device, non_blocking=True)
+                                  for key in ('left', 'right', 'disparity', 'valid'))
+        with torch.autocast(self.device.type, dtype=torch.bfloat16,
+                            enabled=self.autocast_bf16):
             output = self.model(left, right)
         losses = dr_loss(output, gt, valid, self.loss_config)
         self.optimizer.zero_grad(set_to_none=True)
@@ -258,7 +272,8 @@ class Trainer:
         self.model.eval()
         errors, bad2, count = 0.0, 0.0, 0.0
         for i in range(min(self.config.val_samples, len(self.val_set))):
-            item = self.val_set[i]
+            item = {key: value.to(self.device) for key, value in self.val_set[i].items()
+                    if isinstance(value, torch.Tensor)}
             out = self.model(item['left'][None], item['right'][None])
             mask = item['valid'][None].bool() & (item['disparity'][None] <
                                                  self.config.max_disparity)
