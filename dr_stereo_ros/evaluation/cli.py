@@ -34,15 +34,14 @@ _TABLE_COLUMNS = (
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``dr-stereo-eval``."""
     parser = argparse.ArgumentParser(
-        prog='dr-stereo-eval', description=doc_description(__doc__),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        prog='dr-stereo-eval', description=doc_description(__doc__))
     weights = parser.add_mutually_exclusive_group()
     weights.add_argument('--checkpoint', help='dr_stereo_ros checkpoint (default: the '
                          'bundled weights)')
     weights.add_argument('--random-init', action='store_true',
                          help='randomly initialised network (tests and timing only)')
     parser.add_argument('--preset', choices=('lite', 'paper'), default='lite',
-                        help='architecture for --random-init')
+                        help='architecture for --random-init (default: %(default)s)')
     data = parser.add_mutually_exclusive_group()
     data.add_argument('--pair', choices=('motorcycle',),
                       help='built-in pair (default: motorcycle)')
@@ -54,18 +53,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help='SceneFlow split (default: test)')
     parser.add_argument('--limit', type=int, default=None, help='evaluate at most N pairs')
     parser.add_argument('--synthetic-size', default='256x320', metavar='HxW',
-                        help='image size of the synthetic validation pairs')
+                        help='image size of the synthetic validation pairs '
+                        '(default: %(default)s)')
     parser.add_argument('--iterations', type=int, default=None,
                         help="GRU updates (default: the config's valid_iters)")
     parser.add_argument('--downscale', type=float, default=1.0,
-                        help='run the network on images resized by this factor')
-    parser.add_argument('--precision', choices=PRECISIONS, default='auto')
-    parser.add_argument('--device', default='auto', help="'auto', 'cpu', 'cuda[:N]'")
+                        help='run the network on images resized by this factor '
+                        '(default: %(default)s)')
+    parser.add_argument('--precision', choices=PRECISIONS, default='auto',
+                        help='auto: bf16 on CPUs with AMX/AVX512-BF16 and on CUDA, else fp32')
+    parser.add_argument('--device', default='auto',
+                        help="'auto' (CUDA when available), 'cpu', 'cuda[:N]'")
     parser.add_argument('--sgbm-disparities', default='auto', metavar='N|auto',
                         help='SGBM search range (auto: 64, or more if the GT needs it)')
     parser.add_argument('--no-sgbm', action='store_true', help='skip the SGBM baseline')
     parser.add_argument('--auc-threshold', type=float, default=2.0,
-                        help='bad-pixel threshold (px) of the sparsification AUC')
+                        help='bad-pixel threshold (px) of the sparsification AUC '
+                        '(default: %(default)s)')
     parser.add_argument('--no-warmup', action='store_true',
                         help='time the first network call too')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
