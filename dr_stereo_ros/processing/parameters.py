@@ -78,8 +78,9 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   'installed)', read_only=True),
     ParameterSpec('device', 'auto', "torch device: 'auto' (CUDA if available), 'cpu', "
                   "'cuda' or 'cuda:N'", read_only=True),
-    ParameterSpec('precision', 'auto', "'auto' (fp32 on CPU, bf16/fp16 on CUDA), 'fp32', "
-                  "'bf16' or 'fp16' (CUDA only)", read_only=True, choices=PRECISIONS),
+    ParameterSpec('precision', 'auto', "'auto' (bf16 on CPUs with AMX/AVX512-BF16, else "
+                  "fp32; bf16/fp16 on CUDA), 'fp32', 'bf16' or 'fp16' (CUDA only)",
+                  read_only=True, choices=PRECISIONS),
     ParameterSpec('image_transport', 'raw', "'raw' subscribes to .../image_rect "
                   "(sensor_msgs/Image), 'compressed' to .../image_rect/compressed "
                   '(sensor_msgs/CompressedImage, jpeg or png)', read_only=True,
