@@ -99,7 +99,12 @@ def test_bf16_on_cpu_casts_the_weights_once_and_stays_close_to_fp32():
                            iterations=2)
     bf16.model.load_state_dict(model.state_dict())
     assert bf16.precision == 'bf16' and fp32.precision == 'fp32'
-    assert {p.dtype for p in bf16.model.parameters()} == {torch.bfloat16}
+    norms = [m for m in bf16.model.modules()
+             if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    convs = [m for m in bf16.model.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert norms and all(m.weight.dtype == m.running_var.dtype == torch.float32
+                         for m in norms)
+    assert convs and all(m.weight.dtype == torch.bfloat16 for m in convs)
     assert {p.dtype for p in fp32.model.parameters()} == {torch.float32}
     left = _image(64, 64)
     right = np.roll(left, -3, axis=1)

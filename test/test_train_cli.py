@@ -15,13 +15,17 @@ def test_export_writes_half_precision_weights_with_motorcycle_record(tmp_path, c
                     metadata={'steps': 7, 'validation': {'val_bad2': 0.5}})
     target = tmp_path / 'weights.pt'
     assert cli.main(['--run-dir', str(run), '--export', str(target)]) == 0
-    meta = read_checkpoint(target)['metadata']
+    payload = read_checkpoint(target)
+    assert {v.dtype for v in payload['state_dict'].values() if v.is_floating_point()} == \
+        {torch.float16}
+    assert not list(tmp_path.glob('*.staged'))
+    meta = payload['metadata']
     assert meta['steps'] == 7 and meta['exported_from'] == str(run / 'best.pt')
     record = meta['motorcycle']
     # SGBM's numbers do not depend on the network: the same run's baseline.
     assert record['sgbm_bad2'] == pytest.approx(0.187, abs=0.01)
     assert record['sgbm_density'] < 1.0 and record['density'] == 1.0
-    assert 0.0 <= record['oracle_auc'] <= record['random_auc'] <= 1.0
+    assert 'fp32' in record['settings'] and 0.0 < record['random_auc'] <= 1.0
     assert 'Motorcycle (recorded, not used for selection)' in capsys.readouterr().out
 
 

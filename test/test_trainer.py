@@ -72,5 +72,9 @@ def test_resume_refuses_a_run_with_other_settings(tmp_path):
     data = ShiftedTextures()
     Trainer(_config(), tmp_path, data).train(max_steps=1, progress=False)
     other = Trainer(_config(lr=5e-4), tmp_path, data)
-    with pytest.raises(ValueError, match='different settings'):
+    with pytest.raises(ValueError, match=r'different settings \(lr 0.001 -> 0.0005\)'):
         other.resume()
+    # Worker count and checkpoint/validation intervals do not change the trajectory.
+    same = Trainer(_config(num_workers=1, checkpoint_minutes=3.0, validate_every=5),
+                   tmp_path, data)
+    assert same.resume() and same.state.step == 1

@@ -45,7 +45,9 @@ def resolve_precision(name: str, device: torch.device) -> str:
         raise ValueError(msg)
     if name == 'auto':
         if device.type == 'cuda':
-            return 'bf16' if torch.cuda.is_bf16_supported() else 'fp16'
+            with torch.cuda.device(device):
+                native = torch.cuda.is_bf16_supported(including_emulation=False)
+            return 'bf16' if native else 'fp16'
         return 'bf16' if cpu_has_fast_bf16() else 'fp32'
     if name == 'fp16' and device.type == 'cpu':
         msg = "precision 'fp16' is only supported on CUDA; use 'bf16' or 'fp32' on CPU"

@@ -9,6 +9,7 @@ from typing import Any, Dict, Optional, Tuple, Union
 
 import numpy as np
 import torch
+from torch import nn
 import torch.nn.functional as F
 
 from .devices import resolve_device, resolve_precision
@@ -70,9 +71,13 @@ class StereoEstimator:
         self.model = model.to(self.device).eval()
         if self._precision == 'bf16' and self.device.type == 'cpu':
             # Weights and buffers are cast once: the whole network then runs in bf16
-            # (geometry lookups, softmaxes and upsampling stay fp32, see the model),
+            # (geometry lookups, softmaxes, upsampling, the disparity and the GRU
+            # hidden state stay fp32, see the model),
             # instead of autocast re-casting the weights on every call.
             self.model.to(torch.bfloat16)
+            for module in self.model.modules():  # norm statistics stay fp32
+                if isinstance(module, nn.modules.batchnorm._BatchNorm):
+                    module.float()
         self.iterations = iterations
         self.downscale = downscale
 

@@ -181,7 +181,8 @@ class DRStereo(nn.Module):
         image1 = 2.0 * (left / 255.0) - 1.0
         hidden, context = [], []
         for (h, c), conv in zip(self.cnet(image1), self.context_zqr_convs):
-            hidden.append(torch.tanh(h))
+            # fp32 even under bf16: the GRU blends small updates into it every iteration.
+            hidden.append(torch.tanh(h).float())
             context.append(conv(torch.relu(c)).chunk(3, dim=1))
         return hidden, context
 

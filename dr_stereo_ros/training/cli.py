@@ -104,10 +104,14 @@ def _export(run_dir: Path, target: Path) -> int:
         return 2
     model, metadata = load_checkpoint(source)
     metadata['exported_from'] = str(source)
-    save_checkpoint(target, model, metadata=metadata, half_precision=True)
-    # The held-out real pair is evaluated on the exported (float16) file and only
-    # recorded: the checkpoint was chosen on the synthetic validation set above.
-    metadata['motorcycle'] = _motorcycle_record(target)
+    # The held-out real pair is evaluated on the float16 weights as shipped and only
+    # recorded: the checkpoint was chosen on the synthetic validation set.
+    staged = save_checkpoint(target.with_name(target.name + '.staged'), model,
+                             metadata=metadata, half_precision=True)
+    try:
+        metadata['motorcycle'] = _motorcycle_record(staged)
+    finally:
+        staged.unlink()
     save_checkpoint(target, model, metadata=metadata, half_precision=True)
     size_mb = target.stat().st_size / 1e6
     print(f'exported {source} -> {target} ({size_mb:.1f} MB)')
@@ -125,13 +129,14 @@ def _motorcycle_record(weights: Path) -> dict:
     from ..evaluation.motorcycle import load_motorcycle
     from ..inference import StereoEstimator
 
-    estimator = StereoEstimator(weights, device='cpu')
+    estimator = StereoEstimator(weights, device='cpu', precision='fp32')  # reference path
     summary = evaluate_pairs(estimator, [load_motorcycle()], warmup=False)
     ours, sgbm = summary['model'], summary['sgbm']
     record = {key: ours[key] for key in ('epe', 'bad1', 'bad2', 'bad3', 'density', 'auc',
                                          'oracle_auc', 'random_auc', 'pue')}
     record.update({f'sgbm_{key}': sgbm[key] for key in ('epe', 'bad2', 'bad3', 'density')})
-    record['settings'] = estimator.describe()
+    record['settings'] = (f'{estimator.device} {estimator.precision}, '
+                          f'{estimator.iterations} updates, downscale {estimator.downscale:g}')
     record['command'] = 'dr-stereo-eval --pair motorcycle'
     return record
 

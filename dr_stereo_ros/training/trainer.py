@@ -76,6 +76,10 @@ class TrainConfig:
         return cfg
 
 
+#: Settings that do not change what the run computes: they may differ on resume.
+_RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every'})
+
+
 class _StepSampler(Sampler):
     """Indices ``start, start+1, ...`` (each step consumes ``batch_size`` of them)."""
 
@@ -124,7 +128,7 @@ class Trainer:
         self.metadata = dict(metadata or {})
         self.device = resolve_device(device)
         self.autocast_bf16 = config.precision == 'bf16' and (
-            self.device.type == 'cpu' or torch.cuda.is_bf16_supported())
+            self.device.type == 'cpu' or _cuda_has_native_bf16(self.device))
         _seed_everything(config.seed)
         self.model = DRStereo(config.model_config()).to(self.device)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
@@ -164,9 +168,13 @@ class Trainer:
         if not training:
             msg = f'{self.last_path} has no training state; cannot resume'
             raise ValueError(msg)
-        if training['config'] != _config_dict(self.config):
-            msg = (f'{self.last_path} was written by a run with different settings; use '
-                   'another --run-dir or the same settings')
+        stored, current = training['config'], _config_dict(self.config)
+        differ = sorted(key for key in set(stored) | set(current)
+                        if key not in _RESUMABLE_CHANGES and stored.get(key) != current.get(key))
+        if differ:
+            changes = ', '.join(f'{k} {stored.get(k)!r} -> {current.get(k)!r}' for k in differ)
+            msg = (f'{self.last_path} was written by a run with different settings '
+                   f'({changes}); use another --run-dir or the same settings')
             raise ValueError(msg)
         load_weights_strict(self.model, payload['state_dict'], str(self.last_path))
         self.optimizer.load_state_dict(training['optimizer'])
@@ -324,6 +332,11 @@ def _config_dict(config: TrainConfig) -> Dict[str, Any]:
     data = asdict(config)
     data['crop'] = list(config.crop)
     return data
+
+
+def _cuda_has_native_bf16(device: torch.device) -> bool:
+    with torch.cuda.device(device):
+        return torch.cuda.is_bf16_supported(including_emulation=False)
 
 
 def _seed_everything(seed: int) -> None:
