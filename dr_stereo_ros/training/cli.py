@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='dr_stereo_ros checkpoint to warm-start a new run from')
     p.add_argument('--export', type=Path, default=None,
                    help="write the run's best (else last) weights to this file and exit")
+    p.add_argument('--export-last', action='store_true',
+                   help='with --export: take last.pt (the end of the schedule) instead of '
+                   'best.pt')
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -60,7 +63,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run the command line; return the exit code."""
     args = build_parser().parse_args(argv)
     if args.export is not None:
-        return _export(args.run_dir, args.export)
+        return _export(args.run_dir, args.export, last=args.export_last)
     if args.threads:
         torch.set_num_threads(args.threads)
     config = TrainConfig(
@@ -95,8 +98,8 @@ def _synthetic_data(config: TrainConfig):
     return train, val, meta
 
 
-def _export(run_dir: Path, target: Path) -> int:
-    source = run_dir / 'best.pt'
+def _export(run_dir: Path, target: Path, last: bool = False) -> int:
+    source = run_dir / ('last.pt' if last else 'best.pt')
     if not source.is_file():
         source = run_dir / 'last.pt'
     if not source.is_file():
