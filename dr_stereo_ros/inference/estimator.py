@@ -70,12 +70,12 @@ class StereoEstimator:
         self._precision = resolve_precision(precision, self.device)
         self.model = model.to(self.device).eval()
         if self._precision == 'bf16' and self.device.type == 'cpu':
-            # Weights and buffers are cast once: the whole network then runs in bf16
-            # (geometry lookups, softmaxes, upsampling, the disparity and the GRU
-            # hidden state stay fp32, see the model),
-            # instead of autocast re-casting the weights on every call.
+            # Cast once, so that the whole network runs in bf16 rather than autocast
+            # re-casting the weights on every call. Geometry lookups, softmaxes,
+            # upsampling, the disparity and the GRU hidden state stay fp32 (see the
+            # model), and so do the BatchNorm parameters and statistics.
             self.model.to(torch.bfloat16)
-            for module in self.model.modules():  # norm statistics stay fp32
+            for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
                     module.float()
         self.iterations = iterations
