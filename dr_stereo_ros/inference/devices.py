@@ -45,14 +45,18 @@ def resolve_precision(name: str, device: torch.device) -> str:
         raise ValueError(msg)
     if name == 'auto':
         if device.type == 'cuda':
-            with torch.cuda.device(device):
-                native = torch.cuda.is_bf16_supported(including_emulation=False)
-            return 'bf16' if native else 'fp16'
+            return 'bf16' if cuda_has_native_bf16(device) else 'fp16'
         return 'bf16' if cpu_has_fast_bf16() else 'fp32'
     if name == 'fp16' and device.type == 'cpu':
         msg = "precision 'fp16' is only supported on CUDA; use 'bf16' or 'fp32' on CPU"
         raise ValueError(msg)
     return name
+
+
+def cuda_has_native_bf16(device: torch.device) -> bool:
+    """Return True when the CUDA ``device`` runs bf16 natively (not emulated)."""
+    with torch.cuda.device(device):
+        return torch.cuda.is_bf16_supported(including_emulation=False)
 
 
 @lru_cache(maxsize=1)

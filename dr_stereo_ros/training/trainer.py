@@ -22,7 +22,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .loss import dr_loss, DRLossConfig
-from ..inference.devices import resolve_device
+from ..inference.devices import cuda_has_native_bf16, resolve_device
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import (load_checkpoint, load_igev_checkpoint, load_weights_strict,
                                 read_checkpoint, save_checkpoint)
@@ -128,7 +128,7 @@ class Trainer:
         self.metadata = dict(metadata or {})
         self.device = resolve_device(device)
         self.autocast_bf16 = config.precision == 'bf16' and (
-            self.device.type == 'cpu' or _cuda_has_native_bf16(self.device))
+            self.device.type == 'cpu' or cuda_has_native_bf16(self.device))
         _seed_everything(config.seed)
         self.model = DRStereo(config.model_config()).to(self.device)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
@@ -332,11 +332,6 @@ def _config_dict(config: TrainConfig) -> Dict[str, Any]:
     data = asdict(config)
     data['crop'] = list(config.crop)
     return data
-
-
-def _cuda_has_native_bf16(device: torch.device) -> bool:
-    with torch.cuda.device(device):
-        return torch.cuda.is_bf16_supported(including_emulation=False)
 
 
 def _seed_everything(seed: int) -> None:
