@@ -32,3 +32,24 @@ def test_export_writes_half_precision_weights_with_motorcycle_record(tmp_path, c
 def test_export_without_checkpoint_fails_with_message(tmp_path, capsys):
     assert cli.main(['--run-dir', str(tmp_path), '--export', str(tmp_path / 'w.pt')]) == 2
     assert 'no checkpoint' in capsys.readouterr().err
+
+
+def test_export_can_set_the_inference_updates(tmp_path):
+    run = tmp_path / 'run'
+    run.mkdir()
+    save_checkpoint(run / 'last.pt', DRStereo(DRStereoConfig.lite()), metadata={'steps': 3})
+    target = tmp_path / 'weights.pt'
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--valid-iters', '4']) == 0
+    payload = read_checkpoint(target)
+    assert payload['config']['valid_iters'] == 4
+    assert payload['config']['train_iters'] == DRStereoConfig.lite().train_iters
+    assert '4 updates' in payload['metadata']['motorcycle']['settings']
+
+
+def test_export_rejects_zero_updates(tmp_path, capsys):
+    run = tmp_path / 'run'
+    run.mkdir()
+    save_checkpoint(run / 'last.pt', DRStereo(DRStereoConfig.lite()))
+    assert cli.main(['--run-dir', str(run), '--export', str(tmp_path / 'w.pt'),
+                     '--valid-iters', '0']) == 2
+    assert '--valid-iters must be >= 1' in capsys.readouterr().err

@@ -100,7 +100,12 @@ class DRStereoConfig:
 
     @classmethod
     def lite(cls) -> 'DRStereoConfig':
-        """CPU default: same architecture, narrower and shallower (< 1/4 FLOPs)."""
+        """
+        CPU default: same architecture, narrower and shallower (< 1/4 FLOPs).
+
+        It runs 4 GRU updates at inference: with the bundled weights, 8 were no more
+        accurate on synthetic validation pairs and took 1.5x as long (README, Speed).
+        """
         return cls(
             hidden_dims=(64, 64, 64),
             n_gru_layers=2,
@@ -110,7 +115,7 @@ class DRStereoConfig:
             disp_head_dim=96,
             uec_dims=(64, 32),
             train_iters=8,
-            valid_iters=8,
+            valid_iters=4,
         )
 
     @classmethod

@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--export-last', action='store_true',
                    help='with --export: take last.pt (the end of the schedule) instead of '
                    'best.pt')
+    p.add_argument('--valid-iters', type=int, default=None,
+                   help='with --export: GRU updates the exported weights run by default at '
+                   "inference (default: the run's)")
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -63,7 +66,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run the command line; return the exit code."""
     args = build_parser().parse_args(argv)
     if args.export is not None:
-        return _export(args.run_dir, args.export, last=args.export_last)
+        return _export(args.run_dir, args.export, last=args.export_last,
+                       valid_iters=args.valid_iters)
     if args.threads:
         torch.set_num_threads(args.threads)
     config = TrainConfig(
@@ -98,7 +102,8 @@ def _synthetic_data(config: TrainConfig):
     return train, val, meta
 
 
-def _export(run_dir: Path, target: Path, last: bool = False) -> int:
+def _export(run_dir: Path, target: Path, last: bool = False,
+            valid_iters: Optional[int] = None) -> int:
     source = run_dir / ('last.pt' if last else 'best.pt')
     if not source.is_file():
         source = run_dir / 'last.pt'
@@ -107,6 +112,11 @@ def _export(run_dir: Path, target: Path, last: bool = False) -> int:
         return 2
     model, metadata = load_checkpoint(source)
     metadata['exported_from'] = str(source)
+    if valid_iters is not None:
+        if valid_iters < 1:
+            print(f'error: --valid-iters must be >= 1, got {valid_iters}', file=sys.stderr)
+            return 2
+        model.config = model.config.with_overrides(valid_iters=valid_iters)
     # The held-out real pair is evaluated on the float16 weights as shipped and only
     # recorded: the checkpoint was chosen on the synthetic validation set.
     staged = save_checkpoint(target.with_name(target.name + '.staged'), model,
