@@ -280,3 +280,63 @@ def test_corrupt_message_mid_bag_keeps_the_outputs_written_so_far(tmp_path, esti
     assert info.value.report.processed == 2
     written = bag_messages(tmp_path / 'out')
     assert {t: len(m) for t, m in written.items()} == {f'/cam/{o}': 2 for o in OUTPUTS}
+
+
+class FailingEstimator:
+    """Delegate to a real estimator, but raise RuntimeError on the calls in ``fail_on``."""
+
+    def __init__(self, inner, fail_on):
+        """Wrap ``inner``; ``fail_on`` holds 0-based ``estimate`` call numbers."""
+        self.inner = inner
+        self.fail_on = set(fail_on)
+        self.calls = 0
+
+    def __getattr__(self, name):
+        """Return the wrapped estimator's attribute."""
+        return getattr(self.inner, name)
+
+    def estimate(self, left, right):
+        """Estimate like the wrapped estimator, or fail like a CUDA out-of-memory."""
+        call, self.calls = self.calls, self.calls + 1
+        if call in self.fail_on:
+            raise RuntimeError(f'CUDA out of memory (simulated, call {call})')
+        return self.inner.estimate(left, right)
+
+
+def test_unexpected_error_in_one_set_is_counted_and_the_replay_goes_on(tmp_path, estimator):
+    """A RuntimeError on one set skips it as processing_error, logged with its type."""
+    write_bag(tmp_path / 'in', frames=3)
+    warnings = []
+    report = replay_bag(tmp_path / 'in', tmp_path / 'out',
+                        estimator=FailingEstimator(estimator, {1}), warn=warnings.append)
+    assert (report.pairs, report.processed) == (3, 2)
+    assert report.skipped == {'processing_error': 1}
+    assert report.outputs_written == {f'/cam/{o}': 2 for o in OUTPUTS}
+    msgs = bag_messages(tmp_path / 'out')
+    assert [stamp_of(m) for _, m in msgs['/cam/disparity']] == [STAMP0, STAMP0 + 2 * PERIOD]
+    assert len(warnings) == 1
+    assert f'stamp {STAMP0 + PERIOD} ns' in warnings[0]
+    assert 'RuntimeError: CUDA out of memory (simulated, call 1)' in warnings[0]
+    assert 'processing_error' in report.summary()
+
+
+def test_processing_errors_are_logged_first_n_and_counted_in_the_cli_json(
+        tmp_path, estimator, capsys, monkeypatch):
+    """Through the CLI: exit 0, every error counted in the JSON, only the first few logged."""
+    from dr_stereo_ros.replay import offline
+    write_bag(tmp_path / 'in', frames=6)
+    failing = FailingEstimator(estimator, {0, 1, 2, 3, 4})
+    monkeypatch.setattr(offline, 'create_estimator', lambda *args, **kwargs: failing)
+    rc = main([str(tmp_path / 'in'), str(tmp_path / 'out'), '--json'])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    report = json.loads(captured.out)
+    assert report['skipped'] == {'processing_error': 5} and report['processed'] == 1
+    assert captured.err.count('RuntimeError') == offline.MAX_ERROR_LOGS
+    assert 'further processing errors are only counted' in captured.err
+    failing.fail_on = set(range(100))
+    failing.calls = 0
+    assert main([str(tmp_path / 'in'), str(tmp_path / 'out2'), '--no-progress']) == 1
+    captured = capsys.readouterr()
+    assert 'none of the 6 synchronised sets could be processed: processing_error x6' \
+        in captured.err

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 import time
+import traceback
 from typing import Any, Callable, Dict, Optional, Union
 
 import numpy as np
@@ -32,8 +33,13 @@ from ..visualization import colourize_depth, colourize_disparity, colourize_unce
 
 UNMATCHED_IMAGE = 'unmatched_image'
 TIME_JUMP = 'time_jump_backwards'
+#: Skip reason of a set whose processing raised an unexpected exception (the
+#: same counter name as the node's).
+PROCESSING_ERROR = 'processing_error'
 #: Skipped-set messages kept in the report (the counts are always complete).
 MAX_WARNINGS = 20
+#: Unexpected processing errors logged as they happen (the count is always complete).
+MAX_ERROR_LOGS = 3
 
 
 def output_topic(namespace: str, name: str) -> str:
@@ -70,7 +76,8 @@ class _Replay:
 
     def __init__(self, processor: StereoProcessor, writer: BagWriter, classes: MessageClasses,
                  report: ReplayReport, namespace: str, preview_dir: Optional[Path],
-                 on_result: Optional[Callable[[ProcessingResult], None]]) -> None:
+                 on_result: Optional[Callable[[ProcessingResult], None]],
+                 warn: Callable[[str], None]) -> None:
         self.processor = processor
         self.writer = writer
         self.classes = classes
@@ -78,6 +85,7 @@ class _Replay:
         self.namespace = namespace
         self.preview_dir = preview_dir
         self.on_result = on_result
+        self.warn = warn
         self.log_times: Dict[int, int] = {}
         self.network_ms = 0.0
 
@@ -89,14 +97,18 @@ class _Replay:
             del self.log_times[stamp]
         try:
             result = self.processor.process_set(synced)
+            messages = build_output_messages(result, self.classes)
         except InputError as exc:
             report.count_skip(exc.reason.value)
             if len(report.warnings) < MAX_WARNINGS:
                 report.warnings.append(f'set at stamp {synced.stamp_ns} ns skipped: {exc}')
             return
+        except Exception as exc:  # one bad set must not end the replay (as in the node)
+            self._processing_error(synced.stamp_ns, exc)
+            return
         for issue in result.issues:
             report.count_issue(issue.reason.value)
-        for out, msg in build_output_messages(result, self.classes).items():
+        for out, msg in messages.items():
             self.writer.write(output_topic(self.namespace, out.value), msg, log_time)
         report.outputs_written = dict(self.writer.counts)
         if self.preview_dir is not None:
@@ -106,6 +118,20 @@ class _Replay:
         report.network_ms = self.network_ms / report.processed
         if self.on_result is not None:
             self.on_result(result)
+
+    def _processing_error(self, stamp_ns: int, exc: Exception) -> None:
+        report = self.report
+        report.count_skip(PROCESSING_ERROR)
+        count = report.skipped[PROCESSING_ERROR]
+        if count > MAX_ERROR_LOGS:
+            return
+        frames = traceback.extract_tb(exc.__traceback__)
+        where = f' (at {Path(frames[-1].filename).name}:{frames[-1].lineno})' if frames else ''
+        message = (f'set at stamp {stamp_ns} ns skipped [{PROCESSING_ERROR}]: unexpected '
+                   f'{type(exc).__name__}: {exc}{where}')
+        if count == MAX_ERROR_LOGS:
+            message += '; further processing errors are only counted'
+        _warn(report, self.warn, message)
 
 
 def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
@@ -131,9 +157,12 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
     :param preview_dir: write colourised PNGs per processed set there.
     :param limit: stop after this many synchronised sets.
     :param progress: show a tqdm progress bar (on stderr).
-    :param warn: receives warnings (random weights, skipped sets).
+    :param warn: receives warnings (random weights, the first processing errors).
     :param on_result: called with each :class:`ProcessingResult`, in order.
-    :return: the report.
+    :return: the report. A set rejected by the processor, or whose processing
+        raises an unexpected exception (e.g. a torch ``RuntimeError``), is skipped
+        and counted in ``report.skipped`` (the latter as 'processing_error', the
+        first few also as warnings) and the replay goes on.
     :raises ReplayError: for an unreadable, corrupt or truncated bag, missing or
         ambiguous topics, wrong message types or an existing output; its
         ``report`` holds what was done, and the output bag written so far is
@@ -166,7 +195,7 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
         replay = _Replay(StereoProcessor(estimator, config.processing), writer,
                          MessageClasses.from_typestore(typestore), report,
                          report.output_namespace, Path(preview_dir) if preview_dir else None,
-                         on_result)
+                         on_result, warn)
         sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: report.count_skip(
             TIME_JUMP))
         connections = [c for c in reader.connections if c.topic in slots]

@@ -23,7 +23,8 @@ class ReplayReport:
     :ivar processed: sets that produced outputs.
     :ivar outputs_written: messages written per output topic.
     :ivar skipped: messages or sets not turned into outputs, by reason:
-        processor reasons (e.g. 'size_mismatch': sets rejected), 'unmatched_image'
+        processor reasons (e.g. 'size_mismatch': sets rejected), 'processing_error'
+        (sets whose processing raised an unexpected exception), 'unmatched_image'
         (images that never found a partner), 'time_jump_backwards' (sync resets).
     :ivar issues: non-fatal problems of processed sets by reason (e.g.
         'camera_info_missing': depth skipped).
