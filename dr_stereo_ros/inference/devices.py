@@ -14,7 +14,15 @@ _FAST_BF16_FLAGS = frozenset({'amx_bf16', 'avx512_bf16'})
 
 
 def resolve_device(name: str) -> torch.device:
-    """Map 'auto' | 'cpu' | 'cuda' | 'cuda:N' to an available torch device."""
+    """
+    Map 'auto' | 'cpu' | 'cuda' | 'cuda:N' to an available torch device.
+
+    :param name: the requested device ('auto' is CUDA when available, else CPU).
+    :return: the device.
+    :raises ValueError: for an unknown name, CUDA requested where it is not
+        available, or a CUDA index this host does not have (the message lists
+        the valid choices).
+    """
     if name == 'auto':
         return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
     try:
@@ -22,13 +30,27 @@ def resolve_device(name: str) -> torch.device:
     except RuntimeError as exc:
         msg = f"unknown device {name!r}; use 'auto', 'cpu' or 'cuda[:N]'"
         raise ValueError(msg) from exc
-    if device.type == 'cuda' and not torch.cuda.is_available():
-        msg = f"device {name!r} requested but CUDA is not available; use 'cpu' or 'auto'"
-        raise ValueError(msg)
     if device.type not in ('cpu', 'cuda'):
         msg = f'device type {device.type!r} is not supported; use cpu or cuda'
         raise ValueError(msg)
+    if device.type == 'cuda':
+        _check_cuda_device(name, device)
     return device
+
+
+def _check_cuda_device(name: str, device: torch.device) -> None:
+    if not torch.cuda.is_available():
+        why = ('this PyTorch build has no CUDA support' if torch.version.cuda is None
+               else 'no CUDA device or driver was found')
+        msg = f"device {name!r} requested but CUDA is not available ({why}); use 'cpu' or 'auto'"
+        raise ValueError(msg)
+    count = torch.cuda.device_count()
+    if device.index is not None and device.index >= count:
+        valid = 'cuda:0' if count == 1 else f'cuda:0 .. cuda:{count - 1}'
+        msg = (f'device {name!r} requested but this host has {count} visible CUDA '
+               f"device{'s' if count != 1 else ''} ({valid}, after CUDA_VISIBLE_DEVICES); "
+               "use one of them, 'cuda' or 'auto'")
+        raise ValueError(msg)
 
 
 def resolve_precision(name: str, device: torch.device) -> str:
