@@ -21,22 +21,23 @@ def test_motorcycle_depth_uses_principal_offset():
 
 
 def test_rep117_special_values():
-    """Give NaN for invalid, +Inf at/beyond infinity or too far, -Inf too close."""
+    """Give NaN for invalid or beyond infinity, +Inf at infinity or too far, -Inf too close."""
     d = np.array([np.nan, np.inf, -1.0, 0.0, 2.0, 20.0, 200.0], np.float32)
     depth = depth_from_disparity(d, 100.0, 0.1, min_depth=0.1, max_depth=4.0)
     # f*B = 10: d=2 -> 5 m (> max), d=20 -> 0.5 m, d=200 -> 0.05 m (< min)
     assert math.isnan(depth[0]) and math.isnan(depth[1])
-    assert depth[2] == np.inf and depth[3] == np.inf
+    # A negative parallax is a failed match, never "free space".
+    assert math.isnan(depth[2]) and depth[3] == np.inf
     assert depth[4] == np.inf
     assert depth[5] == pytest.approx(0.5)
     assert depth[6] == -np.inf
 
 
-def test_offset_makes_small_disparity_infinite():
-    """With cx_l > cx_r, disparities at or below the offset are out of range (+Inf)."""
+def test_offset_decides_infinity_and_failed_matches():
+    """With cx_l > cx_r, d == offset is at infinity and d < offset is invalid."""
     d = np.array([3.0, 5.0, 7.0], np.float32)
     depth = depth_from_disparity(d, 100.0, 0.1, principal_offset=5.0)
-    assert depth[0] == np.inf and depth[1] == np.inf
+    assert math.isnan(depth[0]) and depth[1] == np.inf
     assert depth[2] == pytest.approx(5.0)
 
 

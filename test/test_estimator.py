@@ -85,7 +85,7 @@ def test_checkpoint_loading_and_description(tmp_path):
     with torch.no_grad():
         ref = model.eval()(torch.from_numpy(left).permute(2, 0, 1)[None].float(),
                            torch.from_numpy(left).permute(2, 0, 1)[None].float(),
-                           iters=1).disparity[0, 0].clamp_min(0).numpy()
+                           iters=1).disparity[0, 0].numpy()
     assert np.allclose(direct, ref, atol=1e-5)
 
 

@@ -299,27 +299,31 @@ def test_bad_input_is_counted_and_the_next_pair_processed(ros, case):
     stamp = next_stamp()
     harness.publish(stamp, **bad_set(case, stamp))
     wait_until(lambda: node.bad_input_counts()[reason] == before + 1, what=reason)
-    if case in ('non_finite_pixels', 'fx_zero', 'zero_baseline', 'info_size_mismatch'):
-        msgs = harness.wait_for([Output.DISPARITY, Output.UNCERTAINTY], stamp)
-        d = decode_image(msgs[Output.DISPARITY].image).pixels
-        assert np.isnan(d[5, 7]) == (case == 'non_finite_pixels')
-        assert not harness.has(Output.DEPTH, stamp) or case == 'non_finite_pixels'
+    if case == 'non_finite_pixels':
+        msgs = harness.wait_for([Output.DISPARITY, Output.DEPTH], stamp)
+        assert np.isnan(decode_image(msgs[Output.DISPARITY].image).pixels[5, 7])
+    elif case in ('fx_zero', 'zero_baseline', 'info_size_mismatch'):
+        # Without a usable calibration only the uncertainty is published.
+        msgs = harness.wait_for([Output.UNCERTAINTY], stamp)
+        assert not harness.has(Output.DISPARITY, stamp)
+        assert not harness.has(Output.DEPTH, stamp)
     good = next_stamp()
     harness.publish(good)
     harness.wait_for([Output.DISPARITY, Output.DEPTH], good)
 
 
 def test_missing_camera_info_and_time_jump(ros):
-    """Images without infos still give disparity; a backwards stamp resets sync."""
+    """Images without infos give only uncertainty (counted); a backwards stamp resets sync."""
     _, _, node, harness = ros
     missing = Reason.CAMERA_INFO_MISSING.value
     before = node.bad_input_counts()[missing]
     stamp, good = next_stamp(), next_stamp()
     harness.publish(stamp, infos=None)
     harness.publish(good, infos=None)  # a newer pair releases the infoless one
-    harness.wait_for([Output.DISPARITY], stamp)
+    harness.wait_for([Output.UNCERTAINTY], stamp)
     assert node.bad_input_counts()[missing] == before + 1
     assert not harness.has(Output.DEPTH, stamp)
+    assert not harness.has(Output.DISPARITY, stamp)
     li, ri = motorcycle_infos(CLASSES, H, W, good)
     harness.pubs['left_info'].publish(li)
     harness.pubs['right_info'].publish(ri)

@@ -14,7 +14,7 @@ from stereo_messages import (camera_info, image_msg, MOTORCYCLE_B, MOTORCYCLE_DO
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 CLASSES = MessageClasses.from_typestore(TYPESTORE)
-H, W = 16, 24
+H, W = 16, 96
 STAMP = 1_234_000_000_567
 
 
@@ -35,7 +35,7 @@ class FakeEstimator:
 
 
 def ramp():
-    """Return a disparity ramp 0..~70 px and an uncertainty ramp 0..1 (H x W)."""
+    """Return (H x W) ramps: disparity 0..70 px (matches inside the right view), U 0..1."""
     disparity = np.tile(np.linspace(0, 70, W, dtype=np.float32), (H, 1))
     uncertainty = np.tile(np.linspace(0, 1, H, dtype=np.float32)[:, None], (1, W))
     return disparity, uncertainty
@@ -142,8 +142,8 @@ def test_limits_and_max_disparity():
     ('zero_baseline', Reason.ZERO_BASELINE),
     ('wrong_size', Reason.INFO_SIZE_MISMATCH),
 ])
-def test_bad_calibration_keeps_disparity_skips_depth(infos, reason):
-    """Without a usable calibration, disparity and uncertainty still come out."""
+def test_bad_calibration_keeps_uncertainty_skips_disparity_and_depth(infos, reason):
+    """Without a usable calibration only uncertainty comes out (a disparity needs f, T)."""
     left, right, li, ri = stereo_set()
     if infos == 'missing':
         li = ri = None
@@ -156,12 +156,12 @@ def test_bad_calibration_keeps_disparity_skips_depth(infos, reason):
     result = processor().process(left, right, li, ri)
     assert [issue.reason for issue in result.issues] == [reason]
     assert result.skipped == {out: reason for out in
-                              (Output.DEPTH, Output.DEPTH_INFO, Output.DEPTH_FILTERED)}
-    assert result.outputs == {Output.DISPARITY, Output.UNCERTAINTY}
-    np.testing.assert_array_equal(result.disparity, ramp()[0])
+                              (Output.DISPARITY, Output.DEPTH, Output.DEPTH_INFO,
+                               Output.DEPTH_FILTERED)}
+    assert result.outputs == {Output.UNCERTAINTY}
+    assert result.disparity is None
     msgs = build_output_messages(result, CLASSES)
-    assert set(msgs) == {Output.DISPARITY, Output.UNCERTAINTY}
-    assert msgs[Output.DISPARITY].f == 0.0 and msgs[Output.DISPARITY].t == 0.0
+    assert set(msgs) == {Output.UNCERTAINTY}
 
 
 @pytest.mark.parametrize('case, reason', [
@@ -245,3 +245,22 @@ def test_real_network_raw_and_compressed():
     assert result.depth.shape == (H, W) and result.header.frame_id == 'left_optical'
     expected = MOTORCYCLE_F * MOTORCYCLE_B / result.disparity.astype(np.float64)
     np.testing.assert_allclose(result.depth, expected, rtol=1e-5)
+
+
+def test_failed_and_unmeasurable_matches():
+    """A negative disparity is invalid; a match left of the right view is doubtful."""
+    disparity = np.full((H, W), 10.0, np.float32)
+    disparity[2, 40] = -0.5
+    fake = FakeEstimator(disparity, np.zeros((H, W), np.float32))
+    result = StereoProcessor(fake, ProcessingSettings(uncertainty_threshold=0.5)).process(
+        *stereo_set())
+    assert np.isnan(result.disparity[2, 40]) and np.isnan(result.depth[2, 40])
+    assert result.uncertainty[2, 40] == 1.0
+    # Columns 0..9 match x - 10 < 0: outside the right image, never measured.
+    band = np.zeros((H, W), bool)
+    band[:, :10] = True
+    band[2, 40] = True
+    np.testing.assert_array_equal(result.uncertainty == 1.0, band)
+    assert np.isfinite(result.depth[:, :10]).all()
+    assert np.isnan(result.depth_filtered[band]).all()
+    assert np.isfinite(result.depth_filtered[~band]).all()

@@ -25,7 +25,8 @@ class StereoResult:
     """
     Output of :meth:`StereoEstimator.estimate` at the input resolution.
 
-    :ivar disparity: (H, W) float32 left-view disparity in pixels (>= 0).
+    :ivar disparity: (H, W) float32 left-view disparity in pixels, as the network
+        predicted it (not clamped: a negative value is a failed match).
     :ivar uncertainty: (H, W) float32 UEC uncertainty in [0, 1] (1 = likely wrong).
     :ivar timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
         'total'.
@@ -154,7 +155,7 @@ class StereoEstimator:
             disp = F.interpolate(disp, (height, width), mode='bilinear',
                                  align_corners=False) * (width / run_size[1])
             unc = F.interpolate(unc, (height, width), mode='bilinear', align_corners=False)
-        disparity = disp[0, 0].clamp_min(0.0).cpu().numpy().astype(np.float32)
+        disparity = disp[0, 0].cpu().numpy().astype(np.float32)
         uncertainty = unc[0, 0].clamp(0.0, 1.0).cpu().numpy().astype(np.float32)
         t3 = time.perf_counter()
         timings = {'preprocess': 1e3 * (t1 - t0), 'network': 1e3 * (t2 - t1),

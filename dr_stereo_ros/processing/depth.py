@@ -3,11 +3,11 @@ Disparity to depth and points, following REP 117 and REP 118.
 
 REP 118: depth is float32 metres along the optical axis. REP 117 special values:
 
-- NaN: no valid measurement (invalid or non-finite disparity).
-- +Inf: out of range, farther than can be measured: an adjusted disparity
-  d - (cx_l - cx_r) <= 0 (zero or negative parallax means at or beyond infinity;
-  the network's disparities are >= 0, so this is "too far to resolve", not an
-  error), or a depth beyond ``max_depth``.
+- NaN: no valid measurement: a non-finite disparity, or a negative adjusted
+  disparity d - (cx_l - cx_r) (a point beyond infinity is a failed match, and
+  reporting it as +Inf would claim free space that was never observed).
+- +Inf: out of range, farther than can be measured: an adjusted disparity of
+  exactly 0 (at infinity) or a depth beyond ``max_depth``.
 - -Inf: too close: a depth below ``min_depth``.
 """
 
@@ -44,7 +44,7 @@ def depth_from_disparity(disparity: np.ndarray, focal_length: float, baseline: f
     valid = np.isfinite(d)
     positive = valid & (d > 0)
     depth = np.full(d.shape, np.nan, dtype=np.float64)
-    depth[valid & ~positive] = np.inf
+    depth[valid & (d == 0)] = np.inf
     depth[positive] = focal_baseline / d[positive]
     with np.errstate(invalid='ignore'):
         depth[positive & (depth > max_depth)] = np.inf

@@ -39,9 +39,12 @@ class Output(str, enum.Enum):
 ALL_OUTPUTS: FrozenSet[Output] = frozenset(Output)
 #: Outputs that need the network to run.
 NETWORK_OUTPUTS: FrozenSet[Output] = ALL_OUTPUTS - {Output.DEPTH_INFO}
-#: Outputs that need a valid calibration.
-DEPTH_OUTPUTS: FrozenSet[Output] = frozenset(
-    {Output.DEPTH, Output.DEPTH_INFO, Output.DEPTH_FILTERED, Output.POINTS})
+#: Outputs that need a valid calibration. A DisparityImage without f and T (and with
+#: an unknown principal offset) would be read as depth 0 m, so disparity needs one too;
+#: stereo_image_proc likewise publishes nothing without both CameraInfos.
+CALIBRATED_OUTPUTS: FrozenSet[Output] = frozenset(
+    {Output.DISPARITY, Output.DEPTH, Output.DEPTH_INFO, Output.DEPTH_FILTERED,
+     Output.POINTS})
 
 
 @dataclass(frozen=True)
@@ -213,7 +216,7 @@ class StereoProcessor:
             calibration = stereo_calibration(left_info, right_info, (height, width))
         except InputError as exc:
             issues.append(Issue.from_error(exc))
-            skipped = {out: exc.reason for out in wanted & DEPTH_OUTPUTS}
+            skipped = {out: exc.reason for out in wanted & CALIBRATED_OUTPUTS}
         offset = calibration.principal_offset if calibration else 0.0
         max_raw = self.max_disparity(settings)
         largest = max(abs(max_raw - offset), abs(offset))
@@ -235,7 +238,7 @@ class StereoProcessor:
             t2 = time.perf_counter()
             raw, uncertainty = _mask_invalid(estimate.disparity, estimate.uncertainty, pair,
                                              max_raw)
-            if Output.DISPARITY in wanted:
+            if Output.DISPARITY in wanted and calibration is not None:
                 values['disparity'] = (raw - np.float32(offset)).astype(np.float32)
             if Output.UNCERTAINTY in wanted:
                 values['uncertainty'] = uncertainty
@@ -275,19 +278,26 @@ class StereoProcessor:
 
 def _mask_invalid(disparity: np.ndarray, uncertainty: np.ndarray, pair: NetworkPair,
                   max_raw: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Set invalid disparities to NaN (uncertainty 1): out of range or bad input."""
+    """
+    Mark what the network could not have measured.
+
+    Invalid disparities become NaN with uncertainty 1: outside the search range
+    ``[0, max_raw]`` (a negative raw disparity is no match at all) or landing on bad
+    input pixels. A pixel whose match falls left of the right image keeps the network's
+    (extrapolated) disparity but gets uncertainty 1, so the gated outputs drop it.
+    """
     raw = disparity.astype(np.float32, copy=True)
     with np.errstate(invalid='ignore'):
-        invalid = ~np.isfinite(raw) | (raw > max_raw)
+        invalid = ~np.isfinite(raw) | (raw < 0) | (raw > max_raw)
     if pair.left_invalid is not None:
         invalid |= pair.left_invalid
+    rows, cols = np.indices(raw.shape)
+    match = np.rint(cols - np.nan_to_num(raw)).astype(np.int64)
+    inside = (match >= 0) & (match < raw.shape[1])
     if pair.right_invalid is not None:
-        rows, cols = np.indices(raw.shape)
-        match = np.rint(cols - np.nan_to_num(raw)).astype(np.int64)
-        inside = (match >= 0) & (match < raw.shape[1])
         hit = np.zeros(raw.shape, dtype=bool)
         hit[inside] = pair.right_invalid[rows[inside], match[inside]]
         invalid |= hit
     raw[invalid] = np.nan
-    unc = np.where(invalid, np.float32(1.0), uncertainty).astype(np.float32)
+    unc = np.where(invalid | ~inside, np.float32(1.0), uncertainty).astype(np.float32)
     return raw, unc
