@@ -18,5 +18,5 @@
     publish_points: false   # organised xyz+rgb PointCloud2 on points2
     # --- synchronisation (stereo_image_proc names; live) ---
     approximate_sync: false
-    approximate_sync_tolerance_seconds: 0.0
+    approximate_sync_tolerance_seconds: 0.0  # max stamp gap; 0.0 = nearest, no bound
     queue_size: 5

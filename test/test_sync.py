@@ -142,3 +142,139 @@ def test_stamp_from_header():
     for slot in Slot:
         out = sync.add(slot, Ns(header=Ns(stamp=stamp)))
     assert out[0].stamp_ns == 3_000_000_005
+
+
+NEAREST = SyncSettings(approximate=True, tolerance_seconds=0.0)
+
+
+def test_nearest_sync_pairs_far_apart_stamps_once_the_other_side_is_later():
+    """Tolerance 0: 30 ms apart still pair; a set waits for a later image opposite."""
+    sync = StereoSynchronizer(NEAREST)
+    assert sync.settings.unbounded and not SyncSettings(approximate=True,
+                                                        tolerance_seconds=0.001).unbounded
+    assert frame(sync, 100, right_offset_ms=30) == []  # no left image at or after 130 yet
+    (out,) = feed(sync, Slot.LEFT_IMAGE, 200)  # now 100 (30 ms) beats 200 (70 ms)
+    assert out.complete and out.stamp_ns == 100 * MS
+    assert (out.left, out.right) == (('left_image', 100), ('right_image', 130))
+    assert (out.left_info, out.right_info) == (('left_info', 100), ('right_info', 130))
+    assert feed(sync, Slot.RIGHT_IMAGE, 230) + feed(sync, Slot.LEFT_INFO, 200) \
+        + feed(sync, Slot.RIGHT_INFO, 230) == []
+    (out,) = feed(sync, Slot.LEFT_IMAGE, 300)
+    assert (out.left, out.right) == (('left_image', 200), ('right_image', 230))
+    assert sync.stats.sets == 2 and sync.stats.dropped_images == 0
+    assert sync.pending() == {Slot.LEFT_IMAGE: 1, Slot.RIGHT_IMAGE: 0,
+                              Slot.LEFT_INFO: 0, Slot.RIGHT_INFO: 0}
+
+
+def test_nearest_sync_equal_stamps_do_not_wait():
+    """Tolerance 0 with equal stamps emits each set on its fourth message, like exact."""
+    sync = StereoSynchronizer(NEAREST)
+    for t in (10, 20, 30):
+        (out,) = frame(sync, t)
+        assert out.complete and out.stamp_ns == t * MS
+    assert sync.stats.dropped_images == 0 and sum(sync.pending().values()) == 0
+
+
+def test_nearest_sync_drops_older_unmatched_images():
+    """The pivot takes the nearest partner; older images on that side are dropped."""
+    sync = StereoSynchronizer(NEAREST)
+    for t in (0, 10, 20):
+        feed(sync, Slot.LEFT_IMAGE, t)
+    feed(sync, Slot.LEFT_INFO, 20)
+    feed(sync, Slot.RIGHT_INFO, 19)
+    (out,) = feed(sync, Slot.RIGHT_IMAGE, 19)
+    assert (out.left, out.right) == (('left_image', 20), ('right_image', 19))
+    assert out.complete and out.left_info == ('left_info', 20)
+    assert sync.stats.dropped_images == 2 and sync.stats.sets == 1
+    assert sum(sync.pending().values()) == 0
+
+
+def test_nearest_sync_tie_goes_to_the_older_image():
+    """Pivot 10 halfway between 5 and 15: 5 pairs with it, 15 stays queued."""
+    sync = StereoSynchronizer(NEAREST)
+    feed(sync, Slot.RIGHT_IMAGE, 5)
+    feed(sync, Slot.RIGHT_IMAGE, 15)
+    feed(sync, Slot.RIGHT_INFO, 5)
+    (out,) = feed(sync, Slot.LEFT_IMAGE, 10) + feed(sync, Slot.LEFT_INFO, 10)
+    assert (out.left, out.right) == (('left_image', 10), ('right_image', 5))
+    assert out.complete and out.right_info == ('right_info', 5)
+    assert sync.pending()[Slot.RIGHT_IMAGE] == 1 and sync.stats.dropped_images == 0
+    assert sync.flush() == []  # 15 never got a left partner
+    assert sync.stats.dropped_images == 1
+
+
+def test_nearest_sync_missing_infos_do_not_take_the_next_frames():
+    """Frame 10 without infos comes out infoless; frame 20 keeps its own infos."""
+    sync = StereoSynchronizer(NEAREST)
+    assert frame(sync, 10, infos=False) == []
+    assert feed(sync, Slot.LEFT_IMAGE, 20) == []
+    assert feed(sync, Slot.LEFT_INFO, 20) + feed(sync, Slot.RIGHT_INFO, 20) == []
+    old, new = feed(sync, Slot.RIGHT_IMAGE, 20)
+    assert old.stamp_ns == 10 * MS and old.left_info is None and old.right_info is None
+    assert new.complete and new.stamp_ns == 20 * MS
+    assert (new.left_info, new.right_info) == (('left_info', 20), ('right_info', 20))
+    assert sync.stats.incomplete_sets == 1 and sync.stats.dropped_images == 0
+
+
+def test_nearest_sync_offset_infos_pair_with_their_nearest_image():
+    """Infos 2 ms after their images still go to those images, not to the next."""
+    sync = StereoSynchronizer(NEAREST)
+    assert frame(sync, 100, info_offset_ms=2) == []  # an info after its image waits
+    (out,) = frame(sync, 200, info_offset_ms=2)
+    assert out.complete and out.stamp_ns == 100 * MS
+    assert (out.left_info, out.right_info) == (('left_info', 102), ('right_info', 102))
+    (out,) = sync.flush()
+    assert out.stamp_ns == 200 * MS and out.left_info == ('left_info', 202)
+
+
+def test_epsilon_sync_does_not_pair_beyond_the_tolerance():
+    """A non-zero tolerance is a bound: 30 ms apart never pair, both images dropped."""
+    sync = StereoSynchronizer(SyncSettings(approximate=True, tolerance_seconds=0.010))
+    assert frame(sync, 100, right_offset_ms=30) == []
+    (out,) = frame(sync, 200, right_offset_ms=8)
+    assert (out.left, out.right) == (('left_image', 200), ('right_image', 208))
+    assert out.complete and sync.stats.dropped_images == 2 and sync.stats.sets == 1
+
+
+def test_exact_sync_ignores_nearest_pairing():
+    """Exact mode never pairs a 1 ms offset, even when nothing nearer exists."""
+    sync = StereoSynchronizer(SyncSettings(approximate=False, tolerance_seconds=0.0))
+    assert frame(sync, 100, right_offset_ms=1) == []
+    assert frame(sync, 200, right_offset_ms=1) == []
+    assert sync.flush() == []
+    assert sync.stats.sets == 0 and sync.stats.dropped_images == 4
+
+
+@pytest.mark.parametrize('arrival', ['up_to_a_frame_late', 'random_walk'])
+def test_nearest_sync_jittered_streams(arrival):
+    """Right offsets up to +-45 ms at 10 Hz: every left pairs with its own right."""
+    import random
+    rng = random.Random(0)
+    frames = 40
+    left = [100 * t for t in range(frames)]
+    right = [100 * t + rng.randint(-45, 45) for t in range(frames)]
+    stamps = {Slot.LEFT_IMAGE: left, Slot.RIGHT_IMAGE: right,
+              Slot.LEFT_INFO: left, Slot.RIGHT_INFO: right}
+    if arrival == 'up_to_a_frame_late':  # any order within one frame period
+        order = sorted((100 * t + rng.random() * 100, slot.value, t)
+                       for slot in Slot for t in range(frames))
+        order = [(Slot(slot), t) for _, slot, t in order]
+    else:  # one input may run many frames ahead of another
+        sent = dict.fromkeys(Slot, 0)
+        order = []
+        while len(order) < 4 * frames:
+            slot = rng.choice([s for s in Slot if sent[s] < frames])
+            order.append((slot, sent[slot]))
+            sent[slot] += 1
+    sync = StereoSynchronizer(SyncSettings(approximate=True, queue_size=100))
+    out = []
+    for slot, t in order:
+        out += feed(sync, slot, stamps[slot][t])
+    out += sync.flush()
+    assert [(s.left[1], s.right[1]) for s in out] == list(zip(left, right))
+    for s in out:
+        assert s.left_info in (None, ('left_info', s.left[1]))
+        assert s.right_info in (None, ('right_info', s.right[1]))
+    assert sync.stats.sets == frames and sync.stats.dropped_images == 0
+    if arrival == 'up_to_a_frame_late':
+        assert sync.stats.incomplete_sets == 0

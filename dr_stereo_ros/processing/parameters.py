@@ -104,7 +104,8 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     ParameterSpec('approximate_sync', False, 'pair left/right stamps up to '
                   'approximate_sync_tolerance_seconds apart instead of equal stamps'),
     ParameterSpec('approximate_sync_tolerance_seconds', 0.0, 'largest stamp difference '
-                  'that pairs in approximate sync (keep below half the frame period)',
+                  'that pairs in approximate sync (keep below half the frame period); '
+                  '0.0 = no bound, the nearest stamps pair',
                   minimum=0.0, maximum=10.0),
     ParameterSpec('queue_size', 5, 'messages kept per input while waiting for partners',
                   minimum=1, maximum=100),

@@ -2,10 +2,26 @@
 Time synchronisation of the four stereo inputs (two images, two CameraInfos).
 
 Pure Python and clock-free: stamps are integer nanoseconds, so the node and bag
-replay share it. Exact mode pairs equal stamps; approximate mode pairs stamps at
-most ``tolerance_seconds`` apart (choose a tolerance below half the frame period).
+replay share it. The modes follow stereo_image_proc's disparity node:
 
-A set is emitted as soon as both images and both CameraInfos are there. An image
+- exact (``approximate_sync`` false): equal stamps pair.
+- approximate with ``approximate_sync_tolerance_seconds`` > 0 (message_filters'
+  ApproximateEpsilonTime there): stamps at most the tolerance apart pair, the
+  nearest partner first (choose a tolerance below half the frame period).
+- approximate with tolerance 0.0 (message_filters' ApproximateTime there): the
+  nearest stamps pair, however far apart. Our approximation of that policy: the
+  pivot is the later of the oldest left and the oldest right image; its partner
+  is the image of the other side nearest to it, chosen once that side holds an
+  image stamped at or after the pivot (so no later arrival can be nearer; an
+  exact tie goes to the older image). Images older than the partner are dropped
+  and counted. Each CameraInfo goes to the image of its side it is nearest to
+  (ties to the older image), chosen once the info queue holds a stamp at or
+  after the image's (and, for an info stamped after it, once the next image of
+  that side is there). Offset streams thus wait for one more frame of the other
+  side before a set comes out; equal stamps do not wait.
+
+A set is emitted as soon as both images and both CameraInfos are there (without
+a bound: as soon as those choices are final). An image
 pair whose infos have not arrived is held until a newer image pair exists; it is
 then emitted without them (``SyncedSet.left_info`` / ``right_info`` None), so a
 dead camera_info stream costs depth, not disparity. Older images that never find
@@ -37,9 +53,11 @@ class SyncSettings:
     """
     Synchronisation settings under stereo_image_proc's parameter names.
 
-    :ivar approximate: ``approximate_sync``: pair stamps within the tolerance.
+    :ivar approximate: ``approximate_sync``: pair the nearest stamps instead of
+        equal ones.
     :ivar tolerance_seconds: ``approximate_sync_tolerance_seconds`` (approximate
-        mode only; 0 pairs only identical stamps).
+        mode only): the largest stamp difference that pairs; 0.0 means no bound
+        (nearest stamps pair, however far apart).
     :ivar queue_size: ``queue_size``: messages kept per input while waiting.
     """
 
@@ -57,8 +75,17 @@ class SyncSettings:
             raise ValueError(msg)
 
     @property
+    def unbounded(self) -> bool:
+        """Return True for approximate sync without a tolerance (nearest stamps pair)."""
+        return self.approximate and self.tolerance_seconds == 0.0
+
+    @property
     def tolerance_ns(self) -> int:
-        """Return the largest stamp difference that pairs, in nanoseconds."""
+        """
+        Return the largest stamp difference that pairs, in nanoseconds.
+
+        0 in exact mode, and also when :attr:`unbounded` (where it is not used).
+        """
         return int(round(self.tolerance_seconds * 1e9)) if self.approximate else 0
 
 
@@ -128,6 +155,7 @@ class StereoSynchronizer:
         self.stats = SyncStats()
         self._queues: Dict[Slot, List[Tuple[int, Any]]] = {slot: [] for slot in Slot}
         self._last: Dict[Slot, Optional[int]] = dict.fromkeys(Slot)
+        self._emitted: Dict[Slot, Optional[int]] = dict.fromkeys(_IMAGES)
 
     @property
     def settings(self) -> SyncSettings:
@@ -185,9 +213,12 @@ class StereoSynchronizer:
         for slot in _IMAGES:
             self.stats.dropped_images += len(self._queues[slot])
         self._queues = {slot: [] for slot in Slot}
+        self._emitted = dict.fromkeys(_IMAGES)
 
-    def _pairs(self) -> List[Tuple[int, int]]:
+    def _pairs(self, final: bool) -> List[Tuple[int, int]]:
         """Return (left index, right index) of matching images, oldest first."""
+        if self._settings.unbounded:
+            return self._nearest_pairs(final)
         tol = self._settings.tolerance_ns
         rights = self._queues[Slot.RIGHT_IMAGE]
         pairs: List[Tuple[int, int]] = []
@@ -203,6 +234,63 @@ class StereoSynchronizer:
                 start = best + 1
         return pairs
 
+    def _nearest_pairs(self, final: bool) -> List[Tuple[int, int]]:
+        """
+        Pair images by nearest stamp without a bound (approximate, tolerance 0).
+
+        Walks both queues from their oldest images: the later of the two heads is
+        the pivot, and its partner is the nearest image on the other side. A pair is
+        settled once the other side holds an image at or after the pivot; unsettled
+        pairs are returned only when ``final`` (end of input).
+        """
+        lefts = [stamp for stamp, _ in self._queues[Slot.LEFT_IMAGE]]
+        rights = [stamp for stamp, _ in self._queues[Slot.RIGHT_IMAGE]]
+        pairs: List[Tuple[int, int]] = []
+        li = ri = 0
+        while li < len(lefts) and ri < len(rights):
+            if lefts[li] >= rights[ri]:
+                partner = _nearest_from(rights, ri, lefts[li], final)
+                if partner is None:
+                    break
+                pairs.append((li, partner))
+            else:
+                partner = _nearest_from(lefts, li, rights[ri], final)
+                if partner is None:
+                    break
+                pairs.append((partner, ri))
+            li, ri = pairs[-1][0] + 1, pairs[-1][1] + 1
+        return pairs
+
+    def _nearest_info(self, slot: Slot, image: Slot,
+                      index: int) -> Tuple[Optional[int], bool]:
+        """
+        Return (info index or None, settled) for image ``index`` of ``image``.
+
+        Without a bound: an info is a candidate unless the last emitted image or the
+        next queued image of the same side is strictly nearer to it; the nearest
+        candidate wins. Settled means the info queue holds a stamp at or after the
+        image's (no later info can be nearer) and, when the choice is an info
+        stamped after the image, the next image of that side is there too (it could
+        be nearer to that info).
+        """
+        images = self._queues[image]
+        infos = self._queues[slot]
+        stamp = images[index][0]
+        before = self._emitted[image]
+        after = images[index + 1][0] if index + 1 < len(images) else None
+        best = None
+        for i, (info_stamp, _) in enumerate(infos):
+            gap = abs(info_stamp - stamp)
+            if before is not None and abs(info_stamp - before) < gap:
+                continue
+            if after is not None and abs(after - info_stamp) < gap:
+                continue
+            if best is None or gap < abs(infos[best][0] - stamp):
+                best = i
+        settled = bool(infos) and infos[-1][0] >= stamp and (
+            best is None or infos[best][0] <= stamp or after is not None)
+        return best, settled
+
     def _info(self, slot: Slot, stamp: int) -> Optional[int]:
         tol = self._settings.tolerance_ns
         best = None
@@ -215,21 +303,29 @@ class StereoSynchronizer:
     def _match(self, final: bool) -> List[SyncedSet]:
         sets: List[SyncedSet] = []
         while True:
-            pairs = self._pairs()
+            pairs = self._pairs(final)
             if not pairs:
                 return sets
             li, ri = pairs[0]
             left_stamp, left = self._queues[Slot.LEFT_IMAGE][li]
             right_stamp, right = self._queues[Slot.RIGHT_IMAGE][ri]
-            lii = self._info(Slot.LEFT_INFO, left_stamp)
-            rii = self._info(Slot.RIGHT_INFO, right_stamp)
+            if self._settings.unbounded:
+                lii, left_settled = self._nearest_info(Slot.LEFT_INFO, Slot.LEFT_IMAGE, li)
+                rii, right_settled = self._nearest_info(Slot.RIGHT_INFO, Slot.RIGHT_IMAGE, ri)
+                ready = left_settled and right_settled
+            else:
+                lii = self._info(Slot.LEFT_INFO, left_stamp)
+                rii = self._info(Slot.RIGHT_INFO, right_stamp)
+                ready = lii is not None and rii is not None
             complete = lii is not None and rii is not None
-            if not (complete or len(pairs) > 1 or final):
+            if not (ready or len(pairs) > 1 or final):
                 return sets
             left_info = self._take_info(Slot.LEFT_INFO, lii, left_stamp)
             right_info = self._take_info(Slot.RIGHT_INFO, rii, right_stamp)
             self._take_image(Slot.LEFT_IMAGE, li)
             self._take_image(Slot.RIGHT_IMAGE, ri)
+            self._emitted[Slot.LEFT_IMAGE] = left_stamp
+            self._emitted[Slot.RIGHT_IMAGE] = right_stamp
             self.stats.sets += 1
             self.stats.incomplete_sets += 0 if complete else 1
             sets.append(SyncedSet(left, right, left_info, right_info, left_stamp))
@@ -248,3 +344,18 @@ class StereoSynchronizer:
         info = queue[index][1]
         del queue[:index + 1]
         return info
+
+
+def _nearest_from(stamps: List[int], start: int, pivot: int, final: bool) -> Optional[int]:
+    """
+    Return the index (from ``start``) of the stamp nearest to ``pivot``.
+
+    None while no stamp at or after ``pivot`` is there (a later arrival could be
+    nearer), unless ``final``. On a tie the older stamp wins.
+    """
+    for i in range(start, len(stamps)):
+        if stamps[i] >= pivot:
+            if i > start and pivot - stamps[i - 1] <= stamps[i] - pivot:
+                return i - 1
+            return i
+    return len(stamps) - 1 if final and start < len(stamps) else None

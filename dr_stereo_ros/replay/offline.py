@@ -242,9 +242,16 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
                         + ', '.join(f'{r} x{n}' for r, n in sorted(report.skipped.items())))
         raise ReplayError(report.error, report)
     if not report.pairs:
+        if config.sync.unbounded:
+            hint = 'is a left or right image topic empty?'
+        elif config.sync.approximate:
+            hint = ('no left/right stamps within approximate_sync_tolerance_seconds? raise '
+                    'it, or set it to 0.0 to pair the nearest stamps')
+        else:
+            hint = ('left/right stamps never equal? set approximate_sync: true in '
+                    '--params-file to pair the nearest stamps')
         report.error = (f'no synchronised stereo set in {input_bag}: '
-                        f'{report.messages_read} messages read on the inputs '
-                        '(stamps never matched? try approximate_sync in --params-file)')
+                        f'{report.messages_read} messages read on the inputs ({hint})')
         raise ReplayError(report.error, report)
     return report
 

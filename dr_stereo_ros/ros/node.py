@@ -117,7 +117,7 @@ class DrStereoNode(Node):
             f'{self._estimator.describe()}; weights {weights}; inputs '
             f'{", ".join(self._input_topic(s) for s in Slot)} '
             f'({"approximate" if self._config.sync.approximate else "exact"} sync)')
-        self._warn_zero_tolerance(self._config.sync)
+        self._log_unbounded_sync(self._config.sync)
 
     # --- wiring -------------------------------------------------------------
     def _input_topic(self, slot: Slot) -> str:
@@ -158,16 +158,17 @@ class DrStereoNode(Node):
         if config.sync != self._config.sync:
             with self._sync_lock:
                 self._sync.configure(config.sync)
-            self._warn_zero_tolerance(config.sync)
+            self._log_unbounded_sync(config.sync)
         self._config = config
         names = ', '.join(f'{p.name}={p.value!r}' for p in params)
         self.get_logger().info(f'parameters changed: {names}')
 
-    def _warn_zero_tolerance(self, sync) -> None:
-        if sync.approximate and sync.tolerance_seconds == 0.0:
-            self.get_logger().warning(
-                'approximate_sync is true but approximate_sync_tolerance_seconds is 0: only '
-                'identical stamps pair; set a tolerance below half the frame period')
+    def _log_unbounded_sync(self, sync) -> None:
+        if sync.unbounded:
+            self.get_logger().info(
+                'approximate_sync with approximate_sync_tolerance_seconds 0.0: the nearest '
+                'left/right stamps pair however far apart (as stereo_image_proc); set a '
+                'tolerance below half the frame period to bound the gap')
 
     # --- input -----------------------------------------------------------------
     def _on_message(self, slot: Slot, msg: Any) -> None:
