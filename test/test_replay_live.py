@@ -20,13 +20,14 @@ from dr_stereo_ros.model.checkpoint import save_checkpoint
 from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
 from dr_stereo_ros.processing.image_codec import decode_image
 from dr_stereo_ros.replay import replay_bag
+from dr_stereo_ros.replay.live import LiveSettings, play_bag
 from dr_stereo_ros.replay.references import read_output_images, TOLERANCES
 from dr_stereo_ros.replay.samples import SYNTHETIC
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 import torch
 
@@ -155,3 +156,42 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
             agreement = tolerance.agreement(collector.frames[name][stamp],
                                             expected[name][stamp])
             assert agreement >= tolerance.min_fraction, (name, stamp, agreement)
+
+
+def test_live_player_notes_the_transport_and_warns_without_subscribers():
+    """Nobody listening: a warning names every topic; with a listener: no warning."""
+    bag = SYNTHETIC.path(BAGS)  # raw images, 5 sets 0.2 s apart
+    lines = []
+    assert play_bag(bag, LiveSettings(namespace='/nobody_listens', subscriber_check=0.3),
+                    log=lines.append) == 20
+    assert any(line.startswith('publishing raw images (.../image_rect): the node takes them '
+                               f'with its default image_transport:=raw (or --params-file '
+                               f'{SYNTHETIC.params(BAGS)})') for line in lines), lines
+    warnings = [line for line in lines if line.startswith('warning: no subscriber on')]
+    assert len(warnings) == 1, lines
+    for topic in INPUTS:
+        assert f'/nobody_listens/{topic}' in warnings[0]
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    listener = rclpy.create_node('live_listener', context=context)
+    received = []
+    qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+    subs = [listener.create_subscription(CameraInfo if 'info' in topic else Image,
+                                         f'/listened/{topic}', received.append, qos)
+            for topic in INPUTS]
+    executor.add_node(listener)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        lines = []
+        play_bag(bag, LiveSettings(namespace='/listened', rate=0.3), log=lines.append)
+    finally:
+        executor.shutdown(timeout_sec=5)
+        for sub in subs:
+            listener.destroy_subscription(sub)
+        listener.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert not [line for line in lines if line.startswith('warning')], lines
+    assert received

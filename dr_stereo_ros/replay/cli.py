@@ -11,6 +11,12 @@ through the node's processing core and writes the outputs to OUTPUT_BAG::
 the node's input names::
 
     dr-stereo-replay --live bags/synthetic --rate 0.5 --namespace /stereo
+
+Options of the other mode are refused (exit code 2), not ignored: in ``--live``
+mode the running node has its own parameters and writes nothing, so
+``--params-file``, ``--preview``, ``--limit``, ``--storage``,
+``--output-namespace``, ``--json`` and ``--no-progress`` are offline-only, and
+``--rate``, ``--loop``, ``--namespace`` and ``--wait-for-subscribers`` are live-only.
 """
 
 from __future__ import annotations
@@ -18,11 +24,29 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 from .errors import ReplayError
 from .topics import TopicChoice
 from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
+
+_NOTHING_WRITTEN = 'live mode writes nothing, the node publishes the outputs'
+#: Offline-only options (argparse dest) and why they mean nothing with --live.
+OFFLINE_ONLY: Dict[str, str] = {
+    'params_file': 'the running node has its own parameters: start dr_stereo_node with '
+                   '--ros-args --params-file FILE',
+    'limit': 'live mode plays the whole bag (Ctrl-C stops it)',
+    'preview': _NOTHING_WRITTEN, 'storage': _NOTHING_WRITTEN,
+    'output_namespace': "the node's namespace decides its output topics",
+    'json': 'live mode prints no report', 'no_progress': 'live mode shows no progress bar',
+}
+#: Live-only options (argparse dest) and why they mean nothing offline.
+LIVE_ONLY: Dict[str, str] = {
+    'rate': 'offline replay processes every set as fast as it can',
+    'loop': 'offline replay reads the bag once',
+    'namespace': 'offline, --output-namespace names the output topics',
+    'wait_for_subscribers': 'offline replay publishes nothing',
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,14 +57,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('input_bag', help='rosbag2 directory (or .mcap / .db3 file)')
     parser.add_argument('output_bag', nargs='?',
                         help='bag to create (offline; must not exist)')
-    parser.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '
-                        'config/dr_stereo.yaml); default: the node defaults')
     for side in ('left', 'right'):
         parser.add_argument(f'--{side}-topic', help=f'{side} image topic (Image or '
                             'CompressedImage); default: found from types and names')
         parser.add_argument(f'--{side}-info-topic', help=f'{side} CameraInfo topic; '
                             'default: found from types and names')
-    offline = parser.add_argument_group('offline')
+    offline = parser.add_argument_group('offline (not with --live)')
+    offline.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '
+                         'config/dr_stereo.yaml); default: the node defaults')
     offline.add_argument('--preview', metavar='DIR',
                          help='write colourised disparity/uncertainty/depth PNGs per frame')
     offline.add_argument('--limit', type=int, metavar='N',
@@ -52,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     offline.add_argument('--json', action='store_true',
                          help='print the report as JSON instead of text')
     offline.add_argument('--no-progress', action='store_true', help='no progress bar')
-    live = parser.add_argument_group('live')
+    live = parser.add_argument_group('live (only with --live)')
     live.add_argument('--live', action='store_true',
                       help='publish INPUT_BAG over ROS instead of processing it')
     live.add_argument('--rate', type=float, default=1.0,
@@ -63,6 +87,33 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
                       help='wait up to this long for subscribers before playing')
     return parser
+
+
+def _flag(dest: str) -> str:
+    return '--' + dest.replace('_', '-')
+
+
+def check_mode_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """
+    Refuse options of the other mode (they would be ignored) with a usage error.
+
+    Runs before anything heavy is imported (rclpy, torch).
+
+    :param parser: the parser that produced ``args`` (its defaults tell what was given).
+    :param args: the parsed arguments.
+    :raises SystemExit: code 2, with a message naming each such option and why.
+    """
+    given = {dest: why for dest, why in (OFFLINE_ONLY if args.live else LIVE_ONLY).items()
+             if getattr(args, dest) != parser.get_default(dest)}
+    if not given:
+        return
+    mode = 'offline-only (not with --live)' if args.live else 'only for --live'
+    if len(given) == 1:
+        (dest, why), = given.items()
+        parser.error(f'{_flag(dest)} is {mode}: {why}')
+    *first, last = [_flag(d) for d in given]
+    reasons = '; '.join(f'{_flag(d)}: {why}' for d, why in given.items())
+    parser.error(f"{', '.join(first)} and {last} are {mode}. {reasons}")
 
 
 def _config(params_file: Optional[str]) -> StereoConfig:
@@ -90,15 +141,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.live == (args.output_bag is not None):
         parser.error('give OUTPUT_BAG (offline) or --live, not both'
                      if args.live else 'OUTPUT_BAG is required unless --live is given')
+    check_mode_options(parser, args)
     if args.limit is not None and args.limit < 1:
         parser.error('--limit must be >= 1')
     choice = TopicChoice(args.left_topic, args.right_topic, args.left_info_topic,
                          args.right_info_topic)
     try:
-        config = _config(args.params_file)
         if args.live:
             return _live(args, choice, ros_args)
-        return _offline(args, config, choice)
+        return _offline(args, _config(args.params_file), choice)
     except (ValueError, OSError) as exc:
         print(f'dr-stereo-replay: error: {exc}', file=sys.stderr)
         return 1

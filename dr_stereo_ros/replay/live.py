@@ -7,6 +7,11 @@ The four stereo inputs are remapped to the node's input names
 as recorded (serialised bytes, stamps unchanged) at the recorded log-time
 spacing divided by ``rate``. Other topics are not published. This is the only
 module of :mod:`dr_stereo_ros.replay` that needs rclpy.
+
+Compressed bag images go on ``.../image_rect/compressed``, which the node only
+subscribes to with ``image_transport: compressed``: a note at the start says
+which transport is published and how to start the node for it, and a warning
+comes when a topic still has no subscriber a moment after the start.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from typing import Any, Callable, Dict, Optional, Union
 from .bag import open_reader, read_messages, topic_types
 from .errors import ReplayError
 from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
+from ..processing.parameters import load_parameters_file
 from ..processing.sync import Slot
 
 #: The node's input names per slot (relative: they resolve in ``namespace``).
@@ -39,6 +45,9 @@ class LiveSettings:
     :ivar wait_for_subscribers: seconds to wait for a subscriber on every topic
         before starting (0 = start at once).
     :ivar qos_depth: history depth of the (reliable) publishers.
+    :ivar subscriber_check: without ``wait_for_subscribers``, seconds after the
+        start at which topics that still have no subscriber are warned about
+        (once; 0 = no check).
     """
 
     rate: float = 1.0
@@ -46,14 +55,15 @@ class LiveSettings:
     namespace: str = ''
     wait_for_subscribers: float = 0.0
     qos_depth: int = 10
+    subscriber_check: float = 2.0
 
     def __post_init__(self) -> None:
-        """Reject a non-positive rate, a negative wait or an empty history."""
+        """Reject a non-positive rate, a negative wait or check, or an empty history."""
         if not self.rate > 0:
             msg = f'rate must be > 0, got {self.rate}'
             raise ValueError(msg)
-        if self.wait_for_subscribers < 0 or self.qos_depth < 1:
-            msg = 'wait_for_subscribers must be >= 0 and qos_depth >= 1'
+        if self.wait_for_subscribers < 0 or self.subscriber_check < 0 or self.qos_depth < 1:
+            msg = 'wait_for_subscribers and subscriber_check must be >= 0 and qos_depth >= 1'
             raise ValueError(msg)
 
 
@@ -63,6 +73,54 @@ def node_topic(slot: Slot, msgtype: str, namespace: str) -> str:
     if msgtype == COMPRESSED_IMAGE_TYPE:
         name += '/compressed'
     return f'{namespace.rstrip("/")}/{name}' if namespace else name
+
+
+def bag_params_file(path: Union[str, Path]) -> Optional[Path]:
+    """
+    Return the parameters file kept for a bag, ``<bags>/params/<bag name>.yaml``, or None.
+
+    The bundled sample bags have one (e.g. ``bags/params/motorcycle.yaml`` for
+    ``bags/motorcycle``).
+
+    :param path: the bag directory, or its .mcap / .db3 file.
+    """
+    bag = Path(path)
+    if bag.is_file():
+        bag = bag.parent
+    candidate = bag.parent / 'params' / f'{bag.name}.yaml'
+    return candidate if candidate.is_file() else None
+
+
+def transport_note(image_types: Dict[Slot, str], params_file: Optional[Path] = None) -> str:
+    """
+    Return a one-line note on which image transport is published and what the node needs.
+
+    :param image_types: message type of the left and right image topics.
+    :param params_file: the bag's parameters file (see :func:`bag_params_file`);
+        suggested when its ``image_transport`` matches the published one.
+    :return: the note, e.g. 'publishing compressed images (.../image_rect/compressed):
+        start the node with -p image_transport:=compressed'.
+    """
+    transports = {slot: 'compressed' if msgtype == COMPRESSED_IMAGE_TYPE else 'raw'
+                  for slot, msgtype in image_types.items()}
+    if len(set(transports.values())) > 1:
+        sides = ', '.join(f'{slot.value.split("_")[0]} {transport}'
+                          for slot, transport in transports.items())
+        return (f'warning: the bag mixes image transports ({sides}); the node subscribes '
+                'to one image_transport for both images, so no set will be synchronised')
+    transport = next(iter(transports.values()), 'raw')
+    suggestion = None
+    if params_file is not None:
+        try:
+            if load_parameters_file(params_file).get('image_transport', 'raw') == transport:
+                suggestion = f'--params-file {params_file}'
+        except (OSError, ValueError):
+            pass
+    if transport == 'raw':
+        return ('publishing raw images (.../image_rect): the node takes them with its '
+                'default image_transport:=raw' + (f' (or {suggestion})' if suggestion else ''))
+    return ('publishing compressed images (.../image_rect/compressed): start the node with '
+            '-p image_transport:=compressed' + (f' or {suggestion}' if suggestion else ''))
 
 
 def _message_class(msgtype: str) -> Any:
@@ -108,12 +166,18 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
                           for topic in slots}
             log('publishing ' + ', '.join(f'{t} -> {p.topic_name}'
                                           for t, p in publishers.items()))
+            log(transport_note({slot: str(types[topic]) for topic, slot in slots.items()
+                                if slot in (Slot.LEFT_IMAGE, Slot.RIGHT_IMAGE)},
+                               bag_params_file(path)))
             _wait_for_subscribers(publishers, settings.wait_for_subscribers, log)
+            check = _SubscriberCheck(publishers, 0.0 if settings.wait_for_subscribers
+                                     else settings.subscriber_check, log)
             while True:
                 published += _play_once(reader, connections, publishers, settings.rate,
-                                        context)
+                                        context, check)
                 if not settings.loop or not context.ok():
                     break
+            check(final=True)
             for publisher in publishers.values():
                 publisher.wait_for_all_acked(Duration(seconds=5))
             node.destroy_node()
@@ -140,8 +204,33 @@ def _wait_for_subscribers(publishers: Dict[str, Any], timeout: float,
         time.sleep(0.02)
 
 
+class _SubscriberCheck:
+    """Warn once about topics without a subscriber ``after`` seconds from the start."""
+
+    def __init__(self, publishers: Dict[str, Any], after: float,
+                 log: Callable[[str], None]) -> None:
+        self.publishers = publishers
+        self.start = time.monotonic()
+        self.due = self.start + after
+        self.done = not after > 0
+        self.log = log
+
+    def __call__(self, final: bool = False) -> None:
+        now = time.monotonic()
+        if self.done or (now < self.due and not final):
+            return
+        self.done = True
+        waiting = [p.topic_name for p in self.publishers.values()
+                   if not p.get_subscription_count()]
+        if waiting:
+            self.log(f'warning: no subscriber on {", ".join(waiting)} {now - self.start:.1f} s '
+                     'after the start: is dr_stereo_node running in that namespace, with the '
+                     'matching image_transport and ROS_DOMAIN_ID? (--wait-for-subscribers '
+                     'SECONDS waits for it)')
+
+
 def _play_once(reader: Any, connections: Any, publishers: Dict[str, Any], rate: float,
-               context: Any) -> int:
+               context: Any, check: Callable[[], None]) -> int:
     count = 0
     first_log: Optional[int] = None
     start = time.monotonic()
@@ -155,6 +244,7 @@ def _play_once(reader: Any, connections: Any, publishers: Dict[str, Any], rate: 
             time.sleep(delay)
         publishers[connection.topic].publish(bytes(data))
         count += 1
+        check()
     if count == 0:
         msg = f'{reader.path}: the stereo topics hold no messages'
         raise ReplayError(msg)
