@@ -101,8 +101,9 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   '(REP 117); 0 = no limit', minimum=0.0, maximum=1e6),
     ParameterSpec('publish_points', False, 'also publish points2, an organised xyz+rgb '
                   'PointCloud2 of depth_filtered'),
-    ParameterSpec('approximate_sync', False, 'pair left/right stamps up to '
-                  'approximate_sync_tolerance_seconds apart instead of equal stamps'),
+    ParameterSpec('approximate_sync', False, 'pair the nearest left/right stamps (at most '
+                  'approximate_sync_tolerance_seconds apart when that is non-zero) instead '
+                  'of equal stamps'),
     ParameterSpec('approximate_sync_tolerance_seconds', 0.0, 'largest stamp difference '
                   'that pairs in approximate sync (keep below half the frame period); '
                   '0.0 = no bound, the nearest stamps pair',
