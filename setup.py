@@ -16,6 +16,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     # Dependencies are pinned in requirements.txt (pip) and declared in package.xml
     # (rosdep); colcon builds must not pull wheels, so nothing is listed here.

@@ -1,0 +1,50 @@
+"""
+Start ``dr_stereo_node`` with a parameters file, in a namespace.
+
+Examples::
+
+    ros2 launch dr_stereo_ros dr_stereo.launch.py namespace:=/stereo
+    ros2 launch dr_stereo_ros dr_stereo.launch.py params_file:=my.yaml use_sim_time:=true
+
+The default parameters file is the installed ``config/dr_stereo.yaml``; its
+``/**/dr_stereo_node`` key applies in any namespace.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+PACKAGE = 'dr_stereo_ros'
+EXECUTABLE = 'dr_stereo_node'
+
+
+def generate_launch_description() -> LaunchDescription:
+    """Return the launch description: three arguments and the node."""
+    default_params = os.path.join(get_package_share_directory(PACKAGE), 'config',
+                                  'dr_stereo.yaml')
+    namespace = LaunchConfiguration('namespace')
+    params_file = LaunchConfiguration('params_file')
+    use_sim_time = LaunchConfiguration('use_sim_time')
+    return LaunchDescription([
+        DeclareLaunchArgument(
+            'namespace', default_value='',
+            description='namespace of the node, its inputs (left/image_rect, ...) and '
+                        'outputs (disparity, depth, ...), e.g. /stereo'),
+        DeclareLaunchArgument(
+            'params_file', default_value=default_params,
+            description='dr_stereo_node parameters YAML (a /**/dr_stereo_node key applies '
+                        'in any namespace)'),
+        DeclareLaunchArgument(
+            'use_sim_time', default_value='false', choices=['true', 'false'],
+            description='use the /clock topic (bag playback with --clock) as time'),
+        Node(
+            package=PACKAGE, executable=EXECUTABLE, namespace=namespace, output='screen',
+            emulate_tty=True,
+            parameters=[params_file,
+                        {'use_sim_time': ParameterValue(use_sim_time, value_type=bool)}]),
+    ])
