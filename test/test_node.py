@@ -303,13 +303,15 @@ def test_bad_input_is_counted_and_the_next_pair_processed(ros, case):
         msgs = harness.wait_for([Output.DISPARITY, Output.DEPTH], stamp)
         assert np.isnan(decode_image(msgs[Output.DISPARITY].image).pixels[5, 7])
     elif case in ('fx_zero', 'zero_baseline', 'info_size_mismatch'):
-        # Without a usable calibration only the uncertainty is published.
-        msgs = harness.wait_for([Output.UNCERTAINTY], stamp)
-        assert not harness.has(Output.DISPARITY, stamp)
-        assert not harness.has(Output.DEPTH, stamp)
+        harness.wait_for([Output.UNCERTAINTY], stamp)
     good = next_stamp()
     harness.publish(good)
     harness.wait_for([Output.DISPARITY, Output.DEPTH], good)
+    if case in ('fx_zero', 'zero_baseline', 'info_size_mismatch'):
+        # Without a usable calibration only the uncertainty was published (checked
+        # once the next set's disparity and depth are in: topics are in order).
+        assert not harness.has(Output.DISPARITY, stamp)
+        assert not harness.has(Output.DEPTH, stamp)
 
 
 def test_missing_camera_info_and_time_jump(ros):
@@ -322,12 +324,12 @@ def test_missing_camera_info_and_time_jump(ros):
     harness.publish(good, infos=None)  # a newer pair releases the infoless one
     harness.wait_for([Output.UNCERTAINTY], stamp)
     assert node.bad_input_counts()[missing] == before + 1
-    assert not harness.has(Output.DEPTH, stamp)
-    assert not harness.has(Output.DISPARITY, stamp)
     li, ri = motorcycle_infos(CLASSES, H, W, good)
     harness.pubs['left_info'].publish(li)
     harness.pubs['right_info'].publish(ri)
     harness.wait_for([Output.DISPARITY, Output.DEPTH], good)
+    assert not harness.has(Output.DEPTH, stamp)
+    assert not harness.has(Output.DISPARITY, stamp)
 
     jumps = Reason.TIME_JUMP_BACKWARDS.value
     before = node.bad_input_counts()[jumps]

@@ -264,3 +264,33 @@ def test_failed_and_unmeasurable_matches():
     assert np.isfinite(result.depth[:, :10]).all()
     assert np.isnan(result.depth_filtered[band]).all()
     assert np.isfinite(result.depth_filtered[~band]).all()
+
+
+def test_positive_principal_offset_bounds_the_valid_disparities():
+    """With cx_l > cx_r a raw disparity below the offset is beyond infinity: invalid."""
+    offset = 5.0
+    left, right, _, _ = stereo_set()
+    li = camera_info(CLASSES, H, W, cx=40.0 + offset, stamp_ns=STAMP)
+    ri = camera_info(CLASSES, H, W, cx=40.0, tx=-MOTORCYCLE_F * MOTORCYCLE_B,
+                     stamp_ns=STAMP, frame_id='right_optical')
+    result = processor().process(left, right, li, ri)
+    raw, _ = ramp()
+    below = raw < offset
+    assert 0 < below.sum() < below.size
+    assert np.isnan(result.disparity[below]).all() and np.isnan(result.depth[below]).all()
+    assert (result.uncertainty[below] == 1.0).all()
+    np.testing.assert_allclose(result.disparity[~below], raw[~below] - offset, rtol=1e-6)
+    assert (result.disparity[~below] >= result.min_disparity).all()
+    assert result.min_disparity == 0.0
+    assert result.max_disparity == pytest.approx(192.0 - offset)
+
+
+def test_no_network_run_when_nothing_can_be_published():
+    """Without a calibration and with only disparity/depth wanted, nothing runs."""
+    left, right, _, _ = stereo_set()
+    proc = processor()
+    result = proc.process(left, right, None, None,
+                          outputs={Output.DISPARITY, Output.DEPTH})
+    assert proc.estimator.calls == []
+    assert result.outputs == frozenset()
+    assert set(result.skipped) == {Output.DISPARITY, Output.DEPTH}

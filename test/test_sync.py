@@ -278,3 +278,17 @@ def test_nearest_sync_jittered_streams(arrival):
     assert sync.stats.sets == frames and sync.stats.dropped_images == 0
     if arrival == 'up_to_a_frame_late':
         assert sync.stats.incomplete_sets == 0
+
+
+@pytest.mark.parametrize('queue_size', [1, 2])
+def test_nearest_sync_works_with_the_smallest_queues(queue_size):
+    """A right camera 10 ms late still pairs every frame with queue_size 1 or 2."""
+    sync = StereoSynchronizer(SyncSettings(approximate=True, queue_size=queue_size))
+    assert sync.settings.capacity == 2
+    out = []
+    for stamp in range(0, 40 * 33, 33):
+        out += frame(sync, stamp, right_offset_ms=10, info_offset_ms=1)
+    assert [s.stamp_ns // MS for s in out] == list(range(0, 39 * 33, 33))
+    assert all(s.complete and s.right[1] == s.left[1] + 10 for s in out)
+    assert sync.stats.dropped_images == 0
+    assert SyncSettings(queue_size=1).capacity == 1

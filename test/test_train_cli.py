@@ -39,11 +39,12 @@ def test_export_can_set_the_inference_updates(tmp_path):
     run.mkdir()
     save_checkpoint(run / 'last.pt', DRStereo(DRStereoConfig.lite()), metadata={'steps': 3})
     target = tmp_path / 'weights.pt'
-    assert cli.main(['--run-dir', str(run), '--export', str(target), '--valid-iters', '4']) == 0
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--valid-iters', '6']) == 0
     payload = read_checkpoint(target)
-    assert payload['config']['valid_iters'] == 4
+    assert DRStereoConfig.lite().valid_iters != 6
+    assert payload['config']['valid_iters'] == 6
     assert payload['config']['train_iters'] == DRStereoConfig.lite().train_iters
-    assert '4 updates' in payload['metadata']['motorcycle']['settings']
+    assert '6 updates' in payload['metadata']['motorcycle']['settings']
 
 
 def test_export_rejects_zero_updates(tmp_path, capsys):

@@ -83,9 +83,11 @@ class ProcessingResult:
     :ivar image_size: (height, width).
     :ivar requested: the outputs that were asked for (after ``publish_points``).
     :ivar disparity: (H, W) float32 in stereo_msgs/DisparityImage's convention,
-        d = x_l - x_r - (cx_l - cx_r) (so Z = f*B/d), NaN where invalid; without a
-        valid calibration the offset is taken as 0.
-    :ivar uncertainty: (H, W) float32 in [0, 1]; 1 where the disparity is invalid.
+        d = x_l - x_r - (cx_l - cx_r) (so Z = f*B/d), NaN where invalid (a raw
+        disparity below 0 or below cx_l - cx_r, i.e. d < 0, is a failed match); None
+        without a valid calibration.
+    :ivar uncertainty: (H, W) float32 in [0, 1]; 1 where the disparity is invalid and
+        where the match falls left of the right image (never measured).
     :ivar depth: (H, W) float32 metres with REP 117 NaN/+Inf/-Inf.
     :ivar depth_filtered: ``depth`` with NaN where uncertainty > threshold.
     :ivar points: (H, W, 3) float32 XYZ of ``depth_filtered``, NaN where invalid.
@@ -192,7 +194,8 @@ class StereoProcessor:
 
         :param left: left sensor_msgs/Image or CompressedImage (message-like).
         :param right: right image, same type.
-        :param left_info: left CameraInfo or None (depth outputs are then skipped).
+        :param left_info: left CameraInfo or None (disparity and depth outputs are then
+            skipped; the network runs only if uncertainty is wanted).
         :param right_info: right CameraInfo or None.
         :param outputs: which :class:`Output` to compute; ``points2`` also needs
             ``settings.publish_points``. The network runs only when an output needs it.
@@ -219,6 +222,8 @@ class StereoProcessor:
             skipped = {out: exc.reason for out in wanted & CALIBRATED_OUTPUTS}
         offset = calibration.principal_offset if calibration else 0.0
         max_raw = self.max_disparity(settings)
+        # Valid raw disparities: inside the search range and not beyond infinity.
+        min_raw = max(0.0, offset)
         largest = max(abs(max_raw - offset), abs(offset))
         values: Dict[str, Any] = {
             'header': header, 'image_size': (height, width), 'requested': wanted,
@@ -226,18 +231,19 @@ class StereoProcessor:
             'calibration': calibration, 'valid_window': (0, 0, width, height),
             'focal_length': calibration.fx if calibration else 0.0,
             'baseline': calibration.baseline if calibration else 0.0,
-            'min_disparity': -offset, 'max_disparity': max_raw - offset,
+            'min_disparity': min_raw - offset, 'max_disparity': max_raw - offset,
             'delta_d': float(np.spacing(np.float32(largest))),
         }
         t1 = time.perf_counter()
         timings = {'decode': 1e3 * (t1 - t0), 'network': 0.0, 'depth': 0.0}
-        if wanted & NETWORK_OUTPUTS:
+        producible = wanted if calibration is not None else wanted - CALIBRATED_OUTPUTS
+        if producible & NETWORK_OUTPUTS:
             self.estimator.iterations = settings.iterations or None
             self.estimator.downscale = settings.downscale
             estimate = self.estimator.estimate(pair.left, pair.right)
             t2 = time.perf_counter()
             raw, uncertainty = _mask_invalid(estimate.disparity, estimate.uncertainty, pair,
-                                             max_raw)
+                                             min_raw, max_raw)
             if Output.DISPARITY in wanted and calibration is not None:
                 values['disparity'] = (raw - np.float32(offset)).astype(np.float32)
             if Output.UNCERTAINTY in wanted:
@@ -277,22 +283,23 @@ class StereoProcessor:
 
 
 def _mask_invalid(disparity: np.ndarray, uncertainty: np.ndarray, pair: NetworkPair,
-                  max_raw: float) -> Tuple[np.ndarray, np.ndarray]:
+                  min_raw: float, max_raw: float) -> Tuple[np.ndarray, np.ndarray]:
     """
     Mark what the network could not have measured.
 
-    Invalid disparities become NaN with uncertainty 1: outside the search range
-    ``[0, max_raw]`` (a negative raw disparity is no match at all) or landing on bad
-    input pixels. A pixel whose match falls left of the right image keeps the network's
-    (extrapolated) disparity but gets uncertainty 1, so the gated outputs drop it.
+    Invalid disparities become NaN with uncertainty 1: outside ``[min_raw, max_raw]``
+    (below the search range's 0, or below cx_l - cx_r: beyond infinity, no match at
+    all) or landing on bad input pixels. A pixel whose match falls left of the right
+    image keeps the network's (extrapolated) disparity but gets uncertainty 1, so the
+    gated outputs drop it (at any ``uncertainty_threshold`` below 1).
     """
     raw = disparity.astype(np.float32, copy=True)
     with np.errstate(invalid='ignore'):
-        invalid = ~np.isfinite(raw) | (raw < 0) | (raw > max_raw)
+        invalid = ~np.isfinite(raw) | (raw < min_raw) | (raw > max_raw)
     if pair.left_invalid is not None:
         invalid |= pair.left_invalid
     rows, cols = np.indices(raw.shape)
-    match = np.rint(cols - np.nan_to_num(raw)).astype(np.int64)
+    match = np.rint(cols - np.where(invalid, np.float32(0), raw)).astype(np.int64)
     inside = (match >= 0) & (match < raw.shape[1])
     if pair.right_invalid is not None:
         hit = np.zeros(raw.shape, dtype=bool)

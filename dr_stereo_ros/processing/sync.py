@@ -24,7 +24,8 @@ A set is emitted as soon as both images and both CameraInfos are there (without
 a bound: as soon as those choices are final). An image
 pair whose infos have not arrived is held until a newer image pair exists; it is
 then emitted without them (``SyncedSet.left_info`` / ``right_info`` None), so a
-dead camera_info stream costs depth, not disparity. Older images that never find
+dead camera_info stream costs disparity and depth (the processor still gives
+uncertainty), not the images. Older images that never find
 a partner are dropped and counted. A stamp older than the previous one on the
 same input (a looping bag, a restarted driver) resets the synchroniser.
 """
@@ -58,7 +59,8 @@ class SyncSettings:
     :ivar tolerance_seconds: ``approximate_sync_tolerance_seconds`` (approximate
         mode only): the largest stamp difference that pairs; 0.0 means no bound
         (nearest stamps pair, however far apart).
-    :ivar queue_size: ``queue_size``: messages kept per input while waiting.
+    :ivar queue_size: ``queue_size``: messages kept per input while waiting. Without a
+        bound at least 2 are kept (see :attr:`capacity`).
     """
 
     approximate: bool = False
@@ -78,6 +80,17 @@ class SyncSettings:
     def unbounded(self) -> bool:
         """Return True for approximate sync without a tolerance (nearest stamps pair)."""
         return self.approximate and self.tolerance_seconds == 0.0
+
+    @property
+    def capacity(self) -> int:
+        """
+        Return how many messages each input queue holds.
+
+        ``queue_size``, but at least 2 when :attr:`unbounded`: a nearest-stamp pair
+        settles only once the other side holds a later image, so a queue of one
+        would always drop the image that waits for its partner.
+        """
+        return max(self.queue_size, 2) if self.unbounded else self.queue_size
 
     @property
     def tolerance_ns(self) -> int:
@@ -197,7 +210,7 @@ class StereoSynchronizer:
         queue[:] = [item for item in queue if item[0] != stamp]
         queue.append((stamp, msg))
         queue.sort(key=lambda item: item[0])
-        while len(queue) > self._settings.queue_size:
+        while len(queue) > self._settings.capacity:
             queue.pop(0)
             if slot in _IMAGES:
                 self.stats.dropped_images += 1

@@ -223,6 +223,10 @@ class DrStereoNode(Node):
         for issue in result.issues:
             self._report(issue.reason.value, issue.message)
         messages = build_output_messages(result, self._classes, wanted)
+        if not messages:  # e.g. only disparity/depth wanted and no usable calibration
+            with self._counts_lock:
+                self._counts['rejected'] += 1
+            return
         for out, msg in messages.items():
             self._publishers_by_output[out].publish(msg)
         done = time.monotonic()
@@ -258,8 +262,8 @@ class DrStereoNode(Node):
         Return a copy of the set counters.
 
         'sets' synced, 'submitted' to the worker, 'dropped' (replaced by a newer set
-        before processing), 'processed' (published), 'rejected' (unusable input) and
-        'no_subscribers' (skipped: no output had a subscriber).
+        before processing), 'processed' (published), 'rejected' (unusable input, or
+        nothing publishable) and 'no_subscribers' (skipped: no output had a subscriber).
         """
         with self._counts_lock:
             return dict(self._counts)

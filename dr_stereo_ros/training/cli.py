@@ -64,7 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the command line; return the exit code."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.valid_iters is not None and args.export is None:
+        parser.error('--valid-iters only applies with --export')
     if args.export is not None:
         return _export(args.run_dir, args.export, last=args.export_last,
                        valid_iters=args.valid_iters)
