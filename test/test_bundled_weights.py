@@ -30,10 +30,6 @@ def test_bundled_weights_beat_sgbm_on_motorcycle_epe_and_bad3(motorcycle):
     assert ours['epe'] < sgbm['epe'] and ours['bad3'] < sgbm['bad3']
 
 
-# [training] target not met yet by the shipped step-1,600 weights (bad-2 18.9 % vs
-# SGBM's 18.7 %; they win on EPE and bad-3). strict: the suite fails once they do beat
-# SGBM, so that this marker is removed with the weights that achieve it.
-@pytest.mark.xfail(strict=True, reason='bundled weights tie SGBM on Motorcycle bad-2')
 def test_bundled_weights_beat_sgbm_on_the_motorcycle_pair(motorcycle):
     _, _, summary = motorcycle
     ours, sgbm = summary['model'], summary['sgbm']

@@ -27,10 +27,10 @@ ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
 REFRESH = 'python scripts/make_sample_bags.py --references'
 #: Median |Z - Z_gt| (m) on pixels with GT, Motorcycle bag at its fixed settings.
-#: Measured 1.20 m with the early bundled weights (sha256 bce08ecd...); random weights
-#: give 1.9 m, ignoring doffs (f*B/d) 11.9 m. The scene is at 2.2-4.6 m (median 2.76).
-#: Tighten as the weights improve (bags/README.md).
-MOTORCYCLE_MEDIAN_DEPTH_ERROR_M = 1.5
+#: Measured 0.066 m with the bundled weights of run 3 (step 800); the first weights
+#: gave 1.20 m, random weights 1.9 m, ignoring doffs (f*B/d) 11.9 m. The scene is at
+#: 2.2-4.6 m (median 2.76). Tighten as the weights improve (bags/README.md).
+MOTORCYCLE_MEDIAN_DEPTH_ERROR_M = 0.1
 
 
 def raw_messages(path):
@@ -117,12 +117,19 @@ def test_offline_replay_reproduces_the_references(replayed, sample):
 
 
 def test_motorcycle_frames_are_identical(replayed):
-    """The bag repeats one pair: every frame's outputs are bit-identical (determinism)."""
+    """
+    The bag repeats one pair: every frame's outputs agree (no state leaks between sets).
+
+    Not bit-for-bit: multithreaded CPU kernels may sum in another order from one call
+    to the next (seen: 1e-5 relative in 2-thread oneDNN convolutions), so the frames
+    must agree to far below any real difference, and NaN where NaN.
+    """
     frames = replayed['motorcycle']
     for name, by_stamp in frames.items():
         first, *others = [by_stamp[s] for s in MOTORCYCLE.stamps()]
         for other in others:
-            np.testing.assert_array_equal(other, first, err_msg=name)
+            np.testing.assert_allclose(other, first, rtol=1e-4, atol=2e-3, equal_nan=True,
+                                       err_msg=name)
 
 
 def test_motorcycle_depth_accuracy(replayed):
