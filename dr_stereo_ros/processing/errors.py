@@ -26,6 +26,11 @@ class Reason(str, enum.Enum):
     TIME_JUMP_BACKWARDS = 'time_jump_backwards'
 
 
+#: Counter of a set whose processing raised an unexpected exception (not an input
+#: problem): the node's diagnostics and the replay report share the name.
+PROCESSING_ERROR = 'processing_error'
+
+
 class InputError(ValueError):
     """
     An input message or set that cannot be processed.

@@ -28,14 +28,12 @@ from .topics import find_stereo_topics, TopicChoice
 from ..processing import (build_output_messages, create_estimator, InputError,
                           MessageClasses, ProcessingResult, Slot, StereoConfig,
                           StereoProcessor, StereoSynchronizer, SyncedSet)
+from ..processing.errors import PROCESSING_ERROR
 from ..visualization import colourize_depth, colourize_disparity, colourize_uncertainty, \
     write_png
 
 UNMATCHED_IMAGE = 'unmatched_image'
 TIME_JUMP = 'time_jump_backwards'
-#: Skip reason of a set whose processing raised an unexpected exception (the
-#: same counter name as the node's).
-PROCESSING_ERROR = 'processing_error'
 #: Skipped-set messages kept in the report (the counts are always complete).
 MAX_WARNINGS = 20
 #: Unexpected processing errors logged as they happen (the count is always complete).

@@ -37,6 +37,7 @@ from ..processing import (build_output_messages, create_estimator, InputError, O
                           PARAMETERS, ParameterSpec, Reason, ReasonCounter,
                           settings_from_parameters, Slot, StereoProcessor,
                           StereoSynchronizer, SyncedSet, SyncStats, WindowStats)
+from ..processing.errors import PROCESSING_ERROR
 from ..processing.parameters import NODE_NAME
 
 OUTPUT_TYPES = {
@@ -45,8 +46,6 @@ OUTPUT_TYPES = {
 }
 INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
                 Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
-#: Counter key for unexpected exceptions while processing a set.
-PROCESSING_ERROR = 'processing_error'
 LOG_THROTTLE_SECONDS = 5.0
 STATS_WINDOW_SECONDS = 5.0
 
