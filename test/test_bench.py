@@ -64,9 +64,12 @@ def test_variant_specs_round_trip_and_reject_bad_tokens():
     assert parse_variant('default') == Variant() and Variant().name == 'default'
     assert parse_variant('fp32+cl+compile') == Variant('fp32', channels_last=True,
                                                        compiled=True)
+    assert parse_variant('bf16+nocl') == Variant('bf16', channels_last=False)
+    assert parse_variant('bf16+nocl').name == 'bf16+nocl'
+    assert parse_variant('nocl').estimator_kwargs() == {'channels_last': False}
     assert [v.name for v in parse_variants('fp32, bf16,fp32')] == ['fp32', 'bf16']
     assert Variant().estimator_kwargs() == {}
-    for bad in ('fp64', 'bf16+fp32', 'it0', 'ds2', 'dsx', 'bf16++it4'):
+    for bad in ('fp64', 'bf16+fp32', 'it0', 'ds2', 'dsx', 'bf16++it4', 'cl+nocl'):
         with pytest.raises(ValueError):
             parse_variant(bad)
 
@@ -102,6 +105,8 @@ def test_variants_configure_the_estimator(tiny_image):
                          for m in convs)
     conv3d = next(m for m in small.model.modules() if isinstance(m, torch.nn.Conv3d))
     assert conv3d.weight.is_contiguous()
+    assert small.channels_last and bf16.channels_last  # forced on / auto for CPU bf16
+    assert not build_estimator(RANDOM_LITE, parse_variant('bf16+nocl'), 'cpu').channels_last
     # Random init with the same seed: every variant runs the same weights.
     for (name, a), b in zip(default.model.state_dict().items(),
                             bf16.model.state_dict().values()):

@@ -1,6 +1,7 @@
 """Tests of the DR-Stereo network: presets, shapes, gradients, determinism."""
 
 from dr_stereo_ros.model import DRStereo, DRStereoConfig, DRStereoOutput
+from dr_stereo_ros.model.layers import cat_channels, compute_dtype
 import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
@@ -118,3 +119,23 @@ def test_config_validation_and_round_trip():
         DRStereoConfig.preset('huge')
     with pytest.raises(ValueError, match='unknown DRStereoConfig keys'):
         DRStereoConfig.from_dict({'bogus': 1})
+
+
+def test_cat_channels_keeps_channels_last_and_casts():
+    """A mixed-layout concatenation comes out channels-last, values and dtype as asked."""
+    a = torch.randn(1, 3, 4, 5).contiguous(memory_format=torch.channels_last)
+    b = torch.randn(1, 1, 4, 5)  # one channel: both layouts, contiguous strides
+    c = torch.randn(1, 2, 4, 5)
+    out = cat_channels((a, b, c), torch.bfloat16)
+    assert out.dtype == torch.bfloat16 and out.stride(1) == 1
+    assert torch.equal(out, torch.cat((a, b, c), dim=1).to(torch.bfloat16))
+    plain = cat_channels((b, c), torch.float32)
+    assert plain.is_contiguous() and torch.equal(plain, torch.cat((b, c), dim=1))
+
+
+def test_compute_dtype_follows_autocast():
+    """Activations are cast to autocast's dtype when it is on, else left alone."""
+    x = torch.randn(2, 2)
+    assert compute_dtype(x) == torch.float32
+    with torch.autocast('cpu', dtype=torch.bfloat16):
+        assert compute_dtype(x) == torch.bfloat16

@@ -14,6 +14,7 @@ import torch.nn.functional as F
 
 from .devices import resolve_device, resolve_precision
 from .inputs import to_network_tensor, validate_pair
+from .memory_format import resolve_channels_last, to_channels_last_2d
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import load_checkpoint
 
@@ -54,12 +55,16 @@ class StereoEstimator:
     :param iterations: GRU updates at inference (default: the config's ``valid_iters``).
     :param downscale: run the network on the images resized by this factor (0, 1]; the
         disparity is rescaled and both maps are resized back to the input size.
+    :param channels_last: run the 2-D convolutions in channels-last memory; None
+        (auto) does for bf16 on the CPU (see
+        :func:`~.memory_format.resolve_channels_last`). The output is the same
+        either way, to rounding.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
                  config: Optional[DRStereoConfig] = None, *, device: str = 'auto',
                  precision: str = 'auto', iterations: Optional[int] = None,
-                 downscale: float = 1.0) -> None:
+                 downscale: float = 1.0, channels_last: Optional[bool] = None) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
         if checkpoint is not None:
@@ -79,6 +84,10 @@ class StereoEstimator:
             for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
                     module.float()
+        self._channels_last = resolve_channels_last(channels_last, self.device,
+                                                    self._precision)
+        if self._channels_last:
+            to_channels_last_2d(self.model)
         self.iterations = iterations
         self.downscale = downscale
 
@@ -100,6 +109,11 @@ class StereoEstimator:
     def precision(self) -> str:
         """Numeric precision the network runs in: 'fp32', 'bf16' or 'fp16'."""
         return self._precision
+
+    @property
+    def channels_last(self) -> bool:
+        """Whether the 2-D convolutions run in channels-last memory."""
+        return self._channels_last
 
     @property
     def iterations(self) -> int:
@@ -171,7 +185,8 @@ class StereoEstimator:
     def describe(self) -> str:
         """One line naming the weights, device, precision and settings."""
         weights = self.checkpoint.name if self.checkpoint else 'random init'
-        return (f'DR-Stereo ({weights}) on {self.device} {self.precision}, '
+        layout = ', channels-last' if self.channels_last else ''
+        return (f'DR-Stereo ({weights}) on {self.device} {self.precision}{layout}, '
                 f'{self.iterations} iterations, downscale {self.downscale:g}')
 
 

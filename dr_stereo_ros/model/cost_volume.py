@@ -169,7 +169,11 @@ class GeometryLookup:
         return self.levels * (2 * self.radius + 1) * (self.geo_pyramid[0].shape[1] + 1)
 
     def lookup(self, disp: torch.Tensor) -> torch.Tensor:
-        """Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity (fp32)."""
+        """
+        Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity (fp32).
+
+        The result is fp32 in ``torch.channels_last`` memory format.
+        """
         with torch.autocast(disp.device.type, enabled=False):
             return self._lookup(disp)
 
@@ -185,4 +189,6 @@ class GeometryLookup:
             parts.append(geo.reshape(b * h * w, -1))
             parts.append(corr.reshape(b * h * w, -1))
         out = torch.cat(parts, dim=1)
-        return out.view(b, h, w, -1).permute(0, 3, 1, 2).contiguous()
+        # (B, C, H, W) over channels-last memory: the pixel-major layout the samples
+        # were gathered in, with no transposing copy (convolutions take either).
+        return out.view(b, h, w, -1).permute(0, 3, 1, 2)

@@ -14,7 +14,7 @@ from .config import DRStereoConfig
 from .context import ContextEncoder
 from .cost_volume import (CostAggregation, disparity_regression, GeometryLookup,
                           groupwise_correlation_volume)
-from .layers import ConvBnAct, ConvInAct, FeatureAttention, UpConcat
+from .layers import compute_dtype, ConvBnAct, ConvInAct, FeatureAttention, UpConcat
 from .uncertainty import udc_update, udr_update, UncertaintyEstimator
 from .update import MultiLevelUpdate
 from .upsample import convex_upsample
@@ -159,6 +159,8 @@ class DRStereo(nn.Module):
         for k in range(iters):
             disp = disp.detach()
             geo_feat = geo.lookup(disp)
+            # Cast once for its two readers (the UEC and the motion encoder).
+            geo_feat = geo_feat.to(compute_dtype(geo_feat))
             unc = self.uec(geo_feat).float()
             if pending_mask is not None:  # U(d_k) of the previous iteration's d_k
                 # The upsampling weights are the disparity's: the uncertainty loss

@@ -7,7 +7,7 @@ Attribute names (``conv``, ``bn``, ``IN``, ``conv1``/``conv2``, ``feat_att``,
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import torch
 from torch import nn
@@ -22,6 +22,45 @@ def _conv(in_ch: int, out_ch: int, *, transposed: bool, three_d: bool,
     else:
         cls = nn.ConvTranspose2d if transposed else nn.Conv2d
     return cls(in_ch, out_ch, bias=False, **kwargs)
+
+
+def compute_dtype(x: torch.Tensor) -> torch.dtype:
+    """
+    Return the dtype convolutions compute ``x`` in: autocast's when it is on, else x's.
+
+    Casting an fp32 activation to this dtype once, before it is concatenated or fed
+    to several convolutions, gives exactly what autocast would compute, without
+    autocast casting it again at every convolution.
+    """
+    device_type = x.device.type
+    if torch.is_autocast_enabled(device_type):
+        return torch.get_autocast_dtype(device_type)
+    return x.dtype
+
+
+def cat_channels(tensors: Sequence[torch.Tensor], dtype: torch.dtype) -> torch.Tensor:
+    """
+    Concatenate (B, C, H, W) tensors along C, in ``dtype``.
+
+    When any input is in channels-last memory (the layout of networks converted for
+    faster CPU convolutions), all are brought to it first: a mixed concatenation
+    comes out contiguous, and every convolution reading it would convert it back.
+    """
+    if any(_is_channels_last(t) for t in tensors):
+        tensors = [t.to(dtype) if _is_channels_last(t) else _to_channels_last(t, dtype)
+                   for t in tensors]
+        return torch.cat(tensors, dim=1)
+    return torch.cat([t.to(dtype) for t in tensors], dim=1)
+
+
+def _is_channels_last(x: torch.Tensor) -> bool:
+    return x.shape[1] > 1 and x.stride(1) == 1
+
+
+def _to_channels_last(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    # Unlike ``.contiguous(memory_format=torch.channels_last)``, this also restrides a
+    # single-channel tensor, for which both layouts hold the same data.
+    return torch.empty_like(x, dtype=dtype, memory_format=torch.channels_last).copy_(x)
 
 
 class ConvBnAct(nn.Module):

@@ -8,6 +8,8 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
+from .layers import cat_channels, compute_dtype
+
 
 class ConvGRU(nn.Module):
     """Convolutional GRU cell with additive context biases for z, r and q."""
@@ -21,13 +23,20 @@ class ConvGRU(nn.Module):
 
     def forward(self, h: torch.Tensor, context: Sequence[torch.Tensor],
                 *inputs: torch.Tensor) -> torch.Tensor:
-        """Update ``h`` from ``inputs``; ``context`` is the (cz, cr, cq) triple."""
+        """
+        Update ``h`` from ``inputs``; ``context`` is the (cz, cr, cq) triple.
+
+        The state ``h`` keeps its dtype (fp32 under bf16: it accumulates small
+        updates); what the convolutions read is cast once to their compute dtype
+        before concatenation, which is what autocast would do to the concatenation.
+        """
         cz, cr, cq = context
-        x = torch.cat(inputs, dim=1)
-        hx = torch.cat((h, x), dim=1)
+        dtype = compute_dtype(h)
+        x = cat_channels(inputs, dtype)
+        hx = cat_channels((h, x), dtype)
         z = torch.sigmoid(self.convz(hx) + cz)
         r = torch.sigmoid(self.convr(hx) + cr)
-        q = torch.tanh(self.convq(torch.cat((r * h, x), dim=1)) + cq)
+        q = torch.tanh(self.convq(cat_channels((r * h, x), dtype)) + cq)
         return (1 - z) * h + z * q
 
 
@@ -49,8 +58,9 @@ class MotionEncoder(nn.Module):
         """Return (B, out_dim, H, W): features with the disparity appended."""
         cost = F.relu(self.convc2(F.relu(self.convc1(geo))))
         d = F.relu(self.convd2(F.relu(self.convd1(disp))))
-        out = F.relu(self.conv(torch.cat((cost, d), dim=1)))
-        return torch.cat((out, disp), dim=1)
+        out = F.relu(self.conv(cat_channels((cost, d), cost.dtype)))
+        # In the convolutions' dtype: the GRU casts its inputs to it anyway.
+        return cat_channels((out, disp), out.dtype)
 
 
 class DisparityHead(nn.Module):

@@ -54,7 +54,8 @@ class NodeBenchSettings:
     :ivar rate_hz: publishing rate.
     :ivar size: image size spec (see :mod:`.bench_data`).
     :ivar variant: precision / iterations / downscale as node parameters
-        (channels_last and compile are not node options).
+        (cl/nocl and compile are not node options: the node runs the
+        estimator's auto memory format).
     :ivar checkpoint: the node's ``checkpoint`` parameter ('' = bundled weights).
     :ivar device: the node's ``device`` parameter.
     :ivar timeout: seconds allowed for discovery, the warm-up pair and the drain.
@@ -73,7 +74,7 @@ class NodeBenchSettings:
         if self.seconds <= 0 or self.rate_hz <= 0 or self.timeout <= 0:
             msg = 'seconds, rate_hz and timeout must be > 0'
             raise ValueError(msg)
-        if self.variant.channels_last or self.variant.compiled:
+        if self.variant.channels_last is not None or self.variant.compiled:
             msg = (f'variant {self.variant.name!r}: the node has no channels_last or '
                    'compile option')
             raise ValueError(msg)

@@ -125,8 +125,9 @@ def verdict(summary: Optional[Dict[str, Any]]) -> str:
     if summary is None:
         return ('Default settings: not measured (needs the lite "default" variant and '
                 'SGBM in the same run).')
-    settings = (f"{summary['precision']}, {summary['iterations']} updates, downscale "
-                f"{summary['downscale']:g}")
+    layout = ', channels-last' if summary.get('channels_last') else ''
+    settings = (f"{summary['precision']}{layout}, {summary['iterations']} updates, "
+                f"downscale {summary['downscale']:g}")
     time_part = (f"{summary['median_ms']:.0f} ms = {summary['x_sgbm']:.1f}x SGBM "
                  f"({summary['sgbm_median_ms']:.0f} ms) [target <= {TARGET_TIME_RATIO:g}x: "
                  f"{_pass(summary['time_ok'])}]")

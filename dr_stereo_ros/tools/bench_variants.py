@@ -8,8 +8,9 @@ A variant is written as tokens joined by ``+``:
   bf16 casts the whole network; on CUDA it is autocast);
 - ``itN``: N GRU updates instead of the config's ``valid_iters``;
 - ``dsX``: run the network on the images resized by X (outputs at input size);
-- ``cl``: channels_last memory format for the 2-D (de)convolutions (the 3-D cost
-  aggregation keeps its layout: channels_last is a rank-4 format);
+- ``cl`` / ``nocl``: force channels-last memory for the 2-D (de)convolutions on or
+  off (the estimator's auto setting uses it for bf16 on the CPU; the 3-D cost
+  aggregation keeps its layout: channels-last is a rank-4 format);
 - ``compile``: ``torch.compile`` of the network (inductor; may be unavailable).
 
 e.g. ``bf16+ds0.5+it6``. Tokens not given keep the estimator's defaults.
@@ -29,13 +30,12 @@ from ..inference.devices import PRECISIONS
 from ..model import DRStereoConfig
 
 #: Variants timed for a model with weights (the accuracy of each is measured too).
-DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+it16', 'bf16', 'bf16+cl', 'fp32+it4',
+DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+it16', 'bf16', 'bf16+nocl', 'fp32+it4',
                     'fp32+ds0.5', 'bf16+it4', 'bf16+ds0.5', 'bf16+it6+ds0.5')
 #: Variants timed for a random-init ``paper`` network (slow: keep the list short).
 PAPER_VARIANTS = ('fp32', 'bf16', 'bf16+ds0.5')
 #: Added to each preset's list by ``--compile``.
 COMPILE_VARIANTS = ('fp32+compile', 'bf16+compile')
-_CONV_2D = (nn.Conv2d, nn.ConvTranspose2d)
 
 
 @dataclass(frozen=True)
@@ -46,14 +46,15 @@ class Variant:
     :ivar precision: 'auto', 'fp32', 'bf16', 'fp16', or None for the default.
     :ivar iterations: GRU updates, or None for the config's ``valid_iters``.
     :ivar downscale: network input scale in (0, 1], or None for the default (1).
-    :ivar channels_last: 2-D convolution weights in channels_last format.
+    :ivar channels_last: force channels-last 2-D convolutions on (True) or off
+        (False), or None for the estimator's auto setting.
     :ivar compiled: wrap the network in ``torch.compile``.
     """
 
     precision: Optional[str] = None
     iterations: Optional[int] = None
     downscale: Optional[float] = None
-    channels_last: bool = False
+    channels_last: Optional[bool] = None
     compiled: bool = False
 
     def __post_init__(self) -> None:
@@ -78,8 +79,8 @@ class Variant:
             tokens.append(f'it{self.iterations}')
         if self.downscale is not None:
             tokens.append(f'ds{self.downscale:g}')
-        if self.channels_last:
-            tokens.append('cl')
+        if self.channels_last is not None:
+            tokens.append('cl' if self.channels_last else 'nocl')
         if self.compiled:
             tokens.append('compile')
         return '+'.join(tokens) or 'default'
@@ -93,6 +94,8 @@ class Variant:
             kwargs['iterations'] = self.iterations
         if self.downscale is not None:
             kwargs['downscale'] = self.downscale
+        if self.channels_last is not None:
+            kwargs['channels_last'] = self.channels_last
         return kwargs
 
 
@@ -115,13 +118,13 @@ def parse_variant(spec: str) -> Variant:
             key, value = 'iterations', int(token[2:])
         elif token.startswith('ds'):
             key, value = 'downscale', _parse_float(token[2:], spec)
-        elif token == 'cl':
-            key, value = 'channels_last', True
+        elif token in ('cl', 'nocl'):
+            key, value = 'channels_last', token == 'cl'
         elif token == 'compile':
             key, value = 'compiled', True
         else:
             msg = (f'unknown token {token!r} in variant {spec!r}; use default, a precision '
-                   f'{PRECISIONS}, itN, dsX, cl or compile joined by +')
+                   f'{PRECISIONS}, itN, dsX, cl, nocl or compile joined by +')
             raise ValueError(msg)
         if key in values:
             msg = f'variant {spec!r} sets {key} twice'
@@ -223,8 +226,6 @@ def build_estimator(source: ModelSource, variant: Variant,
         msg = (f'{source.weights} is not a {source.preset!r} network; pass it with the '
                'matching preset')
         raise ValueError(msg)
-    if variant.channels_last:
-        to_channels_last_2d(estimator.model)
     if variant.compiled:
         estimator.model = torch.compile(estimator.model)
     return estimator
@@ -238,25 +239,6 @@ def _preset_name(config: DRStereoConfig) -> str:
                                  valid_iters=preset.valid_iters) == preset:
             return name
     return 'custom'
-
-
-def to_channels_last_2d(model: nn.Module) -> int:
-    """
-    Put the weights of every 2-D (transposed) convolution in channels_last, in place.
-
-    ``model.to(memory_format=torch.channels_last)`` fails on the rank-5 weights of
-    the 3-D convolutions, so only the 2-D modules are converted; their outputs then
-    come out channels_last, and the layout follows the data from there.
-
-    :param model: the network.
-    :return: the number of modules converted.
-    """
-    converted = 0
-    for module in model.modules():
-        if isinstance(module, _CONV_2D):
-            module.to(memory_format=torch.channels_last)
-            converted += 1
-    return converted
 
 
 def uncompiled(model: nn.Module) -> nn.Module:

@@ -1,0 +1,53 @@
+"""Channels-last 2-D convolutions: when they are used, and that they change nothing."""
+
+from dr_stereo_ros.inference import StereoEstimator
+from dr_stereo_ros.inference.memory_format import resolve_channels_last, to_channels_last_2d
+from dr_stereo_ros.model import DRStereo, DRStereoConfig
+import numpy as np
+import pytest
+import torch
+
+CPU = torch.device('cpu')
+
+
+def test_auto_is_channels_last_for_cpu_bf16_only():
+    """None picks channels-last for CPU bf16; an explicit value always wins."""
+    assert resolve_channels_last(None, CPU, 'bf16') is True
+    assert resolve_channels_last(None, CPU, 'fp32') is False
+    assert resolve_channels_last(None, torch.device('cuda'), 'bf16') is False
+    assert resolve_channels_last(True, CPU, 'fp32') is True
+    assert resolve_channels_last(False, CPU, 'bf16') is False
+
+
+def test_only_the_2d_convolutions_are_converted():
+    """Every Conv2d/ConvTranspose2d weight becomes channels-last; 3-D ones keep theirs."""
+    model = DRStereo(DRStereoConfig.lite())
+    count = to_channels_last_2d(model)
+    convs = [m for m in model.modules()
+             if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))]
+    assert count == len(convs) > 0
+    assert all(m.weight.is_contiguous(memory_format=torch.channels_last)
+               for m in convs if m.weight.shape[1] > 1 and m.weight.shape[-1] > 1)
+    conv3d = [m for m in model.modules() if isinstance(m, torch.nn.Conv3d)]
+    assert conv3d and all(m.weight.is_contiguous() for m in conv3d)
+
+
+@pytest.mark.parametrize('precision, tolerance', [('fp32', 1e-3), ('bf16', 0.25)])
+def test_channels_last_gives_the_same_estimate(precision, tolerance):
+    """Forced on or off, the same weights give the same disparity and uncertainty."""
+    torch.manual_seed(0)
+    weights = DRStereo(DRStereoConfig.lite()).state_dict()
+    runs = {}
+    for channels_last in (False, True):
+        estimator = StereoEstimator(config=DRStereoConfig.lite(), device='cpu',
+                                    precision=precision, iterations=2,
+                                    channels_last=channels_last)
+        estimator.model.load_state_dict(weights)
+        assert estimator.channels_last is channels_last
+        assert ('channels-last' in estimator.describe()) is channels_last
+        rng = np.random.default_rng(1)
+        left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
+        runs[channels_last] = estimator.estimate(left, np.roll(left, -4, axis=1))
+    off, on = runs[False], runs[True]
+    assert np.abs(on.disparity - off.disparity).max() < tolerance
+    assert np.abs(on.uncertainty - off.uncertainty).max() < tolerance / 10
