@@ -103,25 +103,25 @@ def disparity_regression(probability: torch.Tensor) -> torch.Tensor:
     return (probability * bins).sum(dim=1, keepdim=True)
 
 
-def _linear_lookup(values: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
+def _window_lookup(values: torch.Tensor, start: torch.Tensor, taps: int) -> torch.Tensor:
     """
-    Sample ``values`` (N, C, L) at fractional ``positions`` (N, K) -> (N, C, K).
+    Sample ``values`` (N, C, L) at ``start + k`` for ``k = 0..taps-1`` -> (N, C, taps).
 
-    Linear interpolation between the two neighbouring samples; a neighbour outside
-    ``[0, L-1]`` contributes zero (grid_sample's ``zeros`` padding with
-    ``align_corners=True``).
+    ``start`` (N, 1) is fractional; linear interpolation between the two neighbouring
+    samples, a neighbour outside ``[0, L-1]`` contributing zero (grid_sample's
+    ``zeros`` padding with ``align_corners=True``). The taps are one sample apart, so
+    they share one interpolation weight and ``taps + 1`` gathered samples serve all
+    of them (half the gathers of interpolating each tap on its own).
     """
     n, c, length = values.shape
-    k = positions.shape[1]
-    x0 = torch.floor(positions)
-    frac = positions - x0
-    idx = torch.cat((x0, x0 + 1), dim=1).long()  # both neighbours in one gather
-    weight = torch.cat((1.0 - frac, frac), dim=1)
-    weight = weight * ((idx >= 0) & (idx < length)).to(values.dtype)
-    gathered = torch.gather(values, 2,
-                            idx.clamp(0, length - 1).unsqueeze(1).expand(n, c, 2 * k))
-    weighted = gathered * weight.unsqueeze(1)
-    return weighted[..., :k] + weighted[..., k:]
+    x0 = torch.floor(start)
+    frac = (start - x0).unsqueeze(1)  # (N, 1, 1): the same for every tap
+    idx = x0.long() + torch.arange(taps + 1, device=values.device)
+    inside = ((idx >= 0) & (idx < length)).to(values.dtype).unsqueeze(1)
+    samples = torch.gather(values, 2,
+                           idx.clamp(0, length - 1).unsqueeze(1).expand(n, c, taps + 1))
+    samples = samples * inside
+    return samples[..., :taps] * (1.0 - frac) + samples[..., 1:] * frac
 
 
 class GeometryLookup:
@@ -160,8 +160,6 @@ class GeometryLookup:
             self.corr_pyramid.append(corr)
         self.x_coords = torch.arange(w, device=geo.device, dtype=torch.float32).view(
             1, 1, w).expand(b, h, w).reshape(-1, 1)
-        self.taps = torch.arange(-radius, radius + 1, device=geo.device,
-                                 dtype=torch.float32).view(1, -1)
 
     @property
     def channels(self) -> int:
@@ -180,12 +178,13 @@ class GeometryLookup:
     def _lookup(self, disp: torch.Tensor) -> torch.Tensor:
         b, h, w = self.shape
         d = disp.float().reshape(-1, 1)
+        r = self.radius
+        taps = 2 * r + 1
         parts = []
         for i in range(self.levels):
             scale = 2.0 ** i
-            geo = _linear_lookup(self.geo_pyramid[i], d / scale + self.taps)
-            corr = _linear_lookup(self.corr_pyramid[i],
-                                  (self.x_coords - d) / scale + self.taps)
+            geo = _window_lookup(self.geo_pyramid[i], d / scale - r, taps)
+            corr = _window_lookup(self.corr_pyramid[i], (self.x_coords - d) / scale - r, taps)
             parts.append(geo.reshape(b * h * w, -1))
             parts.append(corr.reshape(b * h * w, -1))
         out = torch.cat(parts, dim=1)

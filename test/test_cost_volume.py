@@ -1,0 +1,50 @@
+"""Geometry lookup G_f(d): interpolation, borders, channel order and layout."""
+
+from dr_stereo_ros.model.cost_volume import _window_lookup, GeometryLookup
+import numpy as np
+import torch
+
+
+def _reference_sample(row: np.ndarray, position: float) -> float:
+    """Linear interpolation with zeros outside the row (grid_sample 'zeros')."""
+    x0 = int(np.floor(position))
+    frac = position - x0
+
+    def value(i: int) -> float:
+        return float(row[i]) if 0 <= i < len(row) else 0.0
+
+    return (1.0 - frac) * value(x0) + frac * value(x0 + 1)
+
+
+def test_window_lookup_matches_per_tap_interpolation():
+    """Every tap equals its own linear interpolation, including across both borders."""
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(5, 3, 12)).astype(np.float32)
+    starts = np.array([[-6.5], [-0.25], [2.75], [8.5], [11.0]], dtype=np.float32)
+    taps = 5
+    out = _window_lookup(torch.from_numpy(values), torch.from_numpy(starts), taps).numpy()
+    assert out.shape == (5, 3, taps)
+    for n in range(5):
+        for c in range(3):
+            expected = [_reference_sample(values[n, c], starts[n, 0] + k) for k in range(taps)]
+            np.testing.assert_allclose(out[n, c], expected, rtol=1e-6, atol=1e-6)
+    assert np.all(out[0, :, :1] == 0.0)  # all of tap 0 lies left of the row
+
+
+def test_lookup_reads_the_volume_and_correlation_at_the_disparity():
+    """At an integer disparity the centre taps are the volume and the correlation there."""
+    torch.manual_seed(0)
+    b, c, d, h, w = 1, 2, 8, 3, 16
+    left, right = torch.randn(b, 4, h, w), torch.randn(b, 4, h, w)
+    volume = torch.randn(b, c, d, h, w)
+    lookup = GeometryLookup(left, right, volume, levels=1, radius=1)
+    disp = torch.full((b, 1, h, w), 3.0)
+    out = lookup.lookup(disp)
+    assert out.shape == (b, lookup.channels, h, w) == (1, 3 * (c + 1), h, w)
+    assert out.stride(1) == 1  # channels-last memory, no transposing copy
+    # Channel order: c geometry channels x 3 taps, then the correlation's 3 taps.
+    for ch in range(c):
+        torch.testing.assert_close(out[0, 3 * ch + 1], volume[0, ch, 3])
+    x = 7
+    corr = (left[0, :, :, x] * right[0, :, :, x - 3]).sum(0)
+    torch.testing.assert_close(out[0, 3 * c + 1, :, x], corr)
