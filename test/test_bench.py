@@ -89,7 +89,7 @@ def test_sizes_are_crops_with_ground_truth_or_resizes_without():
 
 
 def test_variants_configure_the_estimator(tiny_image):
-    """bf16 sets the precision, dsX keeps the output at input size, cl converts 2-D convs."""
+    """bf16 sets the precision, dsX keeps the output at input size, cl converts the convs."""
     default = build_estimator(RANDOM_LITE, Variant(), 'cpu')
     assert default.precision == resolve_precision('auto', torch.device('cpu'))
     assert default.downscale == 1.0
@@ -104,7 +104,7 @@ def test_variants_configure_the_estimator(tiny_image):
     assert convs and all(m.weight.is_contiguous(memory_format=torch.channels_last)
                          for m in convs)
     conv3d = next(m for m in small.model.modules() if isinstance(m, torch.nn.Conv3d))
-    assert conv3d.weight.is_contiguous()
+    assert conv3d.weight.is_contiguous(memory_format=torch.channels_last_3d)
     assert small.channels_last and bf16.channels_last  # forced on / auto for CPU bf16
     assert not build_estimator(RANDOM_LITE, parse_variant('bf16+nocl'), 'cpu').channels_last
     # Random init with the same seed: every variant runs the same weights.

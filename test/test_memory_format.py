@@ -1,7 +1,7 @@
-"""Channels-last 2-D convolutions: when they are used, and that they change nothing."""
+"""Channels-last convolutions: when they are used, and that they change nothing."""
 
 from dr_stereo_ros.inference import StereoEstimator
-from dr_stereo_ros.inference.memory_format import resolve_channels_last, to_channels_last_2d
+from dr_stereo_ros.inference.memory_format import resolve_channels_last, to_channels_last
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 import numpy as np
 import pytest
@@ -19,17 +19,19 @@ def test_auto_is_channels_last_for_cpu_bf16_only():
     assert resolve_channels_last(False, CPU, 'bf16') is False
 
 
-def test_only_the_2d_convolutions_are_converted():
-    """Every Conv2d/ConvTranspose2d weight becomes channels-last; 3-D ones keep theirs."""
+def test_every_convolution_is_converted_to_its_rank_format():
+    """2-D weights become channels_last, 3-D ones channels_last_3d; nothing is missed."""
     model = DRStereo(DRStereoConfig.lite())
-    count = to_channels_last_2d(model)
-    convs = [m for m in model.modules()
-             if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))]
-    assert count == len(convs) > 0
-    assert all(m.weight.is_contiguous(memory_format=torch.channels_last)
-               for m in convs if m.weight.shape[1] > 1 and m.weight.shape[-1] > 1)
-    conv3d = [m for m in model.modules() if isinstance(m, torch.nn.Conv3d)]
-    assert conv3d and all(m.weight.is_contiguous() for m in conv3d)
+    count = to_channels_last(model)
+    conv2d = [m for m in model.modules()
+              if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))]
+    conv3d = [m for m in model.modules()
+              if isinstance(m, (torch.nn.Conv3d, torch.nn.ConvTranspose3d))]
+    assert conv2d and conv3d and count == len(conv2d) + len(conv3d)
+    # A 1x1 kernel over one input channel is the same memory in both layouts.
+    assert all(m.weight.is_contiguous(memory_format=torch.channels_last) for m in conv2d)
+    assert all(m.weight.is_contiguous(memory_format=torch.channels_last_3d) for m in conv3d)
+    assert any(m.weight.shape[1] > 1 and not m.weight.is_contiguous() for m in conv3d)
 
 
 @pytest.mark.parametrize('precision, tolerance', [('fp32', 1e-3), ('bf16', 0.25)])

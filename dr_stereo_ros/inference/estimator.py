@@ -14,7 +14,7 @@ import torch.nn.functional as F
 
 from .devices import resolve_device, resolve_precision
 from .inputs import to_network_tensor, validate_pair
-from .memory_format import resolve_channels_last, to_channels_last_2d
+from .memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import load_checkpoint
 
@@ -55,7 +55,7 @@ class StereoEstimator:
     :param iterations: GRU updates at inference (default: the config's ``valid_iters``).
     :param downscale: run the network on the images resized by this factor (0, 1]; the
         disparity is rescaled and both maps are resized back to the input size.
-    :param channels_last: run the 2-D convolutions in channels-last memory; None
+    :param channels_last: run the convolutions in channels-last memory; None
         (auto) does for bf16 on the CPU (see
         :func:`~.memory_format.resolve_channels_last`). The output is the same
         either way, to rounding.
@@ -87,7 +87,7 @@ class StereoEstimator:
         self._channels_last = resolve_channels_last(channels_last, self.device,
                                                     self._precision)
         if self._channels_last:
-            to_channels_last_2d(self.model)
+            to_channels_last(self.model)
         self.iterations = iterations
         self.downscale = downscale
 
@@ -112,7 +112,7 @@ class StereoEstimator:
 
     @property
     def channels_last(self) -> bool:
-        """Whether the 2-D convolutions run in channels-last memory."""
+        """Whether the convolutions run in channels-last memory."""
         return self._channels_last
 
     @property

@@ -1,4 +1,4 @@
-"""Channels-last memory format for the network's 2-D convolutions."""
+"""Channels-last memory format for the network's convolutions."""
 
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import torch
 from torch import nn
 
 _CONV_2D = (nn.Conv2d, nn.ConvTranspose2d)
+_CONV_3D = (nn.Conv3d, nn.ConvTranspose3d)
 
 
 def resolve_channels_last(value: Optional[bool], device: torch.device,
                           precision: str) -> bool:
     """
-    Return whether to run the 2-D convolutions in channels-last memory.
+    Return whether to run the convolutions in channels-last memory.
 
     ``None`` (auto) chooses it for bf16 on the CPU, where oneDNN's bf16 kernels are
     channels-last and the network measured 10-15 % faster with it at identical
@@ -29,13 +30,15 @@ def resolve_channels_last(value: Optional[bool], device: torch.device,
     return device.type == 'cpu' and precision == 'bf16'
 
 
-def to_channels_last_2d(model: nn.Module) -> int:
+def to_channels_last(model: nn.Module) -> int:
     """
-    Put the weights of every 2-D (transposed) convolution in channels-last, in place.
+    Put every convolution's weights in channels-last memory, in place.
 
-    ``model.to(memory_format=torch.channels_last)`` fails on the rank-5 weights of
-    the 3-D convolutions, so only the 2-D modules are converted; their outputs then
-    come out channels-last, and the layout follows the data from there.
+    2-D (transposed) convolutions get ``torch.channels_last`` and 3-D ones
+    ``torch.channels_last_3d`` (``model.to(memory_format=...)`` cannot do both: each
+    format exists for one rank). oneDNN then picks its channels-last kernels, the
+    outputs come out channels-last and the layout follows the data from there. The
+    values computed are the same.
 
     :param model: the network.
     :return: the number of modules converted.
@@ -44,5 +47,9 @@ def to_channels_last_2d(model: nn.Module) -> int:
     for module in model.modules():
         if isinstance(module, _CONV_2D):
             module.to(memory_format=torch.channels_last)
-            converted += 1
+        elif isinstance(module, _CONV_3D):
+            module.to(memory_format=torch.channels_last_3d)
+        else:
+            continue
+        converted += 1
     return converted

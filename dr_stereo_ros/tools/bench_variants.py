@@ -8,9 +8,8 @@ A variant is written as tokens joined by ``+``:
   bf16 casts the whole network; on CUDA it is autocast);
 - ``itN``: N GRU updates instead of the config's ``valid_iters``;
 - ``dsX``: run the network on the images resized by X (outputs at input size);
-- ``cl`` / ``nocl``: force channels-last memory for the 2-D (de)convolutions on or
-  off (the estimator's auto setting uses it for bf16 on the CPU; the 3-D cost
-  aggregation keeps its layout: channels-last is a rank-4 format);
+- ``cl`` / ``nocl``: force channels-last memory for the (de)convolutions on or off
+  (the estimator's auto setting uses it for bf16 on the CPU);
 - ``compile``: ``torch.compile`` of the network (inductor; may be unavailable).
 
 e.g. ``bf16+ds0.5+it6``. Tokens not given keep the estimator's defaults.
@@ -46,7 +45,7 @@ class Variant:
     :ivar precision: 'auto', 'fp32', 'bf16', 'fp16', or None for the default.
     :ivar iterations: GRU updates, or None for the config's ``valid_iters``.
     :ivar downscale: network input scale in (0, 1], or None for the default (1).
-    :ivar channels_last: force channels-last 2-D convolutions on (True) or off
+    :ivar channels_last: force channels-last convolutions on (True) or off
         (False), or None for the estimator's auto setting.
     :ivar compiled: wrap the network in ``torch.compile``.
     """
