@@ -41,10 +41,50 @@ def test_lookup_reads_the_volume_and_correlation_at_the_disparity():
     disp = torch.full((b, 1, h, w), 3.0)
     out = lookup.lookup(disp)
     assert out.shape == (b, lookup.channels, h, w) == (1, 3 * (c + 1), h, w)
-    assert out.stride(1) == 1  # channels-last memory, no transposing copy
+    assert out.is_contiguous()  # the layout of the matching features
     # Channel order: c geometry channels x 3 taps, then the correlation's 3 taps.
     for ch in range(c):
         torch.testing.assert_close(out[0, 3 * ch + 1], volume[0, ch, 3])
     x = 7
     corr = (left[0, :, :, x] * right[0, :, :, x - 3]).sum(0)
     torch.testing.assert_close(out[0, 3 * c + 1, :, x], corr)
+
+
+def test_lookup_follows_the_layout_of_the_features():
+    """Channels-last features give channels-last G_f with the same values."""
+    torch.manual_seed(1)
+    left, right = torch.randn(1, 4, 3, 16), torch.randn(1, 4, 3, 16)
+    volume = torch.randn(1, 2, 8, 3, 16)
+    disp = torch.rand(1, 1, 3, 16) * 6
+    plain = GeometryLookup(left, right, volume, levels=2, radius=2).lookup(disp)
+    nhwc = GeometryLookup(left.contiguous(memory_format=torch.channels_last),
+                          right.contiguous(memory_format=torch.channels_last), volume,
+                          levels=2, radius=2).lookup(disp)
+    assert plain.is_contiguous() and nhwc.stride(1) == 1
+    torch.testing.assert_close(nhwc, plain, rtol=0, atol=0)
+
+
+def test_window_lookup_gradients_match_per_tap_interpolation():
+    """Gradients to the values and to the (fractional) start are the interpolation's."""
+    torch.manual_seed(2)
+    values = torch.randn(4, 2, 10, dtype=torch.float64, requires_grad=True)
+    start = torch.tensor([[-1.3], [0.4], [3.7], [7.2]], dtype=torch.float64,
+                         requires_grad=True)
+
+    def per_tap(v: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+        padded = torch.nn.functional.pad(v, (8, 8))  # zeros outside the row
+        pos = s + 8 + torch.arange(3, dtype=s.dtype)
+        x0 = torch.floor(pos)
+        frac = (pos - x0).unsqueeze(1)
+        idx = x0.long().unsqueeze(1).expand(-1, v.shape[1], -1)
+        return (padded.gather(2, idx) * (1 - frac) + padded.gather(2, idx + 1) * frac)
+
+    torch.testing.assert_close(_window_lookup(values, start, 3), per_tap(values, start))
+    assert torch.autograd.gradcheck(lambda v, s: _window_lookup(v, s, 3), (values, start))
+    weights = torch.randn(4, 2, 3, dtype=torch.float64)
+    grads = torch.autograd.grad((_window_lookup(values, start, 3) * weights).sum(),
+                                (values, start))
+    expected = torch.autograd.grad((per_tap(values, start) * weights).sum(),
+                                   (values, start))
+    for got, want in zip(grads, expected):
+        torch.testing.assert_close(got, want)

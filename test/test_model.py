@@ -131,6 +131,11 @@ def test_cat_channels_keeps_channels_last_and_casts():
     assert torch.equal(out, torch.cat((a, b, c), dim=1).to(torch.bfloat16))
     plain = cat_channels((b, c), torch.float32)
     assert plain.is_contiguous() and torch.equal(plain, torch.cat((b, c), dim=1))
+    # Gradients reach every input, in its own dtype, as through a plain cat.
+    a, b = (t.clone().requires_grad_() for t in (a, b))
+    cat_channels((a, b), torch.bfloat16).float().sum().backward()
+    assert a.grad.dtype == b.grad.dtype == torch.float32
+    assert torch.equal(a.grad, torch.ones_like(a)) and torch.equal(b.grad, torch.ones_like(b))
 
 
 def test_compute_dtype_follows_autocast():

@@ -17,9 +17,9 @@ def resolve_channels_last(value: Optional[bool], device: torch.device,
     Return whether to run the convolutions in channels-last memory.
 
     ``None`` (auto) chooses it for bf16 on the CPU, where oneDNN's bf16 kernels are
-    channels-last and the network measured 10-15 % faster with it at identical
-    output (``dr-stereo-bench``, README); fp32 on the CPU showed no gain, and CUDA is
-    left to its defaults.
+    channels-last: faster (``dr-stereo-bench``, README), with the same output to
+    rounding (bundled weights on Motorcycle: 0.02 px disparity, 0.002 uncertainty at
+    most). fp32 on the CPU and CUDA keep the contiguous layout.
 
     :param value: True or False to force, None for auto.
     :param device: the device the network runs on.
@@ -38,7 +38,7 @@ def to_channels_last(model: nn.Module) -> int:
     ``torch.channels_last_3d`` (``model.to(memory_format=...)`` cannot do both: each
     format exists for one rank). oneDNN then picks its channels-last kernels, the
     outputs come out channels-last and the layout follows the data from there. The
-    values computed are the same.
+    values computed are the same up to the kernels' rounding.
 
     :param model: the network.
     :return: the number of modules converted.

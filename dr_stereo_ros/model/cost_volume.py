@@ -13,7 +13,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-from .layers import ConvBnAct, FeatureAttention
+from .layers import ConvBnAct, FeatureAttention, is_channels_last
 
 
 def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: int,
@@ -137,7 +137,14 @@ class GeometryLookup:
 
     def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
                  geo_volume: torch.Tensor, *, levels: int, radius: int) -> None:
-        """Build the pyramids from 1/4-resolution features and volume (float32)."""
+        """
+        Build the pyramids from 1/4-resolution features and volume (float32).
+
+        :meth:`lookup` returns its features in the memory layout of
+        ``match_left``, as a convolution would: channels-last for a network converted
+        to it (see :mod:`dr_stereo_ros.inference.memory_format`), else contiguous.
+        """
+        self.channels_last = is_channels_last(match_left)
         with torch.autocast(geo_volume.device.type, enabled=False):
             self._build(match_left.float(), match_right.float(), geo_volume.float(), levels,
                         radius)
@@ -170,7 +177,7 @@ class GeometryLookup:
         """
         Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity (fp32).
 
-        The result is fp32 in ``torch.channels_last`` memory format.
+        The result is fp32, channels-last when the matching features were.
         """
         with torch.autocast(disp.device.type, enabled=False):
             return self._lookup(disp)
@@ -188,6 +195,7 @@ class GeometryLookup:
             parts.append(geo.reshape(b * h * w, -1))
             parts.append(corr.reshape(b * h * w, -1))
         out = torch.cat(parts, dim=1)
-        # (B, C, H, W) over channels-last memory: the pixel-major layout the samples
-        # were gathered in, with no transposing copy (convolutions take either).
-        return out.view(b, h, w, -1).permute(0, 3, 1, 2)
+        # (B, C, H, W) over the pixel-major memory the samples were gathered in:
+        # channels-last with no transposing copy, or transposed to contiguous.
+        out = out.view(b, h, w, -1).permute(0, 3, 1, 2)
+        return out if self.channels_last else out.contiguous()

@@ -159,7 +159,8 @@ class DRStereo(nn.Module):
         for k in range(iters):
             disp = disp.detach()
             geo_feat = geo.lookup(disp)
-            # Cast once for its two readers (the UEC and the motion encoder).
+            # Cast once for its two readers (the UEC and the motion encoder), whose
+            # first layers are convolutions that autocast would feed the same values.
             geo_feat = geo_feat.to(compute_dtype(geo_feat))
             unc = self.uec(geo_feat).float()
             if pending_mask is not None:  # U(d_k) of the previous iteration's d_k

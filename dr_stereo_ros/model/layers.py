@@ -46,15 +46,16 @@ def cat_channels(tensors: Sequence[torch.Tensor], dtype: torch.dtype) -> torch.T
     faster CPU convolutions), all are brought to it first: a mixed concatenation
     comes out contiguous, and every convolution reading it would convert it back.
     """
-    if any(_is_channels_last(t) for t in tensors):
-        tensors = [t.to(dtype) if _is_channels_last(t) else _to_channels_last(t, dtype)
+    if any(is_channels_last(t) for t in tensors):
+        tensors = [t.to(dtype) if is_channels_last(t) else _to_channels_last(t, dtype)
                    for t in tensors]
         return torch.cat(tensors, dim=1)
     return torch.cat([t.to(dtype) for t in tensors], dim=1)
 
 
-def _is_channels_last(x: torch.Tensor) -> bool:
-    return x.shape[1] > 1 and x.stride(1) == 1
+def is_channels_last(x: torch.Tensor) -> bool:
+    """Return True for a (B, C, H, W[, D]) tensor, C > 1, in channels-last memory."""
+    return x.dim() >= 4 and x.shape[1] > 1 and x.stride(1) == 1
 
 
 def _to_channels_last(x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:

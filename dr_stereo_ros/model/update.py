@@ -55,7 +55,12 @@ class MotionEncoder(nn.Module):
         self.out_channels = out_dim
 
     def forward(self, disp: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
-        """Return (B, out_dim, H, W): features with the disparity appended."""
+        """
+        Return (B, out_dim, H, W): features with the disparity appended.
+
+        Under autocast the result is in the convolutions' dtype (the disparity
+        rounded to it): its reader, the 1/4 GRU, would cast it so anyway.
+        """
         cost = F.relu(self.convc2(F.relu(self.convc1(geo))))
         d = F.relu(self.convd2(F.relu(self.convd1(disp))))
         out = F.relu(self.conv(cat_channels((cost, d), cost.dtype)))

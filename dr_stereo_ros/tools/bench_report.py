@@ -29,12 +29,19 @@ def _percent_of_peak(row: Dict[str, Any]) -> str:
     return '-' if value is None else f'{100.0 * value:.1f}'
 
 
+def _layout(row: Dict[str, Any]) -> str:
+    if row['kind'] == 'sgbm' or row.get('channels_last') is None:
+        return '-'
+    return 'NHWC' if row['channels_last'] else 'NCHW'
+
+
 #: (header, formatter) of every column, in order.
 COLUMNS: Tuple[Tuple[str, Formatter], ...] = (
     ('model', _number('preset', '{}')),
     ('variant', _number('variant', '{}')),
     ('size', _number('size', '{}')),
     ('precision', _number('precision', '{}')),
+    ('layout', _layout),
     ('iters', _number('iterations', '{}')),
     ('downscale', _number('downscale', '{:g}')),
     ('median ms', _number('median_ms', '{:.1f}')),
