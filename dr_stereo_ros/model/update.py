@@ -64,7 +64,6 @@ class MotionEncoder(nn.Module):
         cost = F.relu(self.convc2(F.relu(self.convc1(geo))))
         d = F.relu(self.convd2(F.relu(self.convd1(disp))))
         out = F.relu(self.conv(cat_channels((cost, d), cost.dtype)))
-        # In the convolutions' dtype: the GRU casts its inputs to it anyway.
         return cat_channels((out, disp), out.dtype)
 
 
