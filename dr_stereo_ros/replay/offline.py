@@ -28,12 +28,11 @@ from .topics import find_stereo_topics, TopicChoice
 from ..processing import (build_output_messages, create_estimator, InputError,
                           MessageClasses, ProcessingResult, Slot, StereoConfig,
                           StereoProcessor, StereoSynchronizer, SyncedSet)
-from ..processing.errors import PROCESSING_ERROR
+from ..processing.errors import PROCESSING_ERROR, Reason
 from ..visualization import colourize_depth, colourize_disparity, colourize_uncertainty, \
     write_png
 
 UNMATCHED_IMAGE = 'unmatched_image'
-TIME_JUMP = 'time_jump_backwards'
 #: Skipped-set messages kept in the report (the counts are always complete).
 MAX_WARNINGS = 20
 #: Unexpected processing errors logged as they happen (the count is always complete).
@@ -195,7 +194,7 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
                          report.output_namespace, Path(preview_dir) if preview_dir else None,
                          on_result, warn)
         sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: report.count_skip(
-            TIME_JUMP))
+            Reason.TIME_JUMP_BACKWARDS.value))
         connections = [c for c in reader.connections if c.topic in slots]
         total = sum(c.msgcount for c in connections)
         started = time.perf_counter()
