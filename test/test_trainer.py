@@ -78,3 +78,30 @@ def test_resume_refuses_a_run_with_other_settings(tmp_path):
     same = Trainer(_config(num_workers=1, checkpoint_minutes=3.0, validate_every=5),
                    tmp_path, data)
     assert same.resume() and same.state.step == 1
+
+
+def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):
+    data = ShiftedTextures(length=4)
+    auto = Trainer(_config(precision='bf16'), tmp_path / 'auto', data)
+    assert auto.channels_last  # bf16 on the CPU, as at inference
+    assert not Trainer(_config(), tmp_path / 'fp32', data).channels_last
+    conv3d = next(m for m in auto.model.modules() if isinstance(m, torch.nn.Conv3d))
+    assert conv3d.weight.is_contiguous(memory_format=torch.channels_last_3d)
+
+    losses = {}
+    for layout in (False, True):
+        trainer = Trainer(_config(channels_last=layout), tmp_path / str(layout), data)
+        assert trainer.channels_last is layout
+        trainer.train(max_steps=2, progress=False,
+                      on_step=lambda step, m, k=layout: losses.setdefault(k, []).append(
+                          m['total']))
+    assert losses[True] == pytest.approx(losses[False], rel=1e-4)
+
+    # The checkpoint loads into a contiguous network with the same values, and the run
+    # resumes in the other layout (it is not one of the settings that must match).
+    model, _ = load_checkpoint(tmp_path / 'True' / 'last.pt')
+    trained = trainer.model.state_dict()
+    for key, value in model.state_dict().items():
+        assert torch.equal(value, trained[key]), key
+    other = Trainer(_config(channels_last=False), tmp_path / 'True', data)
+    assert other.resume() and other.state.step == 2

@@ -35,9 +35,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--lr', type=float, default=TrainConfig.lr)
     p.add_argument('--train-iters', type=int, default=None)
     p.add_argument('--precision', choices=('bf16', 'fp32'), default='bf16')
+    p.add_argument('--channels-last', action=argparse.BooleanOptionalAction, default=None,
+                   help='channels-last convolution weights (default: on for bf16 on the CPU)')
     p.add_argument('--max-disparity', type=int, default=TrainConfig.max_disparity)
     p.add_argument('--checkpoint-minutes', type=float, default=TrainConfig.checkpoint_minutes)
     p.add_argument('--validate-every', type=int, default=TrainConfig.validate_every)
+    p.add_argument('--val-samples', type=int, default=TrainConfig.val_samples,
+                   help='synthetic validation pairs that choose best.pt')
     p.add_argument('--workers', type=int, default=TrainConfig.num_workers)
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--threads', type=int, default=None, help='torch CPU threads')
@@ -76,9 +80,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     config = TrainConfig(
         preset=args.preset, steps=args.steps, batch_size=args.batch_size,
         crop=tuple(args.crop), lr=args.lr, train_iters=args.train_iters,
-        precision=args.precision, checkpoint_minutes=args.checkpoint_minutes,
-        validate_every=args.validate_every, seed=args.seed, num_workers=args.workers,
-        max_disparity=args.max_disparity)
+        precision=args.precision, channels_last=args.channels_last,
+        checkpoint_minutes=args.checkpoint_minutes,
+        validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
+        num_workers=args.workers, max_disparity=args.max_disparity)
     train_set, val_set, data_meta = _synthetic_data(config)
     trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta,
                       device=args.device)

@@ -23,6 +23,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .loss import dr_loss, DRLossConfig
 from ..inference.devices import cuda_has_native_bf16, resolve_device
+from ..inference.memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import (load_checkpoint, load_igev_checkpoint, load_weights_strict,
                                 read_checkpoint, save_checkpoint)
@@ -42,9 +43,13 @@ class TrainConfig:
     :ivar pct_start: fraction of steps spent warming up.
     :ivar train_iters: GRU updates per forward pass (None: the preset's).
     :ivar precision: 'bf16' (autocast) or 'fp32'.
+    :ivar channels_last: convolution weights in channels-last memory; None chooses it
+        where inference does (bf16 on the CPU: its oneDNN kernels are channels-last,
+        about 10 % faster per training step there). Only rounding differs.
     :ivar checkpoint_minutes: wall-clock interval between checkpoints.
     :ivar validate_every: steps between validations (0: never).
-    :ivar val_samples: synthetic validation pairs (fixed seed, never real test data).
+    :ivar val_samples: synthetic validation pairs (fixed seed, never real test data);
+        they are the first pairs of ``dr-stereo-eval --dataset synthetic``.
     :ivar seed: RNG seed of data order and initialisation.
     :ivar num_workers: data-loading worker processes.
     :ivar grad_clip: gradient-norm clip.
@@ -60,6 +65,7 @@ class TrainConfig:
     pct_start: float = 0.03
     train_iters: Optional[int] = None
     precision: str = 'bf16'
+    channels_last: Optional[bool] = None
     checkpoint_minutes: float = 5.0
     validate_every: int = 500
     val_samples: int = 16
@@ -76,8 +82,11 @@ class TrainConfig:
         return cfg
 
 
-#: Settings that do not change what the run computes: they may differ on resume.
-_RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every'})
+#: Settings that do not change what the run computes (beyond rounding, for the memory
+#: layout): they may differ on resume. The validation settings only change which
+#: step ``best.pt`` keeps.
+_RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
+                                'val_samples', 'channels_last'})
 
 
 class _StepSampler(Sampler):
@@ -131,6 +140,11 @@ class Trainer:
             self.device.type == 'cpu' or cuda_has_native_bf16(self.device))
         _seed_everything(config.seed)
         self.model = DRStereo(config.model_config()).to(self.device)
+        precision = 'bf16' if self.autocast_bf16 else 'fp32'
+        self.channels_last = resolve_channels_last(config.channels_last, self.device,
+                                                   precision)
+        if self.channels_last:
+            to_channels_last(self.model)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr,
                                            weight_decay=config.weight_decay, eps=1e-8)
