@@ -6,10 +6,12 @@ from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import resolve_precision
 from dr_stereo_ros.tools import bench
-from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops, count_gflops_per_update,
+from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops,
+                                            count_gflops_by_module, count_gflops_per_update,
                                             ModelPlan, run_benchmark, summarize_targets)
 from dr_stereo_ros.tools.bench_data import bench_image, parse_size
-from dr_stereo_ros.tools.bench_report import format_markdown, format_table, verdict
+from dr_stereo_ros.tools.bench_report import (format_flops_by_module, format_markdown,
+                                              format_table, verdict)
 from dr_stereo_ros.tools.bench_stats import latency_stats, median, percentile
 from dr_stereo_ros.tools.bench_variants import (build_estimator, ModelSource, parse_variant,
                                                 parse_variants, Variant)
@@ -122,6 +124,20 @@ def test_flops_are_linear_in_updates(tiny_image):
                                                                 rel=1e-9)
 
 
+def test_flops_by_module_add_up_to_the_total(tiny_image):
+    """Each part of the network has its share; UEC and updates count every call."""
+    estimator = build_estimator(RANDOM_LITE, parse_variant('fp32+it2'), 'cpu')
+    parts = count_gflops_by_module(estimator, tiny_image)
+    assert sum(parts.values()) == pytest.approx(count_gflops(estimator, tiny_image), rel=1e-9)
+    assert {'feature', 'cost_agg', 'uec', 'update_block', 'cnet'} <= set(parts)
+    assert all(value > 0 for value in parts.values())
+    estimator.iterations = 4  # two more update-block and UEC calls, nothing else
+    more = count_gflops_by_module(estimator, tiny_image)
+    assert more['update_block'] == pytest.approx(2 * parts['update_block'], rel=1e-9)
+    assert more['feature'] == pytest.approx(parts['feature'], rel=1e-9)
+    assert more['uec'] > parts['uec']
+
+
 def test_run_result_layout_with_sgbm_in_the_same_run(tiny_result):
     """Rows, SGBM, peak, FLOPs and summary are filled; the result is JSON."""
     result = json.loads(json.dumps(tiny_result))
@@ -148,6 +164,13 @@ def test_run_result_layout_with_sgbm_in_the_same_run(tiny_result):
     summary = result['summary']
     assert summary['size'] == TINY and summary['bad2'] is None
     assert summary['time_ok'] == (summary['x_sgbm'] <= 3.0)
+    default = models['default']
+    assert summary['floor_ms'] == pytest.approx(
+        1e3 * default['gflops'] / result['peak_gflops']['best']['bf16'])
+    assert summary['floor_x_sgbm'] == pytest.approx(summary['floor_ms'] / sgbm['median_ms'])
+    parts = result['flops_by_module']
+    assert (parts['size'], parts['iterations']) == (TINY, default['iterations'])
+    assert sum(parts['gflops'].values()) == pytest.approx(default['gflops'], rel=1e-6)
 
 
 def test_table_markdown_and_verdict_text(tiny_result):
@@ -163,6 +186,8 @@ def test_table_markdown_and_verdict_text(tiny_result):
     assert len(pipes) == 2 + 4 and pipes[1].startswith('|---|')
     assert 'Default StereoEstimator.from_pretrained()' in markdown
     assert 'bad-2 N/A' in verdict(tiny_result['summary'])
+    assert 'even at the measured bf16 matmul peak' in verdict(tiny_result['summary'])
+    assert format_flops_by_module(tiny_result['flops_by_module']) in markdown
 
 
 def test_targets_pass_and_fail():
@@ -183,6 +208,11 @@ def test_targets_pass_and_fail():
     summary = summarize_targets(rows)
     assert not summary['time_ok'] and summary['beats_sgbm'] and not summary['accuracy_ok']
     assert verdict(summary).count('FAIL') == 2
+    assert summary['floor_ms'] is None and 'matmul peak' not in verdict(summary)
+    rows[1].update(gflops=100.0, peak_fraction=0.25)  # 100 GFLOPs at 2,000 GFLOP/s
+    summary = summarize_targets(rows)
+    assert summary['floor_ms'] == pytest.approx(50.0) and summary['floor_x_sgbm'] == 1.0
+    assert '100 GFLOPs take 50 ms = 1.0x SGBM even at the measured bf16' in verdict(summary)
     assert summarize_targets(rows[:1]) is None
 
 

@@ -112,7 +112,9 @@ def run_benchmark(settings: BenchSettings,
     GFLOP/s per precision, measured before and after the timed rounds),
     ``images``, ``rows`` (one per network variant and size, and one SGBM row per
     size), ``unavailable`` (variants that could not run, with the reason) and
-    ``summary`` (the default settings against the issue's targets, or None).
+    ``summary`` (the default settings against the issue's targets, or None) and
+    ``flops_by_module`` (where the default's FLOPs go at the judged size; None
+    without FLOP counts).
 
     :param settings: what to measure.
     :param log: receives progress lines.
@@ -164,6 +166,8 @@ def run_benchmark(settings: BenchSettings,
         'unavailable': unavailable,
     }
     result['summary'] = summarize_targets(result_rows)
+    result['flops_by_module'] = (_default_flops_by_module(
+        result['summary'], settings.plans, images, settings.device) if flops else None)
     return result
 
 
@@ -320,6 +324,58 @@ def count_gflops(estimator: StereoEstimator, image: BenchImage) -> float:
     return counter.get_total_flops() / 1e9
 
 
+def count_gflops_by_module(estimator: StereoEstimator, image: BenchImage) -> Dict[str, float]:
+    """
+    Return the GFLOPs of one :meth:`estimate` call per top-level part of the network.
+
+    Keys are the network's child modules (``feature``, ``cost_agg``, ``uec``,
+    ``update_block``, ...) in their order, plus ``'(outside modules)'`` for products
+    computed in the network's own forward; the values add up to
+    :func:`count_gflops`. Parts called more than once (the UEC, the update block)
+    are summed over their calls.
+
+    :param estimator: an estimator (a compiled network is counted uncompiled).
+    :param image: the input pair.
+    """
+    network = uncompiled(estimator.model)
+    compiled = estimator.model
+    estimator.model = network
+    try:
+        with FlopCounterMode(display=False, depth=2) as counter:
+            estimator.estimate(image.left, image.right)
+    finally:
+        estimator.model = compiled
+    per_module = counter.get_flop_counts()
+    root = type(network).__name__
+    parts: Dict[str, float] = {}
+    for name, _ in network.named_children():
+        flops = sum(per_module.get(f'{root}.{name}', {}).values())
+        if flops:
+            parts[name] = flops / 1e9
+    outside = counter.get_total_flops() / 1e9 - sum(parts.values())
+    if outside > 1e-9:
+        parts['(outside modules)'] = outside
+    return parts
+
+
+def _default_flops_by_module(summary: Optional[Dict[str, Any]], plans: Sequence[ModelPlan],
+                             images: Sequence[BenchImage],
+                             device: Optional[str]) -> Optional[Dict[str, Any]]:
+    """Return where the default variant's FLOPs go at the judged size, if it ran."""
+    if summary is None:
+        return None
+    plan = next((p for p in plans if p.source.preset == summary['preset']), None)
+    image = next((im for im in images if im.name == summary['size']), None)
+    if plan is None or image is None:
+        return None
+    estimator = build_estimator(plan.source, Variant(
+        precision='fp32', iterations=summary['iterations'],
+        downscale=summary['downscale']), device)
+    return {'preset': summary['preset'], 'size': summary['size'],
+            'iterations': summary['iterations'], 'downscale': summary['downscale'],
+            'gflops': count_gflops_by_module(estimator, image)}
+
+
 def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
                 flops: Optional[_FlopCache]) -> Dict[str, Any]:
     stats = latency_stats(row.times_ms)
@@ -390,9 +446,15 @@ def summarize_targets(rows: Sequence[Dict[str, Any]], preset: str = 'lite',
         'median_ms': default['median_ms'],
         'sgbm_median_ms': sgbm['median_ms'], 'x_sgbm': default['x_sgbm'],
         'time_ok': default['x_sgbm'] <= TARGET_TIME_RATIO,
+        'gflops': default.get('gflops'), 'floor_ms': None, 'floor_x_sgbm': None,
         'bad2': None, 'sgbm_bad2': None, 'best_variant': None, 'best_bad2': None,
         'beats_sgbm': None, 'points_from_best': None, 'accuracy_ok': None,
     }
+    if default.get('peak_fraction'):
+        # The time its FLOPs take at the matmul peak of its precision, measured in
+        # the same run: no kernel can beat it, so above the target it rules it out.
+        summary['floor_ms'] = default['median_ms'] * default['peak_fraction']
+        summary['floor_x_sgbm'] = summary['floor_ms'] / sgbm['median_ms']
     if default['accuracy'] is None or sgbm['accuracy'] is None:
         return summary
     scored = [r for r in rows if r['kind'] == 'model' and r['preset'] == preset

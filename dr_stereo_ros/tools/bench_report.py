@@ -85,6 +85,7 @@ def format_table(result: Dict[str, Any]) -> str:
     lines += ['  '.join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
     lines += _unavailable_lines(result)
     lines += ['', verdict(result.get('summary'))]
+    lines += _flops_lines(result.get('flops_by_module'))
     return '\n'.join(lines)
 
 
@@ -101,7 +102,27 @@ def format_markdown(result: Dict[str, Any]) -> str:
     lines += ['| ' + ' | '.join(row) + ' |' for row in cells]
     lines += _unavailable_lines(result)
     lines += ['', verdict(result.get('summary'))]
+    lines += _flops_lines(result.get('flops_by_module'))
     return '\n'.join(lines)
+
+
+def format_flops_by_module(parts: Dict[str, Any]) -> str:
+    """
+    Return one line listing where the default's FLOPs go, largest part first.
+
+    :param parts: the result's ``flops_by_module`` entry.
+    """
+    gflops = parts['gflops']
+    total = sum(gflops.values())
+    shares = ', '.join(f'{name} {value:.1f} ({100.0 * value / total:.0f} %)'
+                       for name, value in sorted(gflops.items(), key=lambda kv: -kv[1]))
+    return (f"GFLOPs of the default by part ({parts['preset']}, {parts['size']}, "
+            f"{parts['iterations']} updates, downscale {parts['downscale']:g}; "
+            f'{total:.1f} in all): {shares}.')
+
+
+def _flops_lines(parts: Optional[Dict[str, Any]]) -> List[str]:
+    return [] if not parts else ['', format_flops_by_module(parts)]
 
 
 def context_line(result: Dict[str, Any]) -> str:
@@ -138,6 +159,10 @@ def verdict(summary: Optional[Dict[str, Any]]) -> str:
     time_part = (f"{summary['median_ms']:.0f} ms = {summary['x_sgbm']:.1f}x SGBM "
                  f"({summary['sgbm_median_ms']:.0f} ms) [target <= {TARGET_TIME_RATIO:g}x: "
                  f"{_pass(summary['time_ok'])}]")
+    if summary.get('floor_ms') is not None:
+        time_part += (f"; its {summary['gflops']:.0f} GFLOPs take {summary['floor_ms']:.0f} "
+                      f"ms = {summary['floor_x_sgbm']:.1f}x SGBM even at the measured "
+                      f"{summary['precision']} matmul peak")
     text = (f"Default StereoEstimator.from_pretrained() ({summary['weights']}; {settings}) "
             f"on {summary['size']}: {time_part}")
     if summary['bad2'] is None:
