@@ -89,15 +89,11 @@ def test_checkpoint_loading_and_description(tmp_path):
     assert np.allclose(direct, ref, atol=1e-5)
 
 
-def test_bf16_on_cpu_casts_the_weights_once_and_stays_close_to_fp32():
+def test_bf16_on_cpu_casts_the_weights_once_and_stays_close_to_fp32(tmp_path):
     torch.manual_seed(0)
-    model = DRStereo(DRStereoConfig.lite())
-    fp32 = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='fp32',
-                           iterations=2)
-    fp32.model.load_state_dict(model.state_dict())
-    bf16 = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='bf16',
-                           iterations=2)
-    bf16.model.load_state_dict(model.state_dict())
+    path = save_checkpoint(tmp_path / 'w.pt', DRStereo(DRStereoConfig.lite()))
+    fp32 = StereoEstimator(path, device='cpu', precision='fp32', iterations=2)
+    bf16 = StereoEstimator(path, device='cpu', precision='bf16', iterations=2)
     assert bf16.precision == 'bf16' and fp32.precision == 'fp32'
     norms = [m for m in bf16.model.modules()
              if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]

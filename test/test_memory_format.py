@@ -3,6 +3,7 @@
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.memory_format import resolve_channels_last, to_channels_last
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model.checkpoint import save_checkpoint
 import numpy as np
 import pytest
 import torch
@@ -35,16 +36,14 @@ def test_every_convolution_is_converted_to_its_rank_format():
 
 
 @pytest.mark.parametrize('precision, tolerance', [('fp32', 1e-3), ('bf16', 0.25)])
-def test_channels_last_gives_the_same_estimate(precision, tolerance):
+def test_channels_last_gives_the_same_estimate(precision, tolerance, tmp_path):
     """Forced on or off, the same weights give the same disparity and uncertainty."""
     torch.manual_seed(0)
-    weights = DRStereo(DRStereoConfig.lite()).state_dict()
+    weights = save_checkpoint(tmp_path / 'w.pt', DRStereo(DRStereoConfig.lite()))
     runs = {}
     for channels_last in (False, True):
-        estimator = StereoEstimator(config=DRStereoConfig.lite(), device='cpu',
-                                    precision=precision, iterations=2,
-                                    channels_last=channels_last)
-        estimator.model.load_state_dict(weights)
+        estimator = StereoEstimator(weights, device='cpu', precision=precision,
+                                    iterations=2, channels_last=channels_last)
         assert estimator.channels_last is channels_last
         assert ('channels-last' in estimator.describe()) is channels_last
         rng = np.random.default_rng(1)

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
+from .batch_norm_folding import fold_batch_norms
 from .devices import resolve_device, resolve_precision
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
@@ -75,11 +76,14 @@ class StereoEstimator:
         self.device = resolve_device(device)
         self._precision = resolve_precision(precision, self.device)
         self.model = model.to(self.device).eval()
+        # Inference-only network: its BatchNorms become part of the convolutions
+        # before them (same values to rounding; one pass less over the activations).
+        fold_batch_norms(self.model)
         if self._precision == 'bf16' and self.device.type == 'cpu':
             # Cast once, so that the whole network runs in bf16 rather than autocast
             # re-casting the weights on every call. Geometry lookups, softmaxes,
             # upsampling, the disparity and the GRU hidden state stay fp32 (see the
-            # model), and so do the BatchNorm parameters and statistics.
+            # model), and so do the parameters and statistics of any BatchNorm left.
             self.model.to(torch.bfloat16)
             for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):

@@ -1,0 +1,76 @@
+"""Fold inference-mode BatchNorm layers into the convolutions that feed them."""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, Iterator, Set, Tuple, Type
+
+import torch
+from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+from ..model.backbone import DepthwiseSeparable, FeatureNetwork, InvertedResidual
+from ..model.context import ContextEncoder
+from ..model.layers import ConvBnAct, ResidualBlock
+
+_BATCH_NORMS = (nn.BatchNorm2d, nn.BatchNorm3d)
+_CONVOLUTIONS = (nn.Conv2d, nn.Conv3d, nn.ConvTranspose2d, nn.ConvTranspose3d)
+_TRANSPOSED = (nn.ConvTranspose2d, nn.ConvTranspose3d)
+
+#: (convolution, norm) attribute pairs where ``forward`` applies the norm directly to
+#: the convolution's output; ConvBnAct's pair only counts when it uses its norm.
+_PAIRS: Dict[Type[nn.Module], Callable[[nn.Module], Tuple[Tuple[str, str], ...]]] = {
+    DepthwiseSeparable: lambda m: (('conv_dw', 'bn1'), ('conv_pw', 'bn2')),
+    InvertedResidual: lambda m: (('conv_pw', 'bn1'), ('conv_dw', 'bn2'),
+                                 ('conv_pwl', 'bn3')),
+    FeatureNetwork: lambda m: (('conv_stem', 'bn1'),),
+    ContextEncoder: lambda m: (('conv1', 'norm1'),),
+    ResidualBlock: lambda m: (('conv1', 'norm1'), ('conv2', 'norm2')),
+    ConvBnAct: lambda m: (('conv', 'bn'),) if m.use_bn else (),
+}
+
+
+def fold_batch_norms(model: nn.Module) -> int:
+    """
+    Fold every BatchNorm that directly follows a convolution into it, in place.
+
+    In inference mode a BatchNorm is a per-channel affine map, so
+    ``bn(conv(x)) == conv'(x)`` with rescaled weights and a shifted bias: the
+    network computes the same values (up to rounding) without the BatchNorm's extra
+    pass over every activation. The folded BatchNorms become ``nn.Identity``, so
+    the model's ``state_dict`` no longer matches a checkpoint: fold only a network
+    kept for inference (:class:`~.estimator.StereoEstimator` does).
+
+    :param model: the network, in eval mode and float32.
+    :return: the number of BatchNorms folded.
+    :raises ValueError: if the model is in training mode (its BatchNorms then use
+        batch statistics, which no weights can fold).
+    """
+    if model.training:
+        msg = 'fold_batch_norms needs an eval-mode model (call model.eval() first)'
+        raise ValueError(msg)
+    folded: Set[int] = set()
+    for module in list(model.modules()):
+        for conv_name, norm_name in _fold_pairs(module):
+            conv, norm = getattr(module, conv_name), getattr(module, norm_name)
+            if not isinstance(conv, _CONVOLUTIONS) or not isinstance(norm, _BATCH_NORMS):
+                continue
+            with torch.no_grad():
+                fused = fuse_conv_bn_eval(conv, norm, transpose=isinstance(conv, _TRANSPOSED))
+            setattr(module, conv_name, fused)
+            folded.add(id(norm))
+    # A folded BatchNorm may be registered under a second name too (ResidualBlock's
+    # ``norm3`` is also ``downsample[1]``): every reference becomes the identity.
+    for module in list(model.modules()):
+        for name, child in list(module.named_children()):
+            if id(child) in folded:
+                setattr(module, name, nn.Identity())
+    return len(folded)
+
+
+def _fold_pairs(module: nn.Module) -> Iterator[Tuple[str, str]]:
+    pairs = _PAIRS.get(type(module))
+    if pairs is not None:
+        yield from pairs(module)
+    elif isinstance(module, nn.Sequential):
+        names = [name for name, _ in module.named_children()]
+        yield from zip(names, names[1:])
