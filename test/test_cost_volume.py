@@ -1,8 +1,60 @@
-"""Geometry lookup G_f(d): interpolation, borders, channel order and layout."""
+"""Correlation volume and geometry lookup G_f(d): values, borders, layout, gradients."""
 
-from dr_stereo_ros.model.cost_volume import _window_lookup, GeometryLookup
+from dr_stereo_ros.model import cost_volume
+from dr_stereo_ros.model.cost_volume import (_window_lookup, GeometryLookup,
+                                             groupwise_correlation_volume)
 import numpy as np
+import pytest
 import torch
+
+
+def _reference_correlation(left, right, bins, groups):
+    """The definition: per disparity, the group means of left(x) * right(x - d)."""
+    b, c, h, w = left.shape
+    lg = left.reshape(b, groups, c // groups, h, w)
+    rg = right.reshape(b, groups, c // groups, h, w)
+    volume = left.new_zeros((b, groups, bins, h, w))
+    for d in range(min(bins, w)):
+        volume[:, :, d, :, d:] = (lg[..., d:] * rg[..., :w - d]).mean(dim=2)
+    return volume
+
+
+@pytest.mark.parametrize('bins, width', [(6, 40), (12, 9), (8, 70)])
+def test_correlation_volume_matches_its_definition(bins, width, monkeypatch):
+    """Across chunk borders (chunk 16 here), in the zero band and for bins > width."""
+    monkeypatch.setattr(cost_volume, '_CORRELATION_CHUNK', 16)
+    gen = torch.Generator().manual_seed(0)
+    left = torch.randn(2, 12, 5, width, generator=gen, dtype=torch.float64)
+    right = torch.randn(2, 12, 5, width, generator=gen, dtype=torch.float64)
+    volume = groupwise_correlation_volume(left, right, bins, groups=3)
+    assert volume.shape == (2, 3, bins, 5, width)
+    assert torch.allclose(volume, _reference_correlation(left, right, bins, 3), atol=1e-12)
+    d, x = 3, 10 % width
+    expected = (left[1, 4:8, 2, x] * right[1, 4:8, 2, x - d]).mean() if x >= d else 0.0
+    assert float(volume[1, 1, d, 2, x]) == pytest.approx(float(expected), abs=1e-12)
+    assert float(volume[:, :, 5:6, :, :5].abs().max()) == 0.0  # x < d: no match
+
+
+def test_correlation_volume_layout_precision_and_gradient():
+    gen = torch.Generator().manual_seed(1)
+    left = torch.randn(1, 16, 4, 48, generator=gen)
+    right = torch.randn(1, 16, 4, 48, generator=gen)
+    reference = _reference_correlation(left, right, 10, 4)
+    channels_last = groupwise_correlation_volume(
+        left.contiguous(memory_format=torch.channels_last),
+        right.contiguous(memory_format=torch.channels_last), 10, 4)
+    assert channels_last.is_contiguous(memory_format=torch.channels_last_3d)
+    assert groupwise_correlation_volume(left, right, 10, 4).is_contiguous()
+    assert torch.allclose(channels_last, reference, atol=1e-6)
+    bf16 = groupwise_correlation_volume(left.bfloat16(), right.bfloat16(), 10, 4)
+    assert bf16.dtype == torch.bfloat16
+    assert float((bf16.float() - reference).abs().max()) < 0.05
+    inputs = (torch.randn(1, 4, 2, 11, generator=gen, dtype=torch.float64, requires_grad=True),
+              torch.randn(1, 4, 2, 11, generator=gen, dtype=torch.float64, requires_grad=True))
+    assert torch.autograd.gradcheck(
+        lambda a, b: groupwise_correlation_volume(a, b, 5, 2), inputs)
+    with pytest.raises(ValueError, match='cannot be split into 3 groups'):
+        groupwise_correlation_volume(left, right, 10, 3)
 
 
 def _reference_sample(row: np.ndarray, position: float) -> float:
