@@ -9,7 +9,7 @@ import torch
 
 
 def _reference_correlation(left, right, bins, groups):
-    """The definition: per disparity, the group means of left(x) * right(x - d)."""
+    """Compute the definition: per disparity, group means of left(x) * right(x - d)."""
     b, c, h, w = left.shape
     lg = left.reshape(b, groups, c // groups, h, w)
     rg = right.reshape(b, groups, c // groups, h, w)
