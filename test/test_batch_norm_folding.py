@@ -1,5 +1,6 @@
 """BatchNorm folding: the folded network computes what the original one does."""
 
+from dr_stereo_ros.inference import estimator as estimator_module
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.batch_norm_folding import fold_batch_norms
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
@@ -80,21 +81,23 @@ def test_folding_refuses_a_training_model():
         fold_batch_norms(model)
 
 
-@pytest.mark.parametrize('precision, tolerance', [('fp32', 1e-3), ('bf16', 0.5)])
-def test_estimator_folds_and_matches_the_unfolded_network(tmp_path, precision, tolerance):
-    model = _network_with_trained_statistics()
-    path = save_checkpoint(tmp_path / 'w.pt', model)
-    estimator = StereoEstimator(path, device='cpu', precision=precision, iterations=2)
+@pytest.mark.parametrize('precision', ['fp32', 'bf16'])
+def test_estimator_folds_and_matches_the_unfolded_network(tmp_path, monkeypatch, precision):
+    """Folded and unfolded estimators of the same weights and precision agree."""
+    path = save_checkpoint(tmp_path / 'w.pt', _network_with_trained_statistics())
     left = np.random.default_rng(3).integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
+    folded = StereoEstimator(path, device='cpu', precision=precision, iterations=2)
     results = []
-    assert _batch_norms_called(estimator.model, lambda: results.append(
-        estimator.estimate(left, right))) == 0
-    result = results[0]
-    tensor = (torch.from_numpy(left).permute(2, 0, 1)[None].float(),
-              torch.from_numpy(right).permute(2, 0, 1)[None].float())
-    with torch.no_grad():
-        reference = model(*tensor, iters=2)
-    assert np.abs(result.disparity - reference.disparity[0, 0].numpy()).mean() < tolerance / 10
-    assert np.abs(result.disparity - reference.disparity[0, 0].numpy()).max() < 10 * tolerance
-    assert np.abs(result.uncertainty - reference.uncertainty[0, 0].numpy()).max() < tolerance
+    assert _batch_norms_called(folded.model, lambda: results.append(
+        folded.estimate(left, right))) == 0
+    monkeypatch.setattr(estimator_module, 'fold_batch_norms', lambda model: 0)
+    unfolded = StereoEstimator(path, device='cpu', precision=precision, iterations=2)
+    assert _batch_norms_called(unfolded.model, lambda: results.append(
+        unfolded.estimate(left, right))) > 100
+    disparity = np.abs(results[0].disparity - results[1].disparity)
+    uncertainty = np.abs(results[0].uncertainty - results[1].uncertainty)
+    if precision == 'fp32':
+        assert disparity.max() < 1e-3 and uncertainty.max() < 1e-4
+    else:  # bf16 rounds the folded weights instead of the BatchNorm's output
+        assert disparity.mean() < 0.05 and uncertainty.mean() < 0.01

@@ -128,7 +128,10 @@ def test_flops_by_module_add_up_to_the_total(tiny_image):
     """Each part of the network has its share; UEC and updates count every call."""
     estimator = build_estimator(RANDOM_LITE, parse_variant('fp32+it2'), 'cpu')
     parts = count_gflops_by_module(estimator, tiny_image)
-    assert sum(parts.values()) == pytest.approx(count_gflops(estimator, tiny_image), rel=1e-9)
+    total = count_gflops(estimator, tiny_image)
+    assert sum(parts.values()) == pytest.approx(total, rel=1e-9)
+    # Nearly everything is attributed to a named part of the network.
+    assert parts.get('(outside modules)', 0.0) < 0.05 * total
     assert {'feature', 'cost_agg', 'uec', 'update_block', 'cnet'} <= set(parts)
     assert all(value > 0 for value in parts.values())
     estimator.iterations = 4  # two more update-block and UEC calls, nothing else
@@ -166,7 +169,7 @@ def test_run_result_layout_with_sgbm_in_the_same_run(tiny_result):
     assert summary['time_ok'] == (summary['x_sgbm'] <= 3.0)
     default = models['default']
     assert summary['floor_ms'] == pytest.approx(
-        1e3 * default['gflops'] / result['peak_gflops']['best']['bf16'])
+        1e3 * default['gflops'] / result['peak_gflops']['best'][default['precision']])
     assert summary['floor_x_sgbm'] == pytest.approx(summary['floor_ms'] / sgbm['median_ms'])
     parts = result['flops_by_module']
     assert (parts['size'], parts['iterations']) == (TINY, default['iterations'])
@@ -186,7 +189,8 @@ def test_table_markdown_and_verdict_text(tiny_result):
     assert len(pipes) == 2 + 4 and pipes[1].startswith('|---|')
     assert 'Default StereoEstimator.from_pretrained()' in markdown
     assert 'bad-2 N/A' in verdict(tiny_result['summary'])
-    assert 'even at the measured bf16 matmul peak' in verdict(tiny_result['summary'])
+    summary = tiny_result['summary']
+    assert f"even at the measured {summary['precision']} matmul peak" in verdict(summary)
     assert format_flops_by_module(tiny_result['flops_by_module']) in markdown
 
 

@@ -35,7 +35,7 @@ def test_correlation_volume_matches_its_definition(bins, width, monkeypatch):
     assert float(volume[:, :, 5:6, :, :5].abs().max()) == 0.0  # x < d: no match
 
 
-def test_correlation_volume_layout_precision_and_gradient():
+def test_correlation_volume_layout_precision_and_gradient(monkeypatch):
     gen = torch.Generator().manual_seed(1)
     left = torch.randn(1, 16, 4, 48, generator=gen)
     right = torch.randn(1, 16, 4, 48, generator=gen)
@@ -49,6 +49,7 @@ def test_correlation_volume_layout_precision_and_gradient():
     bf16 = groupwise_correlation_volume(left.bfloat16(), right.bfloat16(), 10, 4)
     assert bf16.dtype == torch.bfloat16
     assert float((bf16.float() - reference).abs().max()) < 0.05
+    monkeypatch.setattr(cost_volume, '_CORRELATION_CHUNK', 4)  # backward across chunks
     inputs = (torch.randn(1, 4, 2, 11, generator=gen, dtype=torch.float64, requires_grad=True),
               torch.randn(1, 4, 2, 11, generator=gen, dtype=torch.float64, requires_grad=True))
     assert torch.autograd.gradcheck(

@@ -95,8 +95,11 @@ def test_bf16_on_cpu_casts_the_weights_once_and_stays_close_to_fp32(tmp_path):
     fp32 = StereoEstimator(path, device='cpu', precision='fp32', iterations=2)
     bf16 = StereoEstimator(path, device='cpu', precision='bf16', iterations=2)
     assert bf16.precision == 'bf16' and fp32.precision == 'fp32'
+    # Every applied BatchNorm is folded; the one IGEV owns but never applies is left,
+    # in fp32 like any BatchNorm the cast meets.
     norms = [m for m in bf16.model.modules()
              if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    assert norms == [bf16.model.cost_agg.conv1_up.bn]
     convs = [m for m in bf16.model.modules() if isinstance(m, torch.nn.Conv2d)]
     assert norms and all(m.weight.dtype == m.running_var.dtype == torch.float32
                          for m in norms)

@@ -80,6 +80,19 @@ def test_resume_refuses_a_run_with_other_settings(tmp_path):
     assert same.resume() and same.state.step == 1
 
 
+def test_best_score_restarts_when_the_validation_set_changes(tmp_path):
+    data = ShiftedTextures(length=8)
+    first = Trainer(_config(validate_every=1, val_samples=2), tmp_path, data, val_set=data)
+    first.train(max_steps=1, progress=False)
+    assert first.state.best_val <= 1.0 and (tmp_path / 'best.pt').is_file()
+    same = Trainer(_config(validate_every=1, val_samples=2), tmp_path, data, val_set=data)
+    assert same.resume() and same.state.best_val == first.state.best_val
+    more = Trainer(_config(validate_every=1, val_samples=3), tmp_path, data, val_set=data)
+    assert more.resume() and more.state.best_val == float('inf')
+    with pytest.raises(ValueError, match='val_samples must be >= 1'):
+        _config(val_samples=0)
+
+
 def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):
     data = ShiftedTextures(length=4)
     auto = Trainer(_config(precision='bf16'), tmp_path / 'auto', data)

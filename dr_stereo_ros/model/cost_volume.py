@@ -30,8 +30,9 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
 
     Computed as matrix products: for every row and group, a chunk of ``T`` left
     pixels against the ``T + bins - 1`` right pixels they can match, whose band of
-    ``bins`` diagonals is the volume. That is 3.7x faster in bf16 on the CPU than
-    one product and channel mean per disparity, and equal to rounding. The volume
+    ``bins`` diagonals is the volume. That is several times faster in bf16 on the
+    CPU than one product and channel mean per disparity (README, Speed), and equal
+    to rounding. The volume
     comes out in the layout of ``left`` (channels-last 3-D for channels-last
     features, else contiguous).
     """
@@ -53,8 +54,9 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
         t = min(_CORRELATION_CHUNK, w - x0)
         products = torch.bmm(lg[:, x0:x0 + t], rg[:, :, x0:x0 + t + span - 1])
         # products[r, i, i + e] for e in [0, span): the diagonals of the chunk.
-        band[:, x0:x0 + t] = products.as_strided((rows, t, span),
-                                                 (t * (t + span - 1), t + span, 1))
+        s_r, s_i, s_j = products.stride()
+        band[:, x0:x0 + t] = products.as_strided((rows, t, span), (s_r, s_i + s_j, s_j),
+                                                 products.storage_offset())
     volume = band.view(b, groups, h, w, span).flip(-1).permute(0, 1, 4, 2, 3)
     layout = torch.channels_last_3d if is_channels_last(left) else torch.contiguous_format
     volume = volume.contiguous(memory_format=layout) * (1.0 / per_group)

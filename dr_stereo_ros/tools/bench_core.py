@@ -63,7 +63,9 @@ class BenchSettings:
     :ivar device: torch device, or None for the estimator's default ('auto').
     :ivar sgbm: the baseline's settings.
     :ivar gemm_size: side of the square matrix product that measures the peak.
-    :ivar count_flops: count the network's FLOPs (two extra short runs per size).
+    :ivar count_flops: count the network's FLOPs (fp32 runs at 1 and 2 updates per
+        size and downscale, and one at the default's settings for the breakdown by
+        part).
     """
 
     plans: Tuple[ModelPlan, ...]
@@ -451,8 +453,9 @@ def summarize_targets(rows: Sequence[Dict[str, Any]], preset: str = 'lite',
         'beats_sgbm': None, 'points_from_best': None, 'accuracy_ok': None,
     }
     if default.get('peak_fraction'):
-        # The time its FLOPs take at the matmul peak of its precision, measured in
-        # the same run: no kernel can beat it, so above the target it rules it out.
+        # The time its FLOPs take at the matmul peak of its precision measured in the
+        # same run: a lower bound for these kernels on this machine, so above the
+        # target it rules the target out for the network at these settings.
         summary['floor_ms'] = default['median_ms'] * default['peak_fraction']
         summary['floor_x_sgbm'] = summary['floor_ms'] / sgbm['median_ms']
     if default['accuracy'] is None or sgbm['accuracy'] is None:

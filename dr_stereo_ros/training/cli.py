@@ -77,13 +77,10 @@ def main(argv: Optional[List[str]] = None) -> int:
                        valid_iters=args.valid_iters)
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = TrainConfig(
-        preset=args.preset, steps=args.steps, batch_size=args.batch_size,
-        crop=tuple(args.crop), lr=args.lr, train_iters=args.train_iters,
-        precision=args.precision, channels_last=args.channels_last,
-        checkpoint_minutes=args.checkpoint_minutes,
-        validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
-        num_workers=args.workers, max_disparity=args.max_disparity)
+    try:
+        config = _train_config(args)
+    except ValueError as exc:
+        parser.error(str(exc))
     train_set, val_set, data_meta = _synthetic_data(config)
     trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta,
                       device=args.device)
@@ -95,6 +92,16 @@ def main(argv: Optional[List[str]] = None) -> int:
     state = trainer.train(max_minutes=args.minutes, progress=not args.no_progress)
     print(f'stopped at step {state.step}/{config.steps}; checkpoint {trainer.last_path}')
     return 0
+
+
+def _train_config(args: argparse.Namespace) -> TrainConfig:
+    return TrainConfig(
+        preset=args.preset, steps=args.steps, batch_size=args.batch_size,
+        crop=tuple(args.crop), lr=args.lr, train_iters=args.train_iters,
+        precision=args.precision, channels_last=args.channels_last,
+        checkpoint_minutes=args.checkpoint_minutes,
+        validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
+        num_workers=args.workers, max_disparity=args.max_disparity)
 
 
 def _synthetic_data(config: TrainConfig):

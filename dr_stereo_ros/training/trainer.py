@@ -44,8 +44,8 @@ class TrainConfig:
     :ivar train_iters: GRU updates per forward pass (None: the preset's).
     :ivar precision: 'bf16' (autocast) or 'fp32'.
     :ivar channels_last: convolution weights in channels-last memory; None chooses it
-        where inference does (bf16 on the CPU: its oneDNN kernels are channels-last,
-        about 10 % faster per training step there). Only rounding differs.
+        where inference does (bf16 on the CPU, whose oneDNN kernels are
+        channels-last; README, Training). Only rounding differs.
     :ivar checkpoint_minutes: wall-clock interval between checkpoints.
     :ivar validate_every: steps between validations (0: never).
     :ivar val_samples: synthetic validation pairs (fixed seed, never real test data);
@@ -73,6 +73,13 @@ class TrainConfig:
     num_workers: int = 1
     grad_clip: float = 1.0
     max_disparity: int = 192
+
+    def __post_init__(self) -> None:
+        """Reject settings no run can use."""
+        if self.val_samples < 1:
+            msg = (f'val_samples must be >= 1 (validate_every=0 turns validation off), '
+                   f'got {self.val_samples}')
+            raise ValueError(msg)
 
     def model_config(self) -> DRStereoConfig:
         """Return the network configuration this run trains."""
@@ -201,6 +208,12 @@ class Trainer:
         random.setstate(_tuple_state(training['python_rng']))
         np.random.set_state(_numpy_state(training['numpy_rng']))
         self._log(f'resumed {self.last_path} at step {self.state.step}')
+        stored_samples = stored.get('val_samples', self.config.val_samples)
+        if stored_samples != self.config.val_samples:
+            # Scores on another validation set do not compare: best.pt restarts.
+            self.state.best_val = math.inf
+            self._log(f'validation set changed ({stored_samples} -> '
+                      f'{self.config.val_samples} pairs): the best score restarts')
         return True
 
     def save(self) -> Path:
@@ -317,7 +330,8 @@ class Trainer:
     # ---------------------------------------------------------------------- logging
     def _metadata(self, extra: Optional[Dict[str, float]] = None) -> Dict[str, Any]:
         meta = dict(self.metadata)
-        meta.update({'steps': self.state.step, 'train_config': _config_dict(self.config)})
+        meta.update({'steps': self.state.step, 'train_config': _config_dict(self.config),
+                     'channels_last': self.channels_last})
         if extra:
             meta['validation'] = extra
         return meta
