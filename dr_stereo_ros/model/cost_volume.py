@@ -32,9 +32,8 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
     pixels against the ``T + bins - 1`` right pixels they can match, whose band of
     ``bins`` diagonals is the volume. That is several times faster in bf16 on the
     CPU than one product and channel mean per disparity (README, Speed), and equal
-    to rounding. The volume
-    comes out in the layout of ``left`` (channels-last 3-D for channels-last
-    features, else contiguous).
+    to rounding. The volume comes out in the layout of ``left`` (channels-last 3-D
+    for channels-last features, else contiguous).
     """
     b, c, h, w = left.shape
     if c % groups != 0:
