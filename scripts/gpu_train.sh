@@ -23,7 +23,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
 echo "warm start: $INIT"
 python3 -m dr_stereo_ros.training.cli --run-dir "$RUN" --device cuda --preset lite \
   --steps "$STEPS" --batch-size 8 --crop 256 320 --lr 2e-4 --workers 6 \
-  --validate-every 500 --checkpoint-minutes 2 --minutes "$MINUTES" \
+  --validate-every 500 --val-samples 48 --checkpoint-minutes 2 --minutes "$MINUTES" \
   --init-weights "$INIT" --no-progress
 python3 -m dr_stereo_ros.training.cli --run-dir "$RUN" --export "$OUT/dr_stereo_lite_gpu.pt"
 cp "$RUN/train.log" "$RUN/metrics.jsonl" "$OUT/"
