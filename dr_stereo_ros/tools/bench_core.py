@@ -316,14 +316,7 @@ def count_gflops(estimator: StereoEstimator, image: BenchImage) -> float:
     :param estimator: an estimator (a compiled network is counted uncompiled).
     :param image: the input pair.
     """
-    compiled = estimator.model
-    estimator.model = uncompiled(compiled)
-    try:
-        with FlopCounterMode(display=False) as counter:
-            estimator.estimate(image.left, image.right)
-    finally:
-        estimator.model = compiled
-    return counter.get_total_flops() / 1e9
+    return _count_estimate(estimator, image).get_total_flops() / 1e9
 
 
 def count_gflops_by_module(estimator: StereoEstimator, image: BenchImage) -> Dict[str, float]:
@@ -339,14 +332,8 @@ def count_gflops_by_module(estimator: StereoEstimator, image: BenchImage) -> Dic
     :param estimator: an estimator (a compiled network is counted uncompiled).
     :param image: the input pair.
     """
+    counter = _count_estimate(estimator, image)
     network = uncompiled(estimator.model)
-    compiled = estimator.model
-    estimator.model = network
-    try:
-        with FlopCounterMode(display=False, depth=2) as counter:
-            estimator.estimate(image.left, image.right)
-    finally:
-        estimator.model = compiled
     per_module = counter.get_flop_counts()
     root = type(network).__name__
     parts: Dict[str, float] = {}
@@ -358,6 +345,19 @@ def count_gflops_by_module(estimator: StereoEstimator, image: BenchImage) -> Dic
     if outside > 1e-9:
         parts['(outside modules)'] = outside
     return parts
+
+
+def _count_estimate(estimator: StereoEstimator, image: BenchImage) -> FlopCounterMode:
+    """Run one estimate on the uncompiled network under a FLOP counter; return it."""
+    compiled = estimator.model
+    estimator.model = uncompiled(compiled)
+    try:
+        # depth 2: per-module counts down to the network's top-level parts.
+        with FlopCounterMode(display=False, depth=2) as counter:
+            estimator.estimate(image.left, image.right)
+    finally:
+        estimator.model = compiled
+    return counter
 
 
 def _default_flops_by_module(summary: Optional[Dict[str, Any]], plans: Sequence[ModelPlan],
