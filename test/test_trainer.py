@@ -1,5 +1,7 @@
 """Trainer: the loss falls on tiny crops and resuming continues exactly."""
 
+import json
+
 from dr_stereo_ros.model.checkpoint import load_checkpoint
 from dr_stereo_ros.training.trainer import TrainConfig, Trainer
 import pytest
@@ -66,6 +68,23 @@ def test_resume_continues_exactly(tmp_path):
     for key in a:
         assert torch.equal(a[key], b[key]), key
     assert resumed.scheduler.get_last_lr() == straight.scheduler.get_last_lr()
+
+
+def test_resume_drops_metrics_logged_after_the_checkpoint(tmp_path):
+    data = ShiftedTextures()
+    Trainer(_config(), tmp_path, data).train(max_steps=10, progress=False)
+    metrics = tmp_path / 'metrics.jsonl'
+    logged = metrics.read_text()
+    assert [json.loads(line)['step'] for line in logged.splitlines()] == [10]
+    # A run killed after logging step 20 and before its next checkpoint, mid-line.
+    metrics.write_text(logged + json.dumps({'step': 20, 'total': 1.0}) + '\n{"step": 3')
+    resumed = Trainer(_config(), tmp_path, data)
+    assert resumed.resume() and resumed.state.step == 10
+    assert metrics.read_text() == logged
+    assert 'dropped 2 metrics rows' in (tmp_path / 'train.log').read_text()
+    resumed.train(max_steps=10, progress=False)
+    steps = [json.loads(line)['step'] for line in metrics.read_text().splitlines()]
+    assert steps == [10, 20]
 
 
 def test_resume_refuses_a_run_with_other_settings(tmp_path):

@@ -208,6 +208,10 @@ class Trainer:
         random.setstate(_tuple_state(training['python_rng']))
         np.random.set_state(_numpy_state(training['numpy_rng']))
         self._log(f'resumed {self.last_path} at step {self.state.step}')
+        dropped = self._drop_metrics_after(self.state.step)
+        if dropped:
+            self._log(f'dropped {dropped} metrics rows logged after step {self.state.step} '
+                      'by the interrupted run (this run logs those steps again)')
         stored_samples = stored.get('val_samples', self.config.val_samples)
         if stored_samples != self.config.val_samples:
             # Scores on another validation set do not compare: best.pt restarts.
@@ -342,6 +346,27 @@ class Trainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         with open(self.run_dir / 'metrics.jsonl', 'a', encoding='utf-8') as fh:
             fh.write(json.dumps(row) + '\n')
+
+    def _drop_metrics_after(self, step: int) -> int:
+        """Remove ``metrics.jsonl`` rows past ``step``; return how many were removed."""
+        path = self.run_dir / 'metrics.jsonl'
+        if not path.is_file():
+            return 0
+        kept, dropped = [], 0
+        for line in path.read_text(encoding='utf-8').splitlines():
+            try:
+                row_step = json.loads(line).get('step', 0)
+            except (json.JSONDecodeError, AttributeError):
+                row_step = math.inf  # a line cut short when the run was killed
+            if row_step > step:
+                dropped += 1
+            else:
+                kept.append(line + '\n')
+        if dropped:
+            partial = path.with_name(path.name + '.partial')
+            partial.write_text(''.join(kept), encoding='utf-8')
+            partial.replace(path)
+        return dropped
 
     def _log(self, line: str) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
