@@ -1,5 +1,7 @@
 """Tests of the stereo calibration type and of reading it from two CameraInfos."""
 
+import dataclasses
+
 from dr_stereo_ros.evaluation import pairs
 from dr_stereo_ros.processing.camera import stereo_calibration, StereoCalibration
 from dr_stereo_ros.processing.errors import InputError, Reason
@@ -140,3 +142,30 @@ def test_size_mismatch():
     assert '96x64' in _expect(Reason.INFO_SIZE_MISMATCH, left, right, size=(32, 48))
     small_left, _ = motorcycle_infos(CLASSES, 32, 48)
     _expect(Reason.INFO_SIZE_MISMATCH, small_left, right)
+
+
+def test_binned_and_cropped_infos_describe_the_smaller_images():
+    """Binning and roi (crop_decimate's output) shift and scale P as image_geometry does."""
+    full = motorcycle_infos(CLASSES, 128, 192, cx_left=100.0)
+    roi = CLASSES.region_of_interest(x_offset=8, y_offset=4, height=120, width=176,
+                                     do_rectify=False)
+    left, right = (dataclasses.replace(info, binning_x=2, binning_y=2, roi=roi)
+                   for info in full)
+    calib = stereo_calibration(left, right, (60, 88))
+    assert (calib.fx, calib.fy) == pytest.approx((MOTORCYCLE_F / 2, MOTORCYCLE_F / 2))
+    assert calib.cx_left == pytest.approx((100.0 - 8) / 2)
+    assert calib.cx_right == pytest.approx((100.0 + MOTORCYCLE_DOFFS - 8) / 2)
+    assert calib.cy == pytest.approx((30.0 - 4) / 2)
+    assert calib.baseline == pytest.approx(MOTORCYCLE_B, rel=1e-12)
+    assert (calib.width, calib.height) == (88, 60)
+    # Binning alone, the default roi (all zero): half the full size.
+    halves = [dataclasses.replace(info, binning_x=2, binning_y=2) for info in full]
+    assert stereo_calibration(*halves, (64, 96)).cx_left == pytest.approx(50.0)
+    message = _expect(Reason.INFO_SIZE_MISMATCH, left, right, size=(128, 192))
+    assert ('left camera_info describes 88x60 images (its 192x128 calibration after '
+            'binning and roi)') in message
+    outside = CLASSES.region_of_interest(x_offset=100, y_offset=0, height=10, width=100,
+                                         do_rectify=False)
+    message = _expect(Reason.INFO_SIZE_MISMATCH, full[0],
+                      dataclasses.replace(full[1], roi=outside), size=(10, 100))
+    assert 'roi 100x10 at (100, 0) is not a window of its 192x128 calibration' in message

@@ -19,7 +19,7 @@ from ament_pep257.main import main as pep257_main
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = ROOT / 'launch' / 'dr_stereo.launch.py'
-ARGUMENTS = ('namespace', 'params_file', 'use_sim_time')
+ARGUMENTS = ('namespace', 'params_file', 'use_sim_time', 'left_namespace', 'right_namespace')
 
 
 def console_scripts():
@@ -128,7 +128,7 @@ def _real_launch_available():
 
 
 def test_generate_launch_description(tmp_path, monkeypatch):
-    """Three arguments (params_file defaults to the installed config) and the node action."""
+    """Five arguments (params_file defaults to the installed config) and the node action."""
     import ament_index_python.packages as packages
     share = tmp_path / 'share' / 'dr_stereo_ros'
     asked = []
@@ -167,3 +167,13 @@ def test_generate_launch_description(tmp_path, monkeypatch):
     assert params_file.args == ('params_file',)
     sim_time = overrides['use_sim_time']
     assert sim_time.args[0].args == ('use_sim_time',) and sim_time.kwargs == {'value_type': bool}
+    # Each input goes to <left|right>_namespace/<topic>; the defaults keep the names.
+    assert declared['left_namespace']['default_value'] == 'left'
+    assert declared['right_namespace']['default_value'] == 'right'
+    remapped = {}
+    for name, (camera_namespace, suffix) in node['remappings']:
+        remapped[name] = (camera_namespace.args[0], suffix)
+    assert remapped == {
+        f'{side}/{topic}': (f'{side}_namespace', f'/{topic}')
+        for side in ('left', 'right')
+        for topic in ('image_rect', 'image_rect/compressed', 'camera_info')}

@@ -145,8 +145,44 @@ def projection(info: Any) -> np.ndarray:
 
 
 def info_size(info: Any) -> Tuple[int, int]:
-    """Return (height, width) of a CameraInfo."""
+    """Return (height, width) of a CameraInfo's full-resolution calibration."""
     return int(info.height), int(info.width)
+
+
+def described_images(info: Any) -> Tuple[np.ndarray, Tuple[int, int]]:
+    """
+    Return the P and the (height, width) of the images a CameraInfo describes.
+
+    A CameraInfo holds the full-resolution calibration; ``binning_x/y`` (0 and 1 mean
+    none) and a non-empty ``roi`` (in full-resolution pixels) say that the images are a
+    binned window of it, as image_proc's crop_decimate publishes. P is adjusted as
+    image_geometry does: cx and cy shifted by the ROI's offset, then the first row
+    divided by binning_x and the second by binning_y (so the baseline -Tx/fx stays).
+
+    :param info: CameraInfo, or any object with ``p``, ``width`` and ``height`` (and
+        optionally ``binning_x``, ``binning_y`` and ``roi``).
+    :raises InputError: fx_zero (P does not have 12 values), info_size_mismatch (an
+        ROI outside the calibrated image, or with only one of width and height set).
+    """
+    p = projection(info).copy()
+    height, width = info_size(info)
+    bin_x = max(1, int(getattr(info, 'binning_x', 0) or 0))
+    bin_y = max(1, int(getattr(info, 'binning_y', 0) or 0))
+    roi = getattr(info, 'roi', None)
+    roi_w = int(getattr(roi, 'width', 0) or 0)
+    roi_h = int(getattr(roi, 'height', 0) or 0)
+    if roi_w or roi_h:
+        x0, y0 = int(roi.x_offset), int(roi.y_offset)
+        if not (roi_w and roi_h) or x0 + roi_w > width or y0 + roi_h > height:
+            msg = (f'camera_info roi {roi_w}x{roi_h} at ({x0}, {y0}) is not a window of '
+                   f'its {width}x{height} calibration')
+            raise InputError(Reason.INFO_SIZE_MISMATCH, msg)
+        p[0, 2] -= x0
+        p[1, 2] -= y0
+        height, width = roi_h, roi_w
+    p[0] /= bin_x
+    p[1] /= bin_y
+    return p, (height // bin_y, width // bin_x)
 
 
 def stereo_calibration(left_info: Any, right_info: Any,
@@ -163,7 +199,8 @@ def stereo_calibration(left_info: Any, right_info: Any,
         image size below 1x1), fx_zero (P has a zero, negative or non-finite focal
         length: camera not calibrated), zero_baseline, negative_baseline (left and
         right swapped), not_rectified (fx, fy or cy differ between the cameras),
-        info_size_mismatch (info size differs from the images or from the other info).
+        info_size_mismatch (the images an info describes, after its binning and ROI
+        (see :func:`described_images`), differ in size from these).
     """
     if left_info is None or right_info is None:
         sides = (('left', left_info), ('right', right_info))
@@ -173,7 +210,7 @@ def stereo_calibration(left_info: Any, right_info: Any,
     if min(image_size) < 1:
         msg = f'images are {image_size[1]}x{image_size[0]}: no calibration for empty images'
         raise InputError(Reason.EMPTY_IMAGE, msg)
-    p_l, p_r = projection(left_info), projection(right_info)
+    (p_l, size_l), (p_r, size_r) = described_images(left_info), described_images(right_info)
     for name, p in (('left', p_l), ('right', p_r)):
         if not np.all(np.isfinite(p)) or p[0, 0] == 0.0 or p[1, 1] == 0.0:
             msg = (f'{name} camera_info has focal length fx={p[0, 0]:g} fy={p[1, 1]:g} in '
@@ -199,16 +236,13 @@ def stereo_calibration(left_info: Any, right_info: Any,
             msg = (f'{label} differs between left ({a:g}) and right ({b:g}) P: the '
                    'images are not a rectified pair')
             raise InputError(Reason.NOT_RECTIFIED, msg)
-    sizes = {'left camera_info': info_size(left_info),
-             'right camera_info': info_size(right_info)}
-    for name, size in sizes.items():
+    for name, info, size in (('left', left_info, size_l), ('right', right_info, size_r)):
         if size != tuple(image_size):
-            binning = ''
-            info = left_info if name.startswith('left') else right_info
-            if int(getattr(info, 'binning_x', 0)) > 1 or int(getattr(info, 'binning_y', 0)) > 1:
-                binning = ' (binning is not supported: publish info at image size)'
-            msg = (f'{name} is {size[1]}x{size[0]} but the images are '
-                   f'{image_size[1]}x{image_size[0]}{binning}')
+            full = info_size(info)
+            window = ('' if size == full else
+                      f' (its {full[1]}x{full[0]} calibration after binning and roi)')
+            msg = (f'{name} camera_info describes {size[1]}x{size[0]} images{window} but '
+                   f'the images are {image_size[1]}x{image_size[0]}')
             raise InputError(Reason.INFO_SIZE_MISMATCH, msg)
     return StereoCalibration(fx=fx, fy=float(p_l[1, 1]), cx_left=float(p_l[0, 2]),
                              cx_right=float(p_r[0, 2]), cy=float(p_l[1, 2]),
