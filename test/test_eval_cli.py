@@ -69,6 +69,8 @@ def test_evaluate_pairs_matches_metrics_module(tmp_path):
         for key, value in expected.items():
             assert entry['model'][key] == pytest.approx(value), key
         assert entry['model']['runtime_ms'] == 12.5
+        assert entry['model']['gating'] == metrics.gating_table(
+            pred.disparity, pair.disparity, pred.uncertainty, pair.valid)
         sgbm = SGBMBaseline(SGBMConfig(num_disparities=32)).compute(pair.left, pair.right)
         sgbm_expected = metrics.disparity_metrics(sgbm, pair.disparity, pair.valid)
         for key, value in sgbm_expected.items():
@@ -84,6 +86,14 @@ def test_evaluate_pairs_matches_metrics_module(tmp_path):
     for key in METRIC_KEYS:
         values = [e['model'][key] for e in result['pairs']]
         assert model[key] == pytest.approx(np.mean(values)), key
+    for index, row in enumerate(model['gating']):
+        for key in ('kept', 'bad', 'epe'):
+            per_pair = [e['model']['gating'][index][key] for e in result['pairs']]
+            assert row[key] == pytest.approx(np.mean(per_pair)), key
+    # At the default threshold the flagged band goes; only the holes (uncertainty 0
+    # here, so kept) remain errors among what is kept.
+    default = model['gating'][metrics.GATING_THRESHOLDS.index(0.5)]
+    assert default['kept'] < 1.0 and 0.0 < default['bad'] < model['bad2']
     with pytest.raises(ValueError, match='no pairs'):
         evaluate_pairs(fake, [], sgbm=None)
 
@@ -121,6 +131,11 @@ def test_table_output_and_option_errors(capsys, monkeypatch, tmp_path, one_threa
     table = cli.format_table(result)
     assert 'DR-Stereo' in table and 'SGBM' in table and 'bad-2' in table
     assert f"{result['model']['bad2']:.1%}" in table
+    gating = table.split('depth_filtered: ')[1].splitlines()
+    assert gating[1].split() == ['uncertainty_threshold'] + [
+        f'{t:g}' for t in metrics.GATING_THRESHOLDS]
+    kept = [f"{row['kept'] * 100:.1f}" for row in result['model']['gating']]
+    assert gating[2].split() == ['kept', '%'] + kept
     assert result['pairs'][0]['sgbm']['num_disparities'] == 64
     assert cli.main(['--dataset', 'kitti2015', '--random-init']) == 2
     assert '--root' in capsys.readouterr().err

@@ -95,6 +95,27 @@ def test_uncertainty_metrics_oracle_random_and_pue():
     assert out['pue'] == pytest.approx(expected_pue)
 
 
+def test_gating_table_by_hand():
+    """What depth_filtered keeps at each threshold, and its error among those pixels."""
+    pred = np.array([[0.0, 0.0, 0.0, np.nan, 4.0, 9.0]])
+    gt = np.array([[0.0, 5.0, 1.0, 2.0, 4.5, np.nan]])  # errors 0, 5, 1, hole, 0.5, no GT
+    unc = np.array([[0.05, 0.6, 0.3, np.nan, 0.3, 0.0]])
+    rows = metrics.gating_table(pred, gt, unc, thresholds=(0.0, 0.3, 0.6, 1.0))
+    assert [r['threshold'] for r in rows] == [0.0, 0.3, 0.6, 1.0]
+    # 5 valid-GT pixels; the NaN uncertainty (the hole) is never kept.
+    assert [r['kept'] for r in rows] == pytest.approx([0.0, 0.6, 0.8, 0.8])
+    assert rows[0]['bad'] is None and rows[0]['epe'] is None
+    assert rows[1]['bad'] == 0.0 and rows[1]['epe'] == pytest.approx(1.5 / 3)
+    assert rows[2]['bad'] == pytest.approx(0.25) and rows[2]['epe'] == pytest.approx(6.5 / 4)
+    # A kept hole is an error and adds |gt| to the EPE.
+    unc[0, 3] = 0.9
+    last = metrics.gating_table(pred, gt, unc, thresholds=(1.0,))[0]
+    assert last['kept'] == 1.0 and last['bad'] == pytest.approx(0.4)
+    assert last['epe'] == pytest.approx(8.5 / 5)
+    with pytest.raises(ValueError, match='uncertainty shape'):
+        metrics.gating_table(pred, gt, unc[:, :3])
+
+
 def test_ground_truth_uncertainty_is_one_half_at_two_pixels():
     u = metrics.ground_truth_uncertainty(np.array([2.0, 0.0, np.inf]))
     np.testing.assert_allclose(u, [0.5, 1 / (1 + math.exp(3.0)), 1.0])

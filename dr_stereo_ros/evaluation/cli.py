@@ -173,7 +173,23 @@ def format_table(result: Dict[str, Any]) -> str:
         lines.append('  '.join(cells))
         if i == 0:
             lines.append('-' * len(lines[-1]))
+    gating = result['model'].get('gating')
+    if gating:
+        lines += ['', f'depth_filtered: pixels kept at each uncertainty_threshold, and their '
+                      f'bad-{threshold:g} rate and EPE (DR-Stereo, {label})']
+        lines += _gating_lines(gating)
     return '\n'.join(lines)
+
+
+def _gating_lines(rows: List[Dict[str, Any]]) -> List[str]:
+    table = [['uncertainty_threshold'] + [f"{r['threshold']:g}" for r in rows],
+             ['kept %'] + [_cell(r['kept'] * 100, '{:.1f}') for r in rows],
+             ['bad %'] + [_cell(None if r['bad'] is None else r['bad'] * 100, '{:.1f}')
+                          for r in rows],
+             ['EPE'] + [_cell(r['epe'], '{:.2f}') for r in rows]]
+    widths = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
+    return ['  '.join([row[0].ljust(widths[0])]
+                      + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]) for row in table]
 
 
 def to_json(result: Dict[str, Any]) -> str:

@@ -16,7 +16,7 @@ from typing import Any, Dict, Iterable, List, Optional, Union
 
 import numpy as np
 
-from .metrics import disparity_metrics, uncertainty_metrics
+from .metrics import disparity_metrics, gating_table, uncertainty_metrics
 from .pairs import StereoPairWithGT
 from .sgbm import disparities_for, round_up_disparities, SGBMBaseline, SGBMConfig
 from .. import visualization as vis
@@ -43,7 +43,9 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
                     'model': {metric: value}, 'sgbm': {metric: value} or None}, ...]}
 
     Aggregates are means over pairs. Rates are fractions in [0, 1]. SGBM has no
-    uncertainty, so its uncertainty metrics are None. See
+    uncertainty, so its uncertainty metrics are None. The model's ``gating`` is
+    :func:`~.metrics.gating_table` (bad = error above ``auc_threshold``): what the
+    node's ``depth_filtered`` keeps at each ``uncertainty_threshold``. See
     :mod:`~dr_stereo_ros.evaluation.metrics` for how holes count.
 
     :param estimator: object with ``estimate(left, right)`` returning an object with
@@ -79,6 +81,8 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
                                          threshold=auc_threshold,
                                          steps=sparsification_steps))
         model['runtime_ms'] = float(getattr(result, 'timings', {}).get('total', wall_ms))
+        model['gating'] = gating_table(result.disparity, pair.disparity, result.uncertainty,
+                                       pair.valid, bad_threshold=auc_threshold)
         entry['model'] = model
         sgbm_disp = None
         if sgbm is not None:
@@ -108,7 +112,8 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
                      'pue_ground_truth': 'sigmoid(1.5 * |d_gt - d| - 3.0)',
                      'holes': 'every valid-GT pixel counts; a hole is an error'},
         'model': {'name': describe() if callable(describe) else type(estimator).__name__,
-                  **_mean(r['model'] for r in results)},
+                  **_mean(r['model'] for r in results),
+                  'gating': _mean_gating([r['model']['gating'] for r in results])},
         'sgbm': None,
         'pairs': results,
     }
@@ -135,6 +140,19 @@ def _mean(rows: Iterable[Dict[str, Any]]) -> Dict[str, Optional[float]]:
         values = [r[key] for r in rows if r.get(key) is not None]
         out[key] = float(np.mean(values)) if values else None
     return out
+
+
+def _mean_gating(tables: List[List[Dict[str, Any]]]) -> List[Dict[str, Optional[float]]]:
+    """Average :func:`gating_table` rows over pairs (a pair keeping nothing has no error)."""
+    rows = []
+    for index, first in enumerate(tables[0]):
+        same = [table[index] for table in tables]
+        row: Dict[str, Optional[float]] = {'threshold': first['threshold']}
+        for key in ('kept', 'bad', 'epe'):
+            values = [r[key] for r in same if r[key] is not None]
+            row[key] = float(np.mean(values)) if values else None
+        rows.append(row)
+    return rows
 
 
 def save_previews(directory: Path, pair: StereoPairWithGT, disparity: np.ndarray,

@@ -13,13 +13,16 @@ Ground truth is valid where it is finite and, when given, where ``valid`` is tru
 
 from __future__ import annotations
 
-from typing import Dict, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 # Paper Eq. 2: U_gt = sigmoid(a * |d_gt - d| - thr), best with a = 1.5, thr = 3.0.
 PUE_SLOPE = 1.5
 PUE_OFFSET = 3.0
+#: The node's ``uncertainty_threshold`` values that :func:`gating_table` reports; 0.5
+#: (the default) is where U_gt says an error of 2 px.
+GATING_THRESHOLDS = (0.1, 0.2, 0.3, 0.5, 0.7, 0.9)
 
 
 def valid_ground_truth(gt: np.ndarray, valid: Optional[np.ndarray] = None) -> np.ndarray:
@@ -247,3 +250,44 @@ def uncertainty_metrics(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarra
         'random_auc': float(is_error.mean()),
         'pue': float(pue.mean()),
     }
+
+
+def gating_table(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarray,
+                 valid: Optional[np.ndarray] = None, *,
+                 thresholds: Sequence[float] = GATING_THRESHOLDS,
+                 bad_threshold: float = 2.0) -> List[Dict[str, Optional[float]]]:
+    """
+    Return what ``depth_filtered`` keeps at each ``uncertainty_threshold``.
+
+    One row per threshold t: ``threshold``; ``kept``, the fraction of valid-GT pixels
+    with uncertainty <= t (the node's rule; a NaN uncertainty is never kept); ``bad``,
+    the rate of errors > ``bad_threshold`` among them; ``epe``, their EPE (holes
+    count as in :func:`endpoint_error`). ``bad`` and ``epe`` are None when nothing
+    is kept.
+
+    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
+    :param gt: (H, W) ground-truth disparity.
+    :param uncertainty: (H, W) predicted uncertainty in [0, 1].
+    :param valid: optional (H, W) bool mask restricting the ground truth.
+    :param thresholds: the uncertainty thresholds.
+    :param bad_threshold: error (px) above which a kept pixel is bad.
+    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    """
+    uncertainty = np.asarray(uncertainty, np.float64)
+    if uncertainty.shape != np.shape(gt):
+        msg = f'uncertainty shape {uncertainty.shape} differs from ground truth {np.shape(gt)}'
+        raise ValueError(msg)
+    err, g = _errors(pred, gt, valid)
+    u = uncertainty[valid_ground_truth(gt, valid)]
+    epe_terms = np.where(np.isfinite(err), err, np.abs(g))
+    rows: List[Dict[str, Optional[float]]] = []
+    for t in thresholds:
+        with np.errstate(invalid='ignore'):
+            kept = u <= t
+        count = int(kept.sum())
+        rows.append({
+            'threshold': float(t), 'kept': count / u.size,
+            'bad': float(np.mean(err[kept] > bad_threshold)) if count else None,
+            'epe': float(epe_terms[kept].mean()) if count else None,
+        })
+    return rows
