@@ -62,6 +62,18 @@ def _errors(pred: np.ndarray, gt: np.ndarray,
     return err, g
 
 
+def _errors_and_uncertainty(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarray,
+                            valid: Optional[np.ndarray]
+                            ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_errors` and the uncertainty on the same counted pixels."""
+    uncertainty = np.asarray(uncertainty, np.float64)
+    if uncertainty.shape != np.shape(gt):
+        msg = f'uncertainty shape {uncertainty.shape} differs from ground truth {np.shape(gt)}'
+        raise ValueError(msg)
+    err, g = _errors(pred, gt, valid)
+    return err, g, uncertainty[valid_ground_truth(gt, valid)]
+
+
 def endpoint_error(pred: np.ndarray, gt: np.ndarray,
                    valid: Optional[np.ndarray] = None) -> float:
     """
@@ -235,12 +247,7 @@ def uncertainty_metrics(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarra
     :param steps: sparsification curve points.
     :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
     """
-    uncertainty = np.asarray(uncertainty, np.float64)
-    if uncertainty.shape != np.shape(gt):
-        msg = f'uncertainty shape {uncertainty.shape} differs from ground truth {np.shape(gt)}'
-        raise ValueError(msg)
-    err, _ = _errors(pred, gt, valid)
-    u = uncertainty[valid_ground_truth(gt, valid)]
+    err, _, u = _errors_and_uncertainty(pred, gt, uncertainty, valid)
     is_error = err > threshold
     u_gt = ground_truth_uncertainty(err)
     pue = np.where(np.isfinite(u), np.abs(u - u_gt), 1.0)
@@ -273,12 +280,7 @@ def gating_table(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarray,
     :param bad_threshold: error (px) above which a kept pixel is bad.
     :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
     """
-    uncertainty = np.asarray(uncertainty, np.float64)
-    if uncertainty.shape != np.shape(gt):
-        msg = f'uncertainty shape {uncertainty.shape} differs from ground truth {np.shape(gt)}'
-        raise ValueError(msg)
-    err, g = _errors(pred, gt, valid)
-    u = uncertainty[valid_ground_truth(gt, valid)]
+    err, g, u = _errors_and_uncertainty(pred, gt, uncertainty, valid)
     epe_terms = np.where(np.isfinite(err), err, np.abs(g))
     rows: List[Dict[str, Optional[float]]] = []
     for t in thresholds:
