@@ -166,13 +166,8 @@ def format_table(result: Dict[str, Any]) -> str:
     for pair_name, method, scores in rows:
         table.append([pair_name, method] + [_cell(scores.get(key), fmt)
                                             for _, key, fmt in _TABLE_COLUMNS])
-    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
-    for i, row in enumerate(table):
-        cells = [row[0].ljust(widths[0]), row[1].ljust(widths[1])]
-        cells += [c.rjust(w) for c, w in zip(row[2:], widths[2:])]
-        lines.append('  '.join(cells))
-        if i == 0:
-            lines.append('-' * len(lines[-1]))
+    aligned = _aligned(table, label_columns=2)
+    lines += [aligned[0], '-' * len(aligned[0])] + aligned[1:]
     gating = result['model'].get('gating')
     if gating:
         lines += ['', f'depth_filtered: pixels kept at each uncertainty_threshold, and their '
@@ -187,9 +182,14 @@ def _gating_lines(rows: List[Dict[str, Any]]) -> List[str]:
              ['bad %'] + [_cell(None if r['bad'] is None else r['bad'] * 100, '{:.1f}')
                           for r in rows],
              ['EPE'] + [_cell(r['epe'], '{:.2f}') for r in rows]]
+    return _aligned(table, label_columns=1)
+
+
+def _aligned(table: List[List[str]], label_columns: int) -> List[str]:
+    """Return the rows as text: label columns left-aligned, the others right-aligned."""
     widths = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
-    return ['  '.join([row[0].ljust(widths[0])]
-                      + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]) for row in table]
+    return ['  '.join(cell.ljust(w) if i < label_columns else cell.rjust(w)
+                      for i, (cell, w) in enumerate(zip(row, widths))) for row in table]
 
 
 def to_json(result: Dict[str, Any]) -> str:

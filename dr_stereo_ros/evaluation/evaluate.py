@@ -133,10 +133,11 @@ def _sgbm_config(sgbm: Union[str, SGBMConfig], pair: StereoPairWithGT) -> SGBMCo
     return SGBMConfig(num_disparities=disparities_for(pair.disparity[pair.valid]))
 
 
-def _mean(rows: Iterable[Dict[str, Any]]) -> Dict[str, Optional[float]]:
+def _mean(rows: Iterable[Dict[str, Any]],
+          keys: Iterable[str] = METRIC_KEYS) -> Dict[str, Optional[float]]:
     rows = list(rows)
     out: Dict[str, Optional[float]] = {}
-    for key in METRIC_KEYS:
+    for key in keys:
         values = [r[key] for r in rows if r.get(key) is not None]
         out[key] = float(np.mean(values)) if values else None
     return out
@@ -147,11 +148,8 @@ def _mean_gating(tables: List[List[Dict[str, Any]]]) -> List[Dict[str, Optional[
     rows = []
     for index, first in enumerate(tables[0]):
         same = [table[index] for table in tables]
-        row: Dict[str, Optional[float]] = {'threshold': first['threshold']}
-        for key in ('kept', 'bad', 'epe'):
-            values = [r[key] for r in same if r[key] is not None]
-            row[key] = float(np.mean(values)) if values else None
-        rows.append(row)
+        rows.append({'threshold': first['threshold'],
+                     **_mean(same, keys=('kept', 'bad', 'epe'))})
     return rows
 
 
