@@ -1,7 +1,7 @@
 """Correlation volume and geometry lookup G_f(d): values, borders, layout, gradients."""
 
 from dr_stereo_ros.model import cost_volume
-from dr_stereo_ros.model.cost_volume import (_window_lookup, GeometryLookup,
+from dr_stereo_ros.model.cost_volume import (_level_store, _window_lookup, GeometryLookup,
                                              groupwise_correlation_volume)
 import numpy as np
 import pytest
@@ -69,19 +69,48 @@ def _reference_sample(row: np.ndarray, position: float) -> float:
     return (1.0 - frac) * value(x0) + frac * value(x0 + 1)
 
 
+def _lookup_rows(values: torch.Tensor, starts: torch.Tensor, taps: int,
+                 levels: int = 1) -> torch.Tensor:
+    """Window lookup of (N, C, L) rows through the pixel-major store -> (N, K, C, taps)."""
+    store, offsets, bounds = _level_store(values.transpose(1, 2), levels)
+    return _window_lookup(store, starts, offsets, bounds, taps).transpose(2, 3)
+
+
 def test_window_lookup_matches_per_tap_interpolation():
     """Every tap equals its own linear interpolation, including across both borders."""
     rng = np.random.default_rng(0)
     values = rng.normal(size=(5, 3, 12)).astype(np.float32)
     starts = np.array([[-6.5], [-0.25], [2.75], [8.5], [11.0]], dtype=np.float32)
     taps = 5
-    out = _window_lookup(torch.from_numpy(values), torch.from_numpy(starts), taps).numpy()
+    out = _lookup_rows(torch.from_numpy(values), torch.from_numpy(starts), taps)[:, 0]
     assert out.shape == (5, 3, taps)
     for n in range(5):
         for c in range(3):
             expected = [_reference_sample(values[n, c], starts[n, 0] + k) for k in range(taps)]
-            np.testing.assert_allclose(out[n, c], expected, rtol=1e-6, atol=1e-6)
-    assert np.all(out[0, :, :1] == 0.0)  # all of tap 0 lies left of the row
+            np.testing.assert_allclose(out[n, c].numpy(), expected, rtol=1e-6, atol=1e-6)
+    assert np.all(out[0, :, :1].numpy() == 0.0)  # all of tap 0 lies left of the row
+
+
+def test_level_store_pools_pairs_between_zero_rows():
+    """Level 1 is avg_pool1d(2, 2) of level 0, sampled in its own rows; far off, zeros."""
+    gen = torch.Generator().manual_seed(3)
+    values = torch.randn(4, 2, 11, generator=gen)  # odd length: the last row is dropped
+    store, offsets, bounds = _level_store(values.transpose(1, 2), 2)
+    pooled = torch.nn.functional.avg_pool1d(values, 2, stride=2)
+    assert store.shape == (4, (11 + 2) + (5 + 2), 2)
+    assert offsets.tolist() == [1, 14] and bounds.tolist() == [[0, 13], [12, 19]]
+    torch.testing.assert_close(store[:, 14:19].transpose(1, 2), pooled, rtol=0, atol=0)
+    for row in (0, 12, 13, 19):
+        assert float(store[:, row].abs().max()) == 0.0
+    starts = torch.tensor([[1.25, 0.5], [9.5, 3.75], [30.0, -40.0], [-30.0, 40.0]])
+    out = _window_lookup(store, starts, offsets, bounds, 3).transpose(2, 3)
+    for n in range(4):
+        for level, rows in enumerate((values, pooled)):
+            for c in range(2):
+                expected = [_reference_sample(rows[n, c].numpy(), float(starts[n, level]) + k)
+                            for k in range(3)]
+                np.testing.assert_allclose(out[n, level, c].numpy(), expected, atol=1e-6)
+    assert float(out[2:].abs().max()) == 0.0
 
 
 def test_lookup_reads_the_volume_and_correlation_at_the_disparity():
@@ -132,11 +161,13 @@ def test_window_lookup_gradients_match_per_tap_interpolation():
         idx = x0.long().unsqueeze(1).expand(-1, v.shape[1], -1)
         return (padded.gather(2, idx) * (1 - frac) + padded.gather(2, idx + 1) * frac)
 
-    torch.testing.assert_close(_window_lookup(values, start, 3), per_tap(values, start))
-    assert torch.autograd.gradcheck(lambda v, s: _window_lookup(v, s, 3), (values, start))
+    def lookup(v: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+        return _lookup_rows(v, s, 3)[:, 0]
+
+    torch.testing.assert_close(lookup(values, start), per_tap(values, start))
+    assert torch.autograd.gradcheck(lookup, (values, start))
     weights = torch.randn(4, 2, 3, dtype=torch.float64)
-    grads = torch.autograd.grad((_window_lookup(values, start, 3) * weights).sum(),
-                                (values, start))
+    grads = torch.autograd.grad((lookup(values, start) * weights).sum(), (values, start))
     expected = torch.autograd.grad((per_tap(values, start) * weights).sum(),
                                    (values, start))
     for got, want in zip(grads, expected):

@@ -7,7 +7,7 @@ every update (as in RAFT-Stereo's ``CorrBlock1D`` and IGEV-Stereo).
 
 from __future__ import annotations
 
-from typing import List
+from typing import List, Tuple
 
 import torch
 from torch import nn
@@ -128,25 +128,71 @@ def disparity_regression(probability: torch.Tensor) -> torch.Tensor:
     return (probability * bins).sum(dim=1, keepdim=True)
 
 
-def _window_lookup(values: torch.Tensor, start: torch.Tensor, taps: int) -> torch.Tensor:
+def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tensor,
+                   bounds: torch.Tensor, taps: int) -> torch.Tensor:
     """
-    Sample ``values`` (N, C, L) at ``start + k`` for ``k = 0..taps-1`` -> (N, C, taps).
+    Sample ``taps`` consecutive rows of ``store`` from a fractional start, per window.
 
-    ``start`` (N, 1) is fractional; linear interpolation between the two neighbouring
-    samples, a neighbour outside ``[0, L-1]`` contributing zero (grid_sample's
-    ``zeros`` padding with ``align_corners=True``). The taps are one sample apart, so
-    they share one interpolation weight and ``taps + 1`` gathered samples serve all
-    of them (half the gathers of interpolating each tap on its own).
+    :param store: (N, L, C) rows of ``C`` values along a sampled axis (several
+        pyramid levels end to end, each between zero rows: see :func:`_level_store`).
+    :param start: (N, K) fractional position of tap 0 of each of ``K`` windows, in
+        rows of the window's own level.
+    :param offsets: (K,) integer row of ``store`` where each window's level starts.
+    :param bounds: (2, K) first and last row of ``store`` each window may read (its
+        level with the zero row at each end); rows beyond read the nearest bound,
+        which is zero, as grid_sample's ``zeros`` padding with ``align_corners=True``.
+    :return: (N, K, taps, C): tap ``t`` of window ``k`` is the linear interpolation
+        between the level's rows ``floor(s)`` and ``floor(s) + 1`` at
+        ``s = start[:, k] + t``.
+
+    The taps are one row apart, so they share one interpolation weight and
+    ``taps + 1`` rows serve all of them; each row's ``C`` values are gathered at
+    once from the pixel-major store.
     """
-    n, c, length = values.shape
-    x0 = torch.floor(start)
-    frac = (start - x0).unsqueeze(1)  # (N, 1, 1): the same for every tap
-    idx = x0.long() + torch.arange(taps + 1, device=values.device)
-    inside = ((idx >= 0) & (idx < length)).to(values.dtype).unsqueeze(1)
-    samples = torch.gather(values, 2,
-                           idx.clamp(0, length - 1).unsqueeze(1).expand(n, c, taps + 1))
-    samples = samples * inside
-    return samples[..., :taps] * (1.0 - frac) + samples[..., 1:] * frac
+    n, length, channels = store.shape
+    k = start.shape[1]
+    row0 = torch.floor(start)
+    weight = (start - row0).to(store.dtype).view(n, k, 1, 1)
+    steps = torch.arange(taps + 1, device=store.device)
+    rows = (row0.long() + offsets).unsqueeze(-1) + steps
+    rows = torch.clamp(rows, bounds[0].view(1, k, 1), bounds[1].view(1, k, 1))
+    rows = rows + (torch.arange(n, device=store.device) * length).view(n, 1, 1)
+    samples = store.reshape(n * length, channels).index_select(0, rows.view(-1))
+    samples = samples.view(n, k, taps + 1, channels)
+    return torch.lerp(samples[:, :, :taps], samples[:, :, 1:], weight)
+
+
+def _level_store(first: torch.Tensor,
+                 levels: int) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """
+    Stack a pyramid of (N, L, C) rows end to end, each level between zero rows.
+
+    Level ``i + 1`` averages pairs of level ``i``'s rows (``avg_pool1d(x, 2, 2)``
+    along L). Returns the (N, total, C) store, the (levels,) row where each level's
+    row 0 sits, and the (2, levels) first and last row of each level with its zero
+    rows, as :func:`_window_lookup` takes them.
+    """
+    n, length, channels = first.shape
+    lengths = [length]
+    for _ in range(levels - 1):
+        lengths.append(lengths[-1] // 2)
+    offsets = []
+    total = 0
+    for size in lengths:
+        offsets.append(total + 1)
+        total += size + 2
+    zero = first.new_zeros((n, 1, channels))
+    parts = []
+    level = first
+    for i, size in enumerate(lengths):
+        if i > 0:
+            level = 0.5 * (level[:, 0:2 * size:2] + level[:, 1:2 * size:2])
+        parts += [zero, level, zero]
+    store = torch.cat(parts, dim=1)
+    device = first.device
+    bounds = torch.tensor([[o - 1 for o in offsets],
+                           [o + size for o, size in zip(offsets, lengths)]], device=device)
+    return store, torch.tensor(offsets, device=device), bounds
 
 
 class GeometryLookup:
@@ -180,23 +226,22 @@ class GeometryLookup:
         self.levels = levels
         self.radius = radius
         self.shape = (b, h, w)
-        geo = geo_volume.permute(0, 3, 4, 1, 2).reshape(b * h * w, c, d)
+        # Pixel-major stores: per pixel, the volume's C channels at each disparity
+        # and the correlation with each right-view column, level after level.
+        geo = geo_volume.permute(0, 3, 4, 2, 1).reshape(b * h * w, d, c)
         corr = torch.einsum('bchx,bchy->bhxy', match_left, match_right)
-        corr = corr.reshape(b * h * w, 1, w)
-        self.geo_pyramid = [geo]
-        self.corr_pyramid = [corr]
-        for _ in range(levels - 1):
-            geo = F.avg_pool1d(geo, 2, stride=2)
-            corr = F.avg_pool1d(corr, 2, stride=2)
-            self.geo_pyramid.append(geo)
-            self.corr_pyramid.append(corr)
+        self._geo, self._geo_offsets, self._geo_bounds = _level_store(geo, levels)
+        self._corr, self._corr_offsets, self._corr_bounds = _level_store(
+            corr.reshape(b * h * w, w, 1), levels)
+        self._inv_scales = (0.5 ** torch.arange(levels, device=geo.device,
+                                                dtype=torch.float32)).view(1, levels)
         self.x_coords = torch.arange(w, device=geo.device, dtype=torch.float32).view(
             1, 1, w).expand(b, h, w).reshape(-1, 1)
 
     @property
     def channels(self) -> int:
         """Return the number of channels :meth:`lookup` produces."""
-        return self.levels * (2 * self.radius + 1) * (self.geo_pyramid[0].shape[1] + 1)
+        return self.levels * (2 * self.radius + 1) * (self._geo.shape[2] + 1)
 
     def lookup(self, disp: torch.Tensor) -> torch.Tensor:
         """
@@ -209,17 +254,17 @@ class GeometryLookup:
 
     def _lookup(self, disp: torch.Tensor) -> torch.Tensor:
         b, h, w = self.shape
+        n = b * h * w
         d = disp.float().reshape(-1, 1)
         r = self.radius
         taps = 2 * r + 1
-        parts = []
-        for i in range(self.levels):
-            scale = 2.0 ** i
-            geo = _window_lookup(self.geo_pyramid[i], d / scale - r, taps)
-            corr = _window_lookup(self.corr_pyramid[i], (self.x_coords - d) / scale - r, taps)
-            parts.append(geo.reshape(b * h * w, -1))
-            parts.append(corr.reshape(b * h * w, -1))
-        out = torch.cat(parts, dim=1)
+        # (N, levels, taps, C) and (N, levels, taps, 1); scaling by 2**-i is exact.
+        geo = _window_lookup(self._geo, d * self._inv_scales - r, self._geo_offsets,
+                             self._geo_bounds, taps)
+        corr = _window_lookup(self._corr, (self.x_coords - d) * self._inv_scales - r,
+                              self._corr_offsets, self._corr_bounds, taps)
+        out = torch.cat((geo.transpose(2, 3).reshape(n, self.levels, -1),
+                         corr.reshape(n, self.levels, taps)), dim=2)
         # (B, C, H, W) over the pixel-major memory the samples were gathered in:
         # channels-last with no transposing copy, or transposed to contiguous.
         out = out.view(b, h, w, -1).permute(0, 3, 1, 2)
