@@ -172,26 +172,20 @@ def _level_store(first: torch.Tensor,
     row 0 sits, and the (2, levels) first and last row of each level with its zero
     rows, as :func:`_window_lookup` takes them.
     """
-    n, length, channels = first.shape
-    lengths = [length]
+    pyramid = [first]
     for _ in range(levels - 1):
-        lengths.append(lengths[-1] // 2)
-    offsets = []
-    total = 0
-    for size in lengths:
-        offsets.append(total + 1)
-        total += size + 2
-    zero = first.new_zeros((n, 1, channels))
-    parts = []
-    level = first
-    for i, size in enumerate(lengths):
-        if i > 0:
-            level = 0.5 * (level[:, 0:2 * size:2] + level[:, 1:2 * size:2])
+        finer = pyramid[-1]
+        half = finer.shape[1] // 2
+        pyramid.append(0.5 * (finer[:, 0:2 * half:2] + finer[:, 1:2 * half:2]))
+    zero = first.new_zeros((first.shape[0], 1, first.shape[2]))
+    parts, offsets, lasts = [], [], []
+    for level in pyramid:
+        offsets.append(sum(part.shape[1] for part in parts) + 1)
+        lasts.append(offsets[-1] + level.shape[1])  # its trailing zero row
         parts += [zero, level, zero]
     store = torch.cat(parts, dim=1)
     device = first.device
-    bounds = torch.tensor([[o - 1 for o in offsets],
-                           [o + size for o, size in zip(offsets, lengths)]], device=device)
+    bounds = torch.tensor([[o - 1 for o in offsets], lasts], device=device)
     return store, torch.tensor(offsets, device=device), bounds
 
 
