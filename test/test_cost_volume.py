@@ -71,7 +71,12 @@ def _reference_sample(row: np.ndarray, position: float) -> float:
 
 def _lookup_rows(values: torch.Tensor, starts: torch.Tensor, taps: int,
                  levels: int = 1) -> torch.Tensor:
-    """Window lookup of (N, C, L) rows through the pixel-major store -> (N, K, C, taps)."""
+    """
+    Window lookup of (N, C, L) values through the pixel-major store.
+
+    Returns (N, K, C, taps), channels before taps as in the values given (the
+    lookup itself returns (N, K, taps, C)).
+    """
     store, offsets, bounds = _level_store(values.transpose(1, 2), levels)
     return _window_lookup(store, starts, offsets, bounds, taps).transpose(2, 3)
 
@@ -144,6 +149,53 @@ def test_lookup_follows_the_layout_of_the_features():
                           levels=2, radius=2).lookup(disp)
     assert plain.is_contiguous() and nhwc.stride(1) == 1
     torch.testing.assert_close(nhwc, plain, rtol=0, atol=0)
+
+
+def _grid_sample_lookup(left, right, volume, disp, levels, radius):
+    """G_f(disp) by grid_sample (zeros padding, align_corners) over avg-pooled levels."""
+    b, c, d, h, w = volume.shape
+    geo = volume.permute(0, 3, 4, 1, 2).reshape(b * h * w, c, 1, d)
+    corr = torch.einsum('bchx,bchy->bhxy', left, right).reshape(b * h * w, 1, 1, w)
+    x = torch.arange(w, dtype=disp.dtype).view(1, 1, w).expand(b, h, w).reshape(-1, 1)
+    dd = disp.reshape(-1, 1)
+    taps = torch.arange(-radius, radius + 1, dtype=disp.dtype).view(1, -1)
+    parts = []
+    for i in range(levels):
+        for rows, centre in ((geo, dd / 2 ** i), (corr, (x - dd) / 2 ** i)):
+            pos = centre + taps
+            grid = torch.stack((2 * pos / (rows.shape[-1] - 1) - 1, torch.zeros_like(pos)), -1)
+            sampled = torch.nn.functional.grid_sample(
+                rows, grid.unsqueeze(1), align_corners=True, padding_mode='zeros')
+            parts.append(sampled.reshape(b * h * w, -1))
+        geo = torch.nn.functional.avg_pool2d(geo, (1, 2), stride=(1, 2))
+        corr = torch.nn.functional.avg_pool2d(corr, (1, 2), stride=(1, 2))
+    return torch.cat(parts, 1).view(b, h, w, -1).permute(0, 3, 1, 2)
+
+
+def test_lookup_equals_grid_sampling_of_the_pooled_levels():
+    """Values and gradients against IGEV-style grid_sample, for b=2 and 3 levels."""
+    gen = torch.Generator().manual_seed(4)
+    b, c, d, h, w = 2, 3, 13, 3, 21  # odd D and W: each level drops a last sample
+
+    def make(*shape):
+        return torch.randn(*shape, generator=gen, dtype=torch.float64, requires_grad=True)
+
+    left, right, volume = make(b, 4, h, w), make(b, 4, h, w), make(b, c, d, h, w)
+    disp = (torch.rand(b, 1, h, w, generator=gen, dtype=torch.float64) * 20 - 3)
+    disp[0, 0, 0, :3] = torch.tensor([1e30, -1e30, 40.0], dtype=torch.float64)
+    disp.requires_grad_()
+    ours = GeometryLookup(left, right, volume, levels=3, radius=2).lookup(disp)
+    reference = _grid_sample_lookup(left, right, volume, disp, levels=3, radius=2)
+    assert ours.shape == (b, 3 * 5 * (c + 1), h, w)
+    # The lookup runs in fp32 whatever its inputs (here float64 leaves).
+    torch.testing.assert_close(ours, reference.float(), rtol=1e-5, atol=1e-5)
+    assert float(ours.detach()[0, :, 0, :2].abs().max()) == 0.0  # far outside: zeros
+    weights = torch.randn(ours.shape, generator=gen, dtype=torch.float64)
+    inputs = (left, right, volume, disp)
+    got = torch.autograd.grad((ours * weights).sum(), inputs)
+    want = torch.autograd.grad((reference * weights).sum(), inputs)
+    for g, expected in zip(got, want):
+        torch.testing.assert_close(g, expected, rtol=1e-4, atol=1e-4)
 
 
 def test_window_lookup_gradients_match_per_tap_interpolation():

@@ -137,10 +137,13 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
         pyramid levels end to end, each between zero rows: see :func:`_level_store`).
     :param start: (N, K) fractional position of tap 0 of each of ``K`` windows, in
         rows of the window's own level.
-    :param offsets: (K,) integer row of ``store`` where each window's level starts.
-    :param bounds: (2, K) first and last row of ``store`` each window may read (its
-        level with the zero row at each end); rows beyond read the nearest bound,
-        which is zero, as grid_sample's ``zeros`` padding with ``align_corners=True``.
+    :param offsets: (K,) row of ``store`` holding row 0 of each window's level.
+    :param bounds: (2, K) first and last row of ``store`` each window may read: its
+        level's leading and trailing zero rows (``offsets - 1`` and
+        ``offsets + length``). Rows beyond read the nearest bound, a zero, as
+        grid_sample's ``zeros`` padding with ``align_corners=True``; the clamp comes
+        before the pixel's own base row is added, so no window reads another
+        level or pixel.
     :return: (N, K, taps, C): tap ``t`` of window ``k`` is the linear interpolation
         between the level's rows ``floor(s)`` and ``floor(s) + 1`` at
         ``s = start[:, k] + t``.
@@ -196,8 +199,9 @@ class GeometryLookup:
     ``lookup(disp)`` returns G_f(disp): for each pyramid level i and tap
     ``k in [-r, r]``, the ``C`` geometry channels at disparity ``disp / 2**i + k`` and
     the correlation of the left pixel with the right pixel at
-    ``(x - disp) / 2**i + k``; channels ordered level by level, geometry first (the
-    order IGEV-Stereo's motion encoder expects).
+    ``(x - disp) / 2**i + k``. Channels are ordered level by level; within a level,
+    geometry channel ``c`` tap ``t`` is channel ``c * (2r + 1) + t``, then the
+    correlation's ``2r + 1`` taps (the order IGEV-Stereo's motion encoder expects).
     """
 
     def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
