@@ -54,3 +54,25 @@ def test_export_rejects_zero_updates(tmp_path, capsys):
     assert cli.main(['--run-dir', str(run), '--export', str(tmp_path / 'w.pt'),
                      '--valid-iters', '0']) == 2
     assert '--valid-iters must be >= 1' in capsys.readouterr().err
+
+
+def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, capsys):
+    torch.manual_seed(0)
+    run = tmp_path / 'run'
+    run.mkdir()
+    model = DRStereo(DRStereoConfig.lite())
+    train_config = {'preset': 'lite', 'crop': [64, 96], 'batch_size': 1, 'seed': 3,
+                    'steps': 10, 'train_iters': 2, 'precision': 'fp32', 'no_such_key': 1}
+    save_checkpoint(run / 'best.pt', model, metadata={'train_config': train_config})
+    target = tmp_path / 'weights.pt'
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--bn-batches', '2']) == 0
+    meta = read_checkpoint(target)['metadata']
+    assert meta['batch_norm_statistics'] == \
+        'recomputed over the first 2 training batches at export'
+    exported = read_checkpoint(target)['state_dict']
+    key = 'uec.res1.norm1.running_mean'
+    assert not torch.allclose(exported[key].float(), model.state_dict()[key])
+    assert 'BatchNorm statistics recomputed over 2 training batches' in capsys.readouterr().out
+    save_checkpoint(run / 'best.pt', model, metadata={'steps': 1})
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--bn-batches', '2']) == 2
+    assert 'records no train_config' in capsys.readouterr().err

@@ -32,7 +32,7 @@ class ShiftedTextures(Dataset):
 def _config(**kw):
     base = {'preset': 'lite', 'steps': 40, 'batch_size': 1, 'crop': (64, 96), 'lr': 1e-3,
             'train_iters': 2, 'precision': 'fp32', 'validate_every': 0, 'num_workers': 0,
-            'checkpoint_minutes': 1e6}
+            'checkpoint_minutes': 1e6, 'bn_batches': 2}
     base.update(kw)
     return TrainConfig(**base)
 
@@ -110,6 +110,32 @@ def test_best_score_restarts_when_the_validation_set_changes(tmp_path):
     assert more.resume() and more.state.best_val == float('inf')
     with pytest.raises(ValueError, match='val_samples must be >= 1'):
         _config(val_samples=0)
+
+
+def test_validation_uses_batch_norm_statistics_of_the_first_training_batches(tmp_path):
+    data = ShiftedTextures(length=8)
+    trainer = Trainer(_config(validate_every=1, val_samples=1, bn_batches=3), tmp_path,
+                      data, val_set=data)
+    trainer.train(max_steps=1, progress=False)
+    stats = {k: v.clone() for k, v in trainer.model.state_dict().items() if 'running' in k}
+    assert stats
+    # The same items again (a resumed run, or an export) give the same statistics,
+    # whatever the moving averages had drifted to since.
+    trainer.model.train()
+    with torch.no_grad():
+        trainer.model(data[5]['left'][None], data[5]['right'][None])
+    drifted = trainer.model.state_dict()
+    assert any(not torch.equal(drifted[k], v) for k, v in stats.items())
+    assert trainer.recompute_batch_norm() == 3
+    for key, value in trainer.model.state_dict().items():
+        if key in stats:
+            torch.testing.assert_close(value, stats[key], rtol=0, atol=0)
+    best, _ = load_checkpoint(tmp_path / 'best.pt')
+    for key, value in best.state_dict().items():
+        if key in stats:
+            torch.testing.assert_close(value, stats[key], rtol=0, atol=0)
+    with pytest.raises(ValueError, match='bn_batches must be >= 0'):
+        _config(bn_batches=-1)
 
 
 def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):

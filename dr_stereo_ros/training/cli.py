@@ -11,6 +11,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 import sys
 from typing import List, Optional
@@ -42,6 +43,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--validate-every', type=int, default=TrainConfig.validate_every)
     p.add_argument('--val-samples', type=int, default=TrainConfig.val_samples,
                    help='synthetic validation pairs that choose best.pt')
+    p.add_argument('--bn-batches', type=int, default=None,
+                   help='recompute BatchNorm statistics over this many training batches '
+                   f'before every validation (default {TrainConfig.bn_batches}; 0: keep '
+                   "the moving averages); with --export: recompute them on the run's "
+                   'training data before exporting')
     p.add_argument('--workers', type=int, default=TrainConfig.num_workers)
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--threads', type=int, default=None, help='torch CPU threads')
@@ -74,7 +80,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         parser.error('--valid-iters only applies with --export')
     if args.export is not None:
         return _export(args.run_dir, args.export, last=args.export_last,
-                       valid_iters=args.valid_iters)
+                       valid_iters=args.valid_iters, bn_batches=args.bn_batches)
     if args.threads:
         torch.set_num_threads(args.threads)
     try:
@@ -101,7 +107,8 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         precision=args.precision, channels_last=args.channels_last,
         checkpoint_minutes=args.checkpoint_minutes,
         validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
-        num_workers=args.workers, max_disparity=args.max_disparity)
+        num_workers=args.workers, max_disparity=args.max_disparity,
+        bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 
 def _synthetic_data(config: TrainConfig):
@@ -118,7 +125,7 @@ def _synthetic_data(config: TrainConfig):
 
 
 def _export(run_dir: Path, target: Path, last: bool = False,
-            valid_iters: Optional[int] = None) -> int:
+            valid_iters: Optional[int] = None, bn_batches: Optional[int] = None) -> int:
     source = run_dir / ('last.pt' if last else 'best.pt')
     if not source.is_file():
         source = run_dir / 'last.pt'
@@ -132,6 +139,15 @@ def _export(run_dir: Path, target: Path, last: bool = False,
             print(f'error: --valid-iters must be >= 1, got {valid_iters}', file=sys.stderr)
             return 2
         model.config = model.config.with_overrides(valid_iters=valid_iters)
+    if bn_batches:
+        try:
+            used = _recompute_batch_norm(run_dir, model, metadata, bn_batches)
+        except ValueError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        metadata['batch_norm_statistics'] = (
+            f'recomputed over the first {used} training batches at export')
+        print(f'BatchNorm statistics recomputed over {used} training batches')
     # The held-out real pair is evaluated on the float16 weights as shipped and only
     # recorded: the checkpoint was chosen on the synthetic validation set.
     staged = save_checkpoint(target.with_name(target.name + '.staged'), model,
@@ -149,6 +165,25 @@ def _export(run_dir: Path, target: Path, last: bool = False,
           f"(SGBM {record['sgbm_epe']:.2f}), uncertainty AUC {record['auc']:.3f} "
           f"(oracle {record['oracle_auc']:.3f}, random {record['random_auc']:.3f})")
     return 0
+
+
+def _recompute_batch_norm(run_dir: Path, model: torch.nn.Module, metadata: dict,
+                          batches: int) -> int:
+    """Recompute ``model``'s BatchNorm statistics as its run's trainer would."""
+    stored = metadata.get('train_config')
+    if not isinstance(stored, dict):
+        msg = 'the checkpoint records no train_config: its training data is unknown'
+        raise ValueError(msg)
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    settings = {key: value for key, value in stored.items() if key in known}
+    settings['crop'] = tuple(settings.get('crop', TrainConfig.crop))
+    config = dataclasses.replace(TrainConfig(**settings), bn_batches=batches)
+    train_set, _, _ = _synthetic_data(config)
+    trainer = Trainer(config, run_dir, train_set, device='cpu')
+    trainer.model.load_state_dict(model.state_dict())
+    used = trainer.recompute_batch_norm()
+    model.load_state_dict(trainer.model.state_dict())
+    return used
 
 
 def _motorcycle_record(weights: Path) -> dict:

@@ -19,8 +19,9 @@ from typing import Any, Callable, Dict, Iterator, List, Optional
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset, default_collate, Sampler
 
+from .batch_norm_statistics import recompute_batch_norm_statistics
 from .loss import dr_loss, DRLossConfig
 from ..inference.devices import cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
@@ -50,6 +51,9 @@ class TrainConfig:
     :ivar validate_every: steps between validations (0: never).
     :ivar val_samples: synthetic validation pairs (fixed seed, never real test data);
         they are the first pairs of ``dr-stereo-eval --dataset synthetic``.
+    :ivar bn_batches: before every validation, BatchNorm statistics are recomputed
+        as plain averages over the first ``bn_batches`` training batches (see
+        :mod:`.batch_norm_statistics`); 0 keeps the training's moving averages.
     :ivar seed: RNG seed of data order and initialisation.
     :ivar num_workers: data-loading worker processes.
     :ivar grad_clip: gradient-norm clip.
@@ -69,6 +73,7 @@ class TrainConfig:
     checkpoint_minutes: float = 5.0
     validate_every: int = 500
     val_samples: int = 16
+    bn_batches: int = 50
     seed: int = 0
     num_workers: int = 1
     grad_clip: float = 1.0
@@ -79,6 +84,9 @@ class TrainConfig:
         if self.val_samples < 1:
             msg = (f'val_samples must be >= 1 (validate_every=0 turns validation off), '
                    f'got {self.val_samples}')
+            raise ValueError(msg)
+        if self.bn_batches < 0:
+            msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
             raise ValueError(msg)
 
     def model_config(self) -> DRStereoConfig:
@@ -91,9 +99,10 @@ class TrainConfig:
 
 #: Settings that do not change what the run computes (beyond rounding, for the memory
 #: layout): they may differ on resume. The validation settings only change which
-#: step ``best.pt`` keeps.
+#: step ``best.pt`` keeps (and, for ``bn_batches``, the BatchNorm statistics it is
+#: evaluated and saved with, which training-mode steps never read).
 _RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
-                                'val_samples', 'channels_last'})
+                                'val_samples', 'channels_last', 'bn_batches'})
 
 
 class _StepSampler(Sampler):
@@ -286,13 +295,34 @@ class Trainer:
         self.save()
         return self.state
 
-    def _step(self, batch: Dict[str, torch.Tensor]) -> Dict[str, float]:
-        cfg = self.config
-        left, right, gt, valid = (batch[key].to(self.device, non_blocking=True)
-                                  for key in ('left', 'right', 'disparity', 'valid'))
+    def _forward(self, batch: Dict[str, torch.Tensor]):
+        """Run the model on a batch's 'left' and 'right' as training does."""
+        left, right = (batch[key].to(self.device, non_blocking=True)
+                       for key in ('left', 'right'))
         with torch.autocast(self.device.type, dtype=torch.bfloat16,
                             enabled=self.autocast_bf16):
-            output = self.model(left, right)
+            return self.model(left, right)
+
+    def recompute_batch_norm(self, batches: Optional[int] = None) -> int:
+        """
+        Recompute BatchNorm statistics over the first training batches.
+
+        :param batches: how many (default ``config.bn_batches``); the same items
+            every time, so a resumed run computes the same statistics.
+        :return: the number of batches used.
+        """
+        size = self.config.batch_size
+        count = min(self.config.bn_batches if batches is None else batches,
+                    len(self.train_set) // size)
+        items = (default_collate([self.train_set[k * size + j] for j in range(size)])
+                 for k in range(count))
+        return recompute_batch_norm_statistics(self.model, items, self._forward)
+
+    def _step(self, batch: Dict[str, torch.Tensor]) -> Dict[str, float]:
+        cfg = self.config
+        gt, valid = (batch[key].to(self.device, non_blocking=True)
+                     for key in ('disparity', 'valid'))
+        output = self._forward(batch)
         losses = dr_loss(output, gt, valid, self.loss_config)
         self.optimizer.zero_grad(set_to_none=True)
         losses['total'].backward()
@@ -308,6 +338,8 @@ class Trainer:
         """Evaluate on the validation set; keep ``best.pt`` by its bad-2 rate."""
         if self.val_set is None:
             return {}
+        if self.config.bn_batches:
+            self.recompute_batch_norm()
         self.model.eval()
         errors, bad2, count = 0.0, 0.0, 0.0
         for i in range(min(self.config.val_samples, len(self.val_set))):
