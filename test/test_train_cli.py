@@ -63,12 +63,14 @@ def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, c
     model = DRStereo(DRStereoConfig.lite())
     train_config = {'preset': 'lite', 'crop': [64, 96], 'batch_size': 1, 'seed': 3,
                     'steps': 10, 'train_iters': 2, 'precision': 'fp32', 'no_such_key': 1}
-    save_checkpoint(run / 'best.pt', model, metadata={'train_config': train_config})
+    save_checkpoint(run / 'best.pt', model, metadata={'train_config': train_config,
+                                                      'validation': {'val_bad2': 0.5}})
     target = tmp_path / 'weights.pt'
     assert cli.main(['--run-dir', str(run), '--export', str(target), '--bn-batches', '2']) == 0
     meta = read_checkpoint(target)['metadata']
     assert meta['batch_norm_statistics'] == \
         'recomputed over the first 2 training batches at export'
+    assert 'validation' not in meta and meta['validation_before_recompute']['val_bad2'] == 0.5
     exported = read_checkpoint(target)['state_dict']
     key = 'uec.res1.norm1.running_mean'
     assert not torch.allclose(exported[key].float(), model.state_dict()[key])

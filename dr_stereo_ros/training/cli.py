@@ -147,6 +147,8 @@ def _export(run_dir: Path, target: Path, last: bool = False,
             return 2
         metadata['batch_norm_statistics'] = (
             f'recomputed over the first {used} training batches at export')
+        if 'validation' in metadata:  # scored with the statistics it had before
+            metadata['validation_before_recompute'] = metadata.pop('validation')
         print(f'BatchNorm statistics recomputed over {used} training batches')
     # The held-out real pair is evaluated on the float16 weights as shipped and only
     # recorded: the checkpoint was chosen on the synthetic validation set.
