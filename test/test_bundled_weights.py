@@ -12,6 +12,7 @@ from dr_stereo_ros.evaluation.evaluate import evaluate_pairs
 from dr_stereo_ros.evaluation.motorcycle import load_motorcycle
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
+from dr_stereo_ros.model.checkpoint import RUN_SETTINGS
 import pytest
 
 pytestmark = pytest.mark.skipif(not BUNDLED_WEIGHTS.is_file(),
@@ -44,7 +45,10 @@ def test_bundled_uncertainty_ranks_the_errors_on_the_motorcycle_pair(motorcycle)
 
 def test_bundled_weights_record_their_motorcycle_numbers(motorcycle):
     precision, estimator, summary = motorcycle
-    assert estimator.config == DRStereoConfig.lite()
+    # The lite architecture; the update count and UDR step are the export's choice.
+    lite = DRStereoConfig.lite()
+    assert estimator.config.with_overrides(
+        **{key: getattr(lite, key) for key in RUN_SETTINGS}) == lite
     record = estimator.metadata.get('motorcycle')
     if record is None:  # weights exported before --export recorded Motorcycle
         pytest.skip('the bundled weights carry no Motorcycle record yet')

@@ -23,11 +23,13 @@ def test_round_trip_keeps_weights_config_and_metadata(tmp_path, lite_model):
     assert not model.training
 
 
-def test_override_of_iterations_only(tmp_path, lite_model):
+def test_override_of_run_settings_only(tmp_path, lite_model):
     path = save_checkpoint(tmp_path / 'a.pt', lite_model)
     model, _ = load_checkpoint(path, config=DRStereoConfig.lite().with_overrides(
-        valid_iters=3))
-    assert model.config.valid_iters == 3
+        valid_iters=3, udr_step=0.5))
+    assert model.config.valid_iters == 3 and model.config.udr_step == 0.5
+    with pytest.raises(CheckpointError, match=r"\['uec_dims'\]"):
+        load_checkpoint(path, config=DRStereoConfig.lite().with_overrides(uec_dims=(32, 16)))
     with pytest.raises(CheckpointError, match='hidden_dims'):
         load_checkpoint(path, config=DRStereoConfig.paper())
 

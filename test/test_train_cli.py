@@ -47,6 +47,18 @@ def test_export_can_set_the_inference_updates(tmp_path):
     assert '6 updates' in payload['metadata']['motorcycle']['settings']
 
 
+def test_export_can_set_the_udr_step(tmp_path, capsys):
+    run = tmp_path / 'run'
+    run.mkdir()
+    save_checkpoint(run / 'last.pt', DRStereo(DRStereoConfig.lite()), metadata={'steps': 3})
+    target = tmp_path / 'weights.pt'
+    assert DRStereoConfig.lite().udr_step != 1.0
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--udr-step', '1']) == 0
+    assert read_checkpoint(target)['config']['udr_step'] == 1.0
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--udr-step', '-1']) == 2
+    assert '--udr-step must be >= 0' in capsys.readouterr().err
+
+
 def test_export_rejects_zero_updates(tmp_path, capsys):
     run = tmp_path / 'run'
     run.mkdir()

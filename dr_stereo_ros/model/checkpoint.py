@@ -97,6 +97,11 @@ def read_checkpoint(path: PathLike) -> Dict[str, Any]:
     return payload
 
 
+#: Config fields that any weights of an architecture run with: the requested
+#: config's values replace the stored ones (the update counts and the UDR step).
+RUN_SETTINGS = ('train_iters', 'valid_iters', 'udr_step')
+
+
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
                     ) -> Tuple[DRStereo, Dict[str, Any]]:
     """
@@ -104,7 +109,7 @@ def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
 
     :param path: a file written by :func:`save_checkpoint`.
     :param config: optional expected architecture; it must equal the stored one in every
-        field except the iteration counts, which it overrides.
+        field except :data:`RUN_SETTINGS`, which it overrides.
 
     :return: ``(model, metadata)`` with the model in eval mode on the CPU.
     """
@@ -115,16 +120,13 @@ def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
         msg = f'{path}: invalid config in checkpoint: {exc}'
         raise CheckpointError(msg) from exc
     if config is not None:
-        arch = {k: v for k, v in config.to_dict().items()
-                if k not in ('train_iters', 'valid_iters')}
-        stored_arch = {k: v for k, v in stored.to_dict().items()
-                       if k not in ('train_iters', 'valid_iters')}
+        arch = {k: v for k, v in config.to_dict().items() if k not in RUN_SETTINGS}
+        stored_arch = {k: v for k, v in stored.to_dict().items() if k not in RUN_SETTINGS}
         if arch != stored_arch:
             diff = sorted(k for k in arch if arch[k] != stored_arch[k])
             msg = f'{path}: checkpoint architecture differs from the requested config in {diff}'
             raise CheckpointError(msg)
-        stored = stored.with_overrides(train_iters=config.train_iters,
-                                       valid_iters=config.valid_iters)
+        stored = stored.with_overrides(**{k: getattr(config, k) for k in RUN_SETTINGS})
     model = DRStereo(stored)
     load_weights_strict(model, payload['state_dict'], str(path))
     model.eval()

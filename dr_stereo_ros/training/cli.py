@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--valid-iters', type=int, default=None,
                    help='with --export: GRU updates the exported weights run by default at '
                    "inference (default: the run's)")
+    p.add_argument('--udr-step', type=float, default=None,
+                   help='with --export: UDR fine-tuning magnitude s (1/4-resolution px) the '
+                   "exported weights use at inference (default: the run's)")
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -78,9 +81,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.valid_iters is not None and args.export is None:
         parser.error('--valid-iters only applies with --export')
+    if args.udr_step is not None and args.export is None:
+        parser.error('--udr-step only applies with --export')
     if args.export is not None:
         return _export(args.run_dir, args.export, last=args.export_last,
-                       valid_iters=args.valid_iters, bn_batches=args.bn_batches)
+                       valid_iters=args.valid_iters, bn_batches=args.bn_batches,
+                       udr_step=args.udr_step)
     if args.threads:
         torch.set_num_threads(args.threads)
     try:
@@ -125,7 +131,8 @@ def _synthetic_data(config: TrainConfig):
 
 
 def _export(run_dir: Path, target: Path, last: bool = False,
-            valid_iters: Optional[int] = None, bn_batches: Optional[int] = None) -> int:
+            valid_iters: Optional[int] = None, bn_batches: Optional[int] = None,
+            udr_step: Optional[float] = None) -> int:
     source = run_dir / ('last.pt' if last else 'best.pt')
     if not source.is_file():
         source = run_dir / 'last.pt'
@@ -139,6 +146,11 @@ def _export(run_dir: Path, target: Path, last: bool = False,
             print(f'error: --valid-iters must be >= 1, got {valid_iters}', file=sys.stderr)
             return 2
         model.config = model.config.with_overrides(valid_iters=valid_iters)
+    if udr_step is not None:
+        if udr_step < 0:
+            print(f'error: --udr-step must be >= 0, got {udr_step}', file=sys.stderr)
+            return 2
+        model.config = model.config.with_overrides(udr_step=udr_step)
     if bn_batches:
         try:
             used = _recompute_batch_norm(run_dir, model, metadata, bn_batches)
