@@ -12,7 +12,7 @@ from dr_stereo_ros.evaluation.evaluate import evaluate_pairs
 from dr_stereo_ros.evaluation.motorcycle import load_motorcycle
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
-from dr_stereo_ros.model.checkpoint import RUN_SETTINGS
+from dr_stereo_ros.model.checkpoint import architecture_of
 import pytest
 
 pytestmark = pytest.mark.skipif(not BUNDLED_WEIGHTS.is_file(),
@@ -46,9 +46,7 @@ def test_bundled_uncertainty_ranks_the_errors_on_the_motorcycle_pair(motorcycle)
 def test_bundled_weights_record_their_motorcycle_numbers(motorcycle):
     precision, estimator, summary = motorcycle
     # The lite architecture; the update count and UDR step are the export's choice.
-    lite = DRStereoConfig.lite()
-    assert estimator.config.with_overrides(
-        **{key: getattr(lite, key) for key in RUN_SETTINGS}) == lite
+    assert architecture_of(estimator.config) == architecture_of(DRStereoConfig.lite())
     record = estimator.metadata.get('motorcycle')
     if record is None:  # weights exported before --export recorded Motorcycle
         pytest.skip('the bundled weights carry no Motorcycle record yet')

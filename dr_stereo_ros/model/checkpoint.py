@@ -102,6 +102,11 @@ def read_checkpoint(path: PathLike) -> Dict[str, Any]:
 RUN_SETTINGS = ('train_iters', 'valid_iters', 'udr_step')
 
 
+def architecture_of(config: DRStereoConfig) -> Dict[str, Any]:
+    """Return ``config``'s fields without :data:`RUN_SETTINGS`: what the weights fix."""
+    return {k: v for k, v in config.to_dict().items() if k not in RUN_SETTINGS}
+
+
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
                     ) -> Tuple[DRStereo, Dict[str, Any]]:
     """
@@ -120,8 +125,7 @@ def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
         msg = f'{path}: invalid config in checkpoint: {exc}'
         raise CheckpointError(msg) from exc
     if config is not None:
-        arch = {k: v for k, v in config.to_dict().items() if k not in RUN_SETTINGS}
-        stored_arch = {k: v for k, v in stored.to_dict().items() if k not in RUN_SETTINGS}
+        arch, stored_arch = architecture_of(config), architecture_of(stored)
         if arch != stored_arch:
             diff = sorted(k for k in arch if arch[k] != stored_arch[k])
             msg = f'{path}: checkpoint architecture differs from the requested config in {diff}'

@@ -27,6 +27,7 @@ from torch import nn
 from ..inference import StereoEstimator
 from ..inference.devices import PRECISIONS
 from ..model import DRStereoConfig
+from ..model.checkpoint import architecture_of
 
 #: Variants timed for a model with weights (the accuracy of each is measured too).
 DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+it16', 'bf16', 'bf16+nocl', 'fp32+it4',
@@ -231,11 +232,9 @@ def build_estimator(source: ModelSource, variant: Variant,
 
 
 def _preset_name(config: DRStereoConfig) -> str:
-    """Return the preset whose dimensions ``config`` has (iterations may differ)."""
+    """Return the preset whose architecture ``config`` has (run settings may differ)."""
     for name in ('lite', 'paper'):
-        preset = DRStereoConfig.preset(name)
-        if config.with_overrides(train_iters=preset.train_iters,
-                                 valid_iters=preset.valid_iters) == preset:
+        if architecture_of(config) == architecture_of(DRStereoConfig.preset(name)):
             return name
     return 'custom'
 
