@@ -2,6 +2,7 @@
 
 import json
 
+from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import load_checkpoint
 from dr_stereo_ros.training.trainer import TrainConfig, Trainer
 import pytest
@@ -136,6 +137,17 @@ def test_validation_uses_batch_norm_statistics_of_the_first_training_batches(tmp
             torch.testing.assert_close(value, stats[key], rtol=0, atol=0)
     with pytest.raises(ValueError, match='bn_batches must be >= 0'):
         _config(bn_batches=-1)
+
+
+def test_udr_step_overrides_the_preset_and_is_part_of_the_run(tmp_path):
+    assert _config().model_config().udr_step == DRStereoConfig.lite().udr_step
+    assert _config(udr_step=1.5).model_config().udr_step == 1.5
+    with pytest.raises(ValueError, match='udr_step must be >= 0'):
+        _config(udr_step=-0.5)
+    data = ShiftedTextures(length=8)
+    Trainer(_config(udr_step=1.5), tmp_path, data).train(max_steps=1, progress=False)
+    with pytest.raises(ValueError, match='udr_step 1.5 -> None'):
+        Trainer(_config(), tmp_path, data).resume()
 
 
 def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):

@@ -69,8 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='with --export: GRU updates the exported weights run by default at '
                    "inference (default: the run's)")
     p.add_argument('--udr-step', type=float, default=None,
-                   help='with --export: UDR fine-tuning magnitude s (1/4-resolution px) the '
-                   "exported weights use at inference (default: the run's)")
+                   help='UDR fine-tuning magnitude s (1/4-resolution px; default: the '
+                   "preset's); with --export: the s the exported weights use at "
+                   "inference (default: the run's)")
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -81,8 +82,6 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.valid_iters is not None and args.export is None:
         parser.error('--valid-iters only applies with --export')
-    if args.udr_step is not None and args.export is None:
-        parser.error('--udr-step only applies with --export')
     if args.export is not None:
         return _export(args.run_dir, args.export, last=args.export_last,
                        valid_iters=args.valid_iters, bn_batches=args.bn_batches,
@@ -110,6 +109,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(
         preset=args.preset, steps=args.steps, batch_size=args.batch_size,
         crop=tuple(args.crop), lr=args.lr, train_iters=args.train_iters,
+        udr_step=args.udr_step,
         precision=args.precision, channels_last=args.channels_last,
         checkpoint_minutes=args.checkpoint_minutes,
         validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,

@@ -43,6 +43,8 @@ class TrainConfig:
     :ivar weight_decay: AdamW weight decay.
     :ivar pct_start: fraction of steps spent warming up.
     :ivar train_iters: GRU updates per forward pass (None: the preset's).
+    :ivar udr_step: UDR fine-tuning magnitude s in 1/4-resolution pixels (None: the
+        preset's).
     :ivar precision: 'bf16' (autocast) or 'fp32'.
     :ivar channels_last: convolution weights in channels-last memory; None chooses it
         where inference does (bf16 on the CPU, whose oneDNN kernels are
@@ -68,6 +70,7 @@ class TrainConfig:
     weight_decay: float = 1e-5
     pct_start: float = 0.03
     train_iters: Optional[int] = None
+    udr_step: Optional[float] = None
     precision: str = 'bf16'
     channels_last: Optional[bool] = None
     checkpoint_minutes: float = 5.0
@@ -85,6 +88,9 @@ class TrainConfig:
             msg = (f'val_samples must be >= 1 (validate_every=0 turns validation off), '
                    f'got {self.val_samples}')
             raise ValueError(msg)
+        if self.udr_step is not None and self.udr_step < 0:
+            msg = f'udr_step must be >= 0 (0 turns UDR off), got {self.udr_step}'
+            raise ValueError(msg)
         if self.bn_batches < 0:
             msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
             raise ValueError(msg)
@@ -94,6 +100,8 @@ class TrainConfig:
         cfg = DRStereoConfig.preset(self.preset).with_overrides(max_disp=self.max_disparity)
         if self.train_iters is not None:
             cfg = cfg.with_overrides(train_iters=self.train_iters)
+        if self.udr_step is not None:
+            cfg = cfg.with_overrides(udr_step=self.udr_step)
         return cfg
 
 
