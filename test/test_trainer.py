@@ -109,6 +109,10 @@ def test_best_score_restarts_when_the_validation_set_changes(tmp_path):
     assert same.resume() and same.state.best_val == first.state.best_val
     more = Trainer(_config(validate_every=1, val_samples=3), tmp_path, data, val_set=data)
     assert more.resume() and more.state.best_val == float('inf')
+    other_bn = Trainer(_config(validate_every=1, val_samples=2, bn_batches=0), tmp_path,
+                       data, val_set=data)
+    assert other_bn.resume() and other_bn.state.best_val == float('inf')
+    assert 'BatchNorm statistics over 2 -> 0 batches' in (tmp_path / 'train.log').read_text()
     with pytest.raises(ValueError, match='val_samples must be >= 1'):
         _config(val_samples=0)
 
@@ -137,6 +141,20 @@ def test_validation_uses_batch_norm_statistics_of_the_first_training_batches(tmp
             torch.testing.assert_close(value, stats[key], rtol=0, atol=0)
     with pytest.raises(ValueError, match='bn_batches must be >= 0'):
         _config(bn_batches=-1)
+
+
+def test_validation_does_not_change_the_training_trajectory(tmp_path):
+    """The recompute before each validation touches only the running statistics."""
+    data = ShiftedTextures(length=16)
+    plain = Trainer(_config(batch_size=2), tmp_path / 'a', data)
+    plain.train(max_steps=3, progress=False)
+    validated = Trainer(_config(batch_size=2, validate_every=1, val_samples=1), tmp_path / 'b',
+                        data, val_set=data)
+    validated.train(max_steps=3, progress=False)
+    for (key, a), b in zip(plain.model.named_parameters(), validated.model.parameters()):
+        assert torch.equal(a, b), key
+    short = Trainer(_config(batch_size=2, bn_batches=4), tmp_path / 'c', ShiftedTextures(1))
+    assert short.recompute_batch_norm() == 0  # no full batch: statistics kept
 
 
 def test_udr_step_overrides_the_preset_and_is_part_of_the_run(tmp_path):

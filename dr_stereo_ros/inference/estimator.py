@@ -47,7 +47,9 @@ class StereoEstimator:
         initialised network of ``config`` (useful only for tests and timing:
         use :meth:`from_pretrained` for the bundled weights).
     :param config: architecture when ``checkpoint`` is None (default ``lite``); with a
-        checkpoint it must match the stored architecture.
+        checkpoint it must match the stored architecture, and its run settings
+        (:data:`~dr_stereo_ros.model.checkpoint.RUN_SETTINGS`: update counts, UDR
+        step) replace the file's. Leave it None to run a checkpoint as exported.
     :param device: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'.
     :param precision: 'auto' (see :func:`~.devices.resolve_precision`: bf16 on CPUs
         with AMX/AVX512-BF16 and on CUDA, else fp32), 'fp32', 'bf16' or 'fp16' (CUDA

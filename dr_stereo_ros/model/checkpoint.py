@@ -97,8 +97,8 @@ def read_checkpoint(path: PathLike) -> Dict[str, Any]:
     return payload
 
 
-#: Config fields that any weights of an architecture run with: the requested
-#: config's values replace the stored ones (the update counts and the UDR step).
+#: Config fields that do not affect the weights (the update counts and the UDR
+#: step): on loading, a requested config's values replace the stored ones.
 RUN_SETTINGS = ('train_iters', 'valid_iters', 'udr_step')
 
 

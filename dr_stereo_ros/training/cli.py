@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='recompute BatchNorm statistics over this many training batches '
                    f'before every validation (default {TrainConfig.bn_batches}; 0: keep '
                    "the moving averages); with --export: recompute them on the run's "
-                   'training data before exporting')
+                   'training data before exporting (default there: keep them)')
     p.add_argument('--workers', type=int, default=TrainConfig.num_workers)
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--threads', type=int, default=None, help='torch CPU threads')
@@ -159,7 +159,10 @@ def _export(run_dir: Path, target: Path, last: bool = False,
             return 2
         metadata['batch_norm_statistics'] = (
             f'recomputed over the first {used} training batches at export')
-        if 'validation' in metadata:  # scored with the statistics it had before
+        trained = metadata.get('train_config')
+        if 'validation' in metadata and not (isinstance(trained, dict)
+                                             and trained.get('bn_batches')):
+            # Scored with the moving averages the recompute replaced.
             metadata['validation_before_recompute'] = metadata.pop('validation')
         print(f'BatchNorm statistics recomputed over {used} training batches')
     # The held-out real pair is evaluated on the float16 weights as shipped and only
@@ -183,7 +186,12 @@ def _export(run_dir: Path, target: Path, last: bool = False,
 
 def _recompute_batch_norm(run_dir: Path, model: torch.nn.Module, metadata: dict,
                           batches: int) -> int:
-    """Recompute ``model``'s BatchNorm statistics as its run's trainer would."""
+    """
+    Recompute ``model``'s BatchNorm statistics as its run's trainer would.
+
+    Builds that run's training set and a CPU :class:`Trainer` for it (its optimiser is
+    never stepped) and copies the recomputed statistics back into ``model``.
+    """
     stored = metadata.get('train_config')
     if not isinstance(stored, dict):
         msg = 'the checkpoint records no train_config: its training data is unknown'

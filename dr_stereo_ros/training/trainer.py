@@ -230,11 +230,14 @@ class Trainer:
             self._log(f'dropped {dropped} metrics rows logged after step {self.state.step} '
                       'by the interrupted run (this run logs those steps again)')
         stored_samples = stored.get('val_samples', self.config.val_samples)
-        if stored_samples != self.config.val_samples:
-            # Scores on another validation set do not compare: best.pt restarts.
+        stored_bn = stored.get('bn_batches', 0)  # runs before it kept moving averages
+        if stored_samples != self.config.val_samples or stored_bn != self.config.bn_batches:
+            # Scores on another validation set, or with other BatchNorm statistics, do
+            # not compare: best.pt restarts.
             self.state.best_val = math.inf
-            self._log(f'validation set changed ({stored_samples} -> '
-                      f'{self.config.val_samples} pairs): the best score restarts')
+            self._log(f'validation changed ({stored_samples} -> {self.config.val_samples} '
+                      f'pairs, BatchNorm statistics over {stored_bn} -> '
+                      f'{self.config.bn_batches} batches): the best score restarts')
         return True
 
     def save(self) -> Path:
@@ -317,11 +320,15 @@ class Trainer:
 
         :param batches: how many (default ``config.bn_batches``); the same items
             every time, so a resumed run computes the same statistics.
-        :return: the number of batches used.
+        :return: the number of batches used (fewer when the training set is shorter;
+            0, with the statistics kept, when it holds no full batch).
         """
         size = self.config.batch_size
         count = min(self.config.bn_batches if batches is None else batches,
                     len(self.train_set) // size)
+        if count < 1:
+            self._log('BatchNorm statistics kept: the training set holds no full batch')
+            return 0
         items = (default_collate([self.train_set[k * size + j] for j in range(size)])
                  for k in range(count))
         return recompute_batch_norm_statistics(self.model, items, self._forward)
