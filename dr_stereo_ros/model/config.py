@@ -105,7 +105,9 @@ class DRStereoConfig:
 
         It runs 4 GRU updates in training and at inference: 8 were no more accurate
         on synthetic validation pairs and took 1.5x as long (README, Speed), and
-        training with 4 takes 2.2 s per step instead of 3.3 s on 2 CPU cores.
+        training with 4 takes 2.2 s per step instead of 3.3 s on 2 CPU cores. The
+        bundled weights store their own run settings (1 update, UDR step 1.5; README,
+        Bundled weights).
         """
         return cls(
             hidden_dims=(64, 64, 64),
