@@ -104,7 +104,7 @@ def test_level_store_pools_pairs_between_zero_rows():
     pooled = torch.nn.functional.avg_pool1d(values, 2, stride=2)
     assert store.shape == (4, (11 + 2) + (5 + 2), 2)
     assert offsets.tolist() == [1, 14] and bounds.tolist() == [[0, 13], [12, 19]]
-    torch.testing.assert_close(store[:, 14:19].transpose(1, 2), pooled, rtol=0, atol=0)
+    torch.testing.assert_close(store[:, 14:19].transpose(1, 2), pooled, rtol=1e-6, atol=1e-6)
     for row in (0, 12, 13, 19):
         assert float(store[:, row].abs().max()) == 0.0
     starts = torch.tensor([[1.25, 0.5], [9.5, 3.75], [30.0, -40.0], [-30.0, 40.0]])
@@ -224,3 +224,26 @@ def test_window_lookup_gradients_match_per_tap_interpolation():
                                    (values, start))
     for got, want in zip(grads, expected):
         torch.testing.assert_close(got, want)
+
+
+def test_bf16_inference_lookup_uses_bf16_stores_close_to_fp32():
+    """A bf16 volume at inference keeps bf16 stores; with gradients the stores are fp32."""
+    gen = torch.Generator().manual_seed(5)
+    b, c, d, h, w = 1, 8, 24, 4, 40
+    left = torch.randn(b, 16, h, w, generator=gen).bfloat16()
+    right = torch.randn(b, 16, h, w, generator=gen).bfloat16()
+    volume = torch.randn(b, c, d, h, w, generator=gen).bfloat16()
+    disp = torch.rand(b, 1, h, w, generator=gen) * 30 - 2
+    with torch.no_grad():
+        low = GeometryLookup(left, right, volume, levels=2, radius=4)
+        exact = GeometryLookup(left.float(), right.float(), volume.float(), levels=2,
+                               radius=4)
+        got, want = low.lookup(disp), exact.lookup(disp)
+    assert low.dtype == got.dtype == torch.bfloat16 and want.dtype == torch.float32
+    # bf16 rounding of the correlation, the weights and the result: about 2**-8 of
+    # the values' scale (the correlation sums 16 products, so it is ~4 times larger).
+    scale = want.abs().amax(dim=(0, 2, 3), keepdim=True).clamp_min(1.0)
+    assert float(((got.float() - want) / scale).abs().max()) < 0.02
+    assert float(((got.float() - want) / scale).abs().mean()) < 0.002
+    trained = GeometryLookup(left, right, volume.requires_grad_(), levels=2, radius=4)
+    assert trained.dtype == torch.float32 and trained.lookup(disp).dtype == torch.float32

@@ -7,7 +7,7 @@ from typing import List, Sequence, Tuple
 import torch
 from torch import nn
 
-from .layers import ResidualBlock
+from .layers import InstanceNorm2d, ResidualBlock
 
 
 class ContextEncoder(nn.Module):
@@ -27,7 +27,7 @@ class ContextEncoder(nn.Module):
         w1, w2, w3 = widths
         self.levels = levels
         self.conv1 = nn.Conv2d(3, w1, kernel_size=7, stride=stem_stride, padding=3)
-        self.norm1 = nn.BatchNorm2d(w1) if norm == 'batch' else nn.InstanceNorm2d(w1)
+        self.norm1 = nn.BatchNorm2d(w1) if norm == 'batch' else InstanceNorm2d(w1)
         self.layer1 = _stage(w1, w1, 1, norm)
         self.layer2 = _stage(w1, w2, 2, norm)
         self.layer3 = _stage(w2, w3, 2 if stem_stride == 1 else 1, norm)

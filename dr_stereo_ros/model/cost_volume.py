@@ -7,7 +7,7 @@ every update (as in RAFT-Stereo's ``CorrBlock1D`` and IGEV-Stereo).
 
 from __future__ import annotations
 
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import torch
 from torch import nn
@@ -32,8 +32,11 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
     pixels against the ``T + bins - 1`` right pixels they can match, whose band of
     ``bins`` diagonals is the volume. That is several times faster in bf16 on the
     CPU than one product and channel mean per disparity (README, Speed), and equal
-    to rounding. The volume comes out in the layout of ``left`` (channels-last 3-D
-    for channels-last features, else contiguous).
+    to rounding. The right view's columns are reversed, so that disparity ``d`` of
+    left pixel ``i`` is entry ``T - 1 - i + d`` of its product row: a band with
+    positive strides, copied straight into the volume in the layout of ``left``
+    (channels-last 3-D for channels-last features, else contiguous). The left
+    features carry the ``1 / (c / groups)`` of the mean.
     """
     b, c, h, w = left.shape
     if c % groups != 0:
@@ -42,25 +45,27 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
     per_group = c // groups
     span = min(bins, w)
     rows = b * groups * h
-    # (rows, W, c/g) left and (rows, c/g, span - 1 + W) right, zero-padded on the left
-    # so that column x + e of the padded right view is x - d for e = span - 1 - d.
+    # (rows, W, c/g) left; (rows, c/g, W + span - 1) right with its columns reversed,
+    # zero-padded after them: column k is the right view's W - 1 - k.
     lg = left.reshape(b, groups, per_group, h, w).permute(0, 1, 3, 4, 2)
-    lg = lg.reshape(rows, w, per_group)
+    lg = lg.reshape(rows, w, per_group) * (1.0 / per_group)
     rg = right.reshape(b, groups, per_group, h, w).permute(0, 1, 3, 2, 4)
-    rg = F.pad(rg.reshape(rows, per_group, w), (span - 1, 0))
-    band = lg.new_empty((rows, w, span))
+    rg = F.pad(rg.reshape(rows, per_group, w).flip(-1), (0, span - 1))
+    layout = torch.channels_last_3d if is_channels_last(left) else torch.contiguous_format
+    volume = torch.empty((b, groups, bins, h, w), dtype=lg.dtype, device=lg.device,
+                         memory_format=layout)
+    if bins > span:
+        volume[:, :, span:].zero_()
+    target = volume[:, :, :span].permute(0, 1, 3, 4, 2)  # (B, groups, H, W, span) view
     for x0 in range(0, w, _CORRELATION_CHUNK):
         t = min(_CORRELATION_CHUNK, w - x0)
-        products = torch.bmm(lg[:, x0:x0 + t], rg[:, :, x0:x0 + t + span - 1])
-        # products[r, i, i + e] for e in [0, span): the diagonals of the chunk.
+        first = w - x0 - t  # reversed column of right pixel x0 + t - 1
+        products = torch.bmm(lg[:, x0:x0 + t], rg[:, :, first:first + t + span - 1])
+        # products[r, i, t - 1 - i + d]: left pixel x0 + i against right x0 + i - d.
         s_r, s_i, s_j = products.stride()
-        band[:, x0:x0 + t] = products.as_strided((rows, t, span), (s_r, s_i + s_j, s_j),
-                                                 products.storage_offset())
-    volume = band.view(b, groups, h, w, span).flip(-1).permute(0, 1, 4, 2, 3)
-    layout = torch.channels_last_3d if is_channels_last(left) else torch.contiguous_format
-    volume = volume.contiguous(memory_format=layout) * (1.0 / per_group)
-    if bins > span:
-        volume = F.pad(volume, (0, 0, 0, 0, 0, bins - span))
+        band = products.as_strided((rows, t, span), (s_r, s_i - s_j, s_j),
+                                   products.storage_offset() + (t - 1) * s_j)
+        target[:, :, :, x0:x0 + t] = band.view(b, groups, h, t, span)
     return volume
 
 
@@ -165,8 +170,8 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
     return torch.lerp(samples[:, :, :taps], samples[:, :, 1:], weight)
 
 
-def _level_store(first: torch.Tensor,
-                 levels: int) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _level_store(first: torch.Tensor, levels: int, dtype: Optional[torch.dtype] = None
+                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """
     Stack a pyramid of (N, L, C) rows end to end, each level between zero rows.
 
@@ -174,19 +179,28 @@ def _level_store(first: torch.Tensor,
     along L). Returns the (N, total, C) store, the (levels,) row where each level's
     row 0 sits, and the (2, levels) first and last row of each level with its zero
     rows, as :func:`_window_lookup` takes them.
+
+    The store is allocated once and every level written into its place: ``first``
+    (any strides, e.g. a permuted view of a volume) is read once, cast to ``dtype``
+    (default: its own) on the way, and no level is copied twice.
     """
-    pyramid = [first]
+    n, length, channels = first.shape
+    lengths = [length]
     for _ in range(levels - 1):
-        finer = pyramid[-1]
-        half = finer.shape[1] // 2
-        pyramid.append(0.5 * (finer[:, 0:2 * half:2] + finer[:, 1:2 * half:2]))
-    zero = first.new_zeros((first.shape[0], 1, first.shape[2]))
-    parts, offsets, lasts = [], [], []
-    for level in pyramid:
-        offsets.append(sum(part.shape[1] for part in parts) + 1)
-        lasts.append(offsets[-1] + level.shape[1])  # its trailing zero row
-        parts += [zero, level, zero]
-    store = torch.cat(parts, dim=1)
+        lengths.append(lengths[-1] // 2)
+    offsets = [1 + sum(lengths[:i]) + 2 * i for i in range(levels)]
+    lasts = [o + size for o, size in zip(offsets, lengths)]  # trailing zero rows
+    store = first.new_empty((n, lasts[-1] + 1, channels),
+                            dtype=first.dtype if dtype is None else dtype)
+    store[:, 0].zero_()
+    store[:, 1:1 + length].copy_(first)
+    for i in range(1, levels):
+        finer = store[:, offsets[i - 1]:offsets[i - 1] + 2 * lengths[i]]
+        # The mean of each pair; one lerp is a few times faster than add and scale.
+        pooled = torch.lerp(finer[:, 0::2], finer[:, 1::2], 0.5)
+        store[:, offsets[i]:offsets[i] + lengths[i]] = pooled
+    for last in lasts:  # each level's trailing zero row and the next one's leading
+        store[:, last:last + 2].zero_()
     device = first.device
     bounds = torch.tensor([[o - 1 for o in offsets], lasts], device=device)
     return store, torch.tensor(offsets, device=device), bounds
@@ -207,16 +221,27 @@ class GeometryLookup:
     def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
                  geo_volume: torch.Tensor, *, levels: int, radius: int) -> None:
         """
-        Build the pyramids from 1/4-resolution features and volume (float32).
+        Build the pyramids from 1/4-resolution features and volume.
+
+        The stores are fp32, except at inference (nothing to differentiate) on a
+        bf16 volume, which a bf16 convolution made: its values are bf16 already,
+        and bf16 stores halve the memory the build and every lookup move. The
+        correlation is then a bf16 product (fp32 accumulation) rounded to bf16, and
+        the interpolation weights are rounded to bf16 (at most 2**-9 off), which
+        the convolutions reading G_f would round their input to anyway.
 
         :meth:`lookup` returns its features in the memory layout of
         ``match_left``, as a convolution would: channels-last for a network converted
         to it (see :mod:`dr_stereo_ros.inference.memory_format`), else contiguous.
         """
         self.channels_last = is_channels_last(match_left)
+        needs_grad = torch.is_grad_enabled() and any(
+            t.requires_grad for t in (match_left, match_right, geo_volume))
+        low_precision = geo_volume.dtype == torch.bfloat16 and not needs_grad
+        self.dtype = torch.bfloat16 if low_precision else torch.float32
         with torch.autocast(geo_volume.device.type, enabled=False):
-            self._build(match_left.float(), match_right.float(), geo_volume.float(), levels,
-                        radius)
+            self._build(match_left.to(self.dtype), match_right.to(self.dtype), geo_volume,
+                        levels, radius)
 
     def _build(self, match_left: torch.Tensor, match_right: torch.Tensor,
                geo_volume: torch.Tensor, levels: int, radius: int) -> None:
@@ -225,12 +250,15 @@ class GeometryLookup:
         self.radius = radius
         self.shape = (b, h, w)
         # Pixel-major stores: per pixel, the volume's C channels at each disparity
-        # and the correlation with each right-view column, level after level.
+        # and the correlation with each right-view column, level after level. The
+        # volume is read once, permuted and cast on its way into the store (for a
+        # channels-last volume and B = 1 the reshape is a view).
         geo = geo_volume.permute(0, 3, 4, 2, 1).reshape(b * h * w, d, c)
         corr = torch.einsum('bchx,bchy->bhxy', match_left, match_right)
-        self._geo, self._geo_offsets, self._geo_bounds = _level_store(geo, levels)
+        self._geo, self._geo_offsets, self._geo_bounds = _level_store(geo, levels,
+                                                                      self.dtype)
         self._corr, self._corr_offsets, self._corr_bounds = _level_store(
-            corr.reshape(b * h * w, w, 1), levels)
+            corr.reshape(b * h * w, w, 1), levels, self.dtype)
         self._inv_scales = (0.5 ** torch.arange(levels, device=geo.device,
                                                 dtype=torch.float32)).view(1, levels)
         self.x_coords = torch.arange(w, device=geo.device, dtype=torch.float32).view(
@@ -243,9 +271,10 @@ class GeometryLookup:
 
     def lookup(self, disp: torch.Tensor) -> torch.Tensor:
         """
-        Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity (fp32).
+        Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity.
 
-        The result is fp32, channels-last when the matching features were.
+        The result has the stores' dtype (:attr:`dtype`: bf16 at bf16 inference, else
+        fp32) and is channels-last when the matching features were.
         """
         with torch.autocast(disp.device.type, enabled=False):
             return self._lookup(disp)

@@ -14,7 +14,8 @@ from .config import DRStereoConfig
 from .context import ContextEncoder
 from .cost_volume import (CostAggregation, disparity_regression, GeometryLookup,
                           groupwise_correlation_volume)
-from .layers import compute_dtype, ConvBnAct, ConvInAct, FeatureAttention, UpConcat
+from .layers import (compute_dtype, ConvBnAct, ConvInAct, FeatureAttention,
+                     InstanceNorm2d, UpConcat)
 from .uncertainty import udc_update, udr_update, UncertaintyEstimator
 from .update import MultiLevelUpdate
 from .upsample import convex_upsample
@@ -50,7 +51,7 @@ def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
     return nn.Sequential(
         ConvInAct(in_ch, out_ch, kernel_size=3, stride=stride, padding=1),
         nn.Conv2d(out_ch, out_ch, 3, 1, 1, bias=False),
-        nn.InstanceNorm2d(out_ch), nn.ReLU())
+        InstanceNorm2d(out_ch), nn.ReLU())
 
 
 class DRStereo(nn.Module):

@@ -87,6 +87,25 @@ class ConvBnAct(nn.Module):
         return x
 
 
+class InstanceNorm2d(nn.InstanceNorm2d):
+    """
+    ``nn.InstanceNorm2d`` (no affine, no running statistics), computed as GroupNorm.
+
+    GroupNorm with one channel per group normalises each channel of each image over
+    its pixels with the biased variance: the same function, and the same (absent)
+    parameters and checkpoint keys. PyTorch's instance norm reshapes the batch into
+    channels and runs BatchNorm, which copies a channels-last input to contiguous
+    and back; its GroupNorm kernel reads channels-last directly and accumulates in
+    fp32 for bf16. On the CPU here that was 4-7 times faster at the stems' sizes.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalise each channel of each (B, C, H, W) image over its pixels."""
+        if self.affine or self.track_running_stats or x.dim() != 4:
+            return super().forward(x)
+        return F.group_norm(x, x.shape[1], eps=self.eps)
+
+
 class ConvInAct(nn.Module):
     """Convolution, InstanceNorm, LeakyReLU (IGEV's ``BasicConv_IN``)."""
 
@@ -95,7 +114,7 @@ class ConvInAct(nn.Module):
         """Create the block; ``kwargs`` go to the convolution."""
         super().__init__()
         self.conv = _conv(in_ch, out_ch, transposed=transposed, three_d=False, **kwargs)
-        self.IN = nn.InstanceNorm2d(out_ch)  # noqa: N815 (checkpoint key)
+        self.IN = InstanceNorm2d(out_ch)  # noqa: N815 (checkpoint key)
         self.use_norm = norm
         self.use_act = act
 
@@ -172,7 +191,7 @@ def _norm2d(kind: str, channels: int) -> nn.Module:
     if kind == 'batch':
         return nn.BatchNorm2d(channels)
     if kind == 'instance':
-        return nn.InstanceNorm2d(channels)
+        return InstanceNorm2d(channels)
     if kind == 'none':
         return nn.Identity()
     msg = f'unknown norm {kind!r}'
