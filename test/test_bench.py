@@ -69,9 +69,15 @@ def test_variant_specs_round_trip_and_reject_bad_tokens():
     assert parse_variant('bf16+nocl') == Variant('bf16', channels_last=False)
     assert parse_variant('bf16+nocl').name == 'bf16+nocl'
     assert parse_variant('nocl').estimator_kwargs() == {'channels_last': False}
+    assert parse_variant('bf16+nofuse') == Variant('bf16', graph_fusion=False)
+    assert parse_variant('nofuse+cl').name == 'cl+nofuse'
+    assert parse_variant('fuse').estimator_kwargs() == {'graph_fusion': True}
+    # torch.compile cannot trace the TorchScript graphs: compile turns fusion off.
+    assert parse_variant('compile').estimator_kwargs() == {'graph_fusion': False}
     assert [v.name for v in parse_variants('fp32, bf16,fp32')] == ['fp32', 'bf16']
     assert Variant().estimator_kwargs() == {}
-    for bad in ('fp64', 'bf16+fp32', 'it0', 'ds2', 'dsx', 'bf16++it4', 'cl+nocl'):
+    for bad in ('fp64', 'bf16+fp32', 'it0', 'ds2', 'dsx', 'bf16++it4', 'cl+nocl',
+                'fuse+nofuse'):
         with pytest.raises(ValueError):
             parse_variant(bad)
 
@@ -253,8 +259,9 @@ def test_node_settings_map_to_parameters():
     values = node_parameters(NodeBenchSettings(variant=parse_variant('bf16+it6+ds0.5')))
     assert values == {'checkpoint': '', 'device': 'auto', 'precision': 'bf16',
                       'iterations': 6, 'downscale': 0.5}
-    with pytest.raises(ValueError):
-        NodeBenchSettings(variant=parse_variant('bf16+cl'))
+    for spec in ('bf16+cl', 'nofuse'):
+        with pytest.raises(ValueError, match='the node has no'):
+            NodeBenchSettings(variant=parse_variant(spec))
 
 
 @pytest.mark.skipif(not BUNDLED_WEIGHTS.is_file(), reason='bundled weights not installed')

@@ -483,7 +483,7 @@ def test_console_entry_point_with_params_file(tmp_path):
             proc.kill()
     reader.join(5)
     log = ''.join(lines)
-    assert '3 iterations, downscale 0.5' in log
+    assert '3 GRU updates, downscale 0.5' in log
     assert 'Traceback' not in log
     if BUNDLED_WEIGHTS.is_file():
         assert 'dr_stereo_lite.pt' in log and 'RANDOMLY INITIALISED' not in log

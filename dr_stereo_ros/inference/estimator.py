@@ -14,6 +14,7 @@ import torch.nn.functional as F
 
 from .batch_norm_folding import fold_batch_norms
 from .devices import resolve_device, resolve_precision
+from .graph_fusion import fuse_graphs, resolve_graph_fusion
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
@@ -62,12 +63,17 @@ class StereoEstimator:
         (auto) does for bf16 on the CPU (see
         :func:`~.memory_format.resolve_channels_last`). The output is the same
         either way, to rounding.
+    :param graph_fusion: run the 2-D convolution stacks as fused oneDNN graphs
+        (:mod:`~.graph_fusion`); None (auto) does for bf16 on the CPU. The first
+        estimate at each input size traces them (about a second); the output is the
+        same to bf16 rounding.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
                  config: Optional[DRStereoConfig] = None, *, device: str = 'auto',
                  precision: str = 'auto', iterations: Optional[int] = None,
-                 downscale: float = 1.0, channels_last: Optional[bool] = None) -> None:
+                 downscale: float = 1.0, channels_last: Optional[bool] = None,
+                 graph_fusion: Optional[bool] = None) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
         if checkpoint is not None:
@@ -83,9 +89,10 @@ class StereoEstimator:
         fold_batch_norms(self.model)
         if self._precision == 'bf16' and self.device.type == 'cpu':
             # Cast once, so that the whole network runs in bf16 rather than autocast
-            # re-casting the weights on every call. Geometry lookups, softmaxes,
-            # upsampling, the disparity and the GRU hidden state stay fp32 (see the
-            # model), and so do the parameters and statistics of any BatchNorm left.
+            # re-casting the weights on every call. Softmaxes, upsampling, the
+            # disparity and the GRU hidden state stay fp32 (see the model; the G_f
+            # lookups keep bf16 stores of the bf16 volume), and so do the parameters
+            # and statistics of any BatchNorm left.
             self.model.to(torch.bfloat16)
             for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
@@ -94,6 +101,10 @@ class StereoEstimator:
                                                     self._precision)
         if self._channels_last:
             to_channels_last(self.model)
+        self._graph_fusion = resolve_graph_fusion(graph_fusion, self.device,
+                                                  self._precision)
+        if self._graph_fusion:
+            fuse_graphs(self.model)  # last: the graphs freeze the weights as they are
         self.iterations = iterations
         self.downscale = downscale
 
@@ -120,6 +131,11 @@ class StereoEstimator:
     def channels_last(self) -> bool:
         """Whether the convolutions run in channels-last memory."""
         return self._channels_last
+
+    @property
+    def graph_fusion(self) -> bool:
+        """Whether the 2-D convolution stacks run as fused oneDNN graphs."""
+        return self._graph_fusion
 
     @property
     def iterations(self) -> int:
@@ -192,8 +208,10 @@ class StereoEstimator:
         """One line naming the weights, device, precision and settings."""
         weights = self.checkpoint.name if self.checkpoint else 'random init'
         layout = ', channels-last' if self.channels_last else ''
+        layout += ', fused graphs' if self.graph_fusion else ''
         return (f'DR-Stereo ({weights}) on {self.device} {self.precision}{layout}, '
-                f'{self.iterations} iterations, downscale {self.downscale:g}')
+                f"{self.iterations} GRU update{'s' if self.iterations != 1 else ''}, "
+                f'downscale {self.downscale:g}')
 
 
 def _scaled_size(height: int, width: int, factor: float) -> Tuple[int, int]:

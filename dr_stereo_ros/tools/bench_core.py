@@ -28,6 +28,7 @@ from ..evaluation.metrics import disparity_metrics
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import SGBMBaseline, SGBMConfig
 from ..inference import StereoEstimator
+from ..inference.graph_fusion import eager_subnetworks
 
 SCHEMA = 'dr_stereo_bench/1'
 ACCURACY_KEYS = ('epe', 'bad1', 'bad2', 'bad3', 'd1', 'density')
@@ -352,8 +353,10 @@ def _count_estimate(estimator: StereoEstimator, image: BenchImage) -> FlopCounte
     compiled = estimator.model
     estimator.model = uncompiled(compiled)
     try:
-        # depth 2: per-module counts down to the network's top-level parts.
-        with FlopCounterMode(display=False, depth=2) as counter:
+        # depth 2: per-module counts down to the network's top-level parts. Fused
+        # graphs run below the counter, so their eager modules are counted.
+        with eager_subnetworks(estimator.model), \
+                FlopCounterMode(display=False, depth=2) as counter:
             estimator.estimate(image.left, image.right)
     finally:
         estimator.model = compiled
@@ -392,7 +395,8 @@ def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
     if row.kind == 'sgbm':
         out.update({'preset': 'sgbm', 'variant': 'sgbm', 'weights': None,
                     'precision': None, 'iterations': None, 'downscale': None,
-                    'channels_last': False, 'compiled': False, 'network_median_ms': None,
+                    'channels_last': False, 'graph_fusion': False, 'compiled': False,
+                    'network_median_ms': None,
                     'accuracy_na': None if row.accuracy is not None else 'no ground truth',
                     'gflops': None, 'gflops_per_s': None, 'peak_fraction': None})
         return out
@@ -401,7 +405,8 @@ def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
         'preset': row.source.preset, 'variant': row.variant.name,
         'weights': row.source.weights, 'precision': estimator.precision,
         'iterations': estimator.iterations, 'downscale': estimator.downscale,
-        'channels_last': estimator.channels_last, 'compiled': row.variant.compiled,
+        'channels_last': estimator.channels_last, 'graph_fusion': estimator.graph_fusion,
+        'compiled': row.variant.compiled,
         'network_median_ms': latency_stats(row.network_ms).median_ms,
         'accuracy_na': None if row.accuracy is not None else (
             'random init' if not row.source.trained else 'no ground truth'),
@@ -445,6 +450,7 @@ def summarize_targets(rows: Sequence[Dict[str, Any]], preset: str = 'lite',
         'preset': preset, 'size': size, 'weights': default['weights'],
         'precision': default['precision'], 'iterations': default['iterations'],
         'downscale': default['downscale'], 'channels_last': default.get('channels_last'),
+        'graph_fusion': default.get('graph_fusion'),
         'median_ms': default['median_ms'],
         'sgbm_median_ms': sgbm['median_ms'], 'x_sgbm': default['x_sgbm'],
         'time_ok': default['x_sgbm'] <= TARGET_TIME_RATIO,

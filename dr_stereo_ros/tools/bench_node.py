@@ -74,9 +74,11 @@ class NodeBenchSettings:
         if self.seconds <= 0 or self.rate_hz <= 0 or self.timeout <= 0:
             msg = 'seconds, rate_hz and timeout must be > 0'
             raise ValueError(msg)
-        if self.variant.channels_last is not None or self.variant.compiled:
-            msg = (f'variant {self.variant.name!r}: the node has no channels_last or '
-                   'compile option')
+        variant = self.variant
+        if (variant.channels_last is not None or variant.graph_fusion is not None
+                or variant.compiled):
+            msg = (f'variant {variant.name!r}: the node has no channels_last, graph '
+                   'fusion or compile option')
             raise ValueError(msg)
 
 

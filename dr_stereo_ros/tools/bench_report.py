@@ -32,7 +32,8 @@ def _percent_of_peak(row: Dict[str, Any]) -> str:
 def _layout(row: Dict[str, Any]) -> str:
     if row['kind'] == 'sgbm' or row.get('channels_last') is None:
         return '-'
-    return 'NHWC' if row['channels_last'] else 'NCHW'
+    layout = 'NHWC' if row['channels_last'] else 'NCHW'
+    return layout + (' fused' if row.get('graph_fusion') else '')
 
 
 #: (header, formatter) of every column, in order.
@@ -154,6 +155,7 @@ def verdict(summary: Optional[Dict[str, Any]]) -> str:
         return ('Default settings: not measured (needs the lite "default" variant and '
                 'SGBM in the same run).')
     layout = ', channels-last' if summary.get('channels_last') else ''
+    layout += ', fused graphs' if summary.get('graph_fusion') else ''
     settings = (f"{summary['precision']}{layout}, {summary['iterations']} updates, "
                 f"downscale {summary['downscale']:g}")
     time_part = (f"{summary['median_ms']:.0f} ms = {summary['x_sgbm']:.1f}x SGBM "

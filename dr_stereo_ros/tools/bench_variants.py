@@ -10,7 +10,10 @@ A variant is written as tokens joined by ``+``:
 - ``dsX``: run the network on the images resized by X (outputs at input size);
 - ``cl`` / ``nocl``: force channels-last memory for the (de)convolutions on or off
   (the estimator's auto setting uses it for bf16 on the CPU);
-- ``compile``: ``torch.compile`` of the network (inductor; may be unavailable).
+- ``fuse`` / ``nofuse``: force the fused oneDNN graphs of the 2-D convolution stacks
+  on or off (auto: on for bf16 on the CPU);
+- ``compile``: ``torch.compile`` of the network (inductor; may be unavailable), with
+  the graph fusion off unless ``fuse`` is given.
 
 e.g. ``bf16+ds0.5+it6``. Tokens not given keep the estimator's defaults.
 """
@@ -48,6 +51,8 @@ class Variant:
     :ivar downscale: network input scale in (0, 1], or None for the default (1).
     :ivar channels_last: force channels-last convolutions on (True) or off
         (False), or None for the estimator's auto setting.
+    :ivar graph_fusion: force the fused graphs on (True) or off (False), or None for
+        the estimator's auto setting.
     :ivar compiled: wrap the network in ``torch.compile``.
     """
 
@@ -55,6 +60,7 @@ class Variant:
     iterations: Optional[int] = None
     downscale: Optional[float] = None
     channels_last: Optional[bool] = None
+    graph_fusion: Optional[bool] = None
     compiled: bool = False
 
     def __post_init__(self) -> None:
@@ -81,6 +87,8 @@ class Variant:
             tokens.append(f'ds{self.downscale:g}')
         if self.channels_last is not None:
             tokens.append('cl' if self.channels_last else 'nocl')
+        if self.graph_fusion is not None:
+            tokens.append('fuse' if self.graph_fusion else 'nofuse')
         if self.compiled:
             tokens.append('compile')
         return '+'.join(tokens) or 'default'
@@ -96,6 +104,10 @@ class Variant:
             kwargs['downscale'] = self.downscale
         if self.channels_last is not None:
             kwargs['channels_last'] = self.channels_last
+        if self.graph_fusion is not None:
+            kwargs['graph_fusion'] = self.graph_fusion
+        elif self.compiled:
+            kwargs['graph_fusion'] = False  # torch.compile cannot trace TorchScript
         return kwargs
 
 
@@ -120,11 +132,13 @@ def parse_variant(spec: str) -> Variant:
             key, value = 'downscale', _parse_float(token[2:], spec)
         elif token in ('cl', 'nocl'):
             key, value = 'channels_last', token == 'cl'
+        elif token in ('fuse', 'nofuse'):
+            key, value = 'graph_fusion', token == 'fuse'
         elif token == 'compile':
             key, value = 'compiled', True
         else:
             msg = (f'unknown token {token!r} in variant {spec!r}; use default, a precision '
-                   f'{PRECISIONS}, itN, dsX, cl, nocl or compile joined by +')
+                   f'{PRECISIONS}, itN, dsX, cl, nocl, fuse, nofuse or compile joined by +')
             raise ValueError(msg)
         if key in values:
             msg = f'variant {spec!r} sets {key} twice'

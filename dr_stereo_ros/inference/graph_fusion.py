@@ -1,0 +1,172 @@
+"""
+oneDNN Graph fusion of the network's 2-D convolution stacks for bf16 CPU inference.
+
+In eager mode every activation, normalisation and addition after a convolution is
+one more pass over memory; on the 2-core CPUs here those passes took more time than
+the convolutions themselves. Tracing a stack of 2-D convolutions to a frozen
+TorchScript graph with oneDNN Graph fusion (``torch.jit.enable_onednn_fusion``)
+lets oneDNN run them as fused kernels (convolution plus its elementwise tail).
+
+:class:`FusedGraph` wraps one sub-network; its graph is traced and frozen on the
+first call for each input signature (shapes, strides, dtypes), run until it is
+fused (about a second in all), and reused after that, so that equal inputs give
+equal outputs from the first call on. A sub-network that cannot be traced runs eagerly,
+with one warning. Only sub-networks whose floating-point inputs autocast would cast
+to bf16 anyway are fused (:data:`FUSED_SUBNETWORKS`), so that the graph computes
+what eager bf16 does, to rounding; the 3-D cost aggregation, the GRU (its hidden
+state stays fp32) and the geometry lookups stay eager.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from contextlib import contextmanager
+from typing import Any, Iterator, Optional, Tuple
+import warnings
+
+import torch
+from torch import nn
+
+#: Sub-networks of :class:`~dr_stereo_ros.model.DRStereo` that run as fused graphs:
+#: the feature network and stems, the matching-feature head, the UEC head and the
+#: GRU's upsampling-mask head. All are stacks of 2-D convolutions fed bf16
+#: activations (or the fp32 images, which their first convolution casts).
+FUSED_SUBNETWORKS = ('feature', 'stem_2', 'stem_4', 'conv', 'desc', 'uec',
+                     'spx_2_gru', 'spx_gru')
+
+#: Runs after which TorchScript's profiling executor has fused a traced graph (it
+#: profiles one run by default; more are harmless). They happen in the first call.
+PROFILING_RUNS = 2
+
+#: Traced graphs kept per sub-network (one per input size seen; oldest dropped).
+MAX_GRAPHS = 4
+
+
+def resolve_graph_fusion(value: Optional[bool], device: torch.device,
+                         precision: str) -> bool:
+    """
+    Return whether to run :data:`FUSED_SUBNETWORKS` as fused oneDNN graphs.
+
+    ``None`` (auto) chooses it for bf16 on the CPU, where it is faster
+    (``dr-stereo-bench``, variant ``nofuse``; README) with the same output to bf16
+    rounding. fp32 (the reference path) and CUDA stay eager; forcing it on is
+    refused off the CPU or outside bf16, the only case it is made for.
+
+    :param value: True or False to force, None for auto.
+    :param device: the device the network runs on.
+    :param precision: the resolved precision ('fp32', 'bf16' or 'fp16').
+    :raises ValueError: if forced on for another device or precision.
+    """
+    supported = device.type == 'cpu' and precision == 'bf16'
+    if value is None:
+        return supported
+    if value and not supported:
+        msg = (f'graph fusion runs bf16 on the CPU only, not {precision} on '
+               f'{device.type}; leave it off (or auto)')
+        raise ValueError(msg)
+    return bool(value)
+
+
+class FusedGraph(nn.Module):
+    """
+    Run ``module`` as a frozen, oneDNN-fused TorchScript graph of its bf16 inputs.
+
+    Floating-point tensor arguments are cast to bf16 (what autocast would feed the
+    first convolution) and the graph runs with autocast off. One graph is traced per
+    input signature, at its first call; a module that fails to trace (or whose
+    graph fails on its first run) falls back to eager for good, with a warning.
+
+    :param module: an inference-mode (eval) sub-network with bf16 weights.
+    :param name: its name, for the warning.
+    """
+
+    def __init__(self, module: nn.Module, name: str) -> None:
+        """Wrap ``module``; nothing is traced until the first call."""
+        super().__init__()
+        self.module = module
+        self.name = name
+        self.graphs: 'OrderedDict[Tuple[Any, ...], torch.jit.ScriptModule]' = OrderedDict()
+        self.failed = False
+        self.bypass = False  # set by eager_subnetworks()
+
+    def forward(self, *args: torch.Tensor) -> Any:
+        """Return what ``module(*args)`` returns, from the graph for these inputs."""
+        if self.failed or self.bypass or torch.is_grad_enabled():
+            return self.module(*args)
+        inputs = tuple(a.to(torch.bfloat16) if a.is_floating_point() else a for a in args)
+        key = tuple((a.shape, a.stride(), a.dtype, a.device) for a in inputs)
+        with torch.autocast(inputs[0].device.type, enabled=False):
+            graph = self.graphs.get(key)
+            if graph is not None:
+                self.graphs.move_to_end(key)
+                return graph(*inputs)
+            try:
+                graph = _trace(self.module, inputs)
+                # TorchScript profiles the first runs and fuses after them: run
+                # those now, so that every result comes from the same fused graph.
+                for _ in range(PROFILING_RUNS):
+                    graph(*inputs)
+                result = graph(*inputs)
+            except Exception as error:  # noqa: B902 (any tracing failure: run eagerly)
+                self.failed = True
+                warnings.warn(f'graph fusion of {self.name!r} failed, running it eagerly: '
+                              f'{type(error).__name__}: {error}', RuntimeWarning)
+                return self.module(*args)
+        self.graphs[key] = graph
+        if len(self.graphs) > MAX_GRAPHS:
+            self.graphs.popitem(last=False)
+        return result
+
+
+def _trace(module: nn.Module, inputs: Tuple[torch.Tensor, ...]) -> torch.jit.ScriptModule:
+    """Trace and freeze ``module`` for ``inputs``, with oneDNN Graph fusion on."""
+    torch.jit.enable_onednn_fusion(True)
+    with warnings.catch_warnings():
+        # Shape checks in the sub-networks become constants of the traced graph,
+        # which is traced again for any other input signature. TorchScript is
+        # deprecated upstream but works in the pinned torch (and if a later one
+        # drops it, FusedGraph runs eagerly, with a warning).
+        warnings.simplefilter('ignore', torch.jit.TracerWarning)
+        warnings.simplefilter('ignore', DeprecationWarning)
+        traced = torch.jit.trace(module, inputs, check_trace=False)
+        return torch.jit.freeze(traced.eval())
+
+
+def fuse_graphs(model: nn.Module) -> int:
+    """
+    Wrap the model's :data:`FUSED_SUBNETWORKS` in :class:`FusedGraph`, in place.
+
+    Call it last, after the BatchNorm folding, the bf16 cast and the channels-last
+    conversion: the graphs freeze the weights they see. Wrapping renames the
+    sub-networks' parameters (``feature.module.*``); the model is for inference only.
+
+    :param model: a :class:`~dr_stereo_ros.model.DRStereo` in eval mode.
+    :return: the number of sub-networks wrapped.
+    """
+    wrapped = 0
+    for name in FUSED_SUBNETWORKS:
+        module = getattr(model, name, None)
+        if module is None or isinstance(module, FusedGraph):
+            continue
+        setattr(model, name, FusedGraph(module, name))
+        wrapped += 1
+    return wrapped
+
+
+@contextmanager
+def eager_subnetworks(model: nn.Module) -> Iterator[None]:
+    """
+    Run every :class:`FusedGraph` of ``model`` eagerly inside the block.
+
+    For tools that observe the eager operations, such as a FLOP counter (the fused
+    graphs run below the dispatcher it hooks into).
+    """
+    wrappers = [m for m in model.modules() if isinstance(m, FusedGraph)]
+    before = [w.bypass for w in wrappers]
+    for wrapper in wrappers:
+        wrapper.bypass = True
+    try:
+        yield
+    finally:
+        for wrapper, value in zip(wrappers, before):
+            wrapper.bypass = value
