@@ -227,7 +227,7 @@ def test_window_lookup_gradients_match_per_tap_interpolation():
 
 
 def test_bf16_inference_lookup_uses_bf16_stores_close_to_fp32():
-    """A bf16 volume at inference keeps bf16 stores; with gradients the stores are fp32."""
+    """bf16 stores when asked for and nothing needs a gradient; fp32 otherwise."""
     gen = torch.Generator().manual_seed(5)
     b, c, d, h, w = 1, 8, 24, 4, 40
     left = torch.randn(b, 16, h, w, generator=gen).bfloat16()
@@ -235,7 +235,8 @@ def test_bf16_inference_lookup_uses_bf16_stores_close_to_fp32():
     volume = torch.randn(b, c, d, h, w, generator=gen).bfloat16()
     disp = torch.rand(b, 1, h, w, generator=gen) * 30 - 2
     with torch.no_grad():
-        low = GeometryLookup(left, right, volume, levels=2, radius=4)
+        low = GeometryLookup(left, right, volume, levels=2, radius=4, bf16_stores=True)
+        assert GeometryLookup(left, right, volume, levels=2, radius=4).dtype == torch.float32
         exact = GeometryLookup(left.float(), right.float(), volume.float(), levels=2,
                                radius=4)
         got, want = low.lookup(disp), exact.lookup(disp)
@@ -245,5 +246,16 @@ def test_bf16_inference_lookup_uses_bf16_stores_close_to_fp32():
     scale = want.abs().amax(dim=(0, 2, 3), keepdim=True).clamp_min(1.0)
     assert float(((got.float() - want) / scale).abs().max()) < 0.02
     assert float(((got.float() - want) / scale).abs().mean()) < 0.002
-    trained = GeometryLookup(left, right, volume.requires_grad_(), levels=2, radius=4)
+    trained = GeometryLookup(left, right, volume.requires_grad_(), levels=2, radius=4,
+                             bf16_stores=True)
     assert trained.dtype == torch.float32 and trained.lookup(disp).dtype == torch.float32
+
+
+def test_level_store_casts_on_the_way_in():
+    """A permuted fp32 view goes into a bf16 store; its pooled level is the pairs' mean."""
+    values = torch.arange(2 * 6 * 3, dtype=torch.float32).view(2, 3, 6).transpose(1, 2)
+    store, offsets, bounds = _level_store(values, 2, torch.bfloat16)
+    assert store.dtype == torch.bfloat16 and store.shape == (2, 6 + 3 + 4, 3)
+    torch.testing.assert_close(store[:, 1:7].float(), values)
+    torch.testing.assert_close(store[:, 9:12].float(), 0.5 * (values[:, 0::2] + values[:, 1::2]))
+    assert float(store[:, [0, 7, 8, 12]].abs().max()) == 0.0

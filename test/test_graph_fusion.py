@@ -36,7 +36,7 @@ def test_fused_graph_equals_eager_bf16_and_keeps_one_graph_per_size(monkeypatch)
     stack = _conv_stack()
     fused = FusedGraph(stack, 'stack')
     monkeypatch.setattr(graph_fusion, 'MAX_GRAPHS', 2)
-    for size in ((20, 24), (20, 24), (16, 40), (8, 8)):
+    for size in ((20, 24), (16, 40), (20, 24), (8, 8)):
         x = torch.randn(2, 3, *size) * 50
         with torch.inference_mode():
             got = fused(x)
@@ -47,7 +47,8 @@ def test_fused_graph_equals_eager_bf16_and_keeps_one_graph_per_size(monkeypatch)
         scale = float(want.float().abs().max())
         assert float((got.float() - want.float()).abs().max()) <= 0.02 * scale
     assert not fused.failed
-    assert [key[0][0][-2:] for key in fused.graphs] == [(16, 40), (8, 8)]  # oldest dropped
+    # (20, 24) was used again after (16, 40): the least recently used is dropped.
+    assert [key[0][0][-2:] for key in fused.graphs] == [(20, 24), (8, 8)]
 
 
 def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
@@ -62,7 +63,12 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
         def forward(self, x):
             return {'x': x, 'count': 1}
 
-    broken = FusedGraph(ReturnsAnInt(), 'broken')
+    stack.train()
+    with torch.inference_mode():
+        fused(torch.randn(1, 3, 8, 8))
+    assert not fused.graphs  # a module in training mode runs eagerly
+
+    broken = FusedGraph(ReturnsAnInt().eval(), 'broken')
     with torch.inference_mode():
         with pytest.warns(RuntimeWarning, match="graph fusion of 'broken' failed"):
             out = broken(torch.ones(1, 1, 2, 2))
@@ -92,9 +98,29 @@ def test_fused_estimator_gives_the_eager_estimate(tmp_path):
                                     graph_fusion=fusion)
         assert estimator.graph_fusion is (fusion is None)
         assert ('fused graphs' in estimator.describe()) is (fusion is None)
-        for _ in range(3):
+        for _ in range(2):
             runs[fusion] = estimator.estimate(left, right)
+        wrappers = [m for m in estimator.model.modules() if isinstance(m, FusedGraph)]
+        assert len(wrappers) == (len(FUSED_SUBNETWORKS) if fusion is None else 0)
+        assert all(w.graphs and not w.failed for w in wrappers)  # every stack fused
     eager, fused = runs[False], runs[None]
     assert np.abs(fused.disparity - eager.disparity).max() < 0.25
     assert np.abs(fused.uncertainty - eager.uncertainty).max() < 0.025
     assert not StereoEstimator(weights, device='cpu', precision='fp32').graph_fusion
+
+
+def test_failed_trace_falls_back_under_the_callers_autocast(monkeypatch):
+    """fp32 images into a bf16 stack: the eager fallback still gets autocast's casts."""
+    stack = _conv_stack()
+    fused = FusedGraph(stack, 'stack')
+
+    def refuse(module, inputs):
+        raise RuntimeError('no graph today')
+
+    monkeypatch.setattr(graph_fusion, '_trace', refuse)
+    x = torch.randn(1, 3, 12, 12) * 50
+    with torch.inference_mode(), torch.autocast('cpu', dtype=torch.bfloat16):
+        with pytest.warns(RuntimeWarning, match='no graph today'):
+            got = fused(x)
+        want = stack(x)
+    assert fused.failed and torch.equal(got, want)

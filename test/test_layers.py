@@ -44,3 +44,10 @@ def test_instance_norm_with_statistics_or_affine_is_the_torch_module():
     x = torch.randn(2, 4, 5, 6)
     expected = 2.0 * F.instance_norm(x, eps=1e-5) + 1.0
     torch.testing.assert_close(norm(x), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_instance_norm_keeps_the_input_dtype_under_autocast():
+    """Under bf16 autocast a bf16 input stays bf16 (CUDA autocast would return fp32)."""
+    x = torch.randn(1, 4, 6, 6).bfloat16()
+    with torch.autocast('cpu', dtype=torch.bfloat16):
+        assert InstanceNorm2d(4)(x).dtype == torch.bfloat16

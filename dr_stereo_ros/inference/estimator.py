@@ -104,7 +104,7 @@ class StereoEstimator:
         self._graph_fusion = resolve_graph_fusion(graph_fusion, self.device,
                                                   self._precision)
         if self._graph_fusion:
-            fuse_graphs(self.model)  # last: the graphs freeze the weights as they are
+            fuse_graphs(self.model)  # last: graphs freeze the weights at first use
         self.iterations = iterations
         self.downscale = downscale
 

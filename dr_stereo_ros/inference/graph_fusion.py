@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from contextlib import contextmanager
+import threading
 from typing import Any, Iterator, Optional, Tuple
 import warnings
 
@@ -38,8 +39,10 @@ FUSED_SUBNETWORKS = ('feature', 'stem_2', 'stem_4', 'conv', 'desc', 'uec',
 #: profiles one run by default; more are harmless). They happen in the first call.
 PROFILING_RUNS = 2
 
-#: Traced graphs kept per sub-network (one per input size seen; oldest dropped).
-MAX_GRAPHS = 4
+#: Traced graphs kept per sub-network, least recently used dropped first: one per
+#: input signature, which is one per image size except for the UEC (two: the UDR
+#: probes run as one batch of two).
+MAX_GRAPHS = 8
 
 
 def resolve_graph_fusion(value: Optional[bool], device: torch.device,
@@ -73,8 +76,11 @@ class FusedGraph(nn.Module):
 
     Floating-point tensor arguments are cast to bf16 (what autocast would feed the
     first convolution) and the graph runs with autocast off. One graph is traced per
-    input signature, at its first call; a module that fails to trace (or whose
-    graph fails on its first run) falls back to eager for good, with a warning.
+    input signature, at its first call, with the weights the module has then. A
+    module that fails to trace (or whose graph fails on its first run) runs eagerly
+    from then on, for every signature, after one warning. Calls with gradients
+    enabled, or on a module in training mode, always run eagerly. Tracing and the
+    cache are serialised by a lock; graphs themselves run concurrently.
 
     :param module: an inference-mode (eval) sub-network with bf16 weights.
     :param name: its name, for the warning.
@@ -88,34 +94,47 @@ class FusedGraph(nn.Module):
         self.graphs: 'OrderedDict[Tuple[Any, ...], torch.jit.ScriptModule]' = OrderedDict()
         self.failed = False
         self.bypass = False  # set by eager_subnetworks()
+        self._lock = threading.Lock()
 
     def forward(self, *args: torch.Tensor) -> Any:
         """Return what ``module(*args)`` returns, from the graph for these inputs."""
-        if self.failed or self.bypass or torch.is_grad_enabled():
+        if (self.failed or self.bypass or self.module.training
+                or torch.is_grad_enabled()):
             return self.module(*args)
         inputs = tuple(a.to(torch.bfloat16) if a.is_floating_point() else a for a in args)
         key = tuple((a.shape, a.stride(), a.dtype, a.device) for a in inputs)
         with torch.autocast(inputs[0].device.type, enabled=False):
+            graph = self._graph_for(key, inputs)
+            if graph is not None:
+                return graph(*inputs)
+        # Tracing failed: eager, under the caller's autocast (the images are fp32).
+        return self.module(*args)
+
+    def _graph_for(self, key: Tuple[Any, ...], inputs: Tuple[torch.Tensor, ...]
+                   ) -> Optional[torch.jit.ScriptModule]:
+        """Return the cached or newly traced graph for ``key``; None if tracing failed."""
+        with self._lock:
             graph = self.graphs.get(key)
             if graph is not None:
                 self.graphs.move_to_end(key)
-                return graph(*inputs)
+                return graph
+            if self.failed:
+                return None
             try:
                 graph = _trace(self.module, inputs)
                 # TorchScript profiles the first runs and fuses after them: run
                 # those now, so that every result comes from the same fused graph.
                 for _ in range(PROFILING_RUNS):
                     graph(*inputs)
-                result = graph(*inputs)
             except Exception as error:  # noqa: B902 (any tracing failure: run eagerly)
                 self.failed = True
                 warnings.warn(f'graph fusion of {self.name!r} failed, running it eagerly: '
                               f'{type(error).__name__}: {error}', RuntimeWarning)
-                return self.module(*args)
-        self.graphs[key] = graph
-        if len(self.graphs) > MAX_GRAPHS:
-            self.graphs.popitem(last=False)
-        return result
+                return None
+            self.graphs[key] = graph
+            if len(self.graphs) > MAX_GRAPHS:
+                self.graphs.popitem(last=False)
+            return graph
 
 
 def _trace(module: nn.Module, inputs: Tuple[torch.Tensor, ...]) -> torch.jit.ScriptModule:
@@ -137,8 +156,10 @@ def fuse_graphs(model: nn.Module) -> int:
     Wrap the model's :data:`FUSED_SUBNETWORKS` in :class:`FusedGraph`, in place.
 
     Call it last, after the BatchNorm folding, the bf16 cast and the channels-last
-    conversion: the graphs freeze the weights they see. Wrapping renames the
-    sub-networks' parameters (``feature.module.*``); the model is for inference only.
+    conversion: each graph freezes the weights the module has at the graph's first
+    call, so later changes to the weights reach only graphs traced after them.
+    Wrapping renames the sub-networks' parameters (``feature.module.*``); the model
+    is for inference only.
 
     :param model: a :class:`~dr_stereo_ros.model.DRStereo` in eval mode.
     :return: the number of sub-networks wrapped.

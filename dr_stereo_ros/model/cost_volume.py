@@ -219,16 +219,18 @@ class GeometryLookup:
     """
 
     def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
-                 geo_volume: torch.Tensor, *, levels: int, radius: int) -> None:
+                 geo_volume: torch.Tensor, *, levels: int, radius: int,
+                 bf16_stores: bool = False) -> None:
         """
         Build the pyramids from 1/4-resolution features and volume.
 
-        The stores are fp32, except at inference (nothing to differentiate) on a
-        bf16 volume, which a bf16 convolution made: its values are bf16 already,
-        and bf16 stores halve the memory the build and every lookup move. The
-        correlation is then a bf16 product (fp32 accumulation) rounded to bf16, and
-        the interpolation weights are rounded to bf16 (at most 2**-9 off), which
-        the convolutions reading G_f would round their input to anyway.
+        The stores are fp32, unless ``bf16_stores`` is set (the network does at
+        inference), the volume is bf16 and nothing needs a gradient: a bf16 volume
+        comes from a bf16 convolution, so its values are bf16 already, and bf16
+        stores halve the memory the build and every lookup move. The correlation is
+        then a bf16 product (fp32 accumulation) rounded to bf16, and the
+        interpolation weights are rounded to bf16 (at most 2**-9 off), which the
+        convolutions reading G_f would round their input to anyway.
 
         :meth:`lookup` returns its features in the memory layout of
         ``match_left``, as a convolution would: channels-last for a network converted
@@ -237,7 +239,8 @@ class GeometryLookup:
         self.channels_last = is_channels_last(match_left)
         needs_grad = torch.is_grad_enabled() and any(
             t.requires_grad for t in (match_left, match_right, geo_volume))
-        low_precision = geo_volume.dtype == torch.bfloat16 and not needs_grad
+        low_precision = (bf16_stores and geo_volume.dtype == torch.bfloat16
+                         and not needs_grad)
         self.dtype = torch.bfloat16 if low_precision else torch.float32
         with torch.autocast(geo_volume.device.type, enabled=False):
             self._build(match_left.to(self.dtype), match_right.to(self.dtype), geo_volume,

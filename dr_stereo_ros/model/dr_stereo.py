@@ -138,8 +138,10 @@ class DRStereo(nn.Module):
         disp = disparity_regression(prob)
         del prob, volume
 
+        # Training (also its BatchNorm recompute, without gradients) samples fp32.
         geo = GeometryLookup(match_left, match_right, geo_volume,
-                             levels=cfg.corr_levels, radius=cfg.corr_radius)
+                             levels=cfg.corr_levels, radius=cfg.corr_radius,
+                             bf16_stores=not self.training)
 
         def uncertainty_of(d: torch.Tensor) -> torch.Tensor:
             # ``d`` may stack several probes of the batch along dim 0.

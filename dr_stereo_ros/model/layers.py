@@ -103,7 +103,8 @@ class InstanceNorm2d(nn.InstanceNorm2d):
         """Normalise each channel of each (B, C, H, W) image over its pixels."""
         if self.affine or self.track_running_stats or x.dim() != 4:
             return super().forward(x)
-        return F.group_norm(x, x.shape[1], eps=self.eps)
+        # CUDA autocast runs group_norm in fp32 (not instance_norm): keep x's dtype.
+        return F.group_norm(x, x.shape[1], eps=self.eps).to(x.dtype)
 
 
 class ConvInAct(nn.Module):

@@ -227,7 +227,10 @@ def _model_call(estimator: StereoEstimator, image: BenchImage) -> Callable[[], A
 def _warm_up(row: _Row, warmup: int, unavailable: List[Dict[str, str]],
              log: Callable[[str], None]) -> bool:
     """Run the untimed calls; return False (and record why) when a compile fails."""
-    calls = max(warmup, 1) if row.variant is not None and row.variant.compiled else warmup
+    # A compiled network compiles and fused graphs trace at their first call.
+    traces = row.variant is not None and (
+        row.variant.compiled or getattr(row.estimator, 'graph_fusion', False))
+    calls = max(warmup, 1) if traces else warmup
     try:
         for _ in range(calls):
             row.call()

@@ -74,6 +74,9 @@ class Variant:
         if self.downscale is not None and not 0.0 < self.downscale <= 1.0:
             msg = f'downscale must be in (0, 1], got {self.downscale}'
             raise ValueError(msg)
+        if self.graph_fusion and self.precision in ('fp32', 'fp16'):
+            msg = f'fuse needs bf16 (fused graphs are bf16 CPU only), not {self.precision}'
+            raise ValueError(msg)
 
     @property
     def name(self) -> str:
