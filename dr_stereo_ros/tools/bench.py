@@ -9,8 +9,8 @@ Examples::
     dr-stereo-bench --presets lite --variants default,bf16+ds0.5 --node
 
 Variants are tokens joined by '+': default, fp32|bf16|fp16|auto, itN (GRU
-updates), dsX (downscale), cl / nocl (channels-last on / off) and compile
-(torch.compile).
+updates), dsX (downscale), cl / nocl (channels-last on / off), fuse / nofuse
+(fused oneDNN graphs on / off) and compile (torch.compile).
 """
 
 from __future__ import annotations
