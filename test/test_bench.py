@@ -77,7 +77,7 @@ def test_variant_specs_round_trip_and_reject_bad_tokens():
     assert [v.name for v in parse_variants('fp32, bf16,fp32')] == ['fp32', 'bf16']
     assert Variant().estimator_kwargs() == {}
     for bad in ('fp64', 'bf16+fp32', 'it0', 'ds2', 'dsx', 'bf16++it4', 'cl+nocl',
-                'fuse+nofuse', 'fp32+fuse'):
+                'fuse+nofuse', 'fp32+fuse', 'fuse+compile'):
         with pytest.raises(ValueError):
             parse_variant(bad)
 

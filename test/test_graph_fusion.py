@@ -63,10 +63,10 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
         def forward(self, x):
             return {'x': x, 'count': 1}
 
-    stack.train()
-    with torch.inference_mode():
-        fused(torch.randn(1, 3, 8, 8))
-    assert not fused.graphs  # a module in training mode runs eagerly
+    training = FusedGraph(_conv_stack().train(), 'training')  # bf16: it could trace
+    with torch.inference_mode(), torch.autocast('cpu', dtype=torch.bfloat16):
+        training(torch.randn(1, 3, 8, 8))
+    assert not training.graphs and not training.failed  # training mode runs eagerly
 
     broken = FusedGraph(ReturnsAnInt().eval(), 'broken')
     with torch.inference_mode():

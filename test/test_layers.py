@@ -1,5 +1,6 @@
 """Tests of the shared convolution building blocks (model/layers.py)."""
 
+from dr_stereo_ros.model import layers
 from dr_stereo_ros.model.layers import InstanceNorm2d
 import torch
 import torch.nn.functional as F
@@ -46,8 +47,12 @@ def test_instance_norm_with_statistics_or_affine_is_the_torch_module():
     torch.testing.assert_close(norm(x), expected, rtol=1e-5, atol=1e-5)
 
 
-def test_instance_norm_keeps_the_input_dtype_under_autocast():
-    """Under bf16 autocast a bf16 input stays bf16 (CUDA autocast would return fp32)."""
+def test_instance_norm_keeps_the_input_dtype(monkeypatch):
+    """A group_norm that answers in fp32 (as under CUDA autocast) is cast back."""
+    real = F.group_norm
+    monkeypatch.setattr(layers.F, 'group_norm', lambda *a, **k: real(*a, **k).float())
     x = torch.randn(1, 4, 6, 6).bfloat16()
-    with torch.autocast('cpu', dtype=torch.bfloat16):
-        assert InstanceNorm2d(4)(x).dtype == torch.bfloat16
+    y = InstanceNorm2d(4)(x)
+    assert y.dtype == torch.bfloat16
+    torch.testing.assert_close(y.float(), F.instance_norm(x.float(), eps=1e-5),
+                               rtol=0.02, atol=0.02)

@@ -144,3 +144,25 @@ def test_compute_dtype_follows_autocast():
     assert compute_dtype(x) == torch.float32
     with torch.autocast('cpu', dtype=torch.bfloat16):
         assert compute_dtype(x) == torch.bfloat16
+
+
+def test_lookup_stores_are_bf16_at_inference_only(monkeypatch):
+    """Under bf16 autocast without gradients: bf16 G_f stores in eval, fp32 in train."""
+    from dr_stereo_ros.model import cost_volume, dr_stereo
+    seen = []
+
+    class Recording(cost_volume.GeometryLookup):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            seen.append(self.dtype)
+
+    monkeypatch.setattr(dr_stereo, 'GeometryLookup', Recording)
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite())
+    images = torch.rand(2, 1, 3, 64, 96) * 255
+    with torch.no_grad(), torch.autocast('cpu', dtype=torch.bfloat16):
+        model.train()  # as in the BatchNorm recompute
+        model(images[0], images[1], iters=1)
+        model.eval()
+        model(images[0], images[1], iters=1)
+    assert seen == [torch.float32, torch.bfloat16]

@@ -77,8 +77,9 @@ class FusedGraph(nn.Module):
     Floating-point tensor arguments are cast to bf16 (what autocast would feed the
     first convolution) and the graph runs with autocast off. One graph is traced per
     input signature, at its first call, with the weights the module has then. A
-    module that fails to trace (or whose graph fails on its first run) runs eagerly
-    from then on, for every signature, after one warning. Calls with gradients
+    module that fails to trace (or whose graph fails in its profiling runs) runs
+    eagerly from then on, for every signature, after one warning; an error in a
+    later run of a working graph is raised. Calls with gradients
     enabled, or on a module in training mode, always run eagerly. Tracing and the
     cache are serialised by a lock; graphs themselves run concurrently.
 

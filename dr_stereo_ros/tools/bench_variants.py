@@ -77,6 +77,9 @@ class Variant:
         if self.graph_fusion and self.precision in ('fp32', 'fp16'):
             msg = f'fuse needs bf16 (fused graphs are bf16 CPU only), not {self.precision}'
             raise ValueError(msg)
+        if self.graph_fusion and self.compiled:
+            msg = 'fuse and compile exclude each other (torch.compile cannot trace TorchScript)'
+            raise ValueError(msg)
 
     @property
     def name(self) -> str:
