@@ -77,7 +77,7 @@ def _lookup_rows(values: torch.Tensor, starts: torch.Tensor, taps: int,
     Returns (N, K, C, taps), channels before taps as in the values given (the
     lookup itself returns (N, K, taps, C)).
     """
-    store, offsets, bounds = _level_store(values.transpose(1, 2), levels)
+    store, offsets, bounds = _level_store(values.transpose(1, 2), levels, taps)
     return _window_lookup(store, starts, offsets, bounds, taps).transpose(2, 3)
 
 
@@ -100,12 +100,14 @@ def test_level_store_pools_pairs_between_zero_rows():
     """Level 1 is avg_pool1d(2, 2) of level 0, sampled in its own rows; far off, zeros."""
     gen = torch.Generator().manual_seed(3)
     values = torch.randn(4, 2, 11, generator=gen)  # odd length: the last row is dropped
-    store, offsets, bounds = _level_store(values.transpose(1, 2), 2)
+    store, offsets, bounds = _level_store(values.transpose(1, 2), 2, 3)
     pooled = torch.nn.functional.avg_pool1d(values, 2, stride=2)
-    assert store.shape == (4, (11 + 2) + (5 + 2), 2)
-    assert offsets.tolist() == [1, 14] and bounds.tolist() == [[0, 13], [12, 19]]
-    torch.testing.assert_close(store[:, 14:19].transpose(1, 2), pooled, rtol=1e-6, atol=1e-6)
-    for row in (0, 12, 13, 19):
+    # 3 taps: 4 zero rows before, between and after the levels.
+    assert store.shape == (4, 4 + 11 + 4 + 5 + 4, 2)
+    assert offsets.tolist() == [4, 19] and bounds.tolist() == [[0, 15], [15, 24]]
+    torch.testing.assert_close(store[:, 4:15].transpose(1, 2), values, rtol=0, atol=0)
+    torch.testing.assert_close(store[:, 19:24].transpose(1, 2), pooled, rtol=1e-6, atol=1e-6)
+    for row in (0, 1, 2, 3, 15, 16, 17, 18, 24, 25, 26, 27):
         assert float(store[:, row].abs().max()) == 0.0
     starts = torch.tensor([[1.25, 0.5], [9.5, 3.75], [30.0, -40.0], [-30.0, 40.0]])
     out = _window_lookup(store, starts, offsets, bounds, 3).transpose(2, 3)
@@ -254,8 +256,24 @@ def test_bf16_inference_lookup_uses_bf16_stores_close_to_fp32():
 def test_level_store_casts_on_the_way_in():
     """A permuted fp32 view goes into a bf16 store; its pooled level is the pairs' mean."""
     values = torch.arange(2 * 6 * 3, dtype=torch.float32).view(2, 3, 6).transpose(1, 2)
-    store, offsets, bounds = _level_store(values, 2, torch.bfloat16)
-    assert store.dtype == torch.bfloat16 and store.shape == (2, 6 + 3 + 4, 3)
-    torch.testing.assert_close(store[:, 1:7].float(), values)
-    torch.testing.assert_close(store[:, 9:12].float(), 0.5 * (values[:, 0::2] + values[:, 1::2]))
-    assert float(store[:, [0, 7, 8, 12]].abs().max()) == 0.0
+    store, offsets, bounds = _level_store(values, 2, 1, torch.bfloat16)
+    assert store.dtype == torch.bfloat16 and store.shape == (2, 2 + 6 + 2 + 3 + 2, 3)
+    torch.testing.assert_close(store[:, 2:8].float(), values)
+    torch.testing.assert_close(store[:, 10:13].float(), 0.5 * (values[:, 0::2] + values[:, 1::2]))
+    assert float(store[:, [0, 1, 8, 9, 13, 14]].abs().max()) == 0.0
+
+
+def test_window_gather_and_row_gather_read_the_same_values():
+    """Inference gathers whole windows, training one row at a time: equal values."""
+    gen = torch.Generator().manual_seed(11)
+    values = torch.randn(6, 3, 20, generator=gen)
+    # Starts inside, across both borders, far outside and NaN-free extremes.
+    starts = torch.tensor([[-30.0, 2.5], [-4.75, 7.25], [0.0, 9.5], [15.5, -2.0],
+                           [18.25, 1e6], [-1e6, 3.0]])
+    with torch.no_grad():
+        windows = _lookup_rows(values, starts, 5, levels=2)
+    rows = _lookup_rows(values.clone().requires_grad_(), starts, 5, levels=2)
+    assert rows.requires_grad
+    torch.testing.assert_close(windows, rows.detach(), rtol=0, atol=0)
+    assert float(windows[0, 0].abs().max()) == 0.0  # wholly left of level 0
+    assert float(windows[4, 1].abs().max()) == 0.0  # wholly right of level 1

@@ -139,70 +139,86 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
     Sample ``taps`` consecutive rows of ``store`` from a fractional start, per window.
 
     :param store: (N, L, C) rows of ``C`` values along a sampled axis (several
-        pyramid levels end to end, each between zero rows: see :func:`_level_store`).
+        pyramid levels end to end, with ``taps + 1`` zero rows before, between and
+        after them: see :func:`_level_store`).
     :param start: (N, K) fractional position of tap 0 of each of ``K`` windows, in
         rows of the window's own level.
     :param offsets: (K,) row of ``store`` holding row 0 of each window's level.
-    :param bounds: (2, K) first and last row of ``store`` each window may read: its
-        level's leading and trailing zero rows (``offsets - 1`` and
-        ``offsets + length``). Rows beyond read the nearest bound, a zero, as
-        grid_sample's ``zeros`` padding with ``align_corners=True``; the clamp comes
-        before the pixel's own base row is added, so no window reads another
-        level or pixel.
+    :param bounds: (2, K) first and last row of ``store`` a window may start at: the
+        first of the zero rows before its level and the first after it. A window
+        that would start beyond them lies wholly in the zero rows, so it reads
+        zeros, as grid_sample's ``zeros`` padding with ``align_corners=True`` does;
+        no window reads another level or pixel.
     :return: (N, K, taps, C): tap ``t`` of window ``k`` is the linear interpolation
         between the level's rows ``floor(s)`` and ``floor(s) + 1`` at
         ``s = start[:, k] + t``.
 
-    The taps are one row apart, so they share one interpolation weight and
-    ``taps + 1`` rows serve all of them; each row's ``C`` values are gathered at
-    once from the pixel-major store.
+    The taps are one row apart, so they share one interpolation weight and the
+    ``taps + 1`` consecutive rows from ``floor(start)`` serve all of them. Without
+    autograd each window is gathered as one contiguous run of ``(taps + 1) * C``
+    values of the pixel-major store, with one index per window; with it, by one
+    index per row (the same values), whose backward is fast.
     """
     n, length, channels = store.shape
     k = start.shape[1]
+    span = (taps + 1) * channels
     row0 = torch.floor(start)
     weight = (start - row0).to(store.dtype).view(n, k, 1, 1)
-    steps = torch.arange(taps + 1, device=store.device)
-    rows = (row0.long() + offsets).unsqueeze(-1) + steps
-    rows = torch.clamp(rows, bounds[0].view(1, k, 1), bounds[1].view(1, k, 1))
-    rows = rows + (torch.arange(n, device=store.device) * length).view(n, 1, 1)
-    samples = store.reshape(n * length, channels).index_select(0, rows.view(-1))
+    first = torch.clamp(row0.long() + offsets, bounds[0], bounds[1])
+    first = first + (torch.arange(n, device=store.device) * length).view(n, 1)
+    if torch.is_grad_enabled() and store.requires_grad:
+        # One index per row: the backward of a gather from overlapping windows
+        # (below) is a slow generic path, this one an index_add.
+        rows = first.unsqueeze(-1) + torch.arange(taps + 1, device=store.device)
+        samples = store.reshape(n * length, channels).index_select(0, rows.view(-1))
+    else:
+        # Overlapping windows: window j is the span values from row j of the store.
+        windows = store.as_strided((n * length - taps, span), (channels, 1),
+                                   store.storage_offset())
+        samples = windows.index_select(0, first.view(-1))
     samples = samples.view(n, k, taps + 1, channels)
     return torch.lerp(samples[:, :, :taps], samples[:, :, 1:], weight)
 
 
-def _level_store(first: torch.Tensor, levels: int, dtype: Optional[torch.dtype] = None
+def _level_store(first: torch.Tensor, levels: int, taps: int,
+                 dtype: Optional[torch.dtype] = None
                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """
-    Stack a pyramid of (N, L, C) rows end to end, each level between zero rows.
+    Stack a pyramid of (N, L, C) rows end to end, with zero rows around each level.
 
     Level ``i + 1`` averages pairs of level ``i``'s rows (``avg_pool1d(x, 2, 2)``
-    along L). Returns the (N, total, C) store, the (levels,) row where each level's
-    row 0 sits, and the (2, levels) first and last row of each level with its zero
-    rows, as :func:`_window_lookup` takes them.
+    along L). ``taps + 1`` zero rows come before the first level, between two
+    levels and after the last, so that a window of ``taps`` taps
+    (:func:`_window_lookup`) that starts anywhere from the first zero row before
+    its level to the first one after it reads only its own level and zeros.
+    Returns the (N, total, C) store, the (levels,) row where each level's row 0
+    sits, and the (2, levels) first and last row a window of that level may start
+    at (the first zero row before the level and the first after it).
 
     The store is allocated once and every level written into its place: ``first``
     (any strides, e.g. a permuted view of a volume) is read once, cast to ``dtype``
     (default: its own) on the way, and no level is copied twice.
     """
+    padding = taps + 1
     n, length, channels = first.shape
     lengths = [length]
     for _ in range(levels - 1):
         lengths.append(lengths[-1] // 2)
-    offsets = [1 + sum(lengths[:i]) + 2 * i for i in range(levels)]
-    lasts = [o + size for o, size in zip(offsets, lengths)]  # trailing zero rows
-    store = first.new_empty((n, lasts[-1] + 1, channels),
+    offsets = [padding + sum(lengths[:i]) + padding * i for i in range(levels)]
+    ends = [o + size for o, size in zip(offsets, lengths)]  # first zero row after
+    store = first.new_empty((n, ends[-1] + padding, channels),
                             dtype=first.dtype if dtype is None else dtype)
-    store[:, 0].zero_()
-    store[:, 1:1 + length].copy_(first)
+    store[:, :padding].zero_()
+    store[:, padding:padding + length].copy_(first)
     for i in range(1, levels):
         finer = store[:, offsets[i - 1]:offsets[i - 1] + 2 * lengths[i]]
         # The mean of each pair; one lerp is a few times faster than add and scale.
         pooled = torch.lerp(finer[:, 0::2], finer[:, 1::2], 0.5)
         store[:, offsets[i]:offsets[i] + lengths[i]] = pooled
-    for last in lasts:  # each level's trailing zero row and the next one's leading
-        store[:, last:last + 2].zero_()
+    for end in ends:  # the zero rows after each level (before the next one)
+        store[:, end:end + padding].zero_()
     device = first.device
-    bounds = torch.tensor([[o - 1 for o in offsets], lasts], device=device)
+    bounds = torch.tensor([[o - padding for o in offsets], ends], device=device)
     return store, torch.tensor(offsets, device=device), bounds
 
 
@@ -258,10 +274,11 @@ class GeometryLookup:
         # channels-last volume and B = 1 the reshape is a view).
         geo = geo_volume.permute(0, 3, 4, 2, 1).reshape(b * h * w, d, c)
         corr = torch.einsum('bchx,bchy->bhxy', match_left, match_right)
-        self._geo, self._geo_offsets, self._geo_bounds = _level_store(geo, levels,
-                                                                      self.dtype)
+        taps = 2 * radius + 1
+        self._geo, self._geo_offsets, self._geo_bounds = _level_store(
+            geo, levels, taps, self.dtype)
         self._corr, self._corr_offsets, self._corr_bounds = _level_store(
-            corr.reshape(b * h * w, w, 1), levels, self.dtype)
+            corr.reshape(b * h * w, w, 1), levels, taps, self.dtype)
         self._inv_scales = (0.5 ** torch.arange(levels, device=geo.device,
                                                 dtype=torch.float32)).view(1, levels)
         self.x_coords = torch.arange(w, device=geo.device, dtype=torch.float32).view(
@@ -288,13 +305,22 @@ class GeometryLookup:
         d = disp.float().reshape(-1, 1)
         r = self.radius
         taps = 2 * r + 1
+        channels = self._geo.shape[2]
         # (N, levels, taps, C) and (N, levels, taps, 1); scaling by 2**-i is exact.
         geo = _window_lookup(self._geo, d * self._inv_scales - r, self._geo_offsets,
                              self._geo_bounds, taps)
         corr = _window_lookup(self._corr, (self.x_coords - d) * self._inv_scales - r,
                               self._corr_offsets, self._corr_bounds, taps)
-        out = torch.cat((geo.transpose(2, 3).reshape(n, self.levels, -1),
-                         corr.reshape(n, self.levels, taps)), dim=2)
+        # Joined channel-major per level: geometry channel c tap t, then the taps of
+        # the correlation. Without autograd both are copied straight into place.
+        if torch.is_grad_enabled() and (geo.requires_grad or corr.requires_grad):
+            out = torch.cat((geo.transpose(2, 3).reshape(n, self.levels, -1),
+                             corr.reshape(n, self.levels, taps)), dim=2)
+        else:
+            out = geo.new_empty((n, self.levels, (channels + 1) * taps))
+            out[:, :, :channels * taps].view(n, self.levels, channels, taps).copy_(
+                geo.transpose(2, 3))
+            out[:, :, channels * taps:].copy_(corr.view(n, self.levels, taps))
         # (B, C, H, W) over the pixel-major memory the samples were gathered in:
         # channels-last with no transposing copy, or transposed to contiguous.
         out = out.view(b, h, w, -1).permute(0, 3, 1, 2)
