@@ -238,8 +238,14 @@ def test_cli_writes_json(tmp_path, capsys):
     result = json.loads(out.read_text())
     assert [r['variant'] for r in result['rows']] == ['sgbm', 'it1']
     assert result['rows'][1]['gflops'] is None
+    # The estimator above set the C allocator up for the whole process.
+    assert result['machine']['malloc_reuses_freed_memory'] is True
+    assert 'malloc reusing freed memory' in printed
     with pytest.raises(SystemExit):
         bench.main(['--presets', 'fast'])
+    with pytest.raises(SystemExit):  # too late to keep the default in this process
+        bench.main(argv + ['--malloc', 'default'])
+    assert 'cannot be undone' in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bench.main(['--variants', 'bf16+warp'])
 

@@ -1,11 +1,12 @@
 """oneDNN graph fusion: when it is used, that it computes the same, and its fallback."""
 
-from dr_stereo_ros.inference import graph_fusion
+import cv2
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS, graph_fusion
 from dr_stereo_ros.inference import StereoEstimator
-from dr_stereo_ros.inference.graph_fusion import (fuse_graphs, FUSED_SUBNETWORKS, FusedGraph,
+from dr_stereo_ros.inference.graph_fusion import (fuse_graphs, FUSED_KEEPING_DTYPES,
+                                                  FUSED_SUBNETWORKS, FusedGraph,
                                                   resolve_graph_fusion)
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
-from dr_stereo_ros.model.checkpoint import save_checkpoint
 import numpy as np
 import pytest
 import torch
@@ -48,7 +49,8 @@ def test_fused_graph_equals_eager_bf16_and_keeps_one_graph_per_size(monkeypatch)
         assert float((got.float() - want.float()).abs().max()) <= 0.02 * scale
     assert not fused.failed
     # (20, 24) was used again after (16, 40): the least recently used is dropped.
-    assert [key[0][0][-2:] for key in fused.graphs] == [(20, 24), (8, 8)]
+    # Keys: ('tuple', (shape, strides, dtype, device)) of the one argument.
+    assert [key[1][0][-2:] for key in fused.graphs] == [(20, 24), (8, 8)]
 
 
 def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
@@ -78,35 +80,42 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
 
 def test_fuse_graphs_wraps_the_named_subnetworks_once():
     model = DRStereo(DRStereoConfig.lite()).eval()
-    assert fuse_graphs(model) == len(FUSED_SUBNETWORKS)
-    assert all(isinstance(getattr(model, name), FusedGraph) for name in FUSED_SUBNETWORKS)
+    names = FUSED_SUBNETWORKS + FUSED_KEEPING_DTYPES
+    assert fuse_graphs(model) == len(names)
+    assert all(isinstance(getattr(model, name), FusedGraph) for name in names)
     assert fuse_graphs(model) == 0
     assert not isinstance(model.cost_agg, FusedGraph)
-    assert not isinstance(model.update_block, FusedGraph)
+    assert model.cnet.cast_inputs and not model.update_block.cast_inputs
 
 
-def test_fused_estimator_gives_the_eager_estimate(tmp_path):
-    """The default CPU bf16 estimator fuses; its output is eager bf16's to rounding."""
-    torch.manual_seed(0)
-    weights = save_checkpoint(tmp_path / 'w.pt', DRStereo(DRStereoConfig.lite()))
+def test_fused_estimator_gives_the_eager_estimate():
+    """
+    The default CPU bf16 estimator fuses; its output is eager bf16's to rounding.
+
+    With the bundled weights, on a textured pair 4 px apart: a random network's
+    disparity sits near the top of the range, where one bf16 step is 0.5 px.
+    """
     rng = np.random.default_rng(1)
-    left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    left = cv2.GaussianBlur(rng.integers(0, 256, (64, 96, 3), dtype=np.uint8), (3, 3), 0)
     right = np.roll(left, -4, axis=1)
     runs = {}
     for fusion in (False, None):
-        estimator = StereoEstimator(weights, device='cpu', precision='bf16', iterations=2,
-                                    graph_fusion=fusion)
+        estimator = StereoEstimator(BUNDLED_WEIGHTS, device='cpu', precision='bf16',
+                                    iterations=2, graph_fusion=fusion)
         assert estimator.graph_fusion is (fusion is None)
         assert ('fused graphs' in estimator.describe()) is (fusion is None)
         for _ in range(2):
             runs[fusion] = estimator.estimate(left, right)
         wrappers = [m for m in estimator.model.modules() if isinstance(m, FusedGraph)]
-        assert len(wrappers) == (len(FUSED_SUBNETWORKS) if fusion is None else 0)
+        fused_count = len(FUSED_SUBNETWORKS) + len(FUSED_KEEPING_DTYPES)
+        assert len(wrappers) == (fused_count if fusion is None else 0)
         assert all(w.graphs and not w.failed for w in wrappers)  # every stack fused
     eager, fused = runs[False], runs[None]
-    assert np.abs(fused.disparity - eager.disparity).max() < 0.25
-    assert np.abs(fused.uncertainty - eager.uncertainty).max() < 0.025
-    assert not StereoEstimator(weights, device='cpu', precision='fp32').graph_fusion
+    assert abs(float(np.median(eager.disparity[:, 8:-8])) - 4.0) < 0.5
+    difference = np.abs(fused.disparity - eager.disparity)
+    assert difference.max() < 0.25 and difference.mean() < 0.05
+    assert np.abs(fused.uncertainty - eager.uncertainty).max() < 0.05
+    assert not StereoEstimator(BUNDLED_WEIGHTS, device='cpu', precision='fp32').graph_fusion
 
 
 def test_failed_trace_falls_back_under_the_callers_autocast(monkeypatch):
@@ -124,3 +133,30 @@ def test_failed_trace_falls_back_under_the_callers_autocast(monkeypatch):
             got = fused(x)
         want = stack(x)
     assert fused.failed and torch.equal(got, want)
+
+
+def test_fused_update_keeps_the_fp32_hidden_state_and_eager_values():
+    """The GRU update fused as it is: fp32 states stay fp32, values are eager bf16's."""
+    torch.manual_seed(3)
+    config = DRStereoConfig.lite()
+    model = DRStereo(config).eval().to(torch.bfloat16)
+    update = model.update_block
+    h, w = 8, 12
+    hidden = [torch.randn(1, config.hidden_dims[0], h, w),
+              torch.randn(1, config.hidden_dims[1], h // 2, w // 2)]
+    context = [tuple(torch.randn(1, config.hidden_dims[i], h >> i, w >> i).bfloat16()
+                     for _ in range(3)) for i in range(2)]
+    geo = torch.randn(1, config.geo_channels, h, w).bfloat16()
+    disp = torch.rand(1, 1, h, w) * 20
+    fused = FusedGraph(update, 'update_block', cast_inputs=False)
+    with torch.inference_mode():
+        got_hidden, got_mask, got_delta = fused(hidden, context, geo, disp)
+        with torch.autocast('cpu', dtype=torch.bfloat16):
+            want_hidden, want_mask, want_delta = update(hidden, context, geo, disp)
+    assert fused.graphs and not fused.failed
+    assert [t.dtype for t in got_hidden] == [torch.float32, torch.float32]
+    assert got_mask.dtype == want_mask.dtype == torch.bfloat16
+    for got, want in zip(got_hidden + [got_mask, got_delta],
+                         want_hidden + [want_mask, want_delta]):
+        scale = float(want.float().abs().max())
+        assert float((got.float() - want.float()).abs().max()) <= 0.03 * scale

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
+from . import allocator
 from .batch_norm_folding import fold_batch_norms
 from .devices import resolve_device, resolve_precision
 from .graph_fusion import fuse_graphs, resolve_graph_fusion
@@ -67,13 +68,18 @@ class StereoEstimator:
         (:mod:`~.graph_fusion`); None (auto) does for bf16 on the CPU. The first
         estimate at each input size traces them (about a second); the output is the
         same to bf16 rounding.
+    :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
+        the next estimate rather than fault in fresh pages for every large tensor
+        (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
+        CPU; False leaves the allocator as it is.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
                  config: Optional[DRStereoConfig] = None, *, device: str = 'auto',
                  precision: str = 'auto', iterations: Optional[int] = None,
                  downscale: float = 1.0, channels_last: Optional[bool] = None,
-                 graph_fusion: Optional[bool] = None) -> None:
+                 graph_fusion: Optional[bool] = None,
+                 reuse_freed_memory: Optional[bool] = None) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
         if checkpoint is not None:
@@ -83,6 +89,8 @@ class StereoEstimator:
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
         self.device = resolve_device(device)
         self._precision = resolve_precision(precision, self.device)
+        if reuse_freed_memory or (reuse_freed_memory is None and self.device.type == 'cpu'):
+            allocator.reuse_freed_memory()
         self.model = model.to(self.device).eval()
         # Inference-only network: its BatchNorms become part of the convolutions
         # before them (same values to rounding; one pass less over the activations).

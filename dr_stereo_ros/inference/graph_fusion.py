@@ -12,9 +12,11 @@ first call for each input signature (shapes, strides, dtypes), run until it is
 fused (about a second in all), and reused after that, so that equal inputs give
 equal outputs from the first call on. A sub-network that cannot be traced runs eagerly,
 with one warning. Only sub-networks whose floating-point inputs autocast would cast
-to bf16 anyway are fused (:data:`FUSED_SUBNETWORKS`), so that the graph computes
-what eager bf16 does, to rounding; the 3-D cost aggregation, the GRU (its hidden
-state stays fp32) and the geometry lookups stay eager.
+to bf16 anyway are fused with their inputs cast (:data:`FUSED_SUBNETWORKS`), so
+that the graph computes what eager bf16 does, to rounding. The GRU update keeps
+its fp32 hidden states and casts what its convolutions read itself
+(:data:`FUSED_KEEPING_DTYPES`). The 3-D cost aggregation (slower fused) and the
+geometry lookups stay eager.
 """
 
 from __future__ import annotations
@@ -29,11 +31,17 @@ import torch
 from torch import nn
 
 #: Sub-networks of :class:`~dr_stereo_ros.model.DRStereo` that run as fused graphs:
-#: the feature network and stems, the matching-feature head, the UEC head and the
-#: GRU's upsampling-mask head. All are stacks of 2-D convolutions fed bf16
-#: activations (or the fp32 images, which their first convolution casts).
-FUSED_SUBNETWORKS = ('feature', 'stem_2', 'stem_4', 'conv', 'desc', 'uec',
+#: the feature network and stems, the matching-feature head, the context encoder,
+#: the UEC head and the GRU's upsampling-mask head. All are stacks of 2-D
+#: convolutions fed bf16 activations (or the fp32 images, which their first
+#: convolution casts).
+FUSED_SUBNETWORKS = ('feature', 'stem_2', 'stem_4', 'conv', 'desc', 'cnet', 'uec',
                      'spx_2_gru', 'spx_gru')
+
+#: Sub-networks fused with their inputs' dtypes kept: the GRU update, whose hidden
+#: states stay fp32 (see :mod:`dr_stereo_ros.model.update`) and which casts what
+#: each convolution reads to the weights' dtype itself, as autocast would.
+FUSED_KEEPING_DTYPES = ('update_block',)
 
 #: Runs after which TorchScript's profiling executor has fused a traced graph (it
 #: profiles one run by default; more are harmless). They happen in the first call.
@@ -74,8 +82,9 @@ class FusedGraph(nn.Module):
     """
     Run ``module`` as a frozen, oneDNN-fused TorchScript graph of its bf16 inputs.
 
-    Floating-point tensor arguments are cast to bf16 (what autocast would feed the
-    first convolution) and the graph runs with autocast off. One graph is traced per
+    Floating-point tensor arguments, also inside lists and tuples, are cast to bf16
+    (what autocast would feed the first convolution) unless ``cast_inputs`` is
+    False, and the graph runs with autocast off. One graph is traced per
     input signature, at its first call, with the weights the module has then. A
     module that fails to trace (or whose graph fails in its profiling runs) runs
     eagerly from then on, for every signature, after one warning; an error in a
@@ -85,33 +94,37 @@ class FusedGraph(nn.Module):
 
     :param module: an inference-mode (eval) sub-network with bf16 weights.
     :param name: its name, for the warning.
+    :param cast_inputs: cast floating-point inputs to bf16; False passes them as
+        they are, for a module that casts what its convolutions read itself.
     """
 
-    def __init__(self, module: nn.Module, name: str) -> None:
+    def __init__(self, module: nn.Module, name: str, *, cast_inputs: bool = True) -> None:
         """Wrap ``module``; nothing is traced until the first call."""
         super().__init__()
         self.module = module
         self.name = name
+        self.cast_inputs = cast_inputs
         self.graphs: 'OrderedDict[Tuple[Any, ...], torch.jit.ScriptModule]' = OrderedDict()
         self.failed = False
         self.bypass = False  # set by eager_subnetworks()
         self._lock = threading.Lock()
 
-    def forward(self, *args: torch.Tensor) -> Any:
+    def forward(self, *args: Any) -> Any:
         """Return what ``module(*args)`` returns, from the graph for these inputs."""
         if (self.failed or self.bypass or self.module.training
                 or torch.is_grad_enabled()):
             return self.module(*args)
-        inputs = tuple(a.to(torch.bfloat16) if a.is_floating_point() else a for a in args)
-        key = tuple((a.shape, a.stride(), a.dtype, a.device) for a in inputs)
-        with torch.autocast(inputs[0].device.type, enabled=False):
+        inputs = _as_graph_inputs(args, self.cast_inputs)
+        key = _signature(inputs)
+        device = next(t for t in _tensors(inputs)).device
+        with torch.autocast(device.type, enabled=False):
             graph = self._graph_for(key, inputs)
             if graph is not None:
                 return graph(*inputs)
         # Tracing failed: eager, under the caller's autocast (the images are fp32).
         return self.module(*args)
 
-    def _graph_for(self, key: Tuple[Any, ...], inputs: Tuple[torch.Tensor, ...]
+    def _graph_for(self, key: Tuple[Any, ...], inputs: Tuple[Any, ...]
                    ) -> Optional[torch.jit.ScriptModule]:
         """Return the cached or newly traced graph for ``key``; None if tracing failed."""
         with self._lock:
@@ -138,7 +151,35 @@ class FusedGraph(nn.Module):
             return graph
 
 
-def _trace(module: nn.Module, inputs: Tuple[torch.Tensor, ...]) -> torch.jit.ScriptModule:
+def _as_graph_inputs(value: Any, cast: bool) -> Any:
+    """
+    Return ``value`` as a trace takes it: lists and tuples (of tensors) as lists.
+
+    Floating-point tensors are cast to bf16 if ``cast`` is set.
+    """
+    if isinstance(value, torch.Tensor):
+        return value.to(torch.bfloat16) if cast and value.is_floating_point() else value
+    items = [_as_graph_inputs(v, cast) for v in value]
+    return tuple(items) if isinstance(value, tuple) else items
+
+
+def _tensors(value: Any) -> Iterator[torch.Tensor]:
+    """Yield the tensors of a nest of lists and tuples, depth first."""
+    if isinstance(value, torch.Tensor):
+        yield value
+    else:
+        for item in value:
+            yield from _tensors(item)
+
+
+def _signature(value: Any) -> Tuple[Any, ...]:
+    """Return what a traced graph is specific to: the nesting, shapes, strides, dtypes."""
+    if isinstance(value, torch.Tensor):
+        return (value.shape, value.stride(), value.dtype, value.device)
+    return (type(value).__name__,) + tuple(_signature(v) for v in value)
+
+
+def _trace(module: nn.Module, inputs: Tuple[Any, ...]) -> torch.jit.ScriptModule:
     """Trace and freeze ``module`` for ``inputs``, with oneDNN Graph fusion on."""
     torch.jit.enable_onednn_fusion(True)
     with warnings.catch_warnings():
@@ -154,7 +195,10 @@ def _trace(module: nn.Module, inputs: Tuple[torch.Tensor, ...]) -> torch.jit.Scr
 
 def fuse_graphs(model: nn.Module) -> int:
     """
-    Wrap the model's :data:`FUSED_SUBNETWORKS` in :class:`FusedGraph`, in place.
+    Wrap the model's fusable sub-networks in :class:`FusedGraph`, in place.
+
+    They are :data:`FUSED_SUBNETWORKS` (inputs cast to bf16) and
+    :data:`FUSED_KEEPING_DTYPES` (inputs as they are).
 
     Call it last, after the BatchNorm folding, the bf16 cast and the channels-last
     conversion: each graph freezes the weights the module has at the graph's first
@@ -166,11 +210,12 @@ def fuse_graphs(model: nn.Module) -> int:
     :return: the number of sub-networks wrapped.
     """
     wrapped = 0
-    for name in FUSED_SUBNETWORKS:
+    for name in FUSED_SUBNETWORKS + FUSED_KEEPING_DTYPES:
         module = getattr(model, name, None)
         if module is None or isinstance(module, FusedGraph):
             continue
-        setattr(model, name, FusedGraph(module, name))
+        setattr(model, name, FusedGraph(module, name,
+                                        cast_inputs=name not in FUSED_KEEPING_DTYPES))
         wrapped += 1
     return wrapped
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import List, Sequence, Tuple
+from typing import Sequence, Tuple
 
 import torch
 from torch import nn
@@ -50,8 +50,13 @@ class ContextEncoder(nn.Module):
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode='fan_out', nonlinearity='relu')
 
-    def forward(self, image: torch.Tensor) -> List[Tuple[torch.Tensor, torch.Tensor]]:
-        """Return ``[(hidden, context)]`` per level, finest (1/4) first."""
+    def forward(self, image: torch.Tensor) -> Tuple[Tuple[torch.Tensor, torch.Tensor], ...]:
+        """
+        Return ``(hidden, context)`` per level, finest (1/4) first.
+
+        A tuple of tuples, which ``torch.jit.trace`` takes as an output (a list of
+        tuples it does not), so that inference can run it as a fused graph.
+        """
         x = torch.relu(self.norm1(self.conv1(image)))
         x = self.layer3(self.layer2(self.layer1(x)))
         out = [(self.outputs04[0](x), self.outputs04[1](x))]
@@ -61,7 +66,7 @@ class ContextEncoder(nn.Module):
             if self.levels >= 3:
                 z = self.layer5(y)
                 out.append((self.outputs16[0](z), self.outputs16[1](z)))
-        return out
+        return tuple(out)
 
 
 def _stage(in_ch: int, out_ch: int, stride: int, norm: str) -> nn.Sequential:

@@ -24,9 +24,13 @@ def _conv(in_ch: int, out_ch: int, *, transposed: bool, three_d: bool,
     return cls(in_ch, out_ch, bias=False, **kwargs)
 
 
-def compute_dtype(x: torch.Tensor) -> torch.dtype:
+def compute_dtype(x: torch.Tensor, conv: Optional[nn.Module] = None) -> torch.dtype:
     """
-    Return the dtype convolutions compute ``x`` in: autocast's when it is on, else x's.
+    Return the dtype convolutions compute ``x`` in: autocast's when it is on.
+
+    Without autocast it is the dtype of ``conv``'s weight when a convolution is
+    given (a bf16 network traced with autocast off, see
+    :mod:`dr_stereo_ros.inference.graph_fusion`), else ``x``'s own.
 
     Casting an fp32 activation to this dtype once, before it is concatenated or fed
     to several convolutions, gives exactly what autocast would compute, without
@@ -35,6 +39,8 @@ def compute_dtype(x: torch.Tensor) -> torch.dtype:
     device_type = x.device.type
     if torch.is_autocast_enabled(device_type):
         return torch.get_autocast_dtype(device_type)
+    if conv is not None:
+        return conv.weight.dtype
     return x.dtype
 
 

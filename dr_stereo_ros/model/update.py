@@ -31,7 +31,7 @@ class ConvGRU(nn.Module):
         before concatenation, which is what autocast would do to the concatenation.
         """
         cz, cr, cq = context
-        dtype = compute_dtype(h)
+        dtype = compute_dtype(h, self.convz)
         x = cat_channels(inputs, dtype)
         hx = cat_channels((h, x), dtype)
         z = torch.sigmoid(self.convz(hx) + cz)
@@ -58,11 +58,13 @@ class MotionEncoder(nn.Module):
         """
         Return (B, out_dim, H, W): features with the disparity appended.
 
-        Under autocast the result is in the convolutions' dtype (the disparity
-        rounded to it): its reader, the 1/4 GRU, would cast it so anyway.
+        Under autocast (or with bf16 weights) the result is in the convolutions'
+        dtype (the disparity rounded to it): its reader, the 1/4 GRU, would cast it
+        so anyway.
         """
-        cost = F.relu(self.convc2(F.relu(self.convc1(geo))))
-        d = F.relu(self.convd2(F.relu(self.convd1(disp))))
+        dtype = compute_dtype(geo, self.convc1)
+        cost = F.relu(self.convc2(F.relu(self.convc1(geo.to(dtype)))))
+        d = F.relu(self.convd2(F.relu(self.convd1(disp.to(dtype)))))
         out = F.relu(self.conv(cat_channels((cost, d), cost.dtype)))
         return cat_channels((out, disp), out.dtype)
 
@@ -78,7 +80,7 @@ class DisparityHead(nn.Module):
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
         """Return the raw update Delta d (B, 1, H, W)."""
-        return self.conv2(F.relu(self.conv1(h)))
+        return self.conv2(F.relu(self.conv1(h.to(compute_dtype(h, self.conv1)))))
 
 
 def _pool2x(x: torch.Tensor) -> torch.Tensor:
@@ -122,4 +124,5 @@ class MultiLevelUpdate(nn.Module):
         motion = self.encoder(disp, geo)
         extra = [_resize_like(hidden[1], hidden[0])] if self.levels >= 2 else []
         hidden[0] = self.gru04(hidden[0], context[0], motion, *extra)
-        return hidden, self.mask_feat_4(hidden[0]), self.disp_head(hidden[0])
+        finest = hidden[0].to(compute_dtype(hidden[0], self.mask_feat_4[0]))
+        return hidden, self.mask_feat_4(finest), self.disp_head(finest)

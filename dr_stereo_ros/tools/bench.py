@@ -11,6 +11,11 @@ Examples::
 Variants are tokens joined by '+': default, fp32|bf16|fp16|auto, itN (GRU
 updates), dsX (downscale), cl / nocl (channels-last on / off), fuse / nofuse
 (fused oneDNN graphs on / off) and compile (torch.compile).
+
+``--malloc default`` keeps the C allocator's defaults, which every estimator on
+the CPU otherwise changes for the whole process (``reuse``, see
+:mod:`dr_stereo_ros.inference.allocator`); it cannot be a variant, so A/B it in
+alternating processes (``scripts/bench_malloc_ab.sh``).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from .bench_variants import (COMPILE_VARIANTS, DEFAULT_VARIANTS, ModelSource, PA
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
+from ..inference import allocator
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -69,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--threads', type=int, default=None,
                         help='torch and OpenCV threads (default: their own defaults)')
     parser.add_argument('--device', default=None, help="'cpu', 'cuda[:N]' (default: auto)")
+    parser.add_argument('--malloc', choices=('reuse', 'default'), default='reuse',
+                        help="'reuse': malloc keeps freed memory, as every CPU estimator "
+                        "sets up; 'default': leave the C allocator as it is (default: "
+                        '%(default)s)')
     weights = parser.add_mutually_exclusive_group()
     weights.add_argument('--checkpoint', type=Path,
                          help='lite checkpoint instead of the bundled weights')
@@ -168,6 +178,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             parser.error('--threads must be >= 1')
         torch.set_num_threads(args.threads)
         cv2.setNumThreads(args.threads)
+    if args.malloc == 'default':
+        try:
+            allocator.keep_default_malloc()
+        except RuntimeError as exc:  # only in a process that ran an estimator already
+            parser.error(f'--malloc default: {exc}')
     try:
         settings = build_settings(args)
         node_settings = _node_settings(args, settings) if args.node else None

@@ -137,8 +137,10 @@ def context_line(result: Dict[str, Any]) -> str:
     amx = f" ({', '.join(machine['amx'])})" if machine['amx'] else ''
     repeats = ', '.join(f"{p['preset']} {p['repeats']}" for p in result['settings']['plans'])
     sgbm = result['settings']['sgbm']['description']
+    malloc = ('malloc reusing freed memory' if machine.get('malloc_reuses_freed_memory')
+              else 'default malloc')
     return (f"{machine['cpu']}{amx}, {machine['torch_threads']} torch threads, "
-            f"{machine['device']}, torch {machine['torch']}; matmul peak GFLOP/s "
+            f"{machine['device']}, torch {machine['torch']}, {malloc}; matmul peak GFLOP/s "
             f"({peak['matrix_size']}^2): {peaks}. Median/p90 of {repeats} calls "
             f"(SGBM {result['settings']['repeats']}) interleaved round-robin after "
             f"{result['settings']['warmup']} warm-up; baseline {sgbm}. bad-2/EPE/density "
