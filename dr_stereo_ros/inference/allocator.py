@@ -11,7 +11,8 @@ call (``mallopt(M_MMAP_MAX, 0)`` and a 1 GiB ``M_TRIM_THRESHOLD``). The resident
 size then stays near the peak of one estimate (about 0.9 GB for the lite network on
 a 741x500 pair; the peak itself was within 5 % of the default's) instead of
 dropping between calls. ``dr-stereo-bench --malloc default`` leaves the allocator
-alone, for A/B runs in alternating processes (README, Speed).
+alone, for A/B runs in alternating processes (``scripts/bench_ab.sh``; README,
+Speed).
 """
 
 from __future__ import annotations

@@ -15,7 +15,8 @@ updates), dsX (downscale), cl / nocl (channels-last on / off), fuse / nofuse
 ``--malloc default`` keeps the C allocator's defaults, which every estimator on
 the CPU otherwise changes for the whole process (``reuse``, see
 :mod:`dr_stereo_ros.inference.allocator`); it cannot be a variant, so A/B it in
-alternating processes (``scripts/bench_malloc_ab.sh``).
+alternating processes
+(``A_ARGS='--malloc default' scripts/bench_ab.sh .``).
 """
 
 from __future__ import annotations
