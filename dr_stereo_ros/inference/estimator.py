@@ -66,7 +66,7 @@ class StereoEstimator:
         either way, to rounding.
     :param graph_fusion: run the 2-D convolution stacks as fused oneDNN graphs
         (:mod:`~.graph_fusion`); None (auto) does for bf16 on the CPU. The first
-        estimate at each input size traces them (about a second); the output is the
+        estimate at each input size traces them (about two seconds); the output is the
         same to bf16 rounding.
     :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
         the next estimate rather than fault in fresh pages for every large tensor
