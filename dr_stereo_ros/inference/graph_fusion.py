@@ -11,9 +11,10 @@ lets oneDNN run them as fused kernels (convolution plus its elementwise tail).
 first call for each input signature (shapes, strides, dtypes), run until it is
 fused (about two seconds in all on Motorcycle), and reused after that, so that
 equal inputs give equal outputs from the first call on. A sub-network that cannot
-be traced runs eagerly, with one warning. Only sub-networks whose floating-point inputs autocast would cast
-to bf16 anyway are fused with their inputs cast (:data:`FUSED_SUBNETWORKS`), so
-that the graph computes what eager bf16 does, to rounding. The GRU update keeps
+be traced runs eagerly, with one warning. Only sub-networks whose floating-point
+inputs autocast would cast to bf16 anyway are fused with their inputs cast
+(:data:`FUSED_SUBNETWORKS`), so that the graph computes what eager bf16 does, to
+rounding. The GRU update keeps
 its fp32 hidden states and casts what its convolutions read itself
 (:data:`FUSED_KEEPING_DTYPES`). The 3-D cost aggregation (slower fused) and the
 geometry lookups stay eager.
