@@ -11,7 +11,9 @@
 #   BASE_REV   git revision for side A, checked out in a temporary worktree and run
 #              from there with this checkout's .venv; '.' runs this tree on both
 #              sides (with A_ARGS / B_ARGS telling them apart).
-#   A_ARGS, B_ARGS   extra dr-stereo-bench options for each side (environment).
+#   A_ARGS, B_ARGS   extra dr-stereo-bench options for each side (environment; split
+#              on spaces). A revision older than an option refuses it (e.g.
+#              --malloc, added on 2026-12-14).
 # Examples:
 #   scripts/bench_ab.sh 42988b8 4
 #   A_ARGS='--malloc default' scripts/bench_ab.sh . 4
@@ -19,35 +21,44 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 base="${1:?usage: scripts/bench_ab.sh BASE_REV [ROUNDS]}"
 rounds="${2:-4}"
+if [[ ! "$rounds" =~ ^[1-9][0-9]*$ ]]; then
+  echo "bench_ab.sh: ROUNDS must be a positive integer, got '$rounds'" >&2
+  exit 2
+fi
+read -r -a args_a <<< "${A_ARGS:-}"
+read -r -a args_b <<< "${B_ARGS:-}"
 out="$(mktemp -d)"
 tree_a="$root"
 cleanup() {
-  if [[ "$tree_a" != "$root" ]]; then git -C "$root" worktree remove --force "$tree_a"; fi
+  if [[ "$tree_a" != "$root" ]]; then
+    git -C "$root" worktree remove --force "$tree_a" || true
+    git -C "$root" worktree prune || true
+  fi
   rm -rf "$out"
 }
 trap cleanup EXIT
 if [[ "$base" != "." ]]; then
+  git -C "$root" worktree add --detach --quiet "$out/base" "$base"
   tree_a="$out/base"
-  git -C "$root" worktree add --detach --quiet "$tree_a" "$base"
 fi
-run_side() {  # side tree extra-args
-  local side="$1" tree="$2" extra="$3"
+run_side() {  # side round tree [extra dr-stereo-bench options...]
+  local side="$1" i="$2" tree="$3"
+  shift 3
   # Run from the side's tree, whose package then comes first on sys.path (before
   # the editable install's finder): the side's own code runs.
-  # shellcheck disable=SC2086
   cd "$tree" && PYTHONPATH="$tree" "$root/.venv/bin/python" -c \
     'import sys, dr_stereo_ros; print("package:", dr_stereo_ros.__file__, file=sys.stderr)
 from dr_stereo_ros.tools.bench import main; sys.exit(main())' \
     --presets lite --variants default --sizes motorcycle --repeats 7 --warmup 2 \
-    --no-flops --json "$out/$side-$i.json" $extra > /dev/null 2> "$out/$side-$i.log" \
+    --no-flops --json "$out/$side-$i.json" "$@" > /dev/null 2> "$out/$side-$i.log" \
     || { cat "$out/$side-$i.log" >&2; exit 1; }
   cd "$root"
 }
 for ((i = 0; i < rounds; i++)); do
   if ((i % 2 == 0)); then order="A B"; else order="B A"; fi
   for side in $order; do
-    if [[ "$side" == A ]]; then run_side A "$tree_a" "${A_ARGS:-}"
-    else run_side B "$root" "${B_ARGS:-}"; fi
+    if [[ "$side" == A ]]; then run_side A "$i" "$tree_a" "${args_a[@]}"
+    else run_side B "$i" "$root" "${args_b[@]}"; fi
   done
 done
 "$root/.venv/bin/python" - "$out" "$base" <<'PY'

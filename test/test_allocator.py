@@ -1,21 +1,27 @@
 """Tests of dr_stereo_ros.inference.allocator: malloc keeps and reuses freed memory."""
 
 import json
+import os
+import platform
 import subprocess
 import sys
+from typing import Optional
 
 from dr_stereo_ros.inference import allocator
 import pytest
 
-glibc_only = pytest.mark.skipif(not sys.platform.startswith('linux'),
-                                reason='mallopt is a glibc (Linux) setting')
+glibc_only = pytest.mark.skipif(
+    not sys.platform.startswith('linux') or platform.libc_ver()[0] != 'glibc',
+    reason='mallopt settings of glibc')
 
 # Minor page faults of allocating, touching and freeing a 64 MB tensor four more
-# times after six, in a fresh interpreter; argv[1] says whether to reuse freed
-# memory first. (With reuse, small blocks that take the front of a freed one make
-# the heap grow by a block or two over the first cycles; then it has room.)
+# times after sixteen, in a fresh interpreter, on the main thread or on a thread
+# started after the setting (as the node's worker is). argv[1] says whether to
+# reuse freed memory first. (With reuse, small blocks that take the front of a
+# freed one make the heap grow by a block over some of the first cycles, up to
+# about eight on a thread; then it has room.)
 _FAULTS = """
-import json, resource, sys
+import json, resource, sys, threading
 import torch
 from dr_stereo_ros.inference import allocator
 if sys.argv[1] == 'opt-out':
@@ -25,27 +31,39 @@ def touch():
     t = torch.empty(16 * 1024 * 1024)
     t.fill_(1.0)
     del t
-for _ in range(6):
-    touch()
-before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(4):
-    touch()
-faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
-print(json.dumps({'applied': applied, 'faults': faults}))
+result = {}
+def cycles():
+    for _ in range(16):
+        touch()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(4):
+        touch()
+    result['faults'] = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+if sys.argv[2] == 'thread':
+    worker = threading.Thread(target=cycles)
+    worker.start()
+    worker.join()
+else:
+    cycles()
+print(json.dumps({'applied': applied, 'faults': result['faults']}))
 """
 
 
-def _repeated_allocation_faults(mode: str) -> dict:
-    out = subprocess.run([sys.executable, '-c', _FAULTS, mode], check=True,
-                         capture_output=True, text=True, timeout=120)
+def _repeated_allocation_faults(mode: str, where: str = 'main',
+                                environment: Optional[dict] = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != allocator.ENVIRONMENT_VARIABLE}
+    env.update(environment or {})
+    out = subprocess.run([sys.executable, '-c', _FAULTS, mode, where], check=True,
+                         capture_output=True, text=True, timeout=120, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 @glibc_only
-def test_reused_memory_is_not_faulted_in_again():
+@pytest.mark.parametrize('where', ['main', 'thread'])
+def test_reused_memory_is_not_faulted_in_again(where):
     """The default maps a freed 64 MB block afresh; reuse keeps its pages mapped."""
-    default = _repeated_allocation_faults('default')
-    reused = _repeated_allocation_faults('reuse')
+    default = _repeated_allocation_faults('default', where)
+    reused = _repeated_allocation_faults('reuse', where)
     assert reused['applied'] is True and default['applied'] is False
     # 4 x 64 MB is 65,536 pages of 4 KiB (or 128 transparent huge pages).
     assert default['faults'] >= 120
@@ -53,15 +71,22 @@ def test_reused_memory_is_not_faulted_in_again():
 
 
 @glibc_only
-def test_opting_out_first_keeps_the_default():
-    """After keep_default_malloc() the reuse call does nothing and says so."""
+def test_opting_out_keeps_the_default():
+    """After keep_default_malloc(), or with DR_STEREO_MALLOC=default, nothing changes."""
     result = _repeated_allocation_faults('opt-out')
+    assert result['applied'] is False and result['faults'] >= 120
+    result = _repeated_allocation_faults('reuse', environment={'DR_STEREO_MALLOC': 'default'})
     assert result['applied'] is False and result['faults'] >= 120
 
 
 @glibc_only
 def test_reuse_is_idempotent_and_cannot_be_undone():
-    """In this process (an estimator may have set it already): on, stays on."""
+    """
+    In this process: on, stays on, and the opt-out comes too late.
+
+    Every CPU estimator of the suite sets it anyway (auto), so this changes nothing
+    for the tests after it.
+    """
     assert allocator.reuse_freed_memory() is True
     assert allocator.reuse_freed_memory() is True
     assert allocator.freed_memory_reused() is True

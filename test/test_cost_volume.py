@@ -192,6 +192,14 @@ def test_lookup_equals_grid_sampling_of_the_pooled_levels():
     # The lookup runs in fp32 whatever its inputs (here float64 leaves).
     torch.testing.assert_close(ours, reference.float(), rtol=1e-5, atol=1e-5)
     assert float(ours.detach()[0, :, 0, :2].abs().max()) == 0.0  # far outside: zeros
+    with torch.no_grad():  # the inference path: window gathers, written in place
+        lookup = GeometryLookup(left, right, volume, levels=3, radius=2)
+        windows = lookup.lookup(disp)
+        torch.testing.assert_close(windows, ours.detach(), rtol=0, atol=0)
+        nhwc = GeometryLookup(left.contiguous(memory_format=torch.channels_last),
+                              right.contiguous(memory_format=torch.channels_last),
+                              volume, levels=3, radius=2).lookup(disp)
+        torch.testing.assert_close(nhwc, reference.float(), rtol=1e-5, atol=1e-5)
     weights = torch.randn(ours.shape, generator=gen, dtype=torch.float64)
     inputs = (left, right, volume, disp)
     got = torch.autograd.grad((ours * weights).sum(), inputs)

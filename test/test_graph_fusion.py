@@ -70,6 +70,15 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
         training(torch.randn(1, 3, 8, 8))
     assert not training.graphs and not training.failed  # training mode runs eagerly
 
+    class TakesAnInt(nn.Module):
+        def forward(self, x, count):
+            return x * count
+
+    untraceable_arguments = FusedGraph(TakesAnInt().eval(), 'takes_an_int')
+    with torch.inference_mode():
+        assert float(untraceable_arguments(torch.ones(1, 1, 2, 2), 3).sum()) == 12.0
+    assert not untraceable_arguments.graphs and not untraceable_arguments.failed
+
     broken = FusedGraph(ReturnsAnInt().eval(), 'broken')
     with torch.inference_mode():
         with pytest.warns(RuntimeWarning, match="graph fusion of 'broken' failed"):
@@ -92,8 +101,9 @@ def test_fused_estimator_gives_the_eager_estimate():
     """
     The default CPU bf16 estimator fuses; its output is eager bf16's to rounding.
 
-    With the bundled weights, on a textured pair 4 px apart: a random network's
-    disparity sits near the top of the range, where one bf16 step is 0.5 px.
+    With the bundled weights, on a textured pair 4 px apart, where one bf16 step of
+    the disparity is 1/64 px (a randomly initialised network answers near the top
+    of the range instead, where it is 0.5 px).
     """
     rng = np.random.default_rng(1)
     left = cv2.GaussianBlur(rng.integers(0, 256, (64, 96, 3), dtype=np.uint8), (3, 3), 0)

@@ -1,35 +1,49 @@
 """
 Keep freed memory in the C heap, so that large tensors reuse pages already mapped.
 
-By default glibc's ``malloc`` serves every block above a threshold (at most
-32 MiB) by mapping fresh memory, and returns it to the system when the block is
-freed. One estimate allocates and frees many such tensors (a 741x500 pair's G_f
-store alone is 40 MB), so each call faults every page of them in again, and the
-kernel zeroes each one first. :func:`reuse_freed_memory` turns that off for the
-process: blocks come from the heap, and freed memory stays there for the next
-call (``mallopt(M_MMAP_MAX, 0)`` and a 1 GiB ``M_TRIM_THRESHOLD``). The resident
-size then stays near the peak of one estimate (about 0.9 GB for the lite network on
-a 741x500 pair; the peak itself was within 5 % of the default's) instead of
-dropping between calls. ``dr-stereo-bench --malloc default`` leaves the allocator
-alone, for A/B runs in alternating processes (``scripts/bench_ab.sh``; README,
-Speed).
+By default glibc's ``malloc`` serves a block above its mmap threshold (128 KiB at
+first, raised as blocks are freed, to at most 32 MiB) by mapping fresh memory, and
+returns it to the system when the block is freed; a thread other than the main one
+allocates from its own arena, made of 64 MiB heaps that are mapped and unmapped as
+they fill and empty. One estimate allocates and frees many large tensors (a
+741x500 pair's G_f store alone is 40 MB), so each call faulted their pages in
+again, and the kernel zeroes each one first.
+
+:func:`reuse_freed_memory` turns that off for the process: no block is mapped on
+its own (``M_MMAP_MAX`` 0), freed memory at the top of the heap is kept up to 1 GiB
+(``M_TRIM_THRESHOLD``), and threads that allocate for the first time afterwards (the
+node's worker thread) share the main arena (``M_ARENA_MAX`` 1). The resident size
+then stays near the largest peak an estimate has had (about 0.9 GB for the lite
+network on a 741x500 pair; 802-804 MB over 150 estimates at 640x480 in a worker
+thread) instead of dropping between calls, and may first grow by a few blocks
+while the heap settles. Set ``DR_STEREO_MALLOC=default`` in the
+environment to leave the allocator alone in a process (e.g. a component container
+shared with other nodes); ``dr-stereo-bench --malloc default`` does the same, for
+A/B runs in alternating processes (``scripts/bench_ab.sh``; README, Speed). An
+allocator preloaded instead of glibc's (jemalloc, tcmalloc) ignores the settings.
 """
 
 from __future__ import annotations
 
 import ctypes
+import os
+import platform
 import sys
 import threading
 
-#: ``mallopt`` parameters (glibc ``malloc.h``).
+#: ``mallopt`` parameters (glibc ``malloc.h``) and the values set, in this order.
 M_TRIM_THRESHOLD = -1
 M_MMAP_MAX = -4
+M_ARENA_MAX = -8
+SETTINGS = ((M_TRIM_THRESHOLD, 1 << 30), (M_MMAP_MAX, 0), (M_ARENA_MAX, 1))
 
-#: Free memory at the top of the heap that glibc keeps rather than returns.
-TRIM_THRESHOLD_BYTES = 1 << 30
+#: Environment variable that, set to ``default``, keeps glibc's defaults.
+ENVIRONMENT_VARIABLE = 'DR_STEREO_MALLOC'
 
 _lock = threading.Lock()
-_applied = False
+_attempted = False
+_changed = False  # at least one setting took effect: the process is not as it was
+_applied = False  # all of them did
 _opted_out = False
 
 
@@ -37,16 +51,18 @@ def reuse_freed_memory() -> bool:
     """
     Make the process's ``malloc`` keep and reuse freed memory (glibc on Linux).
 
-    Process-wide and permanent; calling it again does nothing. Returns whether it is
-    in effect: False after :func:`keep_default_malloc`, or where the C library has
-    no ``mallopt`` or refuses the settings (e.g. musl, macOS, Windows), which
-    changes nothing but speed.
+    Process-wide and permanent; only the first call acts. Returns whether it is in
+    effect: False after :func:`keep_default_malloc`, with ``DR_STEREO_MALLOC=default``,
+    or where the C library is not glibc or refuses a setting, which changes nothing
+    but speed.
     """
-    global _applied
+    global _attempted, _changed, _applied
     with _lock:
-        if _applied:
-            return True
-        if _opted_out or not sys.platform.startswith('linux'):
+        if _attempted:
+            return _applied
+        _attempted = True
+        if (_opted_out or os.environ.get(ENVIRONMENT_VARIABLE, '').lower() == 'default'
+                or not _is_glibc()):
             return False
         try:
             mallopt = ctypes.CDLL(None).mallopt
@@ -55,8 +71,9 @@ def reuse_freed_memory() -> bool:
         mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
         mallopt.restype = ctypes.c_int
         # mallopt returns 1 on success; glibc applies each setting on its own.
-        _applied = (mallopt(M_MMAP_MAX, 0) == 1
-                    and mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) == 1)
+        results = [mallopt(parameter, value) == 1 for parameter, value in SETTINGS]
+        _changed = any(results)
+        _applied = all(results)
         return _applied
 
 
@@ -69,11 +86,16 @@ def keep_default_malloc() -> None:
     """
     Make later :func:`reuse_freed_memory` calls do nothing (for A/B benchmarks).
 
-    :raises RuntimeError: if it is in effect already (it cannot be undone).
+    :raises RuntimeError: if the settings were changed already (it cannot be undone).
     """
     global _opted_out
     with _lock:
-        if _applied:
+        if _changed:
             msg = 'malloc already reuses freed memory in this process; it cannot be undone'
             raise RuntimeError(msg)
         _opted_out = True
+
+
+def _is_glibc() -> bool:
+    """Return whether this process runs on glibc (whose ``mallopt`` this module sets)."""
+    return sys.platform.startswith('linux') and platform.libc_ver()[0] == 'glibc'

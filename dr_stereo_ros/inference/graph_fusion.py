@@ -89,8 +89,9 @@ class FusedGraph(nn.Module):
     input signature, at its first call, with the weights the module has then. A
     module that fails to trace (or whose graph fails in its profiling runs) runs
     eagerly from then on, for every signature, after one warning; an error in a
-    later run of a working graph is raised. Calls with gradients
-    enabled, or on a module in training mode, always run eagerly. Tracing and the
+    later run of a working graph is raised. Arguments other than tensors and
+    (non-empty) lists and tuples of them run eagerly, without a warning, and so do
+    calls with gradients enabled or on a module in training mode. Tracing and the
     cache are serialised by a lock; graphs themselves run concurrently.
 
     :param module: an inference-mode (eval) sub-network with bf16 weights.
@@ -113,7 +114,7 @@ class FusedGraph(nn.Module):
     def forward(self, *args: Any) -> Any:
         """Return what ``module(*args)`` returns, from the graph for these inputs."""
         if (self.failed or self.bypass or self.module.training
-                or torch.is_grad_enabled()):
+                or torch.is_grad_enabled() or not _traceable(args)):
             return self.module(*args)
         inputs = _as_graph_inputs(args, self.cast_inputs)
         key = _signature(inputs)
@@ -152,11 +153,20 @@ class FusedGraph(nn.Module):
             return graph
 
 
+def _traceable(value: Any) -> bool:
+    """Return whether ``value`` is a tensor or a non-empty nest of lists and tuples of them."""
+    if isinstance(value, torch.Tensor):
+        return True
+    return (isinstance(value, (list, tuple)) and len(value) > 0
+            and all(_traceable(v) for v in value))
+
+
 def _as_graph_inputs(value: Any, cast: bool) -> Any:
     """
-    Return ``value`` as a trace takes it: lists and tuples (of tensors) as lists.
+    Return a copy of the nest ``value`` (see :func:`_traceable`) for the graph.
 
-    Floating-point tensors are cast to bf16 if ``cast`` is set.
+    Lists stay lists and tuples tuples; floating-point tensors are cast to bf16 if
+    ``cast`` is set.
     """
     if isinstance(value, torch.Tensor):
         return value.to(torch.bfloat16) if cast and value.is_floating_point() else value

@@ -159,6 +159,9 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
     values of the pixel-major store, with one index per window; with it, by one
     index per row (the same values), whose backward is fast.
     """
+    if not store.is_contiguous():
+        msg = 'the store must be contiguous (as _level_store makes it): windows are runs of it'
+        raise ValueError(msg)
     n, length, channels = store.shape
     k = start.shape[1]
     span = (taps + 1) * channels

@@ -124,5 +124,6 @@ class MultiLevelUpdate(nn.Module):
         motion = self.encoder(disp, geo)
         extra = [_resize_like(hidden[1], hidden[0])] if self.levels >= 2 else []
         hidden[0] = self.gru04(hidden[0], context[0], motion, *extra)
+        # One cast for both heads (mask_feat_4[0] is its convolution).
         finest = hidden[0].to(compute_dtype(hidden[0], self.mask_feat_4[0]))
         return hidden, self.mask_feat_4(finest), self.disp_head(finest)
