@@ -32,8 +32,8 @@ tree_a="$root"
 cleanup() {
   if [[ "$tree_a" != "$root" ]]; then
     git -C "$root" worktree remove --force "$tree_a" || true
-    git -C "$root" worktree prune || true
   fi
+  git -C "$root" worktree prune || true
   rm -rf "$out"
 }
 trap cleanup EXIT
@@ -46,7 +46,8 @@ run_side() {  # side round tree [extra dr-stereo-bench options...]
   shift 3
   # Run from the side's tree, whose package then comes first on sys.path (before
   # the editable install's finder): the side's own code runs.
-  cd "$tree" && PYTHONPATH="$tree" "$root/.venv/bin/python" -c \
+  # DR_STEREO_MALLOC would override --malloc on both sides: only the options count.
+  cd "$tree" && env -u DR_STEREO_MALLOC PYTHONPATH="$tree" "$root/.venv/bin/python" -c \
     'import sys, dr_stereo_ros; print("package:", dr_stereo_ros.__file__, file=sys.stderr)
 from dr_stereo_ros.tools.bench import main; sys.exit(main())' \
     --presets lite --variants default --sizes motorcycle --repeats 7 --warmup 2 \

@@ -11,11 +11,12 @@ from dr_stereo_ros.inference import allocator
 import pytest
 
 glibc_only = pytest.mark.skipif(
-    not sys.platform.startswith('linux') or platform.libc_ver()[0] != 'glibc',
-    reason='mallopt settings of glibc')
+    not sys.platform.startswith('linux') or platform.libc_ver()[0] != 'glibc'
+    or bool(os.environ.get(allocator.ENVIRONMENT_VARIABLE)),
+    reason='mallopt settings of glibc, not opted out of in this environment')
 
-# Minor page faults of allocating, touching and freeing a 64 MB tensor four more
-# times after sixteen, in a fresh interpreter, on the main thread or on a thread
+# Minor page faults of each of twenty cycles of allocating, touching and freeing
+# a 64 MB tensor, in a fresh interpreter, on the main thread or on a thread
 # started after the setting (as the node's worker is). argv[1] says whether to
 # reuse freed memory first. (With reuse, small blocks that take the front of a
 # freed one make the heap grow by a block over some of the first cycles, up to
@@ -33,12 +34,11 @@ def touch():
     del t
 result = {}
 def cycles():
-    for _ in range(16):
+    result['faults'] = []
+    for _ in range(20):
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         touch()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    for _ in range(4):
-        touch()
-    result['faults'] = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+        result['faults'].append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 if sys.argv[2] == 'thread':
     worker = threading.Thread(target=cycles)
     worker.start()
@@ -65,18 +65,20 @@ def test_reused_memory_is_not_faulted_in_again(where):
     default = _repeated_allocation_faults('default', where)
     reused = _repeated_allocation_faults('reuse', where)
     assert reused['applied'] is True and default['applied'] is False
-    # 4 x 64 MB is 65,536 pages of 4 KiB (or 128 transparent huge pages).
-    assert default['faults'] >= 120
-    assert reused['faults'] <= default['faults'] // 4
+    # 64 MB is 16,384 pages of 4 KiB (or 32 transparent huge pages): every cycle of
+    # the default faults them in; with reuse the last four cycles fault in at most
+    # one block's worth between them (a late growth of the heap), usually none.
+    assert min(default['faults']) >= 30
+    assert sum(reused['faults'][-4:]) <= max(default['faults'][-4:])
 
 
 @glibc_only
 def test_opting_out_keeps_the_default():
     """After keep_default_malloc(), or with DR_STEREO_MALLOC=default, nothing changes."""
     result = _repeated_allocation_faults('opt-out')
-    assert result['applied'] is False and result['faults'] >= 120
+    assert result['applied'] is False and min(result['faults']) >= 30
     result = _repeated_allocation_faults('reuse', environment={'DR_STEREO_MALLOC': 'default'})
-    assert result['applied'] is False and result['faults'] >= 120
+    assert result['applied'] is False and min(result['faults']) >= 30
 
 
 @glibc_only

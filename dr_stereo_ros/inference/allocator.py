@@ -11,8 +11,10 @@ again, and the kernel zeroes each one first.
 
 :func:`reuse_freed_memory` turns that off for the process: no block is mapped on
 its own (``M_MMAP_MAX`` 0), freed memory at the top of the heap is kept up to 1 GiB
-(``M_TRIM_THRESHOLD``), and threads that allocate for the first time afterwards (the
-node's worker thread) share the main arena (``M_ARENA_MAX`` 1). The resident size
+(``M_TRIM_THRESHOLD``), and threads share the main arena (``M_ARENA_MAX`` 1) if
+they first allocate after the call: ``dr_stereo_node`` makes it first thing, before
+DDS or its worker start threads (glibc may hand a thread started later an arena
+made before the call). The resident size
 then stays near the largest peak an estimate has had (about 0.9 GB for the lite
 network on a 741x500 pair; 802-804 MB over 150 estimates at 640x480 in a worker
 thread) instead of dropping between calls, and may first grow by a few blocks
@@ -20,7 +22,8 @@ while the heap settles. Set ``DR_STEREO_MALLOC=default`` in the
 environment to leave the allocator alone in a process (e.g. a component container
 shared with other nodes); ``dr-stereo-bench --malloc default`` does the same, for
 A/B runs in alternating processes (``scripts/bench_ab.sh``; README, Speed). An
-allocator preloaded instead of glibc's (jemalloc, tcmalloc) ignores the settings.
+allocator preloaded instead of glibc's (jemalloc, tcmalloc) ignores the settings,
+though :func:`freed_memory_reused` may then still say True.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import os
 import platform
 import sys
 import threading
+import warnings
 
 #: ``mallopt`` parameters (glibc ``malloc.h``) and the values set, in this order.
 M_TRIM_THRESHOLD = -1
@@ -61,8 +65,11 @@ def reuse_freed_memory() -> bool:
         if _attempted:
             return _applied
         _attempted = True
-        if (_opted_out or os.environ.get(ENVIRONMENT_VARIABLE, '').lower() == 'default'
-                or not _is_glibc()):
+        choice = os.environ.get(ENVIRONMENT_VARIABLE, '').strip().lower()
+        if choice not in ('', 'default', 'reuse'):
+            warnings.warn(f'{ENVIRONMENT_VARIABLE}={choice!r} is neither "default" nor '
+                          '"reuse"; reusing freed memory', RuntimeWarning)
+        if _opted_out or choice == 'default' or not _is_glibc():
             return False
         try:
             mallopt = ctypes.CDLL(None).mallopt

@@ -71,7 +71,8 @@ class StereoEstimator:
     :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
         the next estimate rather than fault in fresh pages for every large tensor
         (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
-        CPU; False leaves the allocator as it is.
+        CPU; False leaves the allocator as it is, and so does
+        ``DR_STEREO_MALLOC=default`` in the environment, whatever this says.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
@@ -82,15 +83,15 @@ class StereoEstimator:
                  reuse_freed_memory: Optional[bool] = None) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
+        self.device = resolve_device(device)
+        if reuse_freed_memory or (reuse_freed_memory is None and self.device.type == 'cpu'):
+            allocator.reuse_freed_memory()
         if checkpoint is not None:
             model, self.metadata = load_checkpoint(checkpoint, config=config)
         else:
             model = DRStereo(config or DRStereoConfig.lite())
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
-        self.device = resolve_device(device)
         self._precision = resolve_precision(precision, self.device)
-        if reuse_freed_memory or (reuse_freed_memory is None and self.device.type == 'cpu'):
-            allocator.reuse_freed_memory()
         self.model = model.to(self.device).eval()
         # Inference-only network: its BatchNorms become part of the convolutions
         # before them (same values to rounding; one pass less over the activations).

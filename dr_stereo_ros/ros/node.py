@@ -33,6 +33,7 @@ from stereo_msgs.msg import DisparityImage
 
 from .messages import rclpy_message_classes
 from .worker import LatestWorker
+from ..inference import allocator
 from ..processing import (build_output_messages, create_estimator, InputError, Output,
                           PARAMETERS, ParameterSpec, Reason, ReasonCounter,
                           settings_from_parameters, Slot, StereoProcessor,
@@ -346,6 +347,9 @@ def main(args: Any = None) -> int:
     :return: 0 after a normal shutdown, 1 when the node could not start (a bad
         parameter, a missing checkpoint, an unavailable device).
     """
+    # Before any thread exists (DDS's, the worker), so that all share the heap that
+    # keeps freed memory (inference/allocator.py; DR_STEREO_MALLOC=default opts out).
+    allocator.reuse_freed_memory()
     rclpy.init(args=args)
     # The executor exists before the (slow) node start, so that Ctrl-C at any time
     # after the startup log line lands in spin() or in this try block.
