@@ -52,8 +52,9 @@ def test_bundled_weights_record_their_motorcycle_numbers(motorcycle):
     if record is None:  # weights exported before --export recorded Motorcycle
         pytest.skip('the bundled weights carry no Motorcycle record yet')
     assert 'fp32' in record['settings']
-    # The metadata (and README) numbers are those of the shipped file.
-    tolerance = 1e-4 if precision == 'fp32' else 5e-3
+    # The metadata (and README) numbers are those of the shipped file (fp32); bf16
+    # rounding moves them a little (run 9's EPE by 0.005 px, 0.3 %).
+    tolerance = 1e-4 if precision == 'fp32' else 1e-2
     for key in ('bad2', 'epe', 'auc'):
         assert summary['model'][key] == pytest.approx(record[key], abs=tolerance), key
     assert summary['sgbm']['bad2'] == pytest.approx(record['sgbm_bad2'], abs=1e-6)

@@ -27,8 +27,9 @@ ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
 REFRESH = 'python scripts/make_sample_bags.py --references'
 #: Median |Z - Z_gt| (m) on pixels with GT, Motorcycle bag at its fixed settings.
-#: Measured 0.053 m with the bundled weights of run 8 (step 3,000), 0.054 m with run
-#: 6's, 0.081 m with run 5's and 0.066 m with run 3's (bags/README.md); the first
+#: Measured 0.057 m with the bundled weights of run 9 (step 3,000), 0.053 m with run
+#: 8's, 0.054 m with run 6's, 0.081 m with run 5's and 0.066 m with run 3's
+#: (bags/README.md); the first
 #: weights gave 1.20 m, random weights 1.9 m, ignoring doffs (f*B/d) 11.9 m. The scene
 #: is at 2.2-4.6 m (median 2.76). Tighten as the weights improve (bags/README.md).
 MOTORCYCLE_MEDIAN_DEPTH_ERROR_M = 0.1
