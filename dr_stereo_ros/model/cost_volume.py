@@ -164,7 +164,6 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
         raise ValueError(msg)
     n, length, channels = store.shape
     k = start.shape[1]
-    span = (taps + 1) * channels
     row0 = torch.floor(start)
     weight = (start - row0).to(store.dtype).view(n, k, 1, 1)
     first = torch.clamp(row0.long() + offsets, bounds[0], bounds[1])
@@ -176,8 +175,8 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
         samples = store.reshape(n * length, channels).index_select(0, rows.view(-1))
     else:
         # Overlapping windows: window j is the span values from row j of the store.
-        windows = store.as_strided((n * length - taps, span), (channels, 1),
-                                   store.storage_offset())
+        windows = store.as_strided((n * length - taps, (taps + 1) * channels),
+                                   (channels, 1), store.storage_offset())
         samples = windows.index_select(0, first.view(-1))
     samples = samples.view(n, k, taps + 1, channels)
     return torch.lerp(samples[:, :, :taps], samples[:, :, 1:], weight)
