@@ -11,13 +11,12 @@ import torch
 CPU = torch.device('cpu')
 
 
-def test_auto_is_channels_last_for_cpu_bf16_only():
-    """None picks channels-last for CPU bf16; an explicit value always wins."""
-    assert resolve_channels_last(None, CPU, 'bf16') is True
-    assert resolve_channels_last(None, CPU, 'fp32') is False
-    assert resolve_channels_last(None, torch.device('cuda'), 'bf16') is False
-    assert resolve_channels_last(True, CPU, 'fp32') is True
-    assert resolve_channels_last(False, CPU, 'bf16') is False
+def test_auto_is_channels_last_on_the_cpu_only():
+    """None picks channels-last on the CPU (any precision); an explicit value always wins."""
+    assert resolve_channels_last(None, CPU) is True
+    assert resolve_channels_last(None, torch.device('cuda')) is False
+    assert resolve_channels_last(True, torch.device('cuda')) is True
+    assert resolve_channels_last(False, CPU) is False
 
 
 def test_every_convolution_is_converted_to_its_rank_format():

@@ -171,8 +171,8 @@ def test_udr_step_overrides_the_preset_and_is_part_of_the_run(tmp_path):
 def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):
     data = ShiftedTextures(length=4)
     auto = Trainer(_config(precision='bf16'), tmp_path / 'auto', data)
-    assert auto.channels_last  # bf16 on the CPU, as at inference
-    assert not Trainer(_config(), tmp_path / 'fp32', data).channels_last
+    assert auto.channels_last  # on the CPU, as at inference, in bf16 and fp32
+    assert Trainer(_config(), tmp_path / 'fp32', data).channels_last
     conv3d = next(m for m in auto.model.modules() if isinstance(m, torch.nn.Conv3d))
     assert conv3d.weight.is_contiguous(memory_format=torch.channels_last_3d)
 

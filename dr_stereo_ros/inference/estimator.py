@@ -61,7 +61,7 @@ class StereoEstimator:
     :param downscale: run the network on the images resized by this factor (0, 1]; the
         disparity is rescaled and both maps are resized back to the input size.
     :param channels_last: run the convolutions in channels-last memory; None
-        (auto) does for bf16 on the CPU (see
+        (auto) does on the CPU (see
         :func:`~.memory_format.resolve_channels_last`). The output is the same
         either way, to rounding.
     :param graph_fusion: run the 2-D convolution stacks as fused oneDNN graphs
@@ -106,8 +106,7 @@ class StereoEstimator:
             for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
                     module.float()
-        self._channels_last = resolve_channels_last(channels_last, self.device,
-                                                    self._precision)
+        self._channels_last = resolve_channels_last(channels_last, self.device)
         if self._channels_last:
             to_channels_last(self.model)
         self._graph_fusion = resolve_graph_fusion(graph_fusion, self.device,

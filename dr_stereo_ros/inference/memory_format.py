@@ -11,23 +11,22 @@ _CONV_2D = (nn.Conv2d, nn.ConvTranspose2d)
 _CONV_3D = (nn.Conv3d, nn.ConvTranspose3d)
 
 
-def resolve_channels_last(value: Optional[bool], device: torch.device,
-                          precision: str) -> bool:
+def resolve_channels_last(value: Optional[bool], device: torch.device) -> bool:
     """
     Return whether to run the convolutions in channels-last memory.
 
-    ``None`` (auto) chooses it for bf16 on the CPU, where oneDNN's bf16 kernels are
-    channels-last: faster (``dr-stereo-bench``, README), with the same output to
-    rounding (bundled weights on Motorcycle: 0.02 px disparity, 0.002 uncertainty at
-    most). fp32 on the CPU and CUDA keep the contiguous layout.
+    ``None`` (auto) chooses it on the CPU, where oneDNN's kernels prefer
+    channels-last: faster (``dr-stereo-bench`` variants ``nocl`` and ``fp32+nocl``;
+    README), with the same output to rounding (bundled weights on Motorcycle: bf16
+    0.02 px disparity and 0.002 uncertainty at most, fp32 2e-5 px on average).
+    CUDA keeps the contiguous layout.
 
     :param value: True or False to force, None for auto.
     :param device: the device the network runs on.
-    :param precision: the resolved precision ('fp32', 'bf16' or 'fp16').
     """
     if value is not None:
         return bool(value)
-    return device.type == 'cpu' and precision == 'bf16'
+    return device.type == 'cpu'
 
 
 def to_channels_last(model: nn.Module) -> int:

@@ -33,8 +33,9 @@ from ..model import DRStereoConfig
 from ..model.checkpoint import architecture_of
 
 #: Variants timed for a model with weights (the accuracy of each is measured too).
-DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+it16', 'bf16', 'bf16+nocl', 'bf16+nofuse',
-                    'fp32+it4', 'fp32+ds0.5', 'bf16+it4', 'bf16+ds0.5', 'bf16+it6+ds0.5')
+DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+nocl', 'fp32+it16', 'bf16', 'bf16+nocl',
+                    'bf16+nofuse', 'fp32+it4', 'fp32+ds0.5', 'bf16+it4', 'bf16+ds0.5',
+                    'bf16+it6+ds0.5')
 #: Variants timed for a random-init ``paper`` network (slow: keep the list short).
 PAPER_VARIANTS = ('fp32', 'bf16', 'bf16+ds0.5')
 #: Added to each preset's list by ``--compile``.

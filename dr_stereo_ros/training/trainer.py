@@ -47,7 +47,7 @@ class TrainConfig:
         preset's).
     :ivar precision: 'bf16' (autocast) or 'fp32'.
     :ivar channels_last: convolution weights in channels-last memory; None chooses it
-        where inference does (bf16 on the CPU, whose oneDNN kernels are
+        where inference does (on the CPU, whose oneDNN kernels prefer
         channels-last; README, Training). Only rounding differs.
     :ivar checkpoint_minutes: wall-clock interval between checkpoints.
     :ivar validate_every: steps between validations (0: never).
@@ -164,9 +164,7 @@ class Trainer:
             self.device.type == 'cpu' or cuda_has_native_bf16(self.device))
         _seed_everything(config.seed)
         self.model = DRStereo(config.model_config()).to(self.device)
-        precision = 'bf16' if self.autocast_bf16 else 'fp32'
-        self.channels_last = resolve_channels_last(config.channels_last, self.device,
-                                                   precision)
+        self.channels_last = resolve_channels_last(config.channels_last, self.device)
         if self.channels_last:
             to_channels_last(self.model)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
