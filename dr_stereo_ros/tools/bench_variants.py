@@ -9,7 +9,7 @@ A variant is written as tokens joined by ``+``:
 - ``itN``: N GRU updates instead of the config's ``valid_iters``;
 - ``dsX``: run the network on the images resized by X (outputs at input size);
 - ``cl`` / ``nocl``: force channels-last memory for the (de)convolutions on or off
-  (the estimator's auto setting uses it for bf16 on the CPU);
+  (the estimator's auto setting uses it on the CPU);
 - ``fuse`` / ``nofuse``: force the fused oneDNN graphs of the 2-D convolution stacks
   on or off (auto: on for bf16 on the CPU);
 - ``compile``: ``torch.compile`` of the network (inductor; may be unavailable), with

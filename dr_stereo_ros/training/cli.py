@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--train-iters', type=int, default=None)
     p.add_argument('--precision', choices=('bf16', 'fp32'), default='bf16')
     p.add_argument('--channels-last', action=argparse.BooleanOptionalAction, default=None,
-                   help='channels-last convolution weights (default: on for bf16 on the CPU)')
+                   help='channels-last convolution weights (default: on on the CPU)')
     p.add_argument('--max-disparity', type=int, default=TrainConfig.max_disparity)
     p.add_argument('--checkpoint-minutes', type=float, default=TrainConfig.checkpoint_minutes)
     p.add_argument('--validate-every', type=int, default=TrainConfig.validate_every)
