@@ -58,6 +58,9 @@ def test_gating():
     assert out[0] == 1.0 and out[2] == np.inf
     assert np.isnan(out[1]) and np.isnan(out[3])
     np.testing.assert_array_equal(gate_by_uncertainty(depth[:3], unc[:3], 1.0), depth[:3])
+    # A pixel exactly at the threshold is kept (<=), as the gating table counts it.
+    at = gate_by_uncertainty(depth[:2], np.array([0.5, 0.5000001], np.float32), 0.5)
+    assert at[0] == 1.0 and np.isnan(at[1])
 
 
 def test_points_geometry():

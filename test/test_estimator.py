@@ -1,7 +1,7 @@
 """StereoEstimator: input handling, sizes, errors and downscaling."""
 
 from dr_stereo_ros.inference import StereoEstimator
-from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model import DRStereo, DRStereoConfig, DRStereoOutput
 from dr_stereo_ros.model.checkpoint import save_checkpoint
 import numpy as np
 import pytest
@@ -48,6 +48,53 @@ def test_downscaled_inference_returns_input_resolution(estimator):
     finally:
         estimator.downscale = 1.0
     assert result.disparity.shape == (96, 128)
+
+
+class _ColumnModel(torch.nn.Module):
+    """Stub network: disparity = column index + 10, uncertainty = row index / 100."""
+
+    def __init__(self):
+        super().__init__()
+        self.inputs = []
+
+    def forward(self, left, right, iters=None):
+        self.inputs.append(left.clone())
+        b, _, h, w = left.shape
+        disp = torch.arange(w, dtype=torch.float32).expand(b, 1, h, w) + 10.0
+        unc = (torch.arange(h, dtype=torch.float32) / 100.0).view(1, 1, h, 1).expand(b, 1, h, w)
+        return DRStereoOutput(disparity=disp, uncertainty=unc)
+
+
+def test_padding_is_edge_replicated_and_cropped_away():
+    estimator = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='fp32')
+    estimator.model = _ColumnModel()
+    left = _image(37, 45)
+    result = estimator.estimate(left, left)
+    seen = estimator.model.inputs[0]
+    assert tuple(seen.shape) == (1, 3, 64, 64)  # padded right/bottom to multiples of 32
+    torch.testing.assert_close(seen[..., :37, :45], torch.from_numpy(
+        left.astype(np.float32)).permute(2, 0, 1)[None])
+    torch.testing.assert_close(seen[..., 40, :45], seen[..., 36, :45])  # bottom rows repeat
+    torch.testing.assert_close(seen[..., :37, 60], seen[..., :37, 44])  # right columns too
+    np.testing.assert_allclose(result.disparity, np.arange(45) + 10.0 + np.zeros((37, 1)))
+    np.testing.assert_allclose(result.uncertainty, np.arange(37)[:, None] / 100.0
+                               + np.zeros((1, 45)), atol=1e-6)
+
+
+def test_downscaled_disparity_is_rescaled_to_input_pixels():
+    """At downscale 0.5 the network sees half-size images; its disparity doubles."""
+    estimator = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='fp32',
+                                downscale=0.5)
+    estimator.model = _ColumnModel()
+    result = estimator.estimate(_image(64, 128), _image(64, 128, seed=1))
+    assert tuple(estimator.model.inputs[0].shape) == (1, 3, 32, 64)
+    assert result.disparity.shape == (64, 128)
+    # Column c of the 64-wide run is disparity c + 10 there, 2 * (c + 10) here; the
+    # bilinear resize puts input column x at run column (x + 0.5) / 2 - 0.5.
+    x = np.arange(128)
+    expected = 2.0 * (np.clip((x + 0.5) / 2.0 - 0.5, 0, 63) + 10.0)
+    np.testing.assert_allclose(result.disparity[10], expected, atol=1e-4)
+    np.testing.assert_allclose(result.disparity[0], result.disparity[63])
 
 
 @pytest.mark.parametrize('left,right,match', [

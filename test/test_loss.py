@@ -89,3 +89,37 @@ def test_dr_loss_requires_training_output():
     out = DRStereoOutput(disparity=pred, uncertainty=pred)
     with pytest.raises(ValueError, match='training-mode'):
         dr_loss(out, pred, pred.bool())
+
+
+def test_dr_loss_ignores_non_finite_ground_truth_like_an_invalid_pixel():
+    """A NaN or inf GT at a 'valid' pixel gives the loss of that pixel marked invalid."""
+    pred = _map(10.0, 3.0)
+    unc = _map(0.2, 0.7)
+
+    def parts_for(gt, valid):
+        out = DRStereoOutput(disparity=pred, uncertainty=unc, disparity_init=pred,
+                             disparity_udr=pred, disparity_iterations=[pred],
+                             uncertainty_iterations=[unc])
+        return dr_loss(out, gt, valid)
+
+    reference = parts_for(_map(9.0, 0.0), _map(1, 0).bool())
+    for bad in (math.nan, math.inf):
+        parts = parts_for(_map(9.0, bad), _map(1, 1).bool())
+        for key in ('total', 'init', 'udr', 'udc', 'uec', 'epe'):
+            assert math.isfinite(float(parts[key])), key
+            assert float(parts[key]) == pytest.approx(float(reference[key]), rel=1e-6), key
+
+
+def test_uncertainty_loss_does_not_reach_the_disparity():
+    """U_gt is a label: the UEC loss trains the uncertainty, never the disparity."""
+    gt = _map(10.0, 2.0)
+    disp = _map(9.0, 5.0).requires_grad_()
+    unc = _map(0.3, 0.6).requires_grad_()
+    target = uncertainty_target(disp, gt)
+    assert not target.requires_grad
+    out = DRStereoOutput(disparity=disp, uncertainty=unc, disparity_init=disp.detach(),
+                         disparity_udr=disp.detach(), disparity_iterations=[disp],
+                         uncertainty_iterations=[unc])
+    dr_loss(out, gt, _map(1, 1).bool())['uec'].backward()
+    assert disp.grad is None
+    assert unc.grad is not None and float(unc.grad.abs().sum()) > 0

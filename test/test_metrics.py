@@ -128,3 +128,26 @@ def test_random_uncertainty_auc_is_close_to_the_error_rate():
     assert auc == pytest.approx(is_error.mean(), abs=0.01)
     oracle = metrics.sparsification_auc(is_error, is_error.astype(float), steps=20)
     assert oracle < 0.5 * auc
+
+
+def test_nan_uncertainty_ranks_first_and_counts_as_the_worst_pue():
+    # NaN is removed first: with it on the error pixel, the curve drops to 0 at once.
+    _, rates = metrics.sparsification_curve([True, False], [np.nan, 0.9], 2)
+    np.testing.assert_allclose(rates, [0.5, 0.0])
+    _, rates = metrics.sparsification_curve([False, True], [np.nan, 0.9], 2)
+    np.testing.assert_allclose(rates, [0.5, 1.0])
+    pred = np.array([[1.0, 5.0]])
+    gt = np.array([[1.0, 1.0]])
+    scores = metrics.uncertainty_metrics(pred, gt, np.array([[0.0, np.nan]]), steps=2)
+    u_gt_exact = 1.0 / (1.0 + math.exp(3.0))  # error 0: sigmoid(-3)
+    assert scores['pue'] == pytest.approx((u_gt_exact + 1.0) / 2)
+    assert scores['auc'] == pytest.approx(0.25)  # [0.5, 0.0]: the NaN pixel is the error
+
+
+def test_sparsification_curve_refuses_bad_input():
+    with pytest.raises(ValueError, match='non-empty'):
+        metrics.sparsification_curve([], [], 2)
+    with pytest.raises(ValueError, match='non-empty'):
+        metrics.sparsification_curve([True, False], [0.1], 2)
+    with pytest.raises(ValueError, match='steps must be >= 1'):
+        metrics.sparsification_curve([True], [0.1], 0)

@@ -1,0 +1,41 @@
+"""Loading the estimator a ModelSettings names (processing.loading)."""
+
+from pathlib import Path
+
+import pytest
+
+from dr_stereo_ros.inference import estimator as estimator_module, StereoEstimator
+from dr_stereo_ros.processing import loading
+from dr_stereo_ros.processing.settings import ModelSettings, ProcessingSettings
+
+
+def test_empty_checkpoint_loads_the_bundled_weights_with_the_settings():
+    warnings = []
+    estimator = loading.create_estimator(
+        ModelSettings(device='cpu', precision='fp32'),
+        ProcessingSettings(iterations=2, downscale=0.5), warn=warnings.append)
+    assert estimator.checkpoint == estimator_module.BUNDLED_WEIGHTS
+    assert (estimator.iterations, estimator.downscale, estimator.precision) == (2, 0.5, 'fp32')
+    assert warnings == []
+
+
+def test_missing_bundled_weights_fall_back_to_a_random_lite_network_loudly(monkeypatch,
+                                                                           tmp_path):
+    missing = tmp_path / 'dr_stereo_lite.pt'
+    monkeypatch.setattr(estimator_module, 'BUNDLED_WEIGHTS', missing)
+    monkeypatch.setattr(loading, 'BUNDLED_WEIGHTS', missing)
+    warnings = []
+    estimator = loading.create_estimator(ModelSettings(device='cpu', precision='fp32'),
+                                         warn=warnings.append)
+    assert estimator.checkpoint is None
+    assert estimator.config.hidden_dims == (64, 64, 64)  # the lite architecture
+    assert len(warnings) == 1
+    assert 'RANDOMLY INITIALISED' in warnings[0] and str(missing) in warnings[0]
+    with pytest.raises(FileNotFoundError, match='bundled weights .* are missing'):
+        StereoEstimator.from_pretrained()
+
+
+def test_a_named_checkpoint_must_exist(tmp_path):
+    path = Path(tmp_path / 'nope.pt')
+    with pytest.raises(FileNotFoundError, match="checkpoint '.*nope.pt' does not exist"):
+        loading.create_estimator(ModelSettings(checkpoint=str(path), device='cpu'))
