@@ -2,9 +2,8 @@
 
 import math
 
-import pytest
-
 from dr_stereo_ros.processing.counters import ReasonCounter, WindowStats
+import pytest
 
 
 def test_reason_counter_throttles_per_reason_and_reports_what_it_suppressed():

@@ -2,11 +2,10 @@
 
 from pathlib import Path
 
-import pytest
-
 from dr_stereo_ros.inference import estimator as estimator_module, StereoEstimator
 from dr_stereo_ros.processing import loading
 from dr_stereo_ros.processing.settings import ModelSettings, ProcessingSettings
+import pytest
 
 
 def test_empty_checkpoint_loads_the_bundled_weights_with_the_settings():

@@ -1,11 +1,10 @@
 """The decoded pair -> uint8 network images conversion (processing.network_input)."""
 
-import numpy as np
-import pytest
-
 from dr_stereo_ros.processing.errors import InputError, Reason
 from dr_stereo_ros.processing.image_codec import DecodedImage
 from dr_stereo_ros.processing.network_input import network_pair
+import numpy as np
+import pytest
 
 RNG = np.random.default_rng(7)
 
