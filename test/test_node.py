@@ -321,12 +321,13 @@ def test_missing_camera_info_and_time_jump(ros):
     before = node.bad_input_counts()[missing]
     stamp, good = next_stamp(), next_stamp()
     harness.publish(stamp, infos=None)
-    harness.publish(good, infos=None)  # a newer pair releases the infoless one
-    harness.wait_for([Output.UNCERTAINTY], stamp)
-    assert node.bad_input_counts()[missing] == before + 1
     li, ri = motorcycle_infos(CLASSES, H, W, good)
     harness.pubs['left_info'].publish(li)
     harness.pubs['right_info'].publish(ri)
+    # Later infos on both topics: those of `stamp` are lost, and its pair goes out.
+    harness.wait_for([Output.UNCERTAINTY], stamp)
+    assert node.bad_input_counts()[missing] == before + 1
+    harness.publish(good, infos=None)  # its infos came first
     harness.wait_for([Output.DISPARITY, Output.DEPTH], good)
     assert not harness.has(Output.DEPTH, stamp)
     assert not harness.has(Output.DISPARITY, stamp)

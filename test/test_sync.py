@@ -68,14 +68,48 @@ def test_approximate_sync_chooses_nearest_partner():
     assert out.right == ('right_image', 102)
 
 
-def test_missing_infos_emit_when_a_newer_pair_exists():
-    """A pair without infos is emitted infoless once the next pair is there."""
-    sync = StereoSynchronizer()
+def test_dead_infos_hold_pairs_until_the_image_queue_is_full():
+    """Without any CameraInfo, pairs wait queue_size frames, then come out infoless."""
+    sync = StereoSynchronizer(SyncSettings(queue_size=3))
     assert frame(sync, 10, infos=False) == []
-    (old,) = frame(sync, 20, infos=False)
+    assert frame(sync, 20, infos=False) == []
+    (old,) = frame(sync, 30, infos=False)
     assert old.stamp_ns == 10 * MS and not old.complete
     assert old.left_info is None and old.right_info is None
-    (new,) = feed(sync, Slot.LEFT_INFO, 20) + feed(sync, Slot.RIGHT_INFO, 20)
+    (old,) = frame(sync, 40, infos=False)
+    assert old.stamp_ns == 20 * MS
+    out = feed(sync, Slot.LEFT_INFO, 30) + feed(sync, Slot.RIGHT_INFO, 30)
+    assert [s.stamp_ns for s in out] == [30 * MS] and out[0].complete
+    assert sync.stats.incomplete_sets == 2 and sync.stats.sets == 3
+    assert sync.stats.dropped_images == 0
+
+
+@pytest.mark.parametrize('settings', [SyncSettings(),
+                                      SyncSettings(approximate=True, tolerance_seconds=0.005),
+                                      SyncSettings(approximate=True)])
+def test_infos_lagging_by_two_frames_still_pair(settings):
+    """CameraInfos that arrive two frames after their images are not lost."""
+    sync = StereoSynchronizer(settings)
+    out = []
+    for t in range(0, 100, 10):
+        out += feed(sync, Slot.LEFT_IMAGE, t) + feed(sync, Slot.RIGHT_IMAGE, t)
+        if t >= 20:
+            out += feed(sync, Slot.LEFT_INFO, t - 20) + feed(sync, Slot.RIGHT_INFO, t - 20)
+    out += sync.flush()
+    complete = [s.stamp_ns // MS for s in out if s.complete]
+    assert complete[:7] == [0, 10, 20, 30, 40, 50, 60]
+    assert all((s.left_info[1], s.right_info[1]) == (s.left[1], s.right[1])
+               for s in out if s.complete)
+
+
+def test_a_lost_info_releases_its_pair_once_a_later_info_is_there():
+    """Infos of one topic arrive in order: a later one means the missing one is lost."""
+    sync = StereoSynchronizer()
+    assert frame(sync, 10, infos=False) == []
+    assert feed(sync, Slot.LEFT_INFO, 20) == []     # the right info may still come
+    (old,) = feed(sync, Slot.RIGHT_INFO, 20)        # now neither can
+    assert old.stamp_ns == 10 * MS and not old.complete
+    (new,) = frame(sync, 20, infos=False)
     assert new.complete and new.stamp_ns == 20 * MS
     assert sync.stats.incomplete_sets == 1 and sync.stats.sets == 2
 

@@ -21,12 +21,14 @@ replay share it. The modes follow stereo_image_proc's disparity node:
   side before a set comes out; equal stamps do not wait.
 
 A set is emitted as soon as both images and both CameraInfos are there (without
-a bound: as soon as those choices are final). An image
-pair whose infos have not arrived is held until a newer image pair exists; it is
-then emitted without them (``SyncedSet.left_info`` / ``right_info`` None), so a
-dead camera_info stream costs disparity and depth (the processor still gives
-uncertainty), not the images. Older images that never find
-a partner are dropped and counted. A stamp older than the previous one on the
+a bound: as soon as those choices are final). An image pair whose infos have not
+arrived waits for them, as message_filters would, so CameraInfos that lag their
+images by a frame or more still pair. It is emitted without them
+(``SyncedSet.left_info`` / ``right_info`` None) once they cannot come any more (a
+later info of that side is already queued: each topic arrives in order) or once
+an image queue is full, so that a dead camera_info stream costs disparity and
+depth (the processor still gives uncertainty, ``queue_size`` frames late), not the
+images. Older images that never find a partner are dropped and counted. A stamp older than the previous one on the
 same input (a looping bag, a restarted driver) resets the synchroniser.
 """
 
@@ -331,7 +333,8 @@ class StereoSynchronizer:
                 rii = self._info(Slot.RIGHT_INFO, right_stamp)
                 ready = lii is not None and rii is not None
             complete = lii is not None and rii is not None
-            if not (ready or len(pairs) > 1 or final):
+            if not (ready or final or self._give_up_on_infos(
+                    ((Slot.LEFT_INFO, lii, left_stamp), (Slot.RIGHT_INFO, rii, right_stamp)))):
                 return sets
             left_info = self._take_info(Slot.LEFT_INFO, lii, left_stamp)
             right_info = self._take_info(Slot.RIGHT_INFO, rii, right_stamp)
@@ -342,6 +345,26 @@ class StereoSynchronizer:
             self.stats.sets += 1
             self.stats.incomplete_sets += 0 if complete else 1
             sets.append(SyncedSet(left, right, left_info, right_info, left_stamp))
+
+    def _give_up_on_infos(self, infos: Tuple[Tuple[Slot, Optional[int], int], ...]) -> bool:
+        """
+        Return whether the oldest pair should go out without its missing infos.
+
+        ``infos`` holds (info slot, queued index or None, image stamp) per side. True
+        when an image queue is full (waiting longer would drop the pair) or when every
+        missing info's queue already holds a stamp past the image's (plus the
+        tolerance): messages of one topic arrive in order, so that info was lost.
+        Without a bound the settled choices of :meth:`_nearest_info` already say so.
+        """
+        if any(len(self._queues[slot]) >= self._settings.capacity for slot in _IMAGES):
+            return True
+        if self._settings.unbounded:
+            return False
+        tol = self._settings.tolerance_ns
+        missing = [(slot, stamp) for slot, index, stamp in infos if index is None]
+        return bool(missing) and all(
+            self._queues[slot] and self._queues[slot][-1][0] > stamp + tol
+            for slot, stamp in missing)
 
     def _take_image(self, slot: Slot, index: int) -> None:
         """Remove image ``index`` and the older ones (which can no longer pair)."""
