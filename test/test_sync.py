@@ -88,7 +88,7 @@ def test_dead_infos_hold_pairs_until_the_image_queue_is_full():
                                       SyncSettings(approximate=True, tolerance_seconds=0.005),
                                       SyncSettings(approximate=True)])
 def test_infos_lagging_by_two_frames_still_pair(settings):
-    """CameraInfos that arrive two frames after their images are not lost."""
+    """Infos that arrive two frames after their images are not lost."""
     sync = StereoSynchronizer(settings)
     out = []
     for t in range(0, 100, 10):

@@ -28,8 +28,9 @@ images by a frame or more still pair. It is emitted without them
 later info of that side is already queued: each topic arrives in order) or once
 an image queue is full, so that a dead camera_info stream costs disparity and
 depth (the processor still gives uncertainty, ``queue_size`` frames late), not the
-images. Older images that never find a partner are dropped and counted. A stamp older than the previous one on the
-same input (a looping bag, a restarted driver) resets the synchroniser.
+images. Older images that never find a partner are dropped and counted. A stamp
+older than the previous one on the same input (a looping bag, a restarted driver)
+resets the synchroniser.
 """
 
 from __future__ import annotations
