@@ -403,6 +403,22 @@ def test_drops_counted_when_inputs_outpace_inference(ros):
         assert math.isfinite(float(values[key])), key
 
 
+def test_compressed_topics_follow_the_image_remaps(ros):
+    """As with image_transport, remapping an image topic moves its /compressed topic."""
+    context = ros[0]
+    node = DrStereoNode(context=context, namespace='remapped', cli_args=[
+        '--ros-args', '-r', 'left/image_rect:=/cam/left/image_rect',
+        '-r', 'right/camera_info:=/cam/right/camera_info'], parameter_overrides=[
+        Parameter('device', value='cpu'), Parameter('image_transport', value='compressed')])
+    try:
+        topics = sorted(sub.topic_name for sub in node.subscriptions)
+        assert topics == ['/cam/left/image_rect/compressed', '/cam/right/camera_info',
+                          '/remapped/left/camera_info',
+                          '/remapped/right/image_rect/compressed']
+    finally:
+        node.destroy_node()
+
+
 def test_compressed_transport_and_lazy_outputs(ros):
     """With image_transport compressed, png/jpeg pairs work; no subscriber, no work."""
     context, executor, _, _ = ros

@@ -121,7 +121,13 @@ class DrStereoNode(Node):
 
     # --- wiring -------------------------------------------------------------
     def _input_topic(self, slot: Slot) -> str:
-        topic = INPUT_TOPICS[slot]
+        """
+        Return the resolved topic of input ``slot``.
+
+        As image_transport does, the compressed topic is the remapped image topic
+        plus ``/compressed``: ``-r left/image_rect:=/cam/left/image_rect`` moves it too.
+        """
+        topic = self.resolve_topic_name(INPUT_TOPICS[slot])
         if slot in (Slot.LEFT_IMAGE, Slot.RIGHT_IMAGE) and \
                 self._config.image_transport == 'compressed':
             topic += '/compressed'
@@ -295,7 +301,7 @@ class DrStereoNode(Node):
         sync_stats = self.sync_stats
         bad = self._bad_input.counts()
         bad_total = sum(bad.values())
-        values = {f'input_rate_hz.{self._input_topic(s)}': f'{w.rate(now):.2f}'
+        values = {f'input_rate_hz.{INPUT_TOPICS[s]}': f'{w.rate(now):.2f}'
                   for s, w in self._input_rates.items()}
         values.update({
             'synced_rate_hz': f'{self._set_rate.rate(now):.2f}',
