@@ -17,7 +17,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
-from dr_stereo_ros.processing.errors import Reason
+from dr_stereo_ros.processing.errors import PROCESSING_ERROR, Reason
 from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
 from dr_stereo_ros.processing.processor import Output
 from dr_stereo_ros.ros.messages import rclpy_message_classes
@@ -401,6 +401,23 @@ def test_drops_counted_when_inputs_outpace_inference(ros):
     assert int(values['bad_input.size_mismatch']) == node.bad_input_counts()['size_mismatch']
     for key in ('input_rate_hz.left/image_rect', 'output_rate_hz', 'latency_ms.mean'):
         assert math.isfinite(float(values[key])), key
+
+
+def test_worker_errors_after_shutdown_are_not_counted():
+    """A set that fails because Ctrl-C ended the context is not a processing error."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = DrStereoNode(context=context, namespace='ending',
+                        parameter_overrides=[Parameter('device', value='cpu')])
+    try:
+        node._on_worker_error(RuntimeError('publish failed'))
+        assert node.bad_input_counts()[PROCESSING_ERROR] == 1  # while running: counted
+        rclpy.shutdown(context=context)
+        node._on_worker_error(RuntimeError('context is invalid'))
+        assert node.bad_input_counts()[PROCESSING_ERROR] == 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def test_compressed_topics_follow_the_image_remaps(ros):

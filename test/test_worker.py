@@ -57,3 +57,20 @@ def test_errors_do_not_kill_the_thread():
         assert seen == ['good'] and [str(e) for e in errors] == ['boom']
     finally:
         worker.stop()
+
+
+def test_stop_says_whether_the_thread_ended():
+    """stop() joins an idle worker; a handler still busy after the timeout is reported."""
+    assert LatestWorker(lambda item: None, on_error=lambda exc: None).stop(5) is True
+    gate, started = threading.Event(), threading.Event()
+
+    def handler(item):
+        started.set()
+        gate.wait(5)
+
+    worker = LatestWorker(handler, on_error=lambda exc: None)
+    worker.submit('slow')
+    assert started.wait(5)
+    assert worker.stop(0.05) is False
+    gate.set()
+    assert worker.stop(5) is True

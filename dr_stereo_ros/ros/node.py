@@ -48,6 +48,8 @@ OUTPUT_TYPES = {
 INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
                 Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
 LOG_THROTTLE_SECONDS = 5.0
+#: How long destroy_node waits for the estimate in progress.
+WORKER_STOP_SECONDS = 10.0
 STATS_WINDOW_SECONDS = 5.0
 
 
@@ -244,6 +246,8 @@ class DrStereoNode(Node):
             self._counts['processed'] += 1
 
     def _on_worker_error(self, exc: Exception) -> None:
+        if not self.context.ok():
+            return  # shutting down: publishing into a finished context fails, harmlessly
         self._report(PROCESSING_ERROR, f'unexpected {type(exc).__name__}: {exc}')
 
     def _report(self, reason: str, message: str) -> None:
@@ -342,7 +346,10 @@ class DrStereoNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the worker, then destroy the node."""
-        self._worker.stop()
+        if not self._worker.stop(WORKER_STOP_SECONDS):
+            self.get_logger().warning(
+                f'the inference worker was still busy {WORKER_STOP_SECONDS:g} s after '
+                'the stop request; destroying the node without waiting for it')
         super().destroy_node()
 
 
@@ -362,14 +369,15 @@ def main(args: Any = None) -> int:
     executor = SingleThreadedExecutor()
     node = None
     try:
-        node = DrStereoNode()
+        try:
+            node = DrStereoNode()
+        except (ValueError, FileNotFoundError, ParameterException) as exc:
+            rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
+            return 1
         executor.add_node(node)
-        executor.spin()
+        executor.spin()  # an unexpected error here ends the process with its traceback
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, FileNotFoundError, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
-        return 1
     finally:
         if node is not None:
             node.destroy_node()

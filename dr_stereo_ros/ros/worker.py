@@ -48,13 +48,20 @@ class LatestWorker:
         with self._cond:
             return self._pending is _NOTHING and not self._busy
 
-    def stop(self, timeout: float = 10.0) -> None:
-        """Stop after the current item (a waiting one is discarded) and join."""
+    def stop(self, timeout: float = 10.0) -> bool:
+        """
+        Stop after the current item (a waiting one is discarded) and join.
+
+        :return: True when the thread has ended, False when the current item was
+            still running after ``timeout`` seconds (the daemon thread then ends with
+            the process).
+        """
         with self._cond:
             self._stopping = True
             self._pending = _NOTHING
             self._cond.notify()
         self._thread.join(timeout)
+        return not self._thread.is_alive()
 
     def _run(self) -> None:
         while True:
