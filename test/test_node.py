@@ -412,6 +412,12 @@ def test_worker_errors_after_shutdown_are_not_counted():
     try:
         node._on_worker_error(RuntimeError('publish failed'))
         assert node.bad_input_counts()[PROCESSING_ERROR] == 1  # while running: counted
+        (status,) = node.diagnostics().status  # every set of the period failed
+        assert status.level == DiagnosticStatus.ERROR
+        assert status.message == '1 processing errors and no set processed'
+        (status,) = node.diagnostics().status  # a new period without events
+        if BUNDLED_WEIGHTS.is_file():
+            assert status.level == DiagnosticStatus.OK and status.message == 'ok'
         rclpy.shutdown(context=context)
         node._on_worker_error(RuntimeError('context is invalid'))
         assert node.bad_input_counts()[PROCESSING_ERROR] == 1

@@ -39,6 +39,7 @@ from ..processing import (build_output_messages, create_estimator, InputError, O
                           settings_from_parameters, Slot, StereoProcessor,
                           StereoSynchronizer, SyncedSet, SyncStats, WindowStats)
 from ..processing.errors import PROCESSING_ERROR
+from ..processing.health import assess, HealthSnapshot, Level
 from ..processing.parameters import NODE_NAME
 
 OUTPUT_TYPES = {
@@ -48,6 +49,8 @@ OUTPUT_TYPES = {
 INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
                 Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
 LOG_THROTTLE_SECONDS = 5.0
+_DIAGNOSTIC_LEVELS = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
+                      Level.ERROR: DiagnosticStatus.ERROR}
 #: How long destroy_node waits for the estimate in progress.
 WORKER_STOP_SECONDS = 10.0
 STATS_WINDOW_SECONDS = 5.0
@@ -100,7 +103,8 @@ class DrStereoNode(Node):
         self._counts = {'sets': 0, 'submitted': 0, 'dropped': 0, 'processed': 0,
                         'rejected': 0, 'no_subscribers': 0}
         self._last_bad_total = 0
-        self._last_dropped = 0
+        self._last_errors = 0
+        self._last_processed = 0
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
         self._publishers_by_output = {
@@ -255,7 +259,10 @@ class DrStereoNode(Node):
         if suppressed is None:
             return
         more = f' (+{suppressed} more since the last report)' if suppressed else ''
-        self.get_logger().warning(f'bad input [{reason}]: {message}{more}')
+        if reason == PROCESSING_ERROR:
+            self.get_logger().error(f'processing failed [{reason}]: {message}{more}')
+        else:
+            self.get_logger().warning(f'bad input [{reason}]: {message}{more}')
 
     def bad_input_counts(self) -> Dict[str, int]:
         """Return the bad-input counters per reason."""
@@ -327,16 +334,20 @@ class DrStereoNode(Node):
             'iterations': str(self._estimator.iterations),
             'downscale': f'{self._estimator.downscale:g}',
         })
-        problems = []
-        if self._estimator.checkpoint is None:
-            problems.append('random weights')
-        if bad_total > self._last_bad_total:
-            problems.append(f'{bad_total - self._last_bad_total} bad inputs')
-        if counts['dropped'] > self._last_dropped:
-            problems.append(f'{counts["dropped"] - self._last_dropped} sets dropped')
-        self._last_bad_total, self._last_dropped = bad_total, counts['dropped']
+        errors = bad.get(PROCESSING_ERROR, 0)
+        level, problems = assess(HealthSnapshot(
+            random_weights=self._estimator.checkpoint is None,
+            bad_inputs=(bad_total - errors) - (self._last_bad_total - self._last_errors),
+            processing_errors=errors - self._last_errors,
+            processed=counts['processed'] - self._last_processed,
+            subscribed=any(self.output_subscribers().values()),
+            silent_inputs=[INPUT_TOPICS[s] for s, w in self._input_rates.items()
+                           if w.rate(now) == 0.0],
+            window_seconds=STATS_WINDOW_SECONDS))
+        self._last_bad_total, self._last_errors = bad_total, errors
+        self._last_processed = counts['processed']
         status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            level=_DIAGNOSTIC_LEVELS[level],
             name=f'{self.get_fully_qualified_name()}: stereo depth',
             message='; '.join(problems) or 'ok', hardware_id=str(self._estimator.device),
             values=[KeyValue(key=k, value=v) for k, v in values.items()])
