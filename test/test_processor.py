@@ -101,6 +101,13 @@ def test_messages_fields_headers_and_serialisation():
     info = msgs[Output.DEPTH_INFO]
     np.testing.assert_array_equal(info.p, stereo_set()[2].p)
     assert (info.width, info.height) == (W, H)
+    filtered_info = msgs[Output.DEPTH_FILTERED_INFO]  # each depth image has its own
+    np.testing.assert_array_equal(filtered_info.p, info.p)
+    assert filtered_info.header == info.header
+    # Each depth image's calibration is the sibling camera_info of its topic (REP 118).
+    for image, calibration in ((Output.DEPTH, Output.DEPTH_INFO),
+                               (Output.DEPTH_FILTERED, Output.DEPTH_FILTERED_INFO)):
+        assert calibration.value == image.value.rsplit('/', 1)[0] + '/camera_info'
 
 
 def test_point_cloud_matches_gated_depth():
@@ -157,7 +164,7 @@ def test_bad_calibration_keeps_uncertainty_skips_disparity_and_depth(infos, reas
     assert [issue.reason for issue in result.issues] == [reason]
     assert result.skipped == {out: reason for out in
                               (Output.DISPARITY, Output.DEPTH, Output.DEPTH_INFO,
-                               Output.DEPTH_FILTERED)}
+                               Output.DEPTH_FILTERED, Output.DEPTH_FILTERED_INFO)}
     assert result.outputs == {Output.UNCERTAINTY}
     assert result.disparity is None
     msgs = build_output_messages(result, CLASSES)

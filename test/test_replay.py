@@ -28,7 +28,8 @@ STAMP0 = 1_000 * 1_000_000_000
 PERIOD = 100_000_000
 TYPESTORE = jazzy_typestore()
 CLASSES = MessageClasses.from_typestore(TYPESTORE)
-OUTPUTS = ('disparity', 'uncertainty', 'depth', 'depth/camera_info', 'depth_filtered')
+OUTPUTS = ('disparity', 'uncertainty', 'depth/image_rect', 'depth/camera_info',
+           'depth_filtered/image_rect', 'depth_filtered/camera_info')
 
 
 @pytest.fixture(scope='module')
@@ -150,7 +151,7 @@ def test_replay_writes_every_output_with_input_stamps(tmp_path, estimator, stora
     for topic, items in msgs.items():
         assert [t for t, _ in items] == log_times, topic
         assert [stamp_of(m) for _, m in items] == [STAMP0 + i * PERIOD for i in range(3)]
-    depth = decode_image(msgs['/cam/depth'][0][1]).pixels
+    depth = decode_image(msgs['/cam/depth/image_rect'][0][1]).pixels
     assert depth.shape == (H, W)
     assert next((tmp_path / 'out').glob('*.mcap' if storage == 'mcap' else '*.db3'))
     names = sorted(p.name for p in (tmp_path / 'previews').iterdir())

@@ -49,12 +49,14 @@ class Collector:
         qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
         self.cond = threading.Condition()
         self.frames = {'disparity': {}, 'uncertainty': {}, 'depth': {}}
+        self.topics = {'disparity': 'disparity', 'uncertainty': 'uncertainty',
+                       'depth': 'depth/image_rect'}
         self.subs = [
             node.create_subscription(DisparityImage, f'{NAMESPACE}/disparity',
                                      lambda m: self._store('disparity', m.image), qos),
             node.create_subscription(Image, f'{NAMESPACE}/uncertainty',
                                      lambda m: self._store('uncertainty', m), qos),
-            node.create_subscription(Image, f'{NAMESPACE}/depth',
+            node.create_subscription(Image, f'{NAMESPACE}/depth/image_rect',
                                      lambda m: self._store('depth', m), qos)]
 
     def _store(self, name, image):
@@ -130,8 +132,8 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
     spinner.start()
     try:
         deadline = time.monotonic() + TIMEOUT
-        while not all(harness.count_publishers(f'{NAMESPACE}/{name}')
-                      for name in collector.frames):
+        while not all(harness.count_publishers(f'{NAMESPACE}/{topic}')
+                      for topic in collector.topics.values()):
             assert node_proc.poll() is None, ''.join(node_log)
             assert time.monotonic() < deadline, 'node did not come up:\n' + ''.join(node_log)
             time.sleep(0.05)

@@ -156,6 +156,8 @@ def build_output_messages(result: ProcessingResult, classes: MessageClasses,
         Output.DEPTH_INFO: lambda: camera_info_message(classes, header, result.left_info),
         Output.DEPTH_FILTERED: lambda: image_message(classes, header, result.depth_filtered,
                                                      '32FC1'),
+        Output.DEPTH_FILTERED_INFO: lambda: camera_info_message(classes, header,
+                                                                result.left_info),
         Output.POINTS: lambda: point_cloud_message(classes, header, result.points,
                                                    result.colors),
     }

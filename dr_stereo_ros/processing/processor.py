@@ -26,25 +26,33 @@ from .settings import ProcessingSettings
 
 
 class Output(str, enum.Enum):
-    """The outputs; values are the node's (relative) topic names."""
+    """
+    The outputs; values are the node's (relative) topic names.
+
+    Each depth image sits beside its CameraInfo, as a camera driver's image and
+    ``camera_info`` do (REP 118; image_transport and depth_image_proc find the
+    calibration as the image topic's sibling ``camera_info``).
+    """
 
     DISPARITY = 'disparity'
     UNCERTAINTY = 'uncertainty'
-    DEPTH = 'depth'
+    DEPTH = 'depth/image_rect'
     DEPTH_INFO = 'depth/camera_info'
-    DEPTH_FILTERED = 'depth_filtered'
+    DEPTH_FILTERED = 'depth_filtered/image_rect'
+    DEPTH_FILTERED_INFO = 'depth_filtered/camera_info'
     POINTS = 'points2'
 
 
 ALL_OUTPUTS: FrozenSet[Output] = frozenset(Output)
+#: The CameraInfo outputs (the left camera's, restamped): no network needed.
+INFO_OUTPUTS: FrozenSet[Output] = frozenset({Output.DEPTH_INFO, Output.DEPTH_FILTERED_INFO})
 #: Outputs that need the network to run.
-NETWORK_OUTPUTS: FrozenSet[Output] = ALL_OUTPUTS - {Output.DEPTH_INFO}
+NETWORK_OUTPUTS: FrozenSet[Output] = ALL_OUTPUTS - INFO_OUTPUTS
 #: Outputs that need a valid calibration. A DisparityImage without f and T (and with
 #: an unknown principal offset) would be read as depth 0 m, so disparity needs one too;
 #: stereo_image_proc likewise publishes nothing without both CameraInfos.
 CALIBRATED_OUTPUTS: FrozenSet[Output] = frozenset(
-    {Output.DISPARITY, Output.DEPTH, Output.DEPTH_INFO, Output.DEPTH_FILTERED,
-     Output.POINTS})
+    {Output.DISPARITY, Output.DEPTH, Output.DEPTH_FILTERED, Output.POINTS} | INFO_OUTPUTS)
 
 
 @dataclass(frozen=True)
@@ -132,12 +140,14 @@ class ProcessingResult:
     @property
     def outputs(self) -> FrozenSet[Output]:
         """Return the outputs this result holds."""
+        info = self.left_info is not None and self.calibration is not None
         present = {
             Output.DISPARITY: self.disparity is not None,
             Output.UNCERTAINTY: self.uncertainty is not None,
             Output.DEPTH: self.depth is not None,
-            Output.DEPTH_INFO: self.left_info is not None and self.calibration is not None,
+            Output.DEPTH_INFO: info and Output.DEPTH_INFO in self.requested,
             Output.DEPTH_FILTERED: self.depth_filtered is not None,
+            Output.DEPTH_FILTERED_INFO: info and Output.DEPTH_FILTERED_INFO in self.requested,
             Output.POINTS: self.points is not None,
         }
         return frozenset(out for out, ok in present.items() if ok)
@@ -227,7 +237,7 @@ class StereoProcessor:
         largest = max(abs(max_raw - offset), abs(offset))
         values: Dict[str, Any] = {
             'header': header, 'image_size': (height, width), 'requested': wanted,
-            'left_info': left_info if Output.DEPTH_INFO in wanted else None,
+            'left_info': left_info if wanted & INFO_OUTPUTS else None,
             'calibration': calibration, 'valid_window': (0, 0, width, height),
             'focal_length': calibration.fx if calibration else 0.0,
             'baseline': calibration.baseline if calibration else 0.0,

@@ -19,9 +19,12 @@ import numpy as np
 from .bag import deserialize, jazzy_typestore, open_reader, read_messages
 from .errors import ReplayError
 from ..processing.image_codec import decode_image
+from ..processing.processor import Output
 
-#: The outputs stored in references: (output name, attribute holding the Image).
-REFERENCE_OUTPUTS = ('disparity', 'uncertainty', 'depth')
+#: The outputs stored in references, by their names in a reference file.
+REFERENCE_OUTPUTS: Dict[str, Output] = {'disparity': Output.DISPARITY,
+                                        'uncertainty': Output.UNCERTAINTY,
+                                        'depth': Output.DEPTH}
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,8 @@ def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[
     :raises ReplayError: when the bag cannot be read.
     """
     typestore = jazzy_typestore()
-    topics = {namespace.rstrip('/') + '/' + name: name for name in REFERENCE_OUTPUTS}
+    topics = {namespace.rstrip('/') + '/' + out.value: name
+              for name, out in REFERENCE_OUTPUTS.items()}
     frames: Dict[str, Dict[int, np.ndarray]] = {name: {} for name in REFERENCE_OUTPUTS}
     reader = open_reader(bag)
     try:

@@ -5,9 +5,9 @@ Subscribes to ``left/image_rect``, ``right/image_rect``, ``left/camera_info`` an
 ``right/camera_info`` (``.../image_rect/compressed`` with ``image_transport:
 compressed``), synchronises them, and lets a worker thread run the newest set
 through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
-``disparity``, ``uncertainty``, ``depth``, ``depth/camera_info``,
-``depth_filtered`` and ``points2`` (only outputs with subscribers are computed)
-and ``/diagnostics`` at 1 Hz.
+``disparity``, ``uncertainty``, ``depth/image_rect`` with ``depth/camera_info``,
+``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
+(only outputs with subscribers are computed) and ``/diagnostics`` at 1 Hz.
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ from ..processing.parameters import NODE_NAME
 
 OUTPUT_TYPES = {
     Output.DISPARITY: DisparityImage, Output.UNCERTAINTY: Image, Output.DEPTH: Image,
-    Output.DEPTH_INFO: CameraInfo, Output.DEPTH_FILTERED: Image, Output.POINTS: PointCloud2,
+    Output.DEPTH_INFO: CameraInfo, Output.DEPTH_FILTERED: Image,
+    Output.DEPTH_FILTERED_INFO: CameraInfo, Output.POINTS: PointCloud2,
 }
 INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
                 Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}

@@ -30,7 +30,7 @@ from stereo_msgs.msg import DisparityImage
 from .bench_data import bench_image, BenchImage
 from .bench_stats import median, percentile
 from .bench_variants import Variant
-from ..processing import HeaderData
+from ..processing import HeaderData, Output
 from ..processing.messages import image_message
 from ..replay.samples import camera_info
 from ..ros.messages import rclpy_message_classes
@@ -40,7 +40,7 @@ NAMESPACE = 'dr_stereo_bench'
 NODE_INPUTS = ('left/image_rect', 'right/image_rect', 'left/camera_info',
                'right/camera_info')
 #: Outputs subscribed to: the node computes only outputs that have subscribers.
-NODE_OUTPUTS = ('disparity', 'depth')
+NODE_OUTPUTS = (Output.DISPARITY.value, Output.DEPTH.value)
 DIAGNOSTIC_KEYS = ('latency_ms.mean', 'latency_ms.max', 'processing_ms.mean',
                    'output_rate_hz', 'synced_rate_hz')
 
@@ -237,7 +237,7 @@ class _Harness:
         }
         self._cond = threading.Condition()
         self._received: Dict[str, Dict[int, float]] = {out: {} for out in NODE_OUTPUTS}
-        types = {'disparity': DisparityImage, 'depth': Image}
+        types = {Output.DISPARITY.value: DisparityImage, Output.DEPTH.value: Image}
         self.subscriptions = [
             self.node.create_subscription(types[out], out,
                                           lambda msg, out=out: self._store(out, msg), qos)
