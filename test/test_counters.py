@@ -37,3 +37,14 @@ def test_window_stats_rate_mean_and_maximum_over_the_window():
     assert stats.maximum(8.0) == 4.0
     assert stats.count == 5                              # the lifetime count stays
     assert stats.rate(20.0) == 0.0 and math.isnan(stats.mean(20.0))
+
+
+def test_window_stats_count_in_window_and_last_event():
+    stats = WindowStats(window_seconds=5.0)
+    assert stats.last() is None and stats.count_in_window(0.0) == 0
+    stats.add(1.0)
+    stats.add(3.0)
+    assert stats.last() == 3.0
+    assert stats.count_in_window(4.0) == 2
+    assert stats.count_in_window(7.0) == 1   # 1.0 left the window
+    assert stats.count_in_window(9.0) == 0 and stats.last() == 3.0

@@ -12,9 +12,9 @@ def test_a_quiet_healthy_period_is_ok():
 def test_every_set_failing_is_an_error_and_some_failing_a_warning():
     level, problems = assess(HealthSnapshot(processing_errors=4, subscribed=True))
     assert level is Level.ERROR
-    assert problems == ['4 processing errors and no set processed']
+    assert problems == ['4 processing errors in 5 s and no set processed']
     level, problems = assess(HealthSnapshot(processing_errors=1, processed=2))
-    assert (level, problems) == (Level.WARN, ['1 processing errors'])
+    assert (level, problems) == (Level.WARN, ['1 processing errors in 5 s'])
 
 
 def test_warnings_are_listed_together():
@@ -23,7 +23,7 @@ def test_warnings_are_listed_together():
         silent_inputs=('left/image_rect', 'right/camera_info'), window_seconds=5.0))
     assert level is Level.WARN
     assert problems == ['random weights', '2 bad inputs',
-                        'no messages on left/image_rect, right/camera_info for 5 s']
+                        'no messages on left/image_rect, right/camera_info for over 5 s']
 
 
 def test_an_error_stays_an_error_beside_warnings():

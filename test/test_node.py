@@ -20,6 +20,7 @@ from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
 from dr_stereo_ros.processing.errors import PROCESSING_ERROR, Reason
 from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
 from dr_stereo_ros.processing.processor import Output
+from dr_stereo_ros.processing.sync import Slot
 from dr_stereo_ros.ros.messages import rclpy_message_classes
 from dr_stereo_ros.ros.node import DrStereoNode, OUTPUT_TYPES
 import numpy as np
@@ -412,12 +413,9 @@ def test_worker_errors_after_shutdown_are_not_counted():
     try:
         node._on_worker_error(RuntimeError('publish failed'))
         assert node.bad_input_counts()[PROCESSING_ERROR] == 1  # while running: counted
-        (status,) = node.diagnostics().status  # every set of the period failed
+        (status,) = node.diagnostics().status  # every set of the window failed
         assert status.level == DiagnosticStatus.ERROR
-        assert status.message == '1 processing errors and no set processed'
-        (status,) = node.diagnostics().status  # a new period without events
-        if BUNDLED_WEIGHTS.is_file():
-            assert status.level == DiagnosticStatus.OK and status.message == 'ok'
+        assert status.message.startswith('1 processing errors in 5 s and no set processed')
         rclpy.shutdown(context=context)
         node._on_worker_error(RuntimeError('context is invalid'))
         assert node.bad_input_counts()[PROCESSING_ERROR] == 1
@@ -438,6 +436,17 @@ def test_compressed_topics_follow_the_image_remaps(ros):
         assert topics == ['/cam/left/image_rect/compressed', '/cam/right/camera_info',
                           '/remapped/left/camera_info',
                           '/remapped/right/image_rect/compressed']
+    finally:
+        node.destroy_node()
+    # Raw topics are remapped once: swapping mislabelled cameras works.
+    node = DrStereoNode(context=context, namespace='swapped', cli_args=[
+        '--ros-args', '-r', 'left/image_rect:=right/image_rect',
+        '-r', 'right/image_rect:=left/image_rect'], parameter_overrides=[
+        Parameter('device', value='cpu')])
+    try:
+        by_slot = {slot: sub.topic_name for slot, sub in node._subscriptions_by_slot.items()}
+        assert by_slot[Slot.LEFT_IMAGE] == '/swapped/right/image_rect'
+        assert by_slot[Slot.RIGHT_IMAGE] == '/swapped/left/image_rect'
     finally:
         node.destroy_node()
 

@@ -68,20 +68,49 @@ def test_approximate_sync_chooses_nearest_partner():
     assert out.right == ('right_image', 102)
 
 
-def test_dead_infos_hold_pairs_until_the_image_queue_is_full():
+def test_dead_infos_hold_pairs_until_the_image_queue_overflows():
     """Without any CameraInfo, pairs wait queue_size frames, then come out infoless."""
     sync = StereoSynchronizer(SyncSettings(queue_size=3))
     assert frame(sync, 10, infos=False) == []
     assert frame(sync, 20, infos=False) == []
-    (old,) = frame(sync, 30, infos=False)
+    assert frame(sync, 30, infos=False) == []
+    (old,) = feed(sync, Slot.LEFT_IMAGE, 40)  # no room for it: frame 10 goes out
     assert old.stamp_ns == 10 * MS and not old.complete
     assert old.left_info is None and old.right_info is None
-    (old,) = frame(sync, 40, infos=False)
+    assert feed(sync, Slot.RIGHT_IMAGE, 40) == []
+    (old,) = frame(sync, 50, infos=False)
     assert old.stamp_ns == 20 * MS
-    out = feed(sync, Slot.LEFT_INFO, 30) + feed(sync, Slot.RIGHT_INFO, 30)
-    assert [s.stamp_ns for s in out] == [30 * MS] and out[0].complete
-    assert sync.stats.incomplete_sets == 2 and sync.stats.sets == 3
+    # Infos of 40: those of 30 were lost (30 goes out infoless), 40 is complete.
+    out = feed(sync, Slot.LEFT_INFO, 40) + feed(sync, Slot.RIGHT_INFO, 40)
+    assert [(s.stamp_ns // MS, s.complete) for s in out] == [(30, False), (40, True)]
+    assert sync.stats.incomplete_sets == 3 and sync.stats.sets == 4
     assert sync.stats.dropped_images == 0
+
+
+@pytest.mark.parametrize('settings', [SyncSettings(queue_size=1),
+                                      SyncSettings(approximate=True, tolerance_seconds=0.005,
+                                                   queue_size=1)])
+def test_queue_of_one_still_waits_for_infos_that_follow_their_images(settings):
+    """Images first, then their infos (the usual order): complete sets at queue_size 1."""
+    sync = StereoSynchronizer(settings)
+    out = []
+    for t in (10, 20, 30):
+        out += feed(sync, Slot.LEFT_IMAGE, t) + feed(sync, Slot.RIGHT_IMAGE, t)
+        out += feed(sync, Slot.LEFT_INFO, t) + feed(sync, Slot.RIGHT_INFO, t)
+    assert [(s.stamp_ns // MS, s.complete) for s in out] == [
+        (10, True), (20, True), (30, True)]
+
+
+def test_queue_of_two_pairs_infos_one_frame_late():
+    """At queue_size 2, infos one frame behind their images still pair."""
+    sync = StereoSynchronizer(SyncSettings(queue_size=2))
+    out = []
+    for t in range(0, 60, 10):
+        out += feed(sync, Slot.LEFT_IMAGE, t) + feed(sync, Slot.RIGHT_IMAGE, t)
+        if t >= 10:
+            out += feed(sync, Slot.LEFT_INFO, t - 10) + feed(sync, Slot.RIGHT_INFO, t - 10)
+    assert [(s.stamp_ns // MS, s.complete) for s in out] == [
+        (0, True), (10, True), (20, True), (30, True), (40, True)]
 
 
 @pytest.mark.parametrize('settings', [SyncSettings(),
@@ -96,8 +125,8 @@ def test_infos_lagging_by_two_frames_still_pair(settings):
         if t >= 20:
             out += feed(sync, Slot.LEFT_INFO, t - 20) + feed(sync, Slot.RIGHT_INFO, t - 20)
     out += sync.flush()
-    complete = [s.stamp_ns // MS for s in out if s.complete]
-    assert complete[:7] == [0, 10, 20, 30, 40, 50, 60]
+    assert [(s.stamp_ns // MS, s.complete) for s in out] == [
+        (t, t <= 70) for t in range(0, 100, 10)]  # 80 and 90 never got their infos
     assert all((s.left_info[1], s.right_info[1]) == (s.left[1], s.right[1])
                for s in out if s.complete)
 

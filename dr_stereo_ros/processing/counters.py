@@ -68,6 +68,7 @@ class WindowStats:
         self._window = float(window_seconds)
         self._events: Deque[Tuple[float, float]] = collections.deque()
         self._start: Optional[float] = None
+        self._latest: Optional[float] = None
         self._lock = threading.Lock()
         self.count = 0
 
@@ -77,6 +78,7 @@ class WindowStats:
             if self._start is None:
                 self._start = now
             self._events.append((now, float(value)))
+            self._latest = now if self._latest is None else max(self._latest, now)
             self.count += 1
             self._trim(now)
 
@@ -92,6 +94,17 @@ class WindowStats:
                 return 0.0
             span = min(self._window, now - self._start)
             return len(self._events) / span if span > 0 else 0.0
+
+    def count_in_window(self, now: float) -> int:
+        """Return how many events the window holds at ``now``."""
+        with self._lock:
+            self._trim(now)
+            return len(self._events)
+
+    def last(self) -> Optional[float]:
+        """Return the time of the latest event ever added (None before the first)."""
+        with self._lock:
+            return self._latest
 
     def mean(self, now: float) -> float:
         """Return the mean value over the window (NaN without events)."""

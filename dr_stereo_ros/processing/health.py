@@ -21,12 +21,15 @@ class HealthSnapshot:
     What the node saw over one diagnostics period.
 
     :ivar random_weights: the network runs without trained weights.
-    :ivar bad_inputs: input sets rejected or partly processed for bad input.
-    :ivar processing_errors: sets whose processing raised an unexpected error.
-    :ivar processed: sets processed and published.
+    :ivar bad_inputs: input sets rejected or partly processed for bad input since
+        the previous verdict.
+    :ivar processing_errors: sets whose processing raised an unexpected error, over
+        the last ``window_seconds`` (one estimate may take longer than a period).
+    :ivar processed: sets processed and published over that window.
     :ivar subscribed: some output has a subscriber (the node is expected to work).
-    :ivar silent_inputs: input topics without a message over the rate window.
-    :ivar window_seconds: that window, for the message.
+    :ivar silent_inputs: input topics without a message for longer than the window
+        (once the node has run that long).
+    :ivar window_seconds: that window, for the messages.
     """
 
     random_weights: bool = False
@@ -48,20 +51,21 @@ def assess(snapshot: HealthSnapshot) -> Tuple[Level, List[str]]:
     replaced by newer ones (the newest-wins worker) are normal and no problem.
     """
     level, problems = Level.OK, []
+    window = f'{snapshot.window_seconds:g} s'
     if snapshot.processing_errors and not snapshot.processed:
         level = Level.ERROR
-        problems.append(f'{snapshot.processing_errors} processing errors and no set '
-                        'processed')
+        problems.append(f'{snapshot.processing_errors} processing errors in {window} '
+                        'and no set processed')
     elif snapshot.processing_errors:
         level = Level.WARN
-        problems.append(f'{snapshot.processing_errors} processing errors')
+        problems.append(f'{snapshot.processing_errors} processing errors in {window}')
     if snapshot.random_weights:
         problems.append('random weights')
     if snapshot.bad_inputs:
         problems.append(f'{snapshot.bad_inputs} bad inputs')
     if snapshot.subscribed and snapshot.silent_inputs:
-        problems.append(f'no messages on {", ".join(snapshot.silent_inputs)} for '
-                        f'{snapshot.window_seconds:g} s')
+        problems.append(f'no messages on {", ".join(snapshot.silent_inputs)} for over '
+                        f'{window}')
     if problems and level is Level.OK:
         level = Level.WARN
     return level, problems

@@ -25,12 +25,12 @@ a bound: as soon as those choices are final). An image pair whose infos have not
 arrived waits for them, as message_filters would, so CameraInfos that lag their
 images by a frame or more still pair. It is emitted without them
 (``SyncedSet.left_info`` / ``right_info`` None) once they cannot come any more (a
-later info of that side is already queued: each topic arrives in order) or once
-an image queue is full, so that a dead camera_info stream costs disparity and
-depth (the processor still gives uncertainty, ``queue_size`` frames late), not the
-images. Older images that never find a partner are dropped and counted. A stamp
-older than the previous one on the same input (a looping bag, a restarted driver)
-resets the synchroniser.
+later info of that side is already queued: each topic arrives in order) or when
+an image arrives that its queue has no room for, so that a dead camera_info stream
+costs disparity and depth (the processor still gives uncertainty, ``queue_size``
+frames late), not the images. Older images that never find a partner are dropped
+and counted. A stamp older than the previous one on the same input (a looping bag,
+a restarted driver) resets the synchroniser.
 """
 
 from __future__ import annotations
@@ -213,11 +213,13 @@ class StereoSynchronizer:
         queue[:] = [item for item in queue if item[0] != stamp]
         queue.append((stamp, msg))
         queue.sort(key=lambda item: item[0])
+        # Match before trimming: a pair whose image would be trimmed goes out first.
+        sets = self._match(final=False)
         while len(queue) > self._settings.capacity:
             queue.pop(0)
             if slot in _IMAGES:
                 self.stats.dropped_images += 1
-        return self._match(final=False)
+        return sets
 
     def flush(self) -> List[SyncedSet]:
         """Emit every image pair still queued (end of input), then clear."""
@@ -352,12 +354,13 @@ class StereoSynchronizer:
         Return whether the oldest pair should go out without its missing infos.
 
         ``infos`` holds (info slot, queued index or None, image stamp) per side. True
-        when an image queue is full (waiting longer would drop the pair) or when every
-        missing info's queue already holds a stamp past the image's (plus the
-        tolerance): messages of one topic arrive in order, so that info was lost.
-        Without a bound the settled choices of :meth:`_nearest_info` already say so.
+        when an image queue holds more than its capacity (the newest image just
+        arrived; waiting longer would drop the pair) or when every missing info's
+        queue already holds a stamp past the image's (plus the tolerance): messages
+        of one topic arrive in order, so that info was lost. Without a bound the
+        settled choices of :meth:`_nearest_info` already say so.
         """
-        if any(len(self._queues[slot]) >= self._settings.capacity for slot in _IMAGES):
+        if any(len(self._queues[slot]) > self._settings.capacity for slot in _IMAGES):
             return True
         if self._settings.unbounded:
             return False

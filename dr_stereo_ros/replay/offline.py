@@ -40,7 +40,7 @@ MAX_ERROR_LOGS = 3
 
 
 def output_topic(namespace: str, name: str) -> str:
-    """Return the absolute topic of output ``name`` (e.g. 'depth') under ``namespace``."""
+    """Return the absolute topic of output ``name`` (e.g. 'depth/image_rect')."""
     return namespace.rstrip('/') + '/' + name
 
 

@@ -105,7 +105,8 @@ class DrStereoNode(Node):
                         'rejected': 0, 'no_subscribers': 0}
         self._last_bad_total = 0
         self._last_errors = 0
-        self._last_processed = 0
+        self._error_times = WindowStats(STATS_WINDOW_SECONDS)
+        self._started = time.monotonic()
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
         self._publishers_by_output = {
@@ -122,22 +123,24 @@ class DrStereoNode(Node):
         weights = self._estimator.checkpoint or 'RANDOM WEIGHTS'
         self.get_logger().info(
             f'{self._estimator.describe()}; weights {weights}; inputs '
-            f'{", ".join(self._input_topic(s) for s in Slot)} '
+            f'{", ".join(self.resolve_topic_name(self._input_topic(s)) for s in Slot)} '
             f'({"approximate" if self._config.sync.approximate else "exact"} sync)')
         self._log_unbounded_sync(self._config.sync)
 
     # --- wiring -------------------------------------------------------------
     def _input_topic(self, slot: Slot) -> str:
         """
-        Return the resolved topic of input ``slot``.
+        Return the topic to subscribe for input ``slot`` (remaps apply to it).
 
         As image_transport does, the compressed topic is the remapped image topic
         plus ``/compressed``: ``-r left/image_rect:=/cam/left/image_rect`` moves it too.
+        A raw topic stays relative: resolving it here as well would apply the remap
+        rules twice (and undo a swap of the two cameras).
         """
-        topic = self.resolve_topic_name(INPUT_TOPICS[slot])
+        topic = INPUT_TOPICS[slot]
         if slot in (Slot.LEFT_IMAGE, Slot.RIGHT_IMAGE) and \
                 self._config.image_transport == 'compressed':
-            topic += '/compressed'
+            topic = self.resolve_topic_name(topic) + '/compressed'
         return topic
 
     def _subscribe(self, transport: str) -> Dict[Slot, Any]:
@@ -253,6 +256,7 @@ class DrStereoNode(Node):
     def _on_worker_error(self, exc: Exception) -> None:
         if not self.context.ok():
             return  # shutting down: publishing into a finished context fails, harmlessly
+        self._error_times.add(time.monotonic())
         self._report(PROCESSING_ERROR, f'unexpected {type(exc).__name__}: {exc}')
 
     def _report(self, reason: str, message: str) -> None:
@@ -336,17 +340,18 @@ class DrStereoNode(Node):
             'downscale': f'{self._estimator.downscale:g}',
         })
         errors = bad.get(PROCESSING_ERROR, 0)
+        running_long = now - self._started > STATS_WINDOW_SECONDS
         level, problems = assess(HealthSnapshot(
             random_weights=self._estimator.checkpoint is None,
             bad_inputs=(bad_total - errors) - (self._last_bad_total - self._last_errors),
-            processing_errors=errors - self._last_errors,
-            processed=counts['processed'] - self._last_processed,
+            processing_errors=self._error_times.count_in_window(now),
+            processed=self._output_rate.count_in_window(now),
             subscribed=any(self.output_subscribers().values()),
             silent_inputs=[INPUT_TOPICS[s] for s, w in self._input_rates.items()
-                           if w.rate(now) == 0.0],
+                           if running_long and (w.last() is None
+                                                or now - w.last() > STATS_WINDOW_SECONDS)],
             window_seconds=STATS_WINDOW_SECONDS))
         self._last_bad_total, self._last_errors = bad_total, errors
-        self._last_processed = counts['processed']
         status = DiagnosticStatus(
             level=_DIAGNOSTIC_LEVELS[level],
             name=f'{self.get_fully_qualified_name()}: stereo depth',

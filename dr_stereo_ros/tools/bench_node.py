@@ -2,7 +2,7 @@
 Node throughput: pairs at a fixed rate into an in-process ``dr_stereo_node``.
 
 The node and a harness node (four input publishers, subscribers on ``disparity``
-and ``depth``) spin in one process over DDS restricted to this machine
+and ``depth/image_rect``) spin in one process over DDS restricted to this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a random ``ROS_DOMAIN_ID`` and a
 namespace of their own; the variables are set just before ``rclpy.init`` (import
 this module only for the node benchmark: it imports rclpy). The stamp of each
