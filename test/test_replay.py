@@ -7,7 +7,7 @@ import sys
 
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
-from dr_stereo_ros.processing import encode_compressed, MessageClasses, Slot
+from dr_stereo_ros.processing import encode_compressed, MessageClasses, Slot, StereoProcessor
 from dr_stereo_ros.processing.image_codec import decode_image
 from dr_stereo_ros.replay import find_stereo_topics, replay_bag, ReplayError, TopicChoice
 from dr_stereo_ros.replay.bag import BagWriter, jazzy_typestore
@@ -41,21 +41,27 @@ def estimator():
 
 
 def write_bag(path, frames=3, storage='mcap', compressed=False, right_size=None,
-              skip=(), extra=None):
+              skip=(), extra=None, order=None, drop=(), right_offset_ns=0):
     """
     Write a small stereo bag under /cam; return its left-image log times.
 
     ``right_size`` maps frame index to a (h, w) right image size; ``skip`` names
-    inputs to leave out ('right', 'left_info', ...); ``extra`` is (topic, msg).
+    inputs to leave out ('right', 'left_info', ...); ``extra`` is (topic, msg);
+    ``order`` lists the frame indices to write (default ``range(frames)``; a
+    repeated index goes back in time); ``drop`` holds (frame index, input name)
+    messages to leave out; ``right_offset_ns`` shifts the right stamps.
     """
     writer = BagWriter(path, storage, TYPESTORE)
     left_px, right_px = textured_pair(H, W)
     suffix = '/compressed' if compressed else ''
     log_times = []
+    log_base = STAMP0
     try:
-        for i in range(frames):
+        for n, i in enumerate(range(frames) if order is None else order):
             stamp = STAMP0 + i * PERIOD
-            left_info, right_info = motorcycle_infos(CLASSES, H, W, stamp)
+            right_stamp = stamp + right_offset_ns
+            left_info, _ = motorcycle_infos(CLASSES, H, W, stamp)
+            _, right_info = motorcycle_infos(CLASSES, H, W, right_stamp)
             right = right_px
             if right_size and i in right_size:
                 right = np.zeros(right_size[i] + (3,), np.uint8)
@@ -63,13 +69,14 @@ def write_bag(path, frames=3, storage='mcap', compressed=False, right_size=None,
                     'right_info': ('/cam/right/camera_info', right_info),
                     'left': ('/cam/left/image_rect' + suffix, image(left_px, stamp, compressed)),
                     'right': ('/cam/right/image_rect' + suffix,
-                              image(right, stamp, compressed))}
+                              image(right, right_stamp, compressed))}
+            log_stamp = log_base + n * PERIOD  # log times always increase
             for k, (name, (topic, msg)) in enumerate(msgs.items()):
-                if name not in skip:
-                    writer.write(topic, msg, stamp + 1_000_000 * (k + 1))
-            log_times.append(stamp + 3_000_000)
+                if name not in skip and (i, name) not in drop:
+                    writer.write(topic, msg, log_stamp + 1_000_000 * (k + 1))
+            log_times.append(log_stamp + 3_000_000)
             if extra is not None:
-                writer.write(extra[0], extra[1], stamp + 9_000_000)
+                writer.write(extra[0], extra[1], log_stamp + 9_000_000)
     finally:
         writer.close()
     return log_times
@@ -246,6 +253,55 @@ def test_missing_camera_info_topic(tmp_path, estimator):
     write_bag(tmp_path / 'in', frames=2, skip=('right_info',))
     with pytest.raises(ReplayError, match='no right camera_info topic found.*--right-info'):
         replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+
+
+def test_unpaired_stamps_are_an_error_with_the_sync_hint(tmp_path, estimator):
+    """Right stamps 3 ms late never pair exactly: the error says which setting to change."""
+    write_bag(tmp_path / 'in', frames=2, right_offset_ns=3_000_000)
+    with pytest.raises(ReplayError, match='no synchronised stereo set') as info:
+        replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert 'set approximate_sync: true' in str(info.value)
+    report = info.value.report
+    assert report.pairs == 0 and report.skipped['unmatched_image'] == 4
+    assert report.messages_read == {'/cam/left/image_rect': 2, '/cam/right/image_rect': 2,
+                                    '/cam/left/camera_info': 2, '/cam/right/camera_info': 2}
+
+
+def test_stamps_going_back_are_counted_and_replay_goes_on(tmp_path, estimator):
+    """A bag that loops (stamps 0, 1, 2, 0, 1): the jump is counted, every frame replays."""
+    write_bag(tmp_path / 'in', order=(0, 1, 2, 0, 1))
+    report = replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert report.skipped == {'time_jump_backwards': 1}
+    assert (report.pairs, report.processed) == (5, 5)
+
+
+def test_sets_without_their_camera_info_give_uncertainty_only(tmp_path, estimator):
+    """Frame 1's infos are missing: it is replayed (uncertainty), its issue counted."""
+    write_bag(tmp_path / 'in', drop={(1, 'left_info'), (1, 'right_info')})
+    report = replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    assert (report.pairs, report.processed) == (3, 3)
+    assert report.issues == {'camera_info_missing': 1}
+    msgs = bag_messages(tmp_path / 'out')
+    assert len(msgs['/cam/uncertainty']) == 3
+    depth_stamps = [stamp_of(m) for _, m in msgs['/cam/depth/image_rect']]
+    assert depth_stamps == [STAMP0, STAMP0 + 2 * PERIOD]
+
+
+def test_replayed_outputs_equal_the_processing_core(tmp_path, estimator):
+    """The bag holds exactly what StereoProcessor gives for the same messages."""
+    write_bag(tmp_path / 'in', frames=1)
+    replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=estimator)
+    inputs = {topic: items[0][1] for topic, items in bag_messages(tmp_path / 'in').items()}
+    result = StereoProcessor(estimator).process(
+        inputs['/cam/left/image_rect'], inputs['/cam/right/image_rect'],
+        inputs['/cam/left/camera_info'], inputs['/cam/right/camera_info'])
+    written = bag_messages(tmp_path / 'out')
+    np.testing.assert_array_equal(
+        decode_image(written['/cam/depth/image_rect'][0][1]).pixels, result.depth)
+    np.testing.assert_array_equal(
+        decode_image(written['/cam/uncertainty'][0][1]).pixels, result.uncertainty)
+    np.testing.assert_array_equal(
+        decode_image(written['/cam/disparity'][0][1].image).pixels, result.disparity)
 
 
 def test_reference_round_trip_and_tolerances(tmp_path):

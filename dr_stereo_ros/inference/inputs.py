@@ -42,7 +42,10 @@ def to_network_tensor(image: np.ndarray, size: Tuple[int, int],
     arr = image if image.ndim == 3 else image[..., None]
     if arr.shape[2] == 1:
         arr = np.repeat(arr, 3, axis=2)
-    tensor = torch.from_numpy(np.ascontiguousarray(arr)).to(device)
+    arr = np.ascontiguousarray(arr)
+    if not arr.flags.writeable:  # e.g. a decoded message's buffer (torch warns on those)
+        arr = arr.copy()
+    tensor = torch.from_numpy(arr).to(device)
     tensor = tensor.permute(2, 0, 1).unsqueeze(0).float()
     if tuple(tensor.shape[-2:]) != tuple(size):
         tensor = F.interpolate(tensor, size, mode='bilinear', align_corners=False,
