@@ -2,7 +2,8 @@
 The committed sample bags, their regeneration, and the rosbag reference tests.
 
 (a) offline replay of each bag reproduces ``bags/references/<bag>.npz``;
-(c) the Motorcycle bag's depth meets an absolute accuracy bound against the GT.
+(c) the Motorcycle bag's depth and the synthetic bag's disparity meet absolute
+    accuracy bounds against their GT.
 (b), the same through the live node, is test_replay_live.py.
 """
 
@@ -33,6 +34,12 @@ REFRESH = 'python scripts/make_sample_bags.py --references'
 #: weights gave 1.20 m, random weights 1.9 m, ignoring doffs (f*B/d) 11.9 m. The scene
 #: is at 2.2-4.6 m (median 2.76). Tighten as the weights improve (bags/README.md).
 MOTORCYCLE_MEDIAN_DEPTH_ERROR_M = 0.1
+#: Mean over the synthetic bag's frames of the replayed disparity's bad-2 (holes are
+#: errors) and EPE (published pixels) against the bag's own GT (/gt/disparity).
+#: Measured with run 9's weights: bad-2 11.3 % (3.4-18.8 % per frame), EPE 1.02 px;
+#: a random network is near 100 %.
+SYNTHETIC_MEAN_BAD2 = 0.2
+SYNTHETIC_MEAN_EPE_PX = 1.5
 
 
 def raw_messages(path):
@@ -145,3 +152,25 @@ def test_motorcycle_depth_accuracy(replayed):
     error = np.abs(depth[predicted].astype(np.float64) - gt_depth[predicted])
     median = float(np.median(error))
     assert median < MOTORCYCLE_MEDIAN_DEPTH_ERROR_M, median
+
+
+def test_synthetic_disparity_accuracy(replayed):
+    """The replayed disparity against the synthetic bag's exact GT, frame by frame."""
+    typestore = jazzy_typestore()
+    gt = {}
+    for _, msgtype, data in raw_messages(SYNTHETIC.path(BAGS))[GT_TOPIC]:
+        msg = typestore.deserialize_cdr(data, msgtype)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        gt[stamp] = np.array(decode_image(msg).pixels, np.float64)
+    disparity = replayed['synthetic']['disparity']
+    assert sorted(gt) == sorted(disparity) == SYNTHETIC.stamps()
+    bad2, epe, density = [], [], []
+    for stamp, truth in gt.items():
+        error = np.abs(disparity[stamp].astype(np.float64) - truth)
+        finite = np.isfinite(error)
+        bad2.append(float(np.mean(~finite | (error > 2.0))))  # a hole is an error
+        epe.append(float(np.mean(error[finite])))
+        density.append(float(np.mean(finite)))
+    assert np.mean(bad2) < SYNTHETIC_MEAN_BAD2, bad2
+    assert np.mean(epe) < SYNTHETIC_MEAN_EPE_PX, epe
+    assert min(density) > 0.9, density
