@@ -3,7 +3,7 @@
 
 Subscribes to ``left/image_rect``, ``right/image_rect``, ``left/camera_info`` and
 ``right/camera_info`` (``.../image_rect/compressed`` with ``image_transport:
-compressed``), synchronises them, and lets a worker thread run the newest set
+compressed``) while some output has a subscriber, synchronises them, and lets a worker thread run the newest set
 through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
 ``disparity``, ``uncertainty``, ``depth/image_rect`` with ``depth/camera_info``,
 ``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -109,14 +110,21 @@ class DrStereoNode(Node):
         self._started = time.monotonic()
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
+        # Inputs are subscribed only while an output has a subscriber (as
+        # stereo_image_proc does): a camera across the network sends nothing for us
+        # otherwise. Publisher 'matched' events say when that changes.
+        self._subscriptions_lock = threading.Lock()
+        self._subscriptions_by_slot: Dict[Slot, Any] = {}
+        events = PublisherEventCallbacks(matched=lambda _: self._update_subscriptions())
         self._publishers_by_output = {
             out: self.create_publisher(OUTPUT_TYPES[out], out.value, output_qos,
-                                       qos_overriding_options=overrides)
+                                       qos_overriding_options=overrides,
+                                       event_callbacks=events)
             for out in Output}
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._worker = LatestWorker(self._process, on_error=self._on_worker_error,
                                     name='dr_stereo_worker')
-        self._subscriptions_by_slot = self._subscribe(self._config.image_transport)
+        self._update_subscriptions()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics)
@@ -142,6 +150,25 @@ class DrStereoNode(Node):
                 self._config.image_transport == 'compressed':
             topic = self.resolve_topic_name(topic) + '/compressed'
         return topic
+
+    @property
+    def inputs_subscribed(self) -> bool:
+        """Return True while the inputs are subscribed (some output has a subscriber)."""
+        with self._subscriptions_lock:
+            return bool(self._subscriptions_by_slot)
+
+    def _update_subscriptions(self) -> None:
+        """Subscribe the inputs once an output has a subscriber; drop them after the last."""
+        wanted = any(self.output_subscribers().values())
+        with self._subscriptions_lock:
+            if wanted and not self._subscriptions_by_slot:
+                self._subscriptions_by_slot = self._subscribe(self._config.image_transport)
+            elif not wanted and self._subscriptions_by_slot:
+                for subscription in self._subscriptions_by_slot.values():
+                    self.destroy_subscription(subscription)
+                self._subscriptions_by_slot = {}
+                with self._sync_lock:
+                    self._sync.configure(self._sync.settings)  # queued halves are stale
 
     def _subscribe(self, transport: str) -> Dict[Slot, Any]:
         image_type = CompressedImage if transport == 'compressed' else Image
