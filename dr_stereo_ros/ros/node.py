@@ -3,8 +3,9 @@
 
 Subscribes to ``left/image_rect``, ``right/image_rect``, ``left/camera_info`` and
 ``right/camera_info`` (``.../image_rect/compressed`` with ``image_transport:
-compressed``) while some output has a subscriber, synchronises them, and lets a worker thread run the newest set
-through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
+compressed``) while some output has a subscriber, synchronises them, and lets a
+worker thread run the newest set through
+:class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
 ``disparity``, ``uncertainty``, ``depth/image_rect`` with ``depth/camera_info``,
 ``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
 (only outputs with subscribers are computed) and ``/diagnostics`` at 1 Hz.
