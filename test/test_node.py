@@ -510,6 +510,24 @@ def test_compressed_transport_and_lazy_inputs_and_outputs(ros):
                    'output subscriber')
         wait_until(lambda: not any(p.get_subscription_count() for p in harness.pubs.values()),
                    what='input subscriptions gone')
+
+        # A viewer comes back and the bag plays again from an older stamp: no jump,
+        # nothing unmatched, no bad input, and outputs flow at once.
+        bad_before, unmatched = node.bad_input_counts(), node.sync_stats.dropped_images
+        sub = harness.create_subscription(
+            OUTPUT_TYPES[Output.DEPTH], Output.DEPTH.value,
+            lambda m: harness._store(Output.DEPTH, m), RELIABLE)
+        wait_until(lambda: node.inputs_subscribed, what='inputs subscribed again')
+        wait_until(lambda: all(p.get_subscription_count() for p in harness.pubs.values()),
+                   what='discovery again')
+        (status,) = node.diagnostics().status
+        assert 'no messages' not in status.message  # just subscribed: not silent yet
+        again = good - 1_000_000_000
+        harness.publish(again, left=packed(l_px, again), right=packed(r_px, again))
+        harness.wait_for([Output.DEPTH], again)
+        assert node.bad_input_counts() == bad_before
+        assert node.sync_stats.dropped_images == unmatched and node.sync_stats.resets == 0
+        harness.destroy_subscription(sub)
     finally:
         executor.remove_node(node)
         executor.remove_node(harness)

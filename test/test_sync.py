@@ -355,3 +355,25 @@ def test_nearest_sync_works_with_the_smallest_queues(queue_size):
     assert all(s.complete and s.right[1] == s.left[1] + 10 for s in out)
     assert sync.stats.dropped_images == 0
     assert SyncSettings(queue_size=1).capacity == 1
+
+
+def test_an_unpaired_image_overflowing_its_queue_does_not_release_the_pair():
+    """The image trimmed is the older, unpaired one: the pair keeps waiting for infos."""
+    sync = StereoSynchronizer(SyncSettings(queue_size=2))
+    assert feed(sync, Slot.LEFT_IMAGE, 5) == []      # never gets a right partner
+    assert frame(sync, 10, infos=False) == []
+    assert feed(sync, Slot.LEFT_IMAGE, 20) == []     # overflow: left 5 is dropped
+    assert sync.stats.dropped_images == 1
+    out = feed(sync, Slot.LEFT_INFO, 10) + feed(sync, Slot.RIGHT_INFO, 10)
+    assert [(s.stamp_ns // MS, s.complete) for s in out] == [(10, True)]
+
+
+def test_discard_forgets_without_counting():
+    """A pause of the inputs: nothing counted, and older stamps afterwards are no jump."""
+    jumps = []
+    sync = StereoSynchronizer(on_time_jump=lambda *a: jumps.append(a))
+    frame(sync, 100, infos=False)
+    sync.discard()
+    assert sum(sync.pending().values()) == 0 and sync.stats.dropped_images == 0
+    (out,) = frame(sync, 10)
+    assert out.complete and jumps == [] and sync.stats.resets == 0

@@ -188,6 +188,18 @@ class StereoSynchronizer:
         self._clear()
         self._last = dict.fromkeys(Slot)
 
+    def discard(self) -> None:
+        """
+        Forget everything queued and the stamp history, without counting anything.
+
+        For a pause of the inputs (the node unsubscribes while nobody listens): what
+        was queued is stale, not unmatched, and the stamps after the pause may be older
+        (a bag replayed again) without being a jump backwards.
+        """
+        self._queues = {slot: [] for slot in Slot}
+        self._emitted = dict.fromkeys(_IMAGES)
+        self._last = dict.fromkeys(Slot)
+
     def pending(self) -> Dict[Slot, int]:
         """Return how many messages wait on each input."""
         return {slot: len(queue) for slot, queue in self._queues.items()}
@@ -337,7 +349,8 @@ class StereoSynchronizer:
                 ready = lii is not None and rii is not None
             complete = lii is not None and rii is not None
             if not (ready or final or self._give_up_on_infos(
-                    ((Slot.LEFT_INFO, lii, left_stamp), (Slot.RIGHT_INFO, rii, right_stamp)))):
+                    (li, ri), ((Slot.LEFT_INFO, lii, left_stamp),
+                               (Slot.RIGHT_INFO, rii, right_stamp)))):
                 return sets
             left_info = self._take_info(Slot.LEFT_INFO, lii, left_stamp)
             right_info = self._take_info(Slot.RIGHT_INFO, rii, right_stamp)
@@ -349,18 +362,22 @@ class StereoSynchronizer:
             self.stats.incomplete_sets += 0 if complete else 1
             sets.append(SyncedSet(left, right, left_info, right_info, left_stamp))
 
-    def _give_up_on_infos(self, infos: Tuple[Tuple[Slot, Optional[int], int], ...]) -> bool:
+    def _give_up_on_infos(self, images: Tuple[int, int],
+                          infos: Tuple[Tuple[Slot, Optional[int], int], ...]) -> bool:
         """
         Return whether the oldest pair should go out without its missing infos.
 
-        ``infos`` holds (info slot, queued index or None, image stamp) per side. True
-        when an image queue holds more than its capacity (the newest image just
-        arrived; waiting longer would drop the pair) or when every missing info's
+        ``images`` are the pair's (left, right) queue indices and ``infos`` holds
+        (info slot, queued index or None, image stamp) per side. True when one of
+        the pair's images is the oldest of a queue that holds more than its capacity
+        (the newest image just arrived: waiting longer would drop the pair; an
+        older, unpaired image is dropped instead) or when every missing info's
         queue already holds a stamp past the image's (plus the tolerance): messages
         of one topic arrive in order, so that info was lost. Without a bound the
         settled choices of :meth:`_nearest_info` already say so.
         """
-        if any(len(self._queues[slot]) > self._settings.capacity for slot in _IMAGES):
+        if any(index == 0 and len(self._queues[slot]) > self._settings.capacity
+               for slot, index in zip(_IMAGES, images)):
             return True
         if self._settings.unbounded:
             return False

@@ -85,7 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument('--namespace', default='',
                       help="namespace of the node's inputs (e.g. /stereo)")
     live.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
-                      help='wait up to this long for subscribers before playing')
+                      help='wait up to this long for subscribers before playing (the '
+                      'node subscribes once something subscribes to one of its outputs)')
     return parser
 
 
