@@ -424,14 +424,6 @@ def test_worker_errors_after_shutdown_are_not_counted():
         rclpy.try_shutdown(context=context)
 
 
-def _subscribe_an_output(node):
-    """Subscribe to the node's uncertainty from the node itself; its inputs follow."""
-    node.create_subscription(Image, 'uncertainty', lambda msg: None, RELIABLE)
-    wait_until(lambda: node.output_subscribers()[Output.UNCERTAINTY], what='subscriber')
-    node._update_subscriptions()  # what the matched event does when the node spins
-    assert node.inputs_subscribed
-
-
 def test_compressed_topics_follow_the_image_remaps(ros):
     """As with image_transport, remapping an image topic moves its /compressed topic."""
     context = ros[0]
@@ -440,9 +432,7 @@ def test_compressed_topics_follow_the_image_remaps(ros):
         '-r', 'right/camera_info:=/cam/right/camera_info'], parameter_overrides=[
         Parameter('device', value='cpu'), Parameter('image_transport', value='compressed')])
     try:
-        _subscribe_an_output(node)
-        topics = sorted(sub.topic_name for sub in node.subscriptions
-                        if sub.topic_name != '/remapped/uncertainty')
+        topics = sorted(sub.topic_name for sub in node.subscriptions)
         assert topics == ['/cam/left/image_rect/compressed', '/cam/right/camera_info',
                           '/remapped/left/camera_info',
                           '/remapped/right/image_rect/compressed']
@@ -454,7 +444,6 @@ def test_compressed_topics_follow_the_image_remaps(ros):
         '-r', 'right/image_rect:=left/image_rect'], parameter_overrides=[
         Parameter('device', value='cpu')])
     try:
-        _subscribe_an_output(node)
         by_slot = {slot: sub.topic_name for slot, sub in node._subscriptions_by_slot.items()}
         assert by_slot[Slot.LEFT_IMAGE] == '/swapped/right/image_rect'
         assert by_slot[Slot.RIGHT_IMAGE] == '/swapped/left/image_rect'
@@ -462,8 +451,8 @@ def test_compressed_topics_follow_the_image_remaps(ros):
         node.destroy_node()
 
 
-def test_compressed_transport_and_lazy_inputs_and_outputs(ros):
-    """Compressed png/jpeg pairs work; inputs are subscribed only while outputs are."""
+def test_compressed_transport_and_lazy_outputs(ros):
+    """With image_transport compressed, png/jpeg pairs work; no subscriber, no work."""
     context, executor, _, _ = ros
     node = DrStereoNode(context=context, namespace='packed', parameter_overrides=[
         Parameter('device', value='cpu'), Parameter('iterations', value=1),
@@ -476,10 +465,8 @@ def test_compressed_transport_and_lazy_inputs_and_outputs(ros):
     executor.add_node(node)
     executor.add_node(harness)
     try:
-        # No output subscriber: the inputs are not even subscribed.
-        time.sleep(0.5)
-        assert not node.inputs_subscribed
-        assert not any(p.get_subscription_count() for p in harness.pubs.values())
+        wait_until(lambda: all(p.get_subscription_count() for p in harness.pubs.values()),
+                   what='discovery')
         l_px, r_px = textured_pair(H, W)
 
         def packed(px, stamp, fmt='png'):
@@ -488,12 +475,15 @@ def test_compressed_transport_and_lazy_inputs_and_outputs(ros):
                 stamp=CLASSES.time(sec=stamp // 10**9, nanosec=0), frame_id='left_optical'),
                 format=fmt_string, data=CLASSES.uint8_array(data))
 
+        stamp = next_stamp()
+        harness.publish(stamp, left=packed(l_px, stamp), right=packed(r_px, stamp))
+        wait_until(lambda: node.counts['sets'] == 1, what='synced set')
+        assert node.counts['no_subscribers'] == 1 and node.counts['submitted'] == 0
+
         sub = harness.create_subscription(
             OUTPUT_TYPES[Output.DEPTH], Output.DEPTH.value,
             lambda m: harness._store(Output.DEPTH, m), RELIABLE)
-        wait_until(lambda: node.inputs_subscribed, what='inputs subscribed on demand')
-        wait_until(lambda: all(p.get_subscription_count() for p in harness.pubs.values()),
-                   what='discovery')
+        wait_until(lambda: node.output_subscribers()[Output.DEPTH], what='depth subscriber')
         bad = next_stamp()
         corrupt = packed(l_px, bad, 'jpeg')
         corrupt.data = CLASSES.uint8_array(b'\xff\xd8 truncated')
@@ -505,28 +495,6 @@ def test_compressed_transport_and_lazy_inputs_and_outputs(ros):
         assert depth.encoding == '32FC1' and (depth.height, depth.width) == (H, W)
         assert node.counts['processed'] == 1
         assert node.output_subscribers()[Output.DISPARITY] == 0
-        harness.destroy_subscription(sub)
-        wait_until(lambda: not node.inputs_subscribed, what='inputs dropped with the last '
-                   'output subscriber')
-        wait_until(lambda: not any(p.get_subscription_count() for p in harness.pubs.values()),
-                   what='input subscriptions gone')
-
-        # A viewer comes back and the bag plays again from an older stamp: no jump,
-        # nothing unmatched, no bad input, and outputs flow at once.
-        bad_before, unmatched = node.bad_input_counts(), node.sync_stats.dropped_images
-        sub = harness.create_subscription(
-            OUTPUT_TYPES[Output.DEPTH], Output.DEPTH.value,
-            lambda m: harness._store(Output.DEPTH, m), RELIABLE)
-        wait_until(lambda: node.inputs_subscribed, what='inputs subscribed again')
-        wait_until(lambda: all(p.get_subscription_count() for p in harness.pubs.values()),
-                   what='discovery again')
-        (status,) = node.diagnostics().status
-        assert 'no messages' not in status.message  # just subscribed: not silent yet
-        again = good - 1_000_000_000
-        harness.publish(again, left=packed(l_px, again), right=packed(r_px, again))
-        harness.wait_for([Output.DEPTH], again)
-        assert node.bad_input_counts() == bad_before
-        assert node.sync_stats.dropped_images == unmatched and node.sync_stats.resets == 0
         harness.destroy_subscription(sub)
     finally:
         executor.remove_node(node)

@@ -366,14 +366,3 @@ def test_an_unpaired_image_overflowing_its_queue_does_not_release_the_pair():
     assert sync.stats.dropped_images == 1
     out = feed(sync, Slot.LEFT_INFO, 10) + feed(sync, Slot.RIGHT_INFO, 10)
     assert [(s.stamp_ns // MS, s.complete) for s in out] == [(10, True)]
-
-
-def test_discard_forgets_without_counting():
-    """A pause of the inputs: nothing counted, and older stamps afterwards are no jump."""
-    jumps = []
-    sync = StereoSynchronizer(on_time_jump=lambda *a: jumps.append(a))
-    frame(sync, 100, infos=False)
-    sync.discard()
-    assert sum(sync.pending().values()) == 0 and sync.stats.dropped_images == 0
-    (out,) = frame(sync, 10)
-    assert out.complete and jumps == [] and sync.stats.resets == 0

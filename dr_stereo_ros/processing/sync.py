@@ -188,18 +188,6 @@ class StereoSynchronizer:
         self._clear()
         self._last = dict.fromkeys(Slot)
 
-    def discard(self) -> None:
-        """
-        Forget everything queued and the stamp history, without counting anything.
-
-        For a pause of the inputs (the node unsubscribes while nobody listens): what
-        was queued is stale, not unmatched, and the stamps after the pause may be older
-        (a bag replayed again) without being a jump backwards.
-        """
-        self._queues = {slot: [] for slot in Slot}
-        self._emitted = dict.fromkeys(_IMAGES)
-        self._last = dict.fromkeys(Slot)
-
     def pending(self) -> Dict[Slot, int]:
         """Return how many messages wait on each input."""
         return {slot: len(queue) for slot, queue in self._queues.items()}

@@ -85,8 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument('--namespace', default='',
                       help="namespace of the node's inputs (e.g. /stereo)")
     live.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
-                      help='wait up to this long for subscribers before playing (the '
-                      'node subscribes once something subscribes to one of its outputs)')
+                      help='wait up to this long for subscribers before playing')
     return parser
 
 

@@ -225,9 +225,8 @@ class _SubscriberCheck:
         if waiting:
             self.log(f'warning: no subscriber on {", ".join(waiting)} {now - self.start:.1f} s '
                      'after the start: is dr_stereo_node running in that namespace, with the '
-                     'matching image_transport and ROS_DOMAIN_ID, and does something '
-                     'subscribe to one of its outputs (it subscribes its inputs only then)? '
-                     '(--wait-for-subscribers SECONDS waits for it)')
+                     'matching image_transport and ROS_DOMAIN_ID? (--wait-for-subscribers '
+                     'SECONDS waits for it)')
 
 
 def _play_once(reader: Any, connections: Any, publishers: Dict[str, Any], rate: float,

@@ -3,9 +3,8 @@
 
 Subscribes to ``left/image_rect``, ``right/image_rect``, ``left/camera_info`` and
 ``right/camera_info`` (``.../image_rect/compressed`` with ``image_transport:
-compressed``) while some output has a subscriber, synchronises them, and lets a
-worker thread run the newest set through
-:class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
+compressed``), synchronises them, and lets a worker thread run the newest set
+through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
 ``disparity``, ``uncertainty``, ``depth/image_rect`` with ``depth/camera_info``,
 ``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
 (only outputs with subscribers are computed) and ``/diagnostics`` at 1 Hz.
@@ -24,7 +23,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -55,7 +53,6 @@ INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/ima
 LOG_THROTTLE_SECONDS = 5.0
 _DIAGNOSTIC_LEVELS = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
                       Level.ERROR: DiagnosticStatus.ERROR}
-_PARAMETER_NAMES = frozenset(spec.name for spec in PARAMETERS)
 #: How long destroy_node waits for the estimate in progress.
 WORKER_STOP_SECONDS = 10.0
 STATS_WINDOW_SECONDS = 5.0
@@ -110,19 +107,17 @@ class DrStereoNode(Node):
         self._last_bad_total = 0
         self._last_errors = 0
         self._error_times = WindowStats(STATS_WINDOW_SECONDS)
+        self._started = time.monotonic()
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
-        # Inputs are subscribed only while an output has a subscriber (as
-        # stereo_image_proc does): a camera across the network sends nothing for us
-        # otherwise. Publisher 'matched' events say when that changes.
-        self._subscriptions_lock = threading.Lock()
-        self._subscriptions_by_slot: Dict[Slot, Any] = {}
-        self._subscribed_at = time.monotonic()
-        self._publishers_by_output = self._create_publishers(output_qos, overrides)
+        self._publishers_by_output = {  # one profile each: overrides change it in place
+            out: self.create_publisher(OUTPUT_TYPES[out], out.value, copy.copy(output_qos),
+                                       qos_overriding_options=overrides)
+            for out in Output}
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._worker = LatestWorker(self._process, on_error=self._on_worker_error,
                                     name='dr_stereo_worker')
-        self._update_subscriptions()
+        self._subscriptions_by_slot = self._subscribe(self._config.image_transport)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics)
@@ -149,48 +144,6 @@ class DrStereoNode(Node):
             topic = self.resolve_topic_name(topic) + '/compressed'
         return topic
 
-    @property
-    def inputs_subscribed(self) -> bool:
-        """Return True while the inputs are subscribed (some output has a subscriber)."""
-        with self._subscriptions_lock:
-            return bool(self._subscriptions_by_slot)
-
-    def _create_publishers(self, qos: QoSProfile,
-                           overrides: QoSOverridingOptions) -> Dict[Output, Any]:
-        """
-        Create the output publishers, with 'matched' events that (un)subscribe the inputs.
-
-        Where the middleware has no matched events, the once-a-second diagnostics
-        timer makes the same check.
-        """
-        events = PublisherEventCallbacks(matched=lambda _: self._update_subscriptions())
-        publishers: Dict[Output, Any] = {}
-        for out in Output:
-            try:
-                publishers[out] = self.create_publisher(
-                    OUTPUT_TYPES[out], out.value, copy.copy(qos),
-                    qos_overriding_options=overrides, event_callbacks=events)
-            except UnsupportedEventTypeError:
-                events = None
-                publishers[out] = self.create_publisher(
-                    OUTPUT_TYPES[out], out.value, copy.copy(qos),
-                    qos_overriding_options=overrides)
-        return publishers
-
-    def _update_subscriptions(self) -> None:
-        """Subscribe the inputs while an output will be computed; drop them otherwise."""
-        wanted = bool(self._wanted_outputs())
-        with self._subscriptions_lock:
-            if wanted and not self._subscriptions_by_slot:
-                self._subscriptions_by_slot = self._subscribe(self._config.image_transport)
-                self._subscribed_at = time.monotonic()
-            elif not wanted and self._subscriptions_by_slot:
-                for subscription in self._subscriptions_by_slot.values():
-                    self.destroy_subscription(subscription)
-                self._subscriptions_by_slot = {}
-                with self._sync_lock:
-                    self._sync.discard()  # queued halves are stale, not unmatched
-
     def _subscribe(self, transport: str) -> Dict[Slot, Any]:
         image_type = CompressedImage if transport == 'compressed' else Image
         overrides = QoSOverridingOptions.with_default_policies()
@@ -208,8 +161,6 @@ class DrStereoNode(Node):
 
     # --- parameters ------------------------------------------------------------
     def _check_parameters(self, params: List[Parameter]) -> SetParametersResult:
-        if not any(p.name in _PARAMETER_NAMES for p in params):
-            return SetParametersResult(successful=True)  # e.g. QoS overrides being declared
         values = self._parameter_values()
         values.update({p.name: p.value for p in params if p.name in values})
         try:
@@ -219,9 +170,6 @@ class DrStereoNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: List[Parameter]) -> None:
-        params = [p for p in params if p.name in _PARAMETER_NAMES]
-        if not params:  # QoS overrides declared with new subscriptions: nothing to apply
-            return
         config = settings_from_parameters(self._parameter_values())
         self._processor.settings = config.processing
         if config.sync != self._config.sync:
@@ -361,7 +309,6 @@ class DrStereoNode(Node):
 
     # --- diagnostics -----------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        self._update_subscriptions()  # backstop: publish_points changes, no matched events
         self._diagnostics_pub.publish(self.diagnostics())
 
     def diagnostics(self) -> DiagnosticArray:
@@ -394,8 +341,7 @@ class DrStereoNode(Node):
             'downscale': f'{self._estimator.downscale:g}',
         })
         errors = bad.get(PROCESSING_ERROR, 0)
-        with self._subscriptions_lock:
-            listening_since = self._subscribed_at if self._subscriptions_by_slot else None
+        running_long = now - self._started > STATS_WINDOW_SECONDS
         level, problems = assess(HealthSnapshot(
             random_weights=self._estimator.checkpoint is None,
             bad_inputs=(bad_total - errors) - (self._last_bad_total - self._last_errors),
@@ -403,9 +349,8 @@ class DrStereoNode(Node):
             processed=self._output_rate.count_in_window(now),
             subscribed=any(self.output_subscribers().values()),
             silent_inputs=[INPUT_TOPICS[s] for s, w in self._input_rates.items()
-                           if listening_since is not None
-                           and now - max(listening_since, w.last() or 0.0)
-                           > STATS_WINDOW_SECONDS],
+                           if running_long and (w.last() is None
+                                                or now - w.last() > STATS_WINDOW_SECONDS)],
             window_seconds=STATS_WINDOW_SECONDS))
         self._last_bad_total, self._last_errors = bad_total, errors
         status = DiagnosticStatus(
