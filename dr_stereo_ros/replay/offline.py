@@ -24,7 +24,7 @@ from .bag import (bag_storage, BagWriter, deserialize, jazzy_typestore, open_rea
                   read_messages, topic_types)
 from .errors import ReplayError
 from .report import ReplayReport
-from .topics import find_stereo_topics, TopicChoice
+from .topics import find_stereo_topics, output_topic, TopicChoice
 from ..processing import (build_output_messages, create_estimator, InputError,
                           MessageClasses, ProcessingResult, Slot, StereoConfig,
                           StereoProcessor, StereoSynchronizer, SyncedSet)
@@ -37,11 +37,6 @@ UNMATCHED_IMAGE = 'unmatched_image'
 MAX_WARNINGS = 20
 #: Unexpected processing errors logged as they happen (the count is always complete).
 MAX_ERROR_LOGS = 3
-
-
-def output_topic(namespace: str, name: str) -> str:
-    """Return the absolute topic of output ``name`` (e.g. 'depth/image_rect')."""
-    return namespace.rstrip('/') + '/' + name
 
 
 def write_previews(directory: Union[str, Path], index: int, result: ProcessingResult) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from .bag import deserialize, jazzy_typestore, open_reader, read_messages
 from .errors import ReplayError
+from .topics import output_topic
 from ..processing.image_codec import decode_image
 from ..processing.processor import Output
 
@@ -82,7 +83,7 @@ def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[
     :raises ReplayError: when the bag cannot be read.
     """
     typestore = jazzy_typestore()
-    topics = {namespace.rstrip('/') + '/' + out.value: name
+    topics = {output_topic(namespace, out.value): name
               for name, out in REFERENCE_OUTPUTS.items()}
     frames: Dict[str, Dict[int, np.ndarray]] = {name: {} for name in REFERENCE_OUTPUTS}
     reader = open_reader(bag)
@@ -90,10 +91,10 @@ def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[
         connections = [c for c in reader.connections if c.topic in topics]
         for connection, log_time, data in read_messages(reader, connections):
             msg = deserialize(typestore, data, connection.msgtype, connection.topic, log_time)
-            image = msg.image if connection.topic.endswith('/disparity') else msg
+            name = topics[connection.topic]
+            image = msg.image if REFERENCE_OUTPUTS[name] is Output.DISPARITY else msg
             stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-            frames[topics[connection.topic]][stamp] = np.array(decode_image(image).pixels,
-                                                               np.float32)
+            frames[name][stamp] = np.array(decode_image(image).pixels, np.float32)
     finally:
         reader.close()
     return frames

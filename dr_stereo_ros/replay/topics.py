@@ -85,6 +85,11 @@ class StereoTopics:
                 'left_info': self.left_info, 'right_info': self.right_info}
 
 
+def output_topic(namespace: str, name: str) -> str:
+    """Return the absolute topic of output ``name`` (e.g. 'depth/image_rect')."""
+    return namespace.rstrip('/') + '/' + name
+
+
 def side_of(topic: str) -> Optional[str]:
     """Return 'left' or 'right' when exactly one of them is a word of ``topic``."""
     words = set(_WORDS.split(topic.lower()))
