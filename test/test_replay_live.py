@@ -20,10 +20,12 @@ from dr_stereo_ros.model.checkpoint import save_checkpoint
 from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
 from dr_stereo_ros.processing.image_codec import decode_image
 from dr_stereo_ros.replay import replay_bag
-from dr_stereo_ros.replay.live import LiveSettings, play_bag
+from dr_stereo_ros.replay.bag import open_reader, read_messages
+from dr_stereo_ros.replay.live import LiveSettings, play_bag, play_messages
 from dr_stereo_ros.replay.references import read_output_images, TOLERANCES
 from dr_stereo_ros.replay.samples import SYNTHETIC
 import numpy as np
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -197,3 +199,95 @@ def test_live_player_notes_the_transport_and_warns_without_subscribers():
         rclpy.try_shutdown(context=context)
     assert not [line for line in lines if line.startswith('warning')], lines
     assert received
+
+
+class FakeClock:
+    """Monotonic seconds that only move when slept on (or pushed by a test)."""
+
+    def __init__(self):
+        """Start at 100 s."""
+        self.now = 100.0
+        self.sleeps = []
+
+    def __call__(self):
+        """Return the current time."""
+        return self.now
+
+    def sleep(self, seconds):
+        """Advance the clock by ``seconds``."""
+        assert seconds > 0
+        self.sleeps.append(seconds)
+        self.now += seconds
+
+
+class Recorder:
+    """A publisher that records (clock time, topic, payload size)."""
+
+    def __init__(self, topic, clock, sent, work=0.0):
+        """Record messages of ``topic`` in ``sent``; each costs ``work`` seconds."""
+        self.topic, self.clock, self.sent, self.work = topic, clock, sent, work
+
+    def publish(self, data):
+        """Record the message and spend the publishing time."""
+        self.sent.append((self.clock(), self.topic, len(data)))
+        self.clock.now += self.work
+
+
+def _stereo_bag_messages():
+    reader = open_reader(SYNTHETIC.path(BAGS))
+    connections = [c for c in reader.connections if 'image' in c.topic or 'info' in c.topic]
+    log_times = [t for _, t, _ in read_messages(reader, connections)]
+    return reader, connections, log_times
+
+
+def _play(settings, stop_after=None, work=0.0):
+    """Play the synthetic sample bag; ``running`` turns False after ``stop_after`` messages."""
+    reader, connections, log_times = _stereo_bag_messages()
+    clock, sent = FakeClock(), []
+    publishers = {c.topic: Recorder(c.topic, clock, sent, work) for c in connections}
+    try:
+        count = play_messages(reader, connections, publishers, settings,
+                              lambda: stop_after is None or len(sent) < stop_after,
+                              clock=clock, sleep=clock.sleep)
+    finally:
+        reader.close()
+    return count, sent, log_times, clock
+
+
+@pytest.mark.parametrize('rate', [1.0, 2.5, 0.5])
+def test_player_paces_messages_by_log_time_over_rate(rate):
+    """Message k goes out (t_k - t_0) / rate after the start, in log-time order."""
+    count, sent, log_times, _ = _play(LiveSettings(rate=rate))
+    assert count == len(log_times) == 20
+    expected = [100.0 + (t - log_times[0]) * 1e-9 / rate for t in log_times]
+    np.testing.assert_allclose([s[0] for s in sent], expected, atol=1e-9)
+    # 5 sets at 5 Hz (the four messages of a set are logged within 2 ms)
+    assert expected[-1] - expected[0] == pytest.approx(0.8 / rate, abs=0.002 / rate)
+
+
+def test_slow_publishing_catches_up_instead_of_drifting():
+    """When publishing takes longer than the spacing, later messages do not wait."""
+    count, sent, log_times, clock = _play(LiveSettings(rate=1.0), work=0.5)
+    assert count == 20
+    # 0.5 s per message, 20 messages in 0.8 s of log time: never ahead, never sleeping.
+    assert clock.sleeps == []
+    np.testing.assert_allclose([s[0] for s in sent], [100.0 + 0.5 * k for k in range(20)])
+
+
+def test_loop_starts_again_at_the_first_message_until_stopped():
+    """With loop, passes repeat with the same pacing until ``running`` says stop."""
+    count, sent, log_times, _ = _play(LiveSettings(rate=2.0, loop=True), stop_after=45)
+    assert count == len(sent) == 45
+    topics = [s[1] for s in sent]
+    assert topics[20:40] == topics[:20] and topics[40:] == topics[:5]
+    spacing = np.diff([s[0] for s in sent[:20]])
+    np.testing.assert_allclose(np.diff([s[0] for s in sent[20:40]]), spacing, atol=1e-9)
+    assert sent[20][0] >= sent[19][0]  # the second pass starts after the first
+
+
+def test_without_loop_one_pass_and_stop_request_ends_early():
+    """No loop: exactly one pass; ``running`` turning False stops mid-pass."""
+    count, _, _, _ = _play(LiveSettings(loop=False))
+    assert count == 20
+    count, sent, _, _ = _play(LiveSettings(loop=True), stop_after=7)
+    assert count == len(sent) == 7

@@ -172,11 +172,8 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
             _wait_for_subscribers(publishers, settings.wait_for_subscribers, log)
             check = _SubscriberCheck(publishers, 0.0 if settings.wait_for_subscribers
                                      else settings.subscriber_check, log)
-            while True:
-                published += _play_once(reader, connections, publishers, settings.rate,
-                                        context, check)
-                if not settings.loop or not context.ok():
-                    break
+            published = play_messages(reader, connections, publishers, settings, context.ok,
+                                      check)
             check(final=True)
             for publisher in publishers.values():
                 publisher.wait_for_all_acked(Duration(seconds=5))
@@ -229,23 +226,48 @@ class _SubscriberCheck:
                      'SECONDS waits for it)')
 
 
-def _play_once(reader: Any, connections: Any, publishers: Dict[str, Any], rate: float,
-               context: Any, check: Callable[[], None]) -> int:
-    count = 0
-    first_log: Optional[int] = None
-    start = time.monotonic()
-    for connection, log_time, data in read_messages(reader, connections):
-        if not context.ok():
-            break
-        if first_log is None:
-            first_log = log_time
-        delay = start + (log_time - first_log) * 1e-9 / rate - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        publishers[connection.topic].publish(bytes(data))
-        count += 1
-        check()
-    if count == 0:
-        msg = f'{reader.path}: the stereo topics hold no messages'
-        raise ReplayError(msg)
-    return count
+def play_messages(reader: Any, connections: Any, publishers: Dict[str, Any],
+                  settings: LiveSettings, running: Callable[[], bool],
+                  after_publish: Callable[[], None] = lambda: None, *,
+                  clock: Callable[[], float] = time.monotonic,
+                  sleep: Callable[[float], None] = time.sleep) -> int:
+    """
+    Publish the bag's messages paced by their log times, once or (``settings.loop``) forever.
+
+    Message ``k`` of a pass goes out ``(t_k - t_0) / rate`` seconds after the pass
+    started (``t`` = log time); a late publisher catches up without sleeping rather
+    than drifting. Each pass of a loop starts again at the first message.
+
+    :param reader: an open rosbags reader.
+    :param connections: the connections to play.
+    :param publishers: topic -> object with ``publish(bytes)``.
+    :param settings: rate and loop.
+    :param running: returns False to stop (checked before every message and pass).
+    :param after_publish: called after every message (the subscriber check).
+    :param clock: monotonic seconds (a test passes a fake one).
+    :param sleep: sleeps the given seconds.
+    :return: the number of messages published.
+    :raises ReplayError: when the stereo topics hold no messages.
+    """
+    published = 0
+    while True:
+        count = 0
+        first_log: Optional[int] = None
+        start = clock()
+        for connection, log_time, data in read_messages(reader, connections):
+            if not running():
+                return published
+            if first_log is None:
+                first_log = log_time
+            delay = start + (log_time - first_log) * 1e-9 / settings.rate - clock()
+            if delay > 0:
+                sleep(delay)
+            publishers[connection.topic].publish(bytes(data))
+            count += 1
+            published += 1
+            after_publish()
+        if count == 0:
+            msg = f'{reader.path}: the stereo topics hold no messages'
+            raise ReplayError(msg)
+        if not settings.loop or not running():
+            return published
