@@ -81,6 +81,29 @@ def test_padding_is_edge_replicated_and_cropped_away():
                                + np.zeros((1, 45)), atol=1e-6)
 
 
+class _OvershootModel(_ColumnModel):
+    """Stub whose uncertainty leaves [0, 1] (as bf16 rounding or a bad head could)."""
+
+    def forward(self, left, right, iters=None):
+        out = super().forward(left, right, iters)
+        h = left.shape[-2]
+        out.uncertainty = torch.linspace(-0.5, 1.5, h).view(1, 1, h, 1).expand_as(
+            out.uncertainty).clone()
+        out.disparity = out.disparity - 20.0  # negative disparities stay as they are
+        return out
+
+
+def test_uncertainty_is_clamped_to_unit_range_and_disparity_is_not():
+    """U outside [0, 1] is clamped to it exactly; a negative disparity is kept."""
+    estimator = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='fp32')
+    estimator.model = _OvershootModel()
+    result = estimator.estimate(_image(64, 32), _image(64, 32))
+    expected = np.clip(np.linspace(-0.5, 1.5, 64), 0.0, 1.0)[:, None] + np.zeros((1, 32))
+    np.testing.assert_allclose(result.uncertainty, expected, atol=1e-6)
+    assert result.uncertainty.min() == 0.0 and result.uncertainty.max() == 1.0
+    np.testing.assert_allclose(result.disparity[0], np.arange(32) - 10.0)
+
+
 def test_downscaled_disparity_is_rescaled_to_input_pixels():
     """At downscale 0.5 the network sees half-size images; its disparity doubles."""
     estimator = StereoEstimator(config=DRStereoConfig.lite(), device='cpu', precision='fp32',
