@@ -115,10 +115,11 @@ def test_variants_configure_the_estimator(tiny_image):
     assert conv3d.weight.is_contiguous(memory_format=torch.channels_last_3d)
     assert small.channels_last and bf16.channels_last  # forced on / auto for CPU bf16
     assert not build_estimator(RANDOM_LITE, parse_variant('bf16+nocl'), 'cpu').channels_last
-    # Random init with the same seed: every variant runs the same weights.
+    # Random init with the same seed: every variant runs the same weights (bf16 graph
+    # fusion stores them rounded to bf16; the default is fp32 on CPUs without bf16 units).
     for (name, a), b in zip(default.model.state_dict().items(),
                             bf16.model.state_dict().values()):
-        assert torch.equal(a, b), name
+        assert torch.equal(a.to(b.dtype), b), name
 
 
 def test_flops_are_linear_in_updates(tiny_image):

@@ -4,7 +4,8 @@ import json
 
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import load_checkpoint
-from dr_stereo_ros.training.trainer import TrainConfig, Trainer
+from dr_stereo_ros.training import trainer as trainer_module
+from dr_stereo_ros.training.trainer import TrainConfig, Trainer, training_uses_bf16
 import pytest
 import torch
 from torch.utils.data import Dataset
@@ -166,6 +167,31 @@ def test_udr_step_overrides_the_preset_and_is_part_of_the_run(tmp_path):
     Trainer(_config(udr_step=1.5), tmp_path, data).train(max_steps=1, progress=False)
     with pytest.raises(ValueError, match='udr_step 1.5 -> None'):
         Trainer(_config(), tmp_path, data).resume()
+
+
+def test_auto_precision_trains_bf16_only_where_the_cpu_has_bf16_units(tmp_path, monkeypatch):
+    """'auto' is fp32 on an AVX2-only CPU, bf16 with AMX; 'bf16' forces autocast on."""
+    cpu = torch.device('cpu')
+    monkeypatch.setattr(trainer_module, 'cpu_has_fast_bf16', lambda: False)
+    assert not training_uses_bf16('auto', cpu)
+    assert training_uses_bf16('bf16', cpu) and not training_uses_bf16('fp32', cpu)
+    data = ShiftedTextures(length=4)
+    assert not Trainer(_config(precision='auto'), tmp_path / 'a', data).autocast_bf16
+    monkeypatch.setattr(trainer_module, 'cpu_has_fast_bf16', lambda: True)
+    assert training_uses_bf16('auto', cpu)
+    trainer = Trainer(_config(precision='auto'), tmp_path / 'b', data)
+    assert trainer.autocast_bf16
+    trainer.train(max_steps=1, progress=False)
+    assert "(bf16 autocast, precision 'auto')" in (tmp_path / 'b' / 'train.log').read_text()
+    # The precision only changes rounding: a run resumes under another one.
+    resumed = Trainer(_config(precision='fp32'), tmp_path / 'b', data)
+    assert resumed.resume() and resumed.state.step == 1 and not resumed.autocast_bf16
+    assert TrainConfig().precision == 'auto'
+    for bad in ('fp16', 'half'):
+        with pytest.raises(ValueError, match='precision must be one of'):
+            _config(precision=bad)
+        with pytest.raises(ValueError, match='precision must be one of'):
+            training_uses_bf16(bad, cpu)
 
 
 def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):

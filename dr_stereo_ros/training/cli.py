@@ -18,7 +18,7 @@ from typing import List, Optional
 
 import torch
 
-from .trainer import TrainConfig, Trainer
+from .trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
 from ..help_text import doc_description
 from ..model.checkpoint import load_checkpoint, save_checkpoint
 
@@ -35,7 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=('H', 'W'))
     p.add_argument('--lr', type=float, default=TrainConfig.lr)
     p.add_argument('--train-iters', type=int, default=None)
-    p.add_argument('--precision', choices=('bf16', 'fp32'), default='bf16')
+    p.add_argument('--precision', choices=TRAIN_PRECISIONS, default=TrainConfig.precision,
+                   help="'auto' (default): bf16 autocast where it is fast (CUDA with bf16, "
+                        'CPUs with AMX or AVX512-BF16), else fp32')
     p.add_argument('--channels-last', action=argparse.BooleanOptionalAction, default=None,
                    help='channels-last convolution weights (default: on on the CPU)')
     p.add_argument('--max-disparity', type=int, default=TrainConfig.max_disparity)

@@ -23,11 +23,15 @@ from torch.utils.data import DataLoader, Dataset, default_collate, Sampler
 
 from .batch_norm_statistics import recompute_batch_norm_statistics
 from .loss import dr_loss, DRLossConfig
-from ..inference.devices import cuda_has_native_bf16, resolve_device
+from ..inference.devices import cpu_has_fast_bf16, cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import (load_checkpoint, load_igev_checkpoint, load_weights_strict,
                                 read_checkpoint, save_checkpoint)
+
+
+#: Precisions a run may ask for (see :func:`training_uses_bf16`).
+TRAIN_PRECISIONS = ('auto', 'bf16', 'fp32')
 
 
 @dataclass(frozen=True)
@@ -45,7 +49,9 @@ class TrainConfig:
     :ivar train_iters: GRU updates per forward pass (None: the preset's).
     :ivar udr_step: UDR fine-tuning magnitude s in 1/4-resolution pixels (None: the
         preset's).
-    :ivar precision: 'bf16' (autocast) or 'fp32'.
+    :ivar precision: 'bf16' (autocast), 'fp32' or 'auto': bf16 on CUDA devices with
+        native bf16 and on CPUs with bf16 matrix units (AMX or AVX512-BF16), fp32 on
+        others, where emulated bf16 is several times slower than fp32.
     :ivar channels_last: convolution weights in channels-last memory; None chooses it
         where inference does (on the CPU, whose oneDNN kernels prefer
         channels-last; README, Training). Only rounding differs.
@@ -71,7 +77,7 @@ class TrainConfig:
     pct_start: float = 0.03
     train_iters: Optional[int] = None
     udr_step: Optional[float] = None
-    precision: str = 'bf16'
+    precision: str = 'auto'
     channels_last: Optional[bool] = None
     checkpoint_minutes: float = 5.0
     validate_every: int = 500
@@ -94,6 +100,9 @@ class TrainConfig:
         if self.bn_batches < 0:
             msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
             raise ValueError(msg)
+        if self.precision not in TRAIN_PRECISIONS:
+            msg = f'precision must be one of {TRAIN_PRECISIONS}, got {self.precision!r}'
+            raise ValueError(msg)
 
     def model_config(self) -> DRStereoConfig:
         """Return the network configuration this run trains."""
@@ -106,11 +115,34 @@ class TrainConfig:
 
 
 #: Settings that do not change what the run computes (beyond rounding, for the memory
-#: layout): they may differ on resume. The validation settings only change which
+#: layout and the precision): they may differ on resume. The validation settings only change which
 #: step ``best.pt`` keeps (and, for ``bn_batches``, the BatchNorm statistics it is
 #: evaluated and saved with, which training-mode steps never read).
 _RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
-                                'val_samples', 'channels_last', 'bn_batches'})
+                                'val_samples', 'channels_last', 'bn_batches',
+                                'precision'})
+
+
+def training_uses_bf16(precision: str, device: torch.device) -> bool:
+    """
+    Return True when a run of ``precision`` trains under bf16 autocast on ``device``.
+
+    'bf16' autocasts on the CPU and on CUDA devices with native bf16 (others train
+    fp32); 'auto' only where bf16 is fast: CUDA with native bf16, or a CPU with bf16
+    matrix units (:func:`~dr_stereo_ros.inference.devices.cpu_has_fast_bf16`). On a
+    CPU without them (AVX2 only, say) a bf16 step emulates its convolutions and
+    takes several times longer than an fp32 one.
+
+    :raises ValueError: for a precision other than :data:`TRAIN_PRECISIONS`.
+    """
+    if precision not in TRAIN_PRECISIONS:
+        msg = f'precision must be one of {TRAIN_PRECISIONS}, got {precision!r}'
+        raise ValueError(msg)
+    if precision == 'fp32':
+        return False
+    if device.type == 'cuda':
+        return cuda_has_native_bf16(device)
+    return precision == 'bf16' or cpu_has_fast_bf16()
 
 
 class _StepSampler(Sampler):
@@ -146,8 +178,9 @@ class Trainer:
         (3, H, W) in [0, 255], 'disparity' and 'valid' (1, H, W).
     :param val_set: optional validation dataset of the same form.
     :param metadata: extra metadata stored in every checkpoint (e.g. the data source).
-    :param device: 'auto' (CUDA when available), 'cpu', 'cuda' or 'cuda:N'. bf16
-        autocast runs on the CPU and on CUDA devices with bf16 (others train fp32).
+    :param device: 'auto' (CUDA when available), 'cpu', 'cuda' or 'cuda:N'. Whether
+        bf16 autocast runs follows the config's precision
+        (:func:`training_uses_bf16`).
     """
 
     def __init__(self, config: TrainConfig, run_dir: Path, train_set: Dataset,
@@ -160,8 +193,7 @@ class Trainer:
         self.val_set = val_set
         self.metadata = dict(metadata or {})
         self.device = resolve_device(device)
-        self.autocast_bf16 = config.precision == 'bf16' and (
-            self.device.type == 'cpu' or cuda_has_native_bf16(self.device))
+        self.autocast_bf16 = training_uses_bf16(config.precision, self.device)
         _seed_everything(config.seed)
         self.model = DRStereo(config.model_config()).to(self.device)
         self.channels_last = resolve_channels_last(config.channels_last, self.device)
@@ -274,6 +306,9 @@ class Trainer:
             target = min(cfg.steps, self.state.step + max_steps)
         if self.state.step >= target:
             return self.state
+        arithmetic = 'bf16 autocast' if self.autocast_bf16 else 'fp32'
+        self._log(f'training steps {self.state.step + 1}-{target} on {self.device} '
+                  f'({arithmetic}, precision {cfg.precision!r})')
         loader = DataLoader(
             self.train_set, batch_size=cfg.batch_size, num_workers=cfg.num_workers,
             sampler=_StepSampler(self.state.step * cfg.batch_size, target * cfg.batch_size),
