@@ -5,14 +5,14 @@ import json
 from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import resolve_precision
-from dr_stereo_ros.tools import bench
+from dr_stereo_ros.tools import bench, bench_stats
 from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops,
                                             count_gflops_by_module, count_gflops_per_update,
                                             ModelPlan, run_benchmark, summarize_targets)
 from dr_stereo_ros.tools.bench_data import bench_image, parse_size
 from dr_stereo_ros.tools.bench_report import (format_flops_by_module, format_markdown,
                                               format_table, verdict)
-from dr_stereo_ros.tools.bench_stats import latency_stats, median, percentile
+from dr_stereo_ros.tools.bench_stats import gemm_gflops, latency_stats, median, percentile
 from dr_stereo_ros.tools.bench_variants import (build_estimator, ModelSource, parse_variant,
                                                 parse_variants, Variant)
 import numpy as np
@@ -55,6 +55,32 @@ def test_median_and_p90_of_known_lists():
         percentile([1.0], 101.0)
     with pytest.raises(ValueError):
         latency_stats([1.0, 0.0])
+
+
+def test_matmul_peak_shrinks_a_product_that_would_overrun_its_budget(monkeypatch):
+    """A slow precision (emulated bf16) is measured on a smaller product, in budget."""
+    sizes = []
+
+    def fake_seconds(size, dtype, device, *, repeats, warmup):
+        sizes.append(size)
+        return 1e-9 * size ** 3  # 2 GFLOP/s whatever the size
+
+    monkeypatch.setattr(bench_stats, '_best_product_seconds', fake_seconds)
+    cpu = torch.device('cpu')
+    # 7 calls of 2048^3 ns take 60 s, over 10 s; 7 calls at 1024 take 7.5 s.
+    assert gemm_gflops(2048, torch.bfloat16, cpu) == pytest.approx(2.0)
+    assert sizes == [128, 1024]
+    sizes.clear()
+    assert gemm_gflops(2048, torch.bfloat16, cpu, max_seconds=1e-6) == pytest.approx(2.0)
+    assert sizes == [128]  # the probe itself is the measurement
+    sizes.clear()
+    assert gemm_gflops(2048, torch.float32, cpu, max_seconds=1e9) == pytest.approx(2.0)
+    assert sizes == [128, 2048]
+    monkeypatch.undo()
+    assert 0 < gemm_gflops(64, torch.float32, cpu, repeats=1, warmup=0) < 1e6
+    for kwargs in ({'repeats': 0}, {'max_seconds': 0.0}):
+        with pytest.raises(ValueError):
+            gemm_gflops(64, torch.float32, cpu, **kwargs)
 
 
 def test_variant_specs_round_trip_and_reject_bad_tokens():

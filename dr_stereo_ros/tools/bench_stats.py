@@ -83,23 +83,43 @@ def latency_stats(times_ms: Sequence[float]) -> LatencyStats:
 
 
 def gemm_gflops(size: int, dtype: torch.dtype, device: torch.device, *,
-                repeats: int = 5, warmup: int = 2) -> float:
+                repeats: int = 5, warmup: int = 2, max_seconds: float = 10.0) -> float:
     """
     Return the best GFLOP/s of a ``size`` x ``size`` matrix product in ``dtype``.
 
     The best of ``repeats`` calls is the machine's attainable peak for this shape
-    (2 * size^3 floating-point operations per call).
+    (2 * size^3 floating-point operations per call). Where a product of that size
+    would make the measurement take longer than ``max_seconds`` (bf16 emulated on a
+    CPU without bf16 units runs at a few GFLOP/s), the side is halved until it fits:
+    a slow precision is then measured on a smaller product, which can only make its
+    peak look lower, never hide that it is slow.
 
     :param size: matrix side.
     :param dtype: element type (torch.float32, torch.bfloat16, torch.float16).
     :param device: where the product runs.
     :param repeats: timed calls.
     :param warmup: untimed calls first.
-    :raises ValueError: for a size or repeats below 1.
+    :param max_seconds: time budget of all calls together (estimated beforehand).
+    :raises ValueError: for a size or repeats below 1 or a non-positive budget.
     """
-    if size < 1 or repeats < 1:
-        msg = f'size and repeats must be >= 1, got {size} and {repeats}'
+    if size < 1 or repeats < 1 or not max_seconds > 0:
+        msg = (f'size and repeats must be >= 1 and max_seconds > 0, got {size}, {repeats} '
+               f'and {max_seconds}')
         raise ValueError(msg)
+    calls = warmup + repeats
+    probe = min(size, 128)
+    seconds = _best_product_seconds(probe, dtype, device, repeats=2, warmup=1)
+    while size > probe and calls * seconds * (size / probe) ** 3 > max_seconds:
+        size //= 2
+    if size == probe:
+        return 2.0 * size ** 3 / seconds / 1e9
+    return 2.0 * size ** 3 / _best_product_seconds(size, dtype, device, repeats=repeats,
+                                                   warmup=warmup) / 1e9
+
+
+def _best_product_seconds(size: int, dtype: torch.dtype, device: torch.device, *,
+                          repeats: int, warmup: int) -> float:
+    """Return the fastest of ``repeats`` timed ``size``-square products (after warm-up)."""
     generator = torch.Generator().manual_seed(0)
     a = torch.randn(size, size, generator=generator).to(device=device, dtype=dtype)
     b = torch.randn(size, size, generator=generator).to(device=device, dtype=dtype)
@@ -112,7 +132,7 @@ def gemm_gflops(size: int, dtype: torch.dtype, device: torch.device, *,
             _synchronize(device)
             if index >= warmup:
                 best = min(best, time.perf_counter() - t0)
-    return 2.0 * size ** 3 / best / 1e9
+    return max(best, 1e-9)
 
 
 def _synchronize(device: torch.device) -> None:
