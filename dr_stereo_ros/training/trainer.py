@@ -115,9 +115,9 @@ class TrainConfig:
 
 
 #: Settings that do not change what the run computes (beyond rounding, for the memory
-#: layout and the precision): they may differ on resume. The validation settings only change which
-#: step ``best.pt`` keeps (and, for ``bn_batches``, the BatchNorm statistics it is
-#: evaluated and saved with, which training-mode steps never read).
+#: layout and the precision): they may differ on resume. The validation settings only
+#: change which step ``best.pt`` keeps (and, for ``bn_batches``, the BatchNorm
+#: statistics it is evaluated and saved with, which training-mode steps never read).
 _RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
                                 'val_samples', 'channels_last', 'bn_batches',
                                 'precision'})
