@@ -5,7 +5,7 @@ import json
 from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import resolve_precision
-from dr_stereo_ros.tools import bench, bench_stats
+from dr_stereo_ros.tools import bench, bench_report, bench_stats
 from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops,
                                             count_gflops_by_module, count_gflops_per_update,
                                             ModelPlan, run_benchmark, summarize_targets)
@@ -59,28 +59,47 @@ def test_median_and_p90_of_known_lists():
 
 def test_matmul_peak_shrinks_a_product_that_would_overrun_its_budget(monkeypatch):
     """A slow precision (emulated bf16) is measured on a smaller product, in budget."""
-    sizes = []
+    calls = []
 
     def fake_seconds(size, dtype, device, *, repeats, warmup):
-        sizes.append(size)
+        calls.append((size, repeats, warmup))
         return 1e-9 * size ** 3  # 2 GFLOP/s whatever the size
 
     monkeypatch.setattr(bench_stats, '_best_product_seconds', fake_seconds)
     cpu = torch.device('cpu')
     # 7 calls of 2048^3 ns take 60 s, over 10 s; 7 calls at 1024 take 7.5 s.
-    assert gemm_gflops(2048, torch.bfloat16, cpu) == pytest.approx(2.0)
-    assert sizes == [128, 1024]
-    sizes.clear()
-    assert gemm_gflops(2048, torch.bfloat16, cpu, max_seconds=1e-6) == pytest.approx(2.0)
-    assert sizes == [128]  # the probe itself is the measurement
-    sizes.clear()
-    assert gemm_gflops(2048, torch.float32, cpu, max_seconds=1e9) == pytest.approx(2.0)
-    assert sizes == [128, 2048]
+    assert gemm_gflops(2048, torch.bfloat16, cpu) == (pytest.approx(2.0), 1024)
+    assert calls == [(128, 2, 1), (1024, 5, 2)]
+    calls.clear()
+    # Nothing fits: the probe's side, measured with the caller's repeats.
+    assert gemm_gflops(2048, torch.bfloat16, cpu, max_seconds=1e-6) == (pytest.approx(2.0),
+                                                                        128)
+    assert calls[-1] == (128, 5, 2)
+    calls.clear()
+    assert gemm_gflops(1000, torch.float32, cpu, max_seconds=1e-6).size == 128  # not 125
+    calls.clear()
+    assert gemm_gflops(2048, torch.float32, cpu, max_seconds=1e9).size == 2048
+    calls.clear()
+    assert gemm_gflops(64, torch.float32, cpu, repeats=3, warmup=0).size == 64
+    assert calls == [(64, 3, 0)]  # small enough: no probe, the caller's settings
     monkeypatch.undo()
-    assert 0 < gemm_gflops(64, torch.float32, cpu, repeats=1, warmup=0) < 1e6
+    rate = gemm_gflops(64, torch.float32, cpu, repeats=1, warmup=0)
+    assert rate.size == 64 and 0 < rate.gflops < 1e6
     for kwargs in ({'repeats': 0}, {'max_seconds': 0.0}):
         with pytest.raises(ValueError):
             gemm_gflops(64, torch.float32, cpu, **kwargs)
+
+
+def test_machine_line_names_a_peak_measured_on_a_smaller_product():
+    """The report says at which side a precision was measured when it is not the asked one."""
+    result = {'machine': {'cpu': 'CPU', 'amx': [], 'torch_threads': 2, 'device': 'cpu',
+                          'torch': '2', 'malloc_reuses_freed_memory': True},
+              'peak_gflops': {'best': {'fp32': 150.0, 'bf16': 1.0}, 'matrix_size': 2048,
+                              'matrix_sizes': {'fp32': 2048, 'bf16': 256}},
+              'settings': {'plans': [{'preset': 'lite', 'repeats': 5}], 'repeats': 5,
+                           'warmup': 1, 'sgbm': {'description': 'SGBM'}}}
+    line = bench_report.context_line(result)
+    assert 'matmul peak GFLOP/s (2048^2): fp32 150, bf16 1 (at 256^2: too slow' in line
 
 
 def test_variant_specs_round_trip_and_reject_bad_tokens():
@@ -141,8 +160,8 @@ def test_variants_configure_the_estimator(tiny_image):
     assert conv3d.weight.is_contiguous(memory_format=torch.channels_last_3d)
     assert small.channels_last and bf16.channels_last  # forced on / auto for CPU bf16
     assert not build_estimator(RANDOM_LITE, parse_variant('bf16+nocl'), 'cpu').channels_last
-    # Random init with the same seed: every variant runs the same weights (bf16 graph
-    # fusion stores them rounded to bf16; the default is fp32 on CPUs without bf16 units).
+    # Random init with the same seed: every variant runs the same weights (the CPU bf16
+    # path casts them to bf16; the default is fp32 on CPUs without bf16 units).
     for (name, a), b in zip(default.model.state_dict().items(),
                             bf16.model.state_dict().values()):
         assert torch.equal(a.to(b.dtype), b), name

@@ -282,12 +282,16 @@ def test_loop_starts_again_at_the_first_message_until_stopped():
     assert topics[20:40] == topics[:20] and topics[40:] == topics[:5]
     spacing = np.diff([s[0] for s in sent[:20]])
     np.testing.assert_allclose(np.diff([s[0] for s in sent[20:40]]), spacing, atol=1e-9)
-    assert sent[20][0] >= sent[19][0]  # the second pass starts after the first
+    # The next pass starts at once (its first message is due at its own start).
+    assert sent[20][0] == pytest.approx(sent[19][0])
 
 
-def test_without_loop_one_pass_and_stop_request_ends_early():
-    """No loop: exactly one pass; ``running`` turning False stops mid-pass."""
+def test_without_loop_one_pass_and_a_stop_request_ends_any_pass_early():
+    """No loop: exactly one pass; ``running`` turning False stops mid-pass, loop or not."""
     count, _, _, _ = _play(LiveSettings(loop=False))
     assert count == 20
-    count, sent, _, _ = _play(LiveSettings(loop=True), stop_after=7)
-    assert count == len(sent) == 7
+    for loop in (False, True):
+        count, sent, _, _ = _play(LiveSettings(loop=loop), stop_after=7)
+        assert count == len(sent) == 7
+    count, sent, _, _ = _play(LiveSettings(loop=True), stop_after=0)
+    assert count == len(sent) == 0  # stopped before the first message: no error

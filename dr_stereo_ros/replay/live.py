@@ -157,7 +157,12 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
         connections = [c for c in reader.connections if c.topic in slots]
         context = rclpy.Context()
         rclpy.init(args=args, context=context)
-        published = 0
+        published = [0]  # counted as they go: an interrupt keeps the count
+
+        def after_publish() -> None:
+            published[0] += 1
+            check()
+
         try:
             node = rclpy.create_node('dr_stereo_replay', context=context)
             qos = QoSProfile(depth=settings.qos_depth, reliability=ReliabilityPolicy.RELIABLE)
@@ -172,8 +177,8 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
             _wait_for_subscribers(publishers, settings.wait_for_subscribers, log)
             check = _SubscriberCheck(publishers, 0.0 if settings.wait_for_subscribers
                                      else settings.subscriber_check, log)
-            published = play_messages(reader, connections, publishers, settings, context.ok,
-                                      check)
+            play_messages(reader, connections, publishers, settings, context.ok,
+                          after_publish)
             check(final=True)
             for publisher in publishers.values():
                 publisher.wait_for_all_acked(Duration(seconds=5))
@@ -182,8 +187,8 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
             pass
         finally:
             rclpy.try_shutdown(context=context)
-        log(f'published {published} messages')
-        return published
+        log(f'published {published[0]} messages')
+        return published[0]
     finally:
         reader.close()
 
@@ -242,7 +247,8 @@ def play_messages(reader: Any, connections: Any, publishers: Dict[str, Any],
     :param connections: the connections to play.
     :param publishers: topic -> object with ``publish(bytes)``.
     :param settings: rate and loop.
-    :param running: returns False to stop (checked before every message and pass).
+    :param running: returns False to stop (checked before every message and after
+        every pass).
     :param after_publish: called after every message (the subscriber check).
     :param clock: monotonic seconds (a test passes a fake one).
     :param sleep: sleeps the given seconds.

@@ -22,7 +22,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from .bench_data import bench_image, BenchImage
-from .bench_stats import gemm_gflops, latency_stats
+from .bench_stats import gemm_gflops, GemmRate, latency_stats
 from .bench_variants import build_estimator, ModelSource, uncompiled, Variant
 from ..evaluation.metrics import disparity_metrics
 from ..evaluation.motorcycle import load_motorcycle
@@ -151,7 +151,9 @@ def run_benchmark(settings: BenchSettings,
             if round_index in row.rounds:
                 _timed_call(row)
     peak_after = measure_peak(settings.gemm_size, device)
-    peak = {key: max(peak_before[key], peak_after[key]) for key in peak_before}
+    peak = {key: max(peak_before[key].gflops, peak_after[key].gflops) for key in peak_before}
+    # The side each precision was measured at (smaller where the asked one was too slow).
+    peak_sizes = {key: min(peak_before[key].size, peak_after[key].size) for key in peak_before}
     flops = _FlopCache(settings.device) if settings.count_flops else None
     if flops is not None:
         log('counting FLOPs ...')
@@ -160,8 +162,10 @@ def run_benchmark(settings: BenchSettings,
         'schema': SCHEMA,
         'settings': _settings_dict(settings),
         'machine': machine_info(device),
-        'peak_gflops': {'best': peak, 'before': peak_before, 'after': peak_after,
-                        'matrix_size': settings.gemm_size},
+        'peak_gflops': {'best': peak,
+                        'before': {k: v.gflops for k, v in peak_before.items()},
+                        'after': {k: v.gflops for k, v in peak_after.items()},
+                        'matrix_size': settings.gemm_size, 'matrix_sizes': peak_sizes},
         'images': [{'name': im.name, 'method': im.method, 'height': im.size[0],
                     'width': im.size[1], 'ground_truth': im.has_ground_truth}
                    for im in images],
@@ -174,11 +178,12 @@ def run_benchmark(settings: BenchSettings,
     return result
 
 
-def measure_peak(size: int, device: torch.device) -> Dict[str, float]:
+def measure_peak(size: int, device: torch.device) -> Dict[str, GemmRate]:
     """
-    Return the best matmul GFLOP/s per precision on ``device``.
+    Return the best matmul GFLOP/s per precision on ``device``, with the side used.
 
-    :param size: matrix side.
+    :param size: matrix side (a precision too slow for it is measured smaller; see
+        :func:`~.bench_stats.gemm_gflops`).
     :param device: where the products run.
     """
     peak = {'fp32': gemm_gflops(size, torch.float32, device),

@@ -133,7 +133,15 @@ def context_line(result: Dict[str, Any]) -> str:
     :param result: a :func:`~.bench_core.run_benchmark` result.
     """
     machine, peak = result['machine'], result['peak_gflops']
-    peaks = ', '.join(f'{k} {v:.0f}' for k, v in peak['best'].items())
+    sizes = peak.get('matrix_sizes', {})
+
+    def measured(name: str, gflops: float) -> str:
+        size = sizes.get(name, peak['matrix_size'])
+        if size == peak['matrix_size']:
+            return f'{name} {gflops:.0f}'
+        return f'{name} {gflops:.0f} (at {size}^2: too slow for the full size)'
+
+    peaks = ', '.join(measured(k, v) for k, v in peak['best'].items())
     amx = f" ({', '.join(machine['amx'])})" if machine['amx'] else ''
     repeats = ', '.join(f"{p['preset']} {p['repeats']}" for p in result['settings']['plans'])
     sgbm = result['settings']['sgbm']['description']

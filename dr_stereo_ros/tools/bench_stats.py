@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import time
-from typing import Any, Dict, Sequence
+from typing import Any, Dict, NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -82,19 +82,26 @@ def latency_stats(times_ms: Sequence[float]) -> LatencyStats:
                         min_ms=float(data.min()), pairs_per_s=float(1e3 * data.size / data.sum()))
 
 
+class GemmRate(NamedTuple):
+    """A matrix-product rate and the matrix side it was measured at."""
+
+    gflops: float
+    size: int
+
+
 def gemm_gflops(size: int, dtype: torch.dtype, device: torch.device, *,
-                repeats: int = 5, warmup: int = 2, max_seconds: float = 10.0) -> float:
+                repeats: int = 5, warmup: int = 2, max_seconds: float = 10.0) -> GemmRate:
     """
-    Return the best GFLOP/s of a ``size`` x ``size`` matrix product in ``dtype``.
+    Return the best GFLOP/s of a square matrix product in ``dtype``, and its side.
 
     The best of ``repeats`` calls is the machine's attainable peak for this shape
-    (2 * size^3 floating-point operations per call). Where a product of that size
-    would make the measurement take longer than ``max_seconds`` (bf16 emulated on a
-    CPU without bf16 units runs at a few GFLOP/s), the side is halved until it fits:
-    a slow precision is then measured on a smaller product, which can only make its
-    peak look lower, never hide that it is slow.
+    (2 * side^3 floating-point operations per call). The side is ``size``, unless a
+    product that large would make the measurement take longer than ``max_seconds``
+    (bf16 emulated on a CPU without bf16 units runs at a few GFLOP/s): then it is
+    halved, from a 128-side probe's rate, until it fits, and the smaller side is
+    returned with the rate. A smaller product can only make a peak look lower.
 
-    :param size: matrix side.
+    :param size: matrix side asked for.
     :param dtype: element type (torch.float32, torch.bfloat16, torch.float16).
     :param device: where the product runs.
     :param repeats: timed calls.
@@ -106,15 +113,14 @@ def gemm_gflops(size: int, dtype: torch.dtype, device: torch.device, *,
         msg = (f'size and repeats must be >= 1 and max_seconds > 0, got {size}, {repeats} '
                f'and {max_seconds}')
         raise ValueError(msg)
-    calls = warmup + repeats
-    probe = min(size, 128)
-    seconds = _best_product_seconds(probe, dtype, device, repeats=2, warmup=1)
-    while size > probe and calls * seconds * (size / probe) ** 3 > max_seconds:
-        size //= 2
-    if size == probe:
-        return 2.0 * size ** 3 / seconds / 1e9
-    return 2.0 * size ** 3 / _best_product_seconds(size, dtype, device, repeats=repeats,
-                                                   warmup=warmup) / 1e9
+    probe = 128
+    if size > probe:
+        seconds = _best_product_seconds(probe, dtype, device, repeats=2, warmup=1)
+        calls = warmup + repeats
+        while size > probe and calls * seconds * (size / probe) ** 3 > max_seconds:
+            size = max(size // 2, probe)
+    best = _best_product_seconds(size, dtype, device, repeats=repeats, warmup=warmup)
+    return GemmRate(2.0 * size ** 3 / best / 1e9, size)
 
 
 def _best_product_seconds(size: int, dtype: torch.dtype, device: torch.device, *,
