@@ -3,6 +3,12 @@
 #
 #   bash scripts/gpu_train.sh MINUTES [STEPS]
 #
+# It trains with the shipped recipe's 4 updates and UDR step 1.5 and exports as the
+# shipped weights are (1 update, UDR step 1.5, BatchNorm statistics recomputed over
+# BN_BATCHES training batches). DEVICE (default cuda), BATCH (8), WORKERS (6),
+# BN_BATCHES (50), RUN and PYTHON (python3) may be set in the environment;
+# test/test_gpu_train_script.py runs it on the CPU for one step.
+#
 # Runs under the machine's own python3 (its image has torch, OpenCV, scikit-image; no
 # ROS is needed for training). Files come back from $OUT only up to 16 MiB each, so
 # the resumable run (about 55 MB with the optimiser state) stays on the machine and
@@ -17,14 +23,21 @@ STEPS=${2:-20000}
 OUT=${OUT:?run this on the device machine, where OUT is set}
 INIT=dr_stereo_ros/weights/dr_stereo_lite.pt
 if [ -f runs/gpu/dr_stereo_lite_gpu.pt ]; then INIT=runs/gpu/dr_stereo_lite_gpu.pt; fi
-RUN=/tmp/dr_stereo_gpu_run
+RUN=${RUN:-/tmp/dr_stereo_gpu_run}
+DEVICE=${DEVICE:-cuda}
+BATCH=${BATCH:-8}
+WORKERS=${WORKERS:-6}
+BN_BATCHES=${BN_BATCHES:-50}
+PYTHON=${PYTHON:-python3}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader || true
+if command -v nvidia-smi > /dev/null; then nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; fi
 echo "warm start: $INIT"
-python3 -m dr_stereo_ros.training.cli --run-dir "$RUN" --device cuda --preset lite \
-  --steps "$STEPS" --batch-size 8 --crop 256 320 --lr 2e-4 --workers 6 \
+"$PYTHON" -m dr_stereo_ros.training.cli --run-dir "$RUN" --device "$DEVICE" --preset lite \
+  --steps "$STEPS" --batch-size "$BATCH" --crop 256 320 --lr 2e-4 --workers "$WORKERS" \
+  --train-iters 4 --udr-step 1.5 \
   --validate-every 500 --val-samples 48 --checkpoint-minutes 2 --minutes "$MINUTES" \
   --init-weights "$INIT" --no-progress
-python3 -m dr_stereo_ros.training.cli --run-dir "$RUN" --export "$OUT/dr_stereo_lite_gpu.pt"
+"$PYTHON" -m dr_stereo_ros.training.cli --run-dir "$RUN" --export "$OUT/dr_stereo_lite_gpu.pt" \
+  --valid-iters 1 --udr-step 1.5 --bn-batches "$BN_BATCHES"
 cp "$RUN/train.log" "$RUN/metrics.jsonl" "$OUT/"
 tail -n 5 "$RUN/train.log"
