@@ -11,10 +11,10 @@ import torch
 from torch import nn
 
 
-def _network_with_trained_statistics(seed: int = 0) -> DRStereo:
-    """Return a lite network whose BatchNorms are far from the identity."""
+def _network_with_trained_statistics(seed: int = 0, preset: str = 'lite') -> DRStereo:
+    """Return a network whose BatchNorms are far from the identity."""
     torch.manual_seed(seed)
-    model = DRStereo(DRStereoConfig.lite())
+    model = DRStereo(DRStereoConfig.preset(preset))
     gen = torch.Generator().manual_seed(seed + 1)
     for module in model.modules():
         if isinstance(module, nn.modules.batchnorm._BatchNorm):
@@ -44,17 +44,18 @@ def _batch_norms_called(model: nn.Module, run) -> int:
     return len(calls)
 
 
-def test_folding_removes_every_applied_batch_norm_and_keeps_the_output():
-    model = _network_with_trained_statistics()
+@pytest.mark.parametrize('preset', ['lite', 'lite-imagenet'])
+def test_folding_removes_every_applied_batch_norm_and_keeps_the_output(preset):
+    model = _network_with_trained_statistics(preset=preset)
     left, right = _pair()
 
     def run():
         return model(left, right, iters=2)
-    assert _batch_norms_called(model, run) > 100
+    assert _batch_norms_called(model, run) > 80
     with torch.no_grad():
         before = model(left, right, iters=2)
     folded = fold_batch_norms(model)
-    assert folded > 100
+    assert folded > 80
     assert _batch_norms_called(model, run) == 0
     with torch.no_grad():
         after = model(left, right, iters=2)

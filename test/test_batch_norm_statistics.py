@@ -51,3 +51,15 @@ def test_no_batches_is_an_error_and_keeps_the_statistics():
         assert torch.equal(bn.running_mean, mean) and torch.equal(bn.running_var, var)
         assert bn.momentum in (0.1, 0.3)
     assert net.training
+
+
+def test_frozen_batch_norms_keep_their_statistics():
+    from dr_stereo_ros.model.layers import FrozenBatchNorm2d
+    frozen = FrozenBatchNorm2d(3)
+    frozen.running_mean.fill_(0.7)
+    net = nn.Sequential(nn.Conv2d(2, 3, 1), frozen, nn.BatchNorm2d(3))
+    assert batch_norm_layers(net) == [net[2]]
+    recompute_batch_norm_statistics(net, _batches()[:1], lambda b: net(b))
+    assert torch.all(frozen.running_mean == 0.7)
+    net.train()
+    assert not frozen.training and net[2].training

@@ -101,3 +101,21 @@ def test_half_precision_checkpoint_is_smaller_and_loads_as_float32(tmp_path, lit
     weight = model.state_dict()['uec.head.weight']
     assert weight.dtype == torch.float32
     assert torch.allclose(weight, lite_model.state_dict()['uec.head.weight'], atol=1e-3)
+
+
+def test_warm_start_copies_what_fits_and_names_the_rest():
+    from dr_stereo_ros.model.checkpoint import warm_start_state_dict
+    torch.manual_seed(0)
+    source = DRStereo(DRStereoConfig.lite())
+    target = DRStereo(DRStereoConfig.preset('lite-imagenet'))
+    report = warm_start_state_dict(target, source.state_dict())
+    own, theirs = target.state_dict(), source.state_dict()
+    assert torch.equal(own['update_block.gru04.convz.weight'],
+                       theirs['update_block.gru04.convz.weight'])
+    assert torch.equal(own['feature.deconv8_4.conv1.conv.weight'],
+                       theirs['feature.deconv8_4.conv1.conv.weight'])
+    assert all(k.startswith('feature.') for k in report.missing)
+    assert 'feature.adapters.0.weight' in report.missing
+    assert 'feature.block1.0.0.conv_pw.weight' in report.unexpected
+    with pytest.raises(CheckpointError, match='nothing to warm-start'):
+        warm_start_state_dict(target, {'bogus': torch.zeros(1)})

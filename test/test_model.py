@@ -166,3 +166,43 @@ def test_lookup_stores_are_bf16_at_inference_only(monkeypatch):
         model.eval()
         model(images[0], images[1], iters=1)
     assert seen == [torch.float32, torch.bfloat16]
+
+
+def test_lite_imagenet_costs_no_more_flops_than_lite_at_motorcycle_size():
+    """The shipped setting: 1 update on a Motorcycle-size (padded 512 x 768) pair."""
+    left = torch.zeros(1, 3, 512, 768)
+    flops = {}
+    for name in ('lite', 'lite-imagenet'):
+        cfg = DRStereoConfig.preset(name).with_overrides(valid_iters=1)
+        model = DRStereo(cfg).eval()
+        counter = FlopCounterMode(display=False)
+        with torch.no_grad(), counter:
+            model(left, left)
+        flops[name] = counter.get_total_flops()
+    assert flops['lite-imagenet'] <= flops['lite']
+
+
+def test_lite_imagenet_freezes_its_encoder_and_trains_the_rest():
+    torch.manual_seed(0)
+    cfg = DRStereoConfig.preset('lite-imagenet').with_overrides(train_iters=1)
+    model = DRStereo(cfg).train()
+    encoder = model.feature.encoder
+    assert not encoder.training
+    assert not any(p.requires_grad for p in encoder.parameters())
+    before = {k: v.clone() for k, v in encoder.state_dict().items()}
+    out = model(*_pair())
+    (out.disparity_iterations[-1].mean() + out.uncertainty.mean()).backward()
+    assert all(torch.equal(before[k], v) for k, v in encoder.state_dict().items())
+    assert all(p.grad is not None and float(p.grad.abs().sum()) > 0
+               for p in model.feature.adapters.parameters())
+
+
+def test_the_feature_encoder_is_stored_by_value_and_old_configs_keep_mobilenet():
+    cfg = DRStereoConfig.preset('lite-imagenet')
+    data = cfg.to_dict()
+    assert data['feature_encoder'] == 'efficientnet_lite0'
+    assert DRStereoConfig.from_dict(data) == cfg
+    del data['feature_encoder']  # a checkpoint written before the field existed
+    assert DRStereoConfig.from_dict(data) == DRStereoConfig.lite()
+    with pytest.raises(ValueError, match='feature_encoder must be one of'):
+        DRStereoConfig(feature_encoder='resnet')

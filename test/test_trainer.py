@@ -219,3 +219,28 @@ def test_channels_last_follows_inference_and_only_changes_rounding(tmp_path):
         assert torch.equal(value, trained[key]), key
     other = Trainer(_config(channels_last=False), tmp_path / 'True', data)
     assert other.resume() and other.state.step == 2
+
+
+def test_a_lite_imagenet_run_warm_starts_from_lite_weights(tmp_path):
+    from dr_stereo_ros.model import DRStereo
+    from dr_stereo_ros.model.checkpoint import save_checkpoint
+    from dr_stereo_ros.model.efficientnet_lite import (EfficientNetLite0,
+                                                       EfficientNetLite0Trunk,
+                                                       load_imagenet_weights)
+    torch.manual_seed(0)
+    source = DRStereo(DRStereoConfig.lite())
+    path = save_checkpoint(tmp_path / 'lite.pt', source, metadata={'steps': 7})
+    trainer = Trainer(_config(preset='lite-imagenet', steps=2), tmp_path / 'run',
+                      ShiftedTextures(length=8))
+    imagenet = EfficientNetLite0Trunk(load_imagenet_weights(EfficientNetLite0())).state_dict()
+    encoder = trainer.model.feature.encoder.state_dict()
+    assert all(torch.equal(imagenet[k], encoder[k]) for k in imagenet)
+    trainer.init_from_checkpoint(path, adapter_batches=2)
+    record = trainer.metadata['initialised_from']
+    assert record['steps'] == 7 and len(record['adapter_r_squared']) == 4
+    assert record['kept_tensors'] > 400
+    own = trainer.model.state_dict()
+    assert torch.equal(own['cnet.conv1.weight'], source.state_dict()['cnet.conv1.weight'])
+    trainer.train(progress=False)
+    after = trainer.model.feature.encoder.state_dict()
+    assert all(torch.equal(imagenet[k], after[k]) for k in imagenet)

@@ -21,6 +21,7 @@ from .sgbm import SGBMConfig
 from .sources import DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED
 from ..help_text import doc_description
 from ..inference.devices import PRECISIONS
+from ..model.config import PRESETS
 from ..training.synthetic import SyntheticConfig
 
 _TABLE_COLUMNS = (
@@ -40,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
                          'bundled weights)')
     weights.add_argument('--random-init', action='store_true',
                          help='randomly initialised network (tests and timing only)')
-    parser.add_argument('--preset', choices=('lite', 'paper'), default='lite',
+    parser.add_argument('--preset', choices=PRESETS, default='lite',
                         help='architecture for --random-init (default: %(default)s)')
     data = parser.add_mutually_exclusive_group()
     data.add_argument('--pair', choices=('motorcycle',),

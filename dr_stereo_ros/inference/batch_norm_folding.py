@@ -9,7 +9,9 @@ from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from ..model.backbone import DepthwiseSeparable, FeatureNetwork, InvertedResidual
+from ..model.config import FeatureEncoder
 from ..model.context import ContextEncoder
+from ..model.efficientnet_lite import EfficientNetLite0, EfficientNetLite0Trunk, MBConv
 from ..model.layers import ConvBnAct, ResidualBlock
 
 _BATCH_NORMS = (nn.BatchNorm2d, nn.BatchNorm3d)
@@ -22,7 +24,12 @@ _PAIRS: Dict[Type[nn.Module], Callable[[nn.Module], Tuple[Tuple[str, str], ...]]
     DepthwiseSeparable: lambda m: (('conv_dw', 'bn1'), ('conv_pw', 'bn2')),
     InvertedResidual: lambda m: (('conv_pw', 'bn1'), ('conv_dw', 'bn2'),
                                  ('conv_pwl', 'bn3')),
-    FeatureNetwork: lambda m: (('conv_stem', 'bn1'),),
+    FeatureNetwork: lambda m: ((('conv_stem', 'bn1'),)
+                               if m.encoder_kind is FeatureEncoder.MOBILENETV2 else ()),
+    MBConv: lambda m: ((('expand_conv', 'bn0'),) if m.has_expansion else ())
+    + (('depthwise_conv', 'bn1'), ('project_conv', 'bn2')),
+    EfficientNetLite0: lambda m: (('conv_stem', 'bn0'), ('conv_head', 'bn1')),
+    EfficientNetLite0Trunk: lambda m: (('conv_stem', 'bn0'),),
     ContextEncoder: lambda m: (('conv1', 'norm1'),),
     ResidualBlock: lambda m: (('conv1', 'norm1'), ('conv2', 'norm2')),
     ConvBnAct: lambda m: (('conv', 'bn'),) if m.use_bn else (),

@@ -1,19 +1,25 @@
 """
-Multi-scale matching features: a MobileNetV2-100 encoder with a U-Net decoder.
+Multi-scale matching features: an encoder with a U-Net decoder.
 
-The encoder reproduces the layout of timm's ``mobilenetv2_100`` (the names of its
-modules are IGEV-Stereo's ``feature.*`` checkpoint keys) without depending on timm,
-which would also pull in torchvision and a hub client. Weights are never
-downloaded: the network starts from random initialisation or a checkpoint.
+The default encoder reproduces the layout of timm's ``mobilenetv2_100`` (the names of
+its modules are IGEV-Stereo's ``feature.*`` checkpoint keys) without depending on
+timm, which would also pull in torchvision and a hub client. The other is a frozen
+ImageNet EfficientNet-Lite0 (:mod:`.efficientnet_lite`). Weights are never
+downloaded: the network starts from random initialisation, a checkpoint, or (for
+training only) the ImageNet file of a pinned package.
 """
 
 from __future__ import annotations
 
-from typing import List, Sequence, Tuple
+from pathlib import Path
+from typing import List, Optional, Sequence, Tuple
 
 import torch
 from torch import nn
 
+from .config import FeatureEncoder
+from .efficientnet_lite import (EfficientNetLite0, EfficientNetLite0Trunk, IMAGENET_MEAN,
+                                IMAGENET_STD, load_imagenet_weights)
 from .layers import ConvInAct, UpConcat
 
 
@@ -79,42 +85,86 @@ def _mobilenetv2_stages() -> List[nn.Sequential]:
     return stages
 
 
+#: Channels at 1/2, 1/4, 1/8, 1/16 and 1/32 that the decoder expects
+#: (MobileNetV2-100's).
+_DECODER_INPUTS: Tuple[int, int, int, int, int] = (16, 24, 32, 96, 160)
+
+
 class FeatureNetwork(nn.Module):
     """
     Features at 1/4, 1/8, 1/16 and 1/32 (48, 64, 192, 160 channels).
 
-    The encoder keeps MobileNetV2 stages 0..5; a decoder of transposed convolutions
-    fuses them back to 1/4.
+    An encoder (:class:`FeatureEncoder`) gives five stages at 1/2..1/32; a decoder of
+    transposed convolutions fuses them back to 1/4. With EfficientNet-Lite0 the
+    encoder's 1/4..1/32 outputs (24, 40, 112, 192 channels) pass through 1x1
+    convolutions to MobileNetV2's counts, so the decoder and everything after it
+    keep their shapes (and a network trained with MobileNetV2 can warm-start them).
     """
 
     out_channels: Tuple[int, int, int, int] = (48, 64, 192, 160)
 
-    def __init__(self) -> None:
+    def __init__(self, encoder: FeatureEncoder = FeatureEncoder.MOBILENETV2) -> None:
         """Create the network with random weights (no download)."""
         super().__init__()
-        stages = _mobilenetv2_stages()
-        self.conv_stem = nn.Conv2d(3, 32, 3, stride=2, padding=1, bias=False)
-        self.bn1 = nn.BatchNorm2d(32)
-        self.block0 = nn.Sequential(*stages[0:1])
-        self.block1 = nn.Sequential(*stages[1:2])
-        self.block2 = nn.Sequential(*stages[2:3])
-        self.block3 = nn.Sequential(*stages[3:5])
-        self.block4 = nn.Sequential(*stages[5:6])
-        chans = (16, 24, 32, 96, 160)
+        self.encoder_kind = FeatureEncoder(encoder)
+        chans = _DECODER_INPUTS
+        if self.encoder_kind is FeatureEncoder.MOBILENETV2:
+            # IGEV-Stereo's names: ``feature.conv_stem``, ``feature.block0``...
+            stages = _mobilenetv2_stages()
+            self.conv_stem = nn.Conv2d(3, 32, 3, stride=2, padding=1, bias=False)
+            self.bn1 = nn.BatchNorm2d(32)
+            self.block0 = nn.Sequential(*stages[0:1])
+            self.block1 = nn.Sequential(*stages[1:2])
+            self.block2 = nn.Sequential(*stages[2:3])
+            self.block3 = nn.Sequential(*stages[3:5])
+            self.block4 = nn.Sequential(*stages[5:6])
+        else:
+            self.encoder = EfficientNetLite0Trunk()
+            self.encoder.requires_grad_(False)
+            lite = EfficientNetLite0Trunk.out_channels
+            self.adapters = nn.ModuleList(
+                nn.Conv2d(lite[i], chans[i], 1) for i in range(1, 5))
+            mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+            std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+            # [-1, 1] -> ImageNet normalisation: x01 = (x + 1) / 2; (x01 - mean) / std.
+            self.register_buffer('input_scale', 0.5 / std, persistent=False)
+            self.register_buffer('input_shift', (0.5 - mean) / std, persistent=False)
         self.deconv32_16 = UpConcat(chans[4], chans[3], deconv=True, instance_norm=True)
         self.deconv16_8 = UpConcat(chans[3] * 2, chans[2], deconv=True, instance_norm=True)
         self.deconv8_4 = UpConcat(chans[2] * 2, chans[1], deconv=True, instance_norm=True)
         self.conv4 = ConvInAct(chans[1] * 2, chans[1] * 2, kernel_size=3, stride=1,
                                padding=1)
 
+    def train(self, mode: bool = True) -> 'FeatureNetwork':
+        """Set the mode; a pretrained (frozen) encoder always stays in eval mode."""
+        super().train(mode)
+        if self.encoder_kind is FeatureEncoder.EFFICIENTNET_LITE0:
+            self.encoder.eval()
+        return self
+
+    def load_imagenet_encoder(self, source: Optional[Path] = None) -> None:
+        """Load the ImageNet EfficientNet-Lite0 weights into the encoder (strictly)."""
+        if self.encoder_kind is not FeatureEncoder.EFFICIENTNET_LITE0:
+            msg = f'the {self.encoder_kind.value} encoder has no ImageNet weights here'
+            raise ValueError(msg)
+        trunk = EfficientNetLite0Trunk(load_imagenet_weights(EfficientNetLite0(), source))
+        self.encoder.load_state_dict(trunk.state_dict(), strict=True)
+
+    def _encode(self, x: torch.Tensor) -> List[torch.Tensor]:
+        """Return the encoder's 1/4, 1/8, 1/16 and 1/32 outputs at the decoder's widths."""
+        if self.encoder_kind is FeatureEncoder.MOBILENETV2:
+            x = torch.clamp(self.bn1(self.conv_stem(x)), 0.0, 6.0)
+            x4 = self.block1(self.block0(x))
+            x8 = self.block2(x4)
+            x16 = self.block3(x8)
+            return [x4, x8, x16, self.block4(x16)]
+        x = x * self.input_scale + self.input_shift
+        stages = self.encoder(x)[1:]
+        return [adapter(f) for adapter, f in zip(self.adapters, stages)]
+
     def forward(self, x: torch.Tensor) -> List[torch.Tensor]:
         """Return ``[f4, f8, f16, f32]`` for an image scaled to [-1, 1]."""
-        x = torch.clamp(self.bn1(self.conv_stem(x)), 0.0, 6.0)
-        x2 = self.block0(x)
-        x4 = self.block1(x2)
-        x8 = self.block2(x4)
-        x16 = self.block3(x8)
-        x32 = self.block4(x16)
+        x4, x8, x16, x32 = self._encode(x)
         x16 = self.deconv32_16(x32, x16)
         x8 = self.deconv16_8(x16, x8)
         x4 = self.deconv8_4(x8, x4)

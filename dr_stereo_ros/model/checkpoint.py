@@ -210,3 +210,27 @@ def load_igev_checkpoint(path: PathLike, config: Optional[DRStereoConfig] = None
     model = DRStereo(config or DRStereoConfig.paper())
     report = load_igev_state_dict(model, state)
     return model, report
+
+
+def warm_start_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]
+                          ) -> LoadReport:
+    """
+    Copy into ``model`` every tensor of ``state`` whose name and shape it shares.
+
+    The warm start of a network whose architecture differs from the source's in some
+    parts (another feature encoder, say): the parts that keep their shapes start from
+    the source, the others keep their initialisation. ``missing`` names the
+    network's tensors left as they were, ``unexpected`` the source's tensors not used
+    (of another name or shape).
+
+    :raises CheckpointError: when no tensor at all fits (not a DR-Stereo state dict).
+    """
+    own = model.state_dict()
+    fits = {k: v for k, v in state.items()
+            if k in own and tuple(own[k].shape) == tuple(v.shape)}
+    if not fits:
+        msg = 'no tensor of the source fits this network: nothing to warm-start from'
+        raise CheckpointError(msg)
+    model.load_state_dict(fits, strict=False)
+    return LoadReport(missing=tuple(sorted(set(own) - set(fits))),
+                      unexpected=tuple(sorted(set(state) - set(fits))))

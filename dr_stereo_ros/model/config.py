@@ -3,7 +3,23 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
+from enum import Enum
 from typing import Any, Dict, Tuple
+
+
+class FeatureEncoder(str, Enum):
+    """
+    The encoder of :class:`FeatureNetwork`.
+
+    :cvar MOBILENETV2: timm's ``mobilenetv2_100`` layout (IGEV-Stereo's), trained
+        with the rest of the network.
+    :cvar EFFICIENTNET_LITE0: EfficientNet-Lite0 with its ImageNet weights, frozen
+        (parameters and BatchNorm statistics), followed by trained 1x1 adapters to
+        MobileNetV2's channel counts (:mod:`.efficientnet_lite`, :mod:`.backbone`).
+    """
+
+    MOBILENETV2 = 'mobilenetv2_100'
+    EFFICIENTNET_LITE0 = 'efficientnet_lite0'
 
 
 @dataclass(frozen=True)
@@ -37,6 +53,8 @@ class DRStereoConfig:
         :func:`dr_stereo_ros.model.uncertainty.udc_update`.
     :ivar train_iters: GRU updates during training.
     :ivar valid_iters: GRU updates at inference.
+    :ivar feature_encoder: encoder of the matching-feature network
+        (:class:`~.backbone.FeatureEncoder`; stored by its value).
     """
 
     max_disp: int = 192
@@ -54,9 +72,16 @@ class DRStereoConfig:
     udc_modulation: float = 2.0
     train_iters: int = 22
     valid_iters: int = 32
+    feature_encoder: FeatureEncoder = FeatureEncoder.MOBILENETV2
 
     def __post_init__(self) -> None:
         """Validate the settings so that a bad config fails at construction."""
+        try:
+            object.__setattr__(self, 'feature_encoder', FeatureEncoder(self.feature_encoder))
+        except ValueError:
+            choices = [e.value for e in FeatureEncoder]
+            msg = f'feature_encoder must be one of {choices}, got {self.feature_encoder!r}'
+            raise ValueError(msg) from None
         if self.max_disp < 32 or self.max_disp % 32 != 0:
             # max_disp / 4 bins are halved three times by the 3-D hourglass.
             msg = f'max_disp must be a positive multiple of 32, got {self.max_disp}'
@@ -122,17 +147,29 @@ class DRStereoConfig:
         )
 
     @classmethod
+    def lite_imagenet(cls) -> 'DRStereoConfig':
+        """
+        :meth:`lite` with frozen ImageNet EfficientNet-Lite0 matching features.
+
+        Everything but the feature encoder keeps :meth:`lite`'s shapes, so a ``lite``
+        checkpoint warm-starts it (docs/network.md says why the encoder is frozen).
+        """
+        return cls.lite().with_overrides(feature_encoder=FeatureEncoder.EFFICIENTNET_LITE0)
+
+    @classmethod
     def preset(cls, name: str) -> 'DRStereoConfig':
-        """Return the preset called ``name`` ('paper' or 'lite')."""
-        presets = {'paper': cls.paper, 'lite': cls.lite}
+        """Return the preset called ``name`` (one of :data:`PRESETS`)."""
+        presets = {'paper': cls.paper, 'lite': cls.lite, 'lite-imagenet': cls.lite_imagenet}
         if name not in presets:
             msg = f'unknown preset {name!r}; choose one of {sorted(presets)}'
             raise ValueError(msg)
         return presets[name]()
 
     def to_dict(self) -> Dict[str, Any]:
-        """Plain-dict form for checkpoints and JSON."""
-        return asdict(self)
+        """Plain-dict form for checkpoints and JSON (enums by their value)."""
+        data = asdict(self)
+        data['feature_encoder'] = self.feature_encoder.value
+        return data
 
     @classmethod
     def from_dict(cls, data: Dict[str, Any]) -> 'DRStereoConfig':
@@ -148,3 +185,7 @@ class DRStereoConfig:
     def with_overrides(self, **changes: Any) -> 'DRStereoConfig':
         """Return a copy with some fields changed (validated again)."""
         return replace(self, **changes)
+
+
+#: Names accepted by :meth:`DRStereoConfig.preset`.
+PRESETS: Tuple[str, ...] = ('lite', 'lite-imagenet', 'paper')

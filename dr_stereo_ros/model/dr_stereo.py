@@ -72,7 +72,7 @@ class DRStereo(nn.Module):
         levels = cfg.n_gru_layers
         hidden = tuple(cfg.hidden_dims)
 
-        self.feature = FeatureNetwork()
+        self.feature = FeatureNetwork(cfg.feature_encoder)
         self.stem_2 = _in_block(3, 32, 2)
         self.stem_4 = _in_block(32, 48, 2)
         self.conv = ConvInAct(96, 96, kernel_size=3, padding=1, stride=1)

@@ -219,3 +219,18 @@ class FeatureAttention(nn.Module):
         """Gate ``volume`` (B, C, D, H, W) with ``features`` (B, F, H, W)."""
         gate = torch.sigmoid(self.feat_att(features)).unsqueeze(2)
         return gate * volume
+
+
+class FrozenBatchNorm2d(nn.BatchNorm2d):
+    """
+    A BatchNorm2d whose statistics never change: it normalises as in eval mode always.
+
+    Pretrained encoders keep the statistics they were trained with (IGEV-Stereo
+    freezes its backbone's BatchNorms the same way): ``train()`` leaves this layer in
+    eval mode, and the population-statistics recompute skips it. Being a BatchNorm2d,
+    it folds into the convolution before it for inference like any other.
+    """
+
+    def train(self, mode: bool = True) -> 'FrozenBatchNorm2d':
+        """Stay in eval mode whatever ``mode`` asks."""
+        return super().train(False)

@@ -39,6 +39,7 @@ from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
 from ..inference import allocator
+from ..model.config import PRESETS
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -132,9 +133,9 @@ def build_settings(args: argparse.Namespace) -> BenchSettings:
     """
     options = resolve_options(args)
     presets = [p.strip() for p in args.presets.split(',') if p.strip()]
-    unknown = sorted(set(presets) - {'lite', 'paper'})
+    unknown = sorted(set(presets) - set(PRESETS))
     if unknown or not presets:
-        msg = f'--presets takes lite and/or paper, got {args.presets!r}'
+        msg = f'--presets takes some of {", ".join(PRESETS)}, got {args.presets!r}'
         raise ValueError(msg)
     plans: List[ModelPlan] = []
     for preset in dict.fromkeys(presets):

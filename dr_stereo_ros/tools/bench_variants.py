@@ -31,6 +31,7 @@ from ..inference import StereoEstimator
 from ..inference.devices import PRECISIONS
 from ..model import DRStereoConfig
 from ..model.checkpoint import architecture_of
+from ..model.config import PRESETS
 
 #: Variants timed for a model with weights (the accuracy of each is measured too).
 DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+nocl', 'fp32+it16', 'bf16', 'bf16+nocl',
@@ -254,7 +255,7 @@ def build_estimator(source: ModelSource, variant: Variant,
 
 def _preset_name(config: DRStereoConfig) -> str:
     """Return the preset whose architecture ``config`` has (run settings may differ)."""
-    for name in ('lite', 'paper'):
+    for name in PRESETS:
         if architecture_of(config) == architecture_of(DRStereoConfig.preset(name)):
             return name
     return 'custom'

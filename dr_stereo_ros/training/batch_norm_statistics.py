@@ -17,11 +17,14 @@ from typing import Any, Callable, Iterable, List
 import torch
 from torch import nn
 
+from ..model.layers import FrozenBatchNorm2d
+
 
 def batch_norm_layers(model: nn.Module) -> List[nn.modules.batchnorm._BatchNorm]:
-    """Return the model's BatchNorm layers that track running statistics."""
+    """Return the BatchNorm layers whose running statistics training updates."""
     return [m for m in model.modules()
-            if isinstance(m, nn.modules.batchnorm._BatchNorm) and m.track_running_stats]
+            if isinstance(m, nn.modules.batchnorm._BatchNorm) and m.track_running_stats
+            and not isinstance(m, FrozenBatchNorm2d)]
 
 
 def recompute_batch_norm_statistics(model: nn.Module, batches: Iterable[Any],

@@ -21,6 +21,7 @@ import torch
 from .trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
 from ..help_text import doc_description
 from ..model.checkpoint import load_checkpoint, save_checkpoint
+from ..model.config import PRESETS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='dr-stereo-train', description=doc_description(__doc__))
     p.add_argument('--run-dir', type=Path, required=True,
                    help='run directory (checkpoints, logs); an existing run resumes')
-    p.add_argument('--preset', choices=('lite', 'paper'), default='lite')
+    p.add_argument('--preset', choices=PRESETS, default='lite')
     p.add_argument('--steps', type=int, default=TrainConfig.steps)
     p.add_argument('--batch-size', type=int, default=TrainConfig.batch_size)
     p.add_argument('--crop', type=int, nargs=2, default=TrainConfig.crop,

@@ -26,8 +26,10 @@ from .loss import dr_loss, DRLossConfig
 from ..inference.devices import cpu_has_fast_bf16, cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
-from ..model.checkpoint import (load_checkpoint, load_igev_checkpoint, load_weights_strict,
-                                read_checkpoint, save_checkpoint)
+from ..model.checkpoint import (architecture_of, load_checkpoint, load_igev_checkpoint,
+                                load_weights_strict, read_checkpoint, save_checkpoint,
+                                warm_start_state_dict)
+from ..model.config import FeatureEncoder
 
 
 #: Precisions a run may ask for (see :func:`training_uses_bf16`).
@@ -195,7 +197,12 @@ class Trainer:
         self.device = resolve_device(device)
         self.autocast_bf16 = training_uses_bf16(config.precision, self.device)
         _seed_everything(config.seed)
-        self.model = DRStereo(config.model_config()).to(self.device)
+        self.model = DRStereo(config.model_config())
+        if self.model.config.feature_encoder is FeatureEncoder.EFFICIENTNET_LITE0:
+            # Its frozen encoder starts (and stays) at the ImageNet weights; a resumed
+            # run loads the same values from its checkpoint.
+            self.model.feature.load_imagenet_encoder()
+        self.model = self.model.to(self.device)
         self.channels_last = resolve_channels_last(config.channels_last, self.device)
         if self.channels_last:
             to_channels_last(self.model)
@@ -220,12 +227,53 @@ class Trainer:
         self._log(f'initialised from IGEV-Stereo {path}; missing (UEC) '
                   f'{len(report.missing)} keys')
 
-    def init_from_checkpoint(self, path: Path) -> None:
-        """Warm-start the weights from a dr_stereo_ros checkpoint (same architecture)."""
-        source, meta = load_checkpoint(path, config=self.model.config)
-        self.model.load_state_dict(source.state_dict())
-        self.metadata['initialised_from'] = {'path': str(path), 'steps': meta.get('steps')}
-        self._log(f'initialised from {path} (its steps: {meta.get("steps")})')
+    def init_from_checkpoint(self, path: Path, adapter_batches: int = 16) -> None:
+        """
+        Warm-start the weights from a dr_stereo_ros checkpoint.
+
+        The same architecture loads whole. Another one (another feature encoder, say)
+        gives every tensor that keeps its name and shape; when the source's encoder is
+        replaced by the frozen EfficientNet-Lite0, the adapters between encoder and
+        decoder are fitted to reproduce the source encoder's features over the first
+        ``adapter_batches`` training batches (:mod:`.encoder_transfer`).
+        """
+        source, meta = load_checkpoint(path)
+        record: Dict[str, Any] = {'path': str(path), 'steps': meta.get('steps')}
+        if architecture_of(source.config) == architecture_of(self.model.config):
+            self.model.load_state_dict(source.state_dict())
+            self._log(f'initialised from {path} (its steps: {meta.get("steps")})')
+        else:
+            own = self.model.state_dict()
+            report = warm_start_state_dict(self.model, source.state_dict())
+            record['kept_tensors'] = len(own) - len(report.missing)
+            record['new_tensors'] = len(report.missing)
+            self._log(f'warm-started from {path} (its steps: {meta.get("steps")}): '
+                      f'{len(own) - len(report.missing)} of {len(own)} tensors copied, '
+                      f'{len(report.unexpected)} of the source unused')
+            lite = FeatureEncoder.EFFICIENTNET_LITE0
+            if (self.model.config.feature_encoder is lite
+                    and source.config.feature_encoder is not lite):
+                fit = self._fit_adapters(source, adapter_batches)
+                record['adapter_r_squared'] = [round(r, 4) for r in fit.r_squared]
+                self._log(f'encoder adapters fitted by least squares over {fit.images} '
+                          'training images; R^2 per level (1/4..1/32) '
+                          f'{", ".join(f"{r:.3f}" for r in fit.r_squared)}')
+        self.metadata['initialised_from'] = record
+
+    def _fit_adapters(self, source: DRStereo, batches: int):
+        from .encoder_transfer import fit_encoder_adapters
+        size = self.config.batch_size
+        count = max(1, min(batches, len(self.train_set) // size))
+        images = (torch.cat([self.train_set[k * size + j][side][None]
+                             for j in range(size) for side in ('left', 'right')])
+                  for k in range(count))
+        scaled = (2.0 * (batch / 255.0) - 1.0 for batch in images)
+        target = self.model.feature
+        device = next(target.parameters()).device
+        try:
+            return fit_encoder_adapters(target.cpu(), source.feature, scaled)
+        finally:
+            target.to(device)
 
     def resume(self) -> bool:
         """Load ``last.pt`` if present; return whether a run was resumed."""
