@@ -11,6 +11,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,10 +30,14 @@ def test_gpu_script_trains_and_exports_like_the_shipped_weights(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ['dr_stereo_lite_gpu.pt',
                                                      'metrics.jsonl', 'train.log']
     log = (out / 'train.log').read_text()
-    assert 'initialised from dr_stereo_ros/weights/dr_stereo_lite.pt' in log
+    # The same architecture loads whole; the lite weights warm-start lite-imagenet.
+    assert any(f'{how} from dr_stereo_ros/weights/dr_stereo_lite.pt' in log
+               for how in ('initialised', 'warm-started'))
     assert 'training steps 1-1 on cpu' in log
     model, metadata = load_checkpoint(out / 'dr_stereo_lite_gpu.pt')
     assert model.config.valid_iters == 1 and model.config.udr_step == 1.5
     assert model.config.train_iters == 4
+    assert model.config == DRStereoConfig.preset('lite-imagenet').with_overrides(
+        valid_iters=1, udr_step=1.5, train_iters=4)
     assert metadata['steps'] == 1
     assert 0.0 < metadata['motorcycle']['bad2'] < 1.0

@@ -232,10 +232,10 @@ def test_a_lite_imagenet_run_warm_starts_from_lite_weights(tmp_path):
     path = save_checkpoint(tmp_path / 'lite.pt', source, metadata={'steps': 7})
     trainer = Trainer(_config(preset='lite-imagenet', steps=2), tmp_path / 'run',
                       ShiftedTextures(length=8))
+    trainer.init_from_checkpoint(path, adapter_batches=2)
     imagenet = EfficientNetLite0Trunk(load_imagenet_weights(EfficientNetLite0())).state_dict()
     encoder = trainer.model.feature.encoder.state_dict()
     assert all(torch.equal(imagenet[k], encoder[k]) for k in imagenet)
-    trainer.init_from_checkpoint(path, adapter_batches=2)
     record = trainer.metadata['initialised_from']
     assert record['steps'] == 7 and len(record['adapter_r_squared']) == 4
     assert record['kept_tensors'] > 400

@@ -103,6 +103,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             trainer.init_from_igev(args.init_from)
         elif args.init_weights is not None:
             trainer.init_from_checkpoint(args.init_weights)
+        else:
+            trainer.init_pretrained_encoder()
     state = trainer.train(max_minutes=args.minutes, progress=not args.no_progress)
     print(f'stopped at step {state.step}/{config.steps}; checkpoint {trainer.last_path}')
     return 0
