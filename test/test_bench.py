@@ -326,3 +326,24 @@ def test_bundled_weights_get_an_accuracy():
     rows = run_benchmark(settings)['rows']
     assert rows[1]['weights'] == 'bundled' and rows[1]['accuracy_na'] is None
     assert set(rows[1]['accuracy']) >= {'bad2', 'epe', 'density'}
+
+
+def test_a_baseline_checkpoint_of_another_preset_runs_side_by_side(tmp_path):
+    """--baseline adds the previous weights' network with the same variants."""
+    from dr_stereo_ros.model import DRStereo, DRStereoConfig
+    from dr_stereo_ros.model.checkpoint import save_checkpoint
+    torch.manual_seed(0)
+    old = save_checkpoint(tmp_path / 'old.pt', DRStereo(DRStereoConfig.lite()))
+    new = save_checkpoint(tmp_path / 'new.pt',
+                          DRStereo(DRStereoConfig.preset('lite-imagenet')))
+    args = bench.build_parser().parse_args(
+        ['--presets', 'lite', '--checkpoint', str(new), '--baseline', str(old),
+         '--variants', 'fp32+it1', '--sizes', TINY])
+    settings = bench.build_settings(args)
+    assert [(p.source.preset, p.source.weights) for p in settings.plans] == [
+        ('lite-imagenet', 'new.pt'), ('lite', 'old.pt')]
+    assert settings.plans[0].variants == settings.plans[1].variants
+    same = bench.build_parser().parse_args(
+        ['--presets', 'lite', '--checkpoint', str(old), '--baseline', str(old)])
+    with pytest.raises(ValueError, match='different presets'):
+        bench.build_settings(same)

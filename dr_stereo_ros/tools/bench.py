@@ -33,13 +33,13 @@ import torch
 
 from .bench_core import BenchSettings, ModelPlan, run_benchmark
 from .bench_report import format_markdown, format_node, format_table
-from .bench_variants import (COMPILE_VARIANTS, DEFAULT_VARIANTS, ModelSource, PAPER_VARIANTS,
-                             parse_variant, parse_variants)
+from .bench_variants import (checkpoint_preset, COMPILE_VARIANTS, DEFAULT_VARIANTS,
+                             ModelSource, PAPER_VARIANTS, parse_variant, parse_variants)
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
 from ..inference import allocator
-from ..model.config import PRESETS
+from ..inference.estimator import BUNDLED_WEIGHTS
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help='lite checkpoint instead of the bundled weights')
     weights.add_argument('--random-init', action='store_true',
                          help='random-init lite network (timing only, accuracy N/A)')
+    parser.add_argument('--baseline', type=Path, default=None,
+                        help='a second checkpoint (of another preset, e.g. the previous '
+                        'weights) run with the same variants, side by side')
     parser.add_argument('--sgbm-disparities', type=int, default=None,
                         help='SGBM search range (default: enough for the Motorcycle GT)')
     parser.add_argument('--gemm-size', type=int, default=None,
@@ -133,9 +136,9 @@ def build_settings(args: argparse.Namespace) -> BenchSettings:
     """
     options = resolve_options(args)
     presets = [p.strip() for p in args.presets.split(',') if p.strip()]
-    unknown = sorted(set(presets) - set(PRESETS))
+    unknown = sorted(set(presets) - {'lite', 'paper'})
     if unknown or not presets:
-        msg = f'--presets takes some of {", ".join(PRESETS)}, got {args.presets!r}'
+        msg = f'--presets takes lite and/or paper, got {args.presets!r}'
         raise ValueError(msg)
     plans: List[ModelPlan] = []
     for preset in dict.fromkeys(presets):
@@ -145,10 +148,22 @@ def build_settings(args: argparse.Namespace) -> BenchSettings:
                 variants = parse_variants(','.join([v.name for v in variants]
                                                    + list(COMPILE_VARIANTS)))
             if args.checkpoint is not None:
-                source = ModelSource('lite', checkpoint=args.checkpoint)
+                source = ModelSource(checkpoint_preset(args.checkpoint),
+                                     checkpoint=args.checkpoint)
+            elif args.random_init:
+                source = ModelSource('lite')
             else:
-                source = ModelSource('lite', bundled=not args.random_init)
+                source = ModelSource(checkpoint_preset(BUNDLED_WEIGHTS), bundled=True)
             plans.append(ModelPlan(source, variants))
+            if args.baseline is not None:
+                baseline = ModelSource(checkpoint_preset(args.baseline),
+                                       checkpoint=args.baseline)
+                if baseline.preset == source.preset:
+                    msg = (f'--baseline {args.baseline} is a {baseline.preset!r} network '
+                           'like the one it is compared with; rows are told apart by '
+                           'their preset, so compare networks of different presets')
+                    raise ValueError(msg)
+                plans.append(ModelPlan(baseline, variants))
         else:
             plans.append(ModelPlan(ModelSource('paper'), parse_variants(args.paper_variants),
                                    repeats=options['paper_repeats']))

@@ -30,7 +30,7 @@ from torch import nn
 from ..inference import StereoEstimator
 from ..inference.devices import PRECISIONS
 from ..model import DRStereoConfig
-from ..model.checkpoint import architecture_of
+from ..model.checkpoint import architecture_of, read_checkpoint
 from ..model.config import PRESETS
 
 #: Variants timed for a model with weights (the accuracy of each is measured too).
@@ -251,6 +251,11 @@ def build_estimator(source: ModelSource, variant: Variant,
     if variant.compiled:
         estimator.model = torch.compile(estimator.model)
     return estimator
+
+
+def checkpoint_preset(path: Path) -> str:
+    """Return the preset whose architecture the checkpoint at ``path`` has."""
+    return _preset_name(DRStereoConfig.from_dict(read_checkpoint(path)['config']))
 
 
 def _preset_name(config: DRStereoConfig) -> str:
