@@ -154,13 +154,16 @@ class BagWriter:
     def write(self, topic: str, msg: Any, timestamp: int) -> None:
         """Serialise ``msg`` (a typestore message) to ``topic`` at log time ``timestamp``."""
         msgtype = msg.__msgtype__
+        self.write_raw(topic, msgtype, self._typestore.serialize_cdr(msg, msgtype), timestamp)
+
+    def write_raw(self, topic: str, msgtype: str, data: bytes, timestamp: int) -> None:
+        """Write an already serialised (CDR) ``msgtype`` message to ``topic``."""
         connection = self._connections.get(topic)
         if connection is None:
             connection = self._writer.add_connection(topic, msgtype, typestore=self._typestore)
             self._connections[topic] = connection
             self.counts[topic] = 0
-        self._writer.write(connection, int(timestamp),
-                           self._typestore.serialize_cdr(msg, msgtype))
+        self._writer.write(connection, int(timestamp), data)
         self.counts[topic] += 1
 
     def close(self) -> None:

@@ -22,12 +22,14 @@ mode the running node has its own parameters and writes nothing, so
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
-from typing import Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 from .errors import ReplayError
 from .topics import TopicChoice
+from ..inference.threads import DEFAULT_THREADS, torch_threads
 from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
 
 _NOTHING_WRITTEN = 'live mode writes nothing, the node publishes the outputs'
@@ -39,6 +41,8 @@ OFFLINE_ONLY: Dict[str, str] = {
     'preview': _NOTHING_WRITTEN, 'storage': _NOTHING_WRITTEN,
     'output_namespace': "the node's namespace decides its output topics",
     'json': 'live mode prints no report', 'no_progress': 'live mode shows no progress bar',
+    'device': 'the running node has its own device parameter',
+    'threads': 'the running node runs the network',
 }
 #: Live-only options (argparse dest) and why they mean nothing offline.
 LIVE_ONLY: Dict[str, str] = {
@@ -49,6 +53,57 @@ LIVE_ONLY: Dict[str, str] = {
 }
 
 
+def add_topic_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--left-topic``, ``--right-topic`` and the two ``--*-info-topic`` options."""
+    for side in ('left', 'right'):
+        parser.add_argument(f'--{side}-topic', help=f'{side} image topic (Image or '
+                            'CompressedImage); default: found from types and names')
+        parser.add_argument(f'--{side}-info-topic', help=f'{side} CameraInfo topic; '
+                            'default: found from types and names')
+
+
+def topic_choice(args: argparse.Namespace) -> TopicChoice:
+    """Return the :class:`TopicChoice` of parsed :func:`add_topic_options` options."""
+    return TopicChoice(args.left_topic, args.right_topic, args.left_info_topic,
+                       args.right_info_topic)
+
+
+def add_offline_options(group: Any, *, preview_help: str = 'write colourised disparity/'
+                        'uncertainty/depth PNGs per frame') -> None:
+    """
+    Add the options of an offline replay (shared by ``dr-stereo-batch``).
+
+    ``--params-file``, ``--device``, ``--threads``, ``--preview``, ``--limit``,
+    ``--storage``, ``--output-namespace``, ``--json`` and ``--no-progress``.
+    """
+    group.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '
+                       'config/dr_stereo.yaml); default: the node defaults')
+    group.add_argument('--device', help="torch device ('cpu', 'cuda', 'cuda:N', 'auto'); "
+                       "default: the params file's device")
+    group.add_argument('--threads', type=int, default=DEFAULT_THREADS, metavar='N',
+                       help='torch intra-op threads per process (default '
+                       f'{DEFAULT_THREADS}); CPU results are bit-identical only at '
+                       'equal thread counts')
+    group.add_argument('--preview', metavar='DIR', help=preview_help)
+    group.add_argument('--limit', type=int, metavar='N',
+                       help='stop after N synchronised sets')
+    group.add_argument('--storage', choices=('mcap', 'sqlite3'),
+                       help="output storage (default: the input's)")
+    group.add_argument('--output-namespace', help='namespace of the output topics '
+                       '(default: the one the image topics share, e.g. /stereo)')
+    group.add_argument('--json', action='store_true',
+                       help='print the report as JSON instead of text')
+    group.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def check_offline_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse a ``--limit`` or ``--threads`` below 1 (usage error, exit code 2)."""
+    if args.limit is not None and args.limit < 1:
+        parser.error('--limit must be >= 1')
+    if args.threads < 1:
+        parser.error('--threads must be >= 1')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``dr-stereo-replay``."""
     description = ('Run DR-Stereo over a rosbag2 bag (mcap or sqlite3, raw or compressed '
@@ -57,25 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('input_bag', help='rosbag2 directory (or .mcap / .db3 file)')
     parser.add_argument('output_bag', nargs='?',
                         help='bag to create (offline; must not exist)')
-    for side in ('left', 'right'):
-        parser.add_argument(f'--{side}-topic', help=f'{side} image topic (Image or '
-                            'CompressedImage); default: found from types and names')
-        parser.add_argument(f'--{side}-info-topic', help=f'{side} CameraInfo topic; '
-                            'default: found from types and names')
-    offline = parser.add_argument_group('offline (not with --live)')
-    offline.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '
-                         'config/dr_stereo.yaml); default: the node defaults')
-    offline.add_argument('--preview', metavar='DIR',
-                         help='write colourised disparity/uncertainty/depth PNGs per frame')
-    offline.add_argument('--limit', type=int, metavar='N',
-                         help='stop after N synchronised sets')
-    offline.add_argument('--storage', choices=('mcap', 'sqlite3'),
-                         help="output storage (default: the input's)")
-    offline.add_argument('--output-namespace', help='namespace of the output topics '
-                         '(default: the one the image topics share, e.g. /stereo)')
-    offline.add_argument('--json', action='store_true',
-                         help='print the report as JSON instead of text')
-    offline.add_argument('--no-progress', action='store_true', help='no progress bar')
+    add_topic_options(parser)
+    add_offline_options(parser.add_argument_group('offline (not with --live)'))
     live = parser.add_argument_group('live (only with --live)')
     live.add_argument('--live', action='store_true',
                       help='publish INPUT_BAG over ROS instead of processing it')
@@ -116,10 +154,19 @@ def check_mode_options(parser: argparse.ArgumentParser, args: argparse.Namespace
     parser.error(f"{', '.join(first)} and {last} are {mode}. {reasons}")
 
 
-def _config(params_file: Optional[str]) -> StereoConfig:
-    if not params_file:
-        return StereoConfig()
-    return settings_from_parameters(load_parameters_file(params_file))
+def config_from_args(args: argparse.Namespace) -> StereoConfig:
+    """
+    Return the settings of ``--params-file`` (node defaults without), with ``--device``.
+
+    :raises ValueError: for a parameter file the node would refuse.
+    :raises OSError: when the file cannot be read.
+    """
+    config = (settings_from_parameters(load_parameters_file(args.params_file))
+              if args.params_file else StereoConfig())
+    if args.device:
+        config = dataclasses.replace(
+            config, model=dataclasses.replace(config.model, device=args.device))
+    return config
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -142,14 +189,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error('give OUTPUT_BAG (offline) or --live, not both'
                      if args.live else 'OUTPUT_BAG is required unless --live is given')
     check_mode_options(parser, args)
-    if args.limit is not None and args.limit < 1:
-        parser.error('--limit must be >= 1')
-    choice = TopicChoice(args.left_topic, args.right_topic, args.left_info_topic,
-                         args.right_info_topic)
+    check_offline_options(parser, args)
+    choice = topic_choice(args)
     try:
         if args.live:
             return _live(args, choice, ros_args)
-        return _offline(args, _config(args.params_file), choice)
+        return _offline(args, config_from_args(args), choice)
     except (ValueError, OSError) as exc:
         print(f'dr-stereo-replay: error: {exc}', file=sys.stderr)
         return 1
@@ -176,10 +221,12 @@ def _offline(args: argparse.Namespace, config: StereoConfig, choice: TopicChoice
         print(f'warning: {message}', file=sys.stderr, flush=True)
 
     try:
-        report = replay_bag(args.input_bag, args.output_bag, config=config, topics=choice,
-                            storage=args.storage, output_namespace=args.output_namespace,
-                            preview_dir=args.preview, limit=args.limit,
-                            progress=not args.no_progress and not args.json, warn=warn)
+        with torch_threads(args.threads):
+            report = replay_bag(args.input_bag, args.output_bag, config=config,
+                                topics=choice, storage=args.storage,
+                                output_namespace=args.output_namespace,
+                                preview_dir=args.preview, limit=args.limit,
+                                progress=not args.no_progress and not args.json, warn=warn)
     except ReplayError as exc:
         if exc.report is not None and (args.json or exc.report.pairs):
             print(json.dumps(exc.report.to_dict(), indent=2) if args.json

@@ -12,6 +12,7 @@ log time, to a new bag under the node's output topic names.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 import time
 import traceback
@@ -37,6 +38,31 @@ UNMATCHED_IMAGE = 'unmatched_image'
 MAX_WARNINGS = 20
 #: Unexpected processing errors logged as they happen (the count is always complete).
 MAX_ERROR_LOGS = 3
+
+
+@dataclass(frozen=True)
+class SetRange:
+    """
+    The synchronised sets of a bag to process, by index (0-based, in stamp order).
+
+    A replay of a range reads the bag from its start (the synchroniser must see
+    the same messages as in a whole replay, so the sets and their pairing are the
+    same) and stops after the range's last set; sets before ``start`` are paired
+    but not processed nor counted. Ranges that cover a bag give, together, the
+    outputs of one whole replay.
+
+    :ivar start: index of the first set to process.
+    :ivar stop: index after the last one; None = to the end of the bag.
+    """
+
+    start: int = 0
+    stop: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        """Reject negative or empty ranges."""
+        if self.start < 0 or (self.stop is not None and self.stop <= self.start):
+            msg = f'a set range needs 0 <= start < stop, got [{self.start}, {self.stop})'
+            raise ValueError(msg)
 
 
 def write_previews(directory: Union[str, Path], index: int, result: ProcessingResult) -> None:
@@ -81,12 +107,17 @@ class _Replay:
         self.log_times: Dict[int, int] = {}
         self.network_ms = 0.0
 
-    def process(self, synced: SyncedSet) -> None:
-        report = self.report
-        report.pairs += 1
+    def take_log_time(self, synced: SyncedSet) -> int:
+        """Return the log time of a set's left image, forgetting it and older ones."""
         log_time = self.log_times.pop(synced.stamp_ns, synced.stamp_ns)
         for stamp in [s for s in self.log_times if s < synced.stamp_ns]:
             del self.log_times[stamp]
+        return log_time
+
+    def process(self, synced: SyncedSet) -> None:
+        report = self.report
+        report.pairs += 1
+        log_time = self.take_log_time(synced)
         try:
             result = self.processor.process_set(synced)
             messages = build_output_messages(result, self.classes)
@@ -132,7 +163,8 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
                output_namespace: Optional[str] = None,
                preview_dir: Optional[Union[str, Path]] = None, limit: Optional[int] = None,
                progress: bool = False, warn: Callable[[str], None] = print,
-               on_result: Optional[Callable[[ProcessingResult], None]] = None) -> ReplayReport:
+               on_result: Optional[Callable[[ProcessingResult], None]] = None,
+               sets: Optional[SetRange] = None) -> ReplayReport:
     """
     Replay ``input_bag`` through DR-Stereo and write the outputs to ``output_bag``.
 
@@ -151,6 +183,10 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
     :param progress: show a tqdm progress bar (on stderr).
     :param warn: receives warnings (random weights, the first processing errors).
     :param on_result: called with each :class:`ProcessingResult`, in order.
+    :param sets: process only this :class:`SetRange` of the bag (a chunk of a long
+        bag; not with ``limit``). The report then counts that range's sets, and an
+        empty or wholly skipped range is no error: :func:`check_outcome` of the
+        merged reports tells.
     :return: the report. A set rejected by the processor, or whose processing
         raises an unexpected exception (e.g. a torch ``RuntimeError``), is skipped
         and counted in ``report.skipped`` (the latter as 'processing_error', the
@@ -160,6 +196,10 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
         ``report`` holds what was done, and the output bag written so far is
         closed and readable.
     """
+    if sets is not None and limit is not None:
+        msg = 'give limit or sets, not both'
+        raise ValueError(msg)
+    chosen = sets or SetRange(0, limit)
     input_bag, output_bag = Path(input_bag), Path(output_bag)
     report = ReplayReport(str(input_bag), str(output_bag))
     report.settings = dataclasses.asdict(config.processing)
@@ -193,9 +233,18 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
         connections = [c for c in reader.connections if c.topic in slots]
         total = sum(c.msgcount for c in connections)
         started = time.perf_counter()
+        emitted = 0
 
         def room() -> bool:
-            return limit is None or report.pairs < limit
+            return chosen.stop is None or emitted < chosen.stop
+
+        def handle(synced: SyncedSet) -> None:
+            nonlocal emitted
+            if emitted >= chosen.start:
+                replay.process(synced)
+            else:  # before the range: paired, not processed
+                replay.take_log_time(synced)
+            emitted += 1
 
         with tqdm(total=total, disable=not progress, unit='msg', desc='replay') as bar:
             for connection, log_time, data in read_messages(reader, connections):
@@ -211,12 +260,12 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
                         log_time
                 for synced in sync.add(slot, msg):
                     if room():
-                        replay.process(synced)
+                        handle(synced)
                 bar.update(1)
                 bar.set_postfix(pairs=report.pairs)
             for synced in sync.flush() if room() else ():
                 if room():
-                    replay.process(synced)
+                    handle(synced)
         report.count_skip(UNMATCHED_IMAGE, sync.stats.dropped_images)
         report.seconds = time.perf_counter() - started
     except ReplayError as exc:
@@ -229,6 +278,21 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
             report.outputs_written = dict(writer.counts)
         if reader is not None and reader.is_open:
             reader.close()
+    if sets is None:
+        check_outcome(report, config)
+    return report
+
+
+def check_outcome(report: ReplayReport, config: StereoConfig = StereoConfig()) -> None:
+    """
+    Raise when a whole-bag replay produced nothing.
+
+    :param report: the report of a whole bag (or the merged reports of its ranges).
+    :param config: the replay's settings (the hint names the sync parameters).
+    :raises ReplayError: when no set was synchronised (with a hint on the sync
+        settings) or none could be processed (with the reasons); ``report.error``
+        is set to the message.
+    """
     if report.pairs and not report.processed:
         report.error = (f'none of the {report.pairs} synchronised sets could be processed: '
                         + ', '.join(f'{r} x{n}' for r, n in sorted(report.skipped.items())))
@@ -242,10 +306,9 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
         else:
             hint = ('left/right stamps never equal? set approximate_sync: true in '
                     '--params-file to pair the nearest stamps')
-        report.error = (f'no synchronised stereo set in {input_bag}: '
+        report.error = (f'no synchronised stereo set in {report.input_bag}: '
                         f'{report.messages_read} messages read on the inputs ({hint})')
         raise ReplayError(report.error, report)
-    return report
 
 
 def _warn(report: ReplayReport, warn: Callable[[str], None], message: str) -> None:
