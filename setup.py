@@ -34,6 +34,7 @@ setup(
             'dr-stereo-train = dr_stereo_ros.training.cli:main',
             'dr-stereo-eval = dr_stereo_ros.evaluation.cli:main',
             'dr-stereo-replay = dr_stereo_ros.replay.cli:main',
+            'dr-stereo-batch = dr_stereo_ros.batch.cli:main',
             'dr-stereo-bench = dr_stereo_ros.tools.bench:main',
         ],
     },

@@ -1,0 +1,119 @@
+"""
+``dr-stereo-batch``: DR-Stereo over many bags, on local processes or a Ray cluster.
+
+Writes one output bag per input bag into ``--output-dir``, with the options of
+``dr-stereo-replay`` (the same per-bag replay runs), and prints a summary::
+
+    dr-stereo-batch bags/ 'fleet/2025-*/**/*.mcap' --output-dir out --workers 2
+    dr-stereo-batch bags/motorcycle bags/synthetic --output-dir out --ray
+    dr-stereo-batch fleet/ --output-dir /shared/out --ray auto --resume --json
+
+Each worker loads the model once and runs ``--threads`` torch threads (default
+1, as ``dr-stereo-replay``: CPU results depend on the thread count, so equal
+counts give bit-identical outputs). ``--workers`` defaults to the cores (or the
+Ray cluster's CPUs) divided by ``--threads``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Optional, Sequence
+
+from .planning import DEFAULT_CHUNK_SETS
+from ..replay.cli import (add_offline_options, add_topic_options, check_offline_options,
+                          config_from_args, topic_choice)
+
+#: Exit code of an interrupted batch (128 + SIGINT, as shells report it).
+INTERRUPTED = 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``dr-stereo-batch``."""
+    parser = argparse.ArgumentParser(
+        prog='dr-stereo-batch', description='Run DR-Stereo over many rosbag2 bags into '
+        'one output bag each, on local worker processes or a Ray cluster.')
+    parser.add_argument('inputs', nargs='+', metavar='INPUT',
+                        help='a bag, a folder of bags (searched recursively) or a glob '
+                        "pattern (quote it; '**' is recursive)")
+    parser.add_argument('--output-dir', required=True, metavar='DIR',
+                        help='folder of the output bags, one per input bag, named after it')
+    add_topic_options(parser)
+    add_offline_options(parser.add_argument_group('replay options (as dr-stereo-replay)'),
+                        preview_help='write colourised PNGs per frame into DIR/<bag name>/')
+    batch = parser.add_argument_group('batch')
+    batch.add_argument('--workers', type=int, metavar='N',
+                       help='worker processes (or Ray actors); default: cores // --threads')
+    batch.add_argument('--ray', nargs='?', const='', default=None, metavar='ADDRESS',
+                       help="run on Ray: no ADDRESS starts a local cluster; 'auto', "
+                       "HOST:PORT or ray://HOST:PORT attaches to a running one")
+    batch.add_argument('--chunk-sets', type=int, default=DEFAULT_CHUNK_SETS, metavar='N',
+                       help='split bags with more synchronised sets into units of N sets '
+                       '(default %(default)s)')
+    batch.add_argument('--resume', action='store_true',
+                       help='skip bags whose output is complete (checked against the '
+                       "input's digest, the settings and the recorded message counts)")
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run ``dr-stereo-batch``.
+
+    :return: 0 when every bag is done or complete, 1 when one failed (the summary
+        says which and why) or the batch could not start, 2 on a usage error,
+        130 when interrupted (``--resume`` continues).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    check_offline_options(parser, args)
+    if args.workers is not None and args.workers < 1:
+        parser.error('--workers must be >= 1')
+    if args.chunk_sets < 1:
+        parser.error('--chunk-sets must be >= 1')
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        print('dr-stereo-batch: interrupted; outputs finished so far are complete, run '
+              'again with --resume to do the rest', file=sys.stderr)
+        return INTERRUPTED
+    except (ValueError, OSError, RuntimeError) as exc:
+        print(f'dr-stereo-batch: error: {exc}', file=sys.stderr)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .runner import BatchRun  # lazy: torch
+    from .work import BatchSettings
+    from ..inference.threads import usable_cores
+
+    settings = BatchSettings(config=config_from_args(args), topics=topic_choice(args),
+                             storage=args.storage, output_namespace=args.output_namespace,
+                             limit=args.limit, threads=args.threads, preview=args.preview)
+    if args.ray is None:
+        from .local import LocalEngine
+
+        workers = args.workers or max(1, usable_cores() // args.threads)
+        if workers * args.threads > usable_cores():
+            print(f'warning: {workers} workers x {args.threads} threads exceed the '
+                  f'{usable_cores()} cores: they will slow each other down',
+                  file=sys.stderr)
+
+        def engine():
+            return LocalEngine(workers, settings)
+    else:
+        from .ray_engine import RayEngine
+
+        def engine():
+            return RayEngine(settings, address=args.ray or None, workers=args.workers)
+    run = BatchRun(args.inputs, args.output_dir, settings, resume=args.resume,
+                   chunk_sets=args.chunk_sets, progress=not (args.no_progress or args.json),
+                   log=lambda line: print(line, file=sys.stderr, flush=True))
+    summary = run.run(engine, describe='no engine started: nothing to do')
+    print(json.dumps(summary.to_dict(), indent=2) if args.json else summary.summary())
+    return 0 if summary.ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

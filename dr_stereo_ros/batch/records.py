@@ -1,0 +1,94 @@
+"""
+The completion record of an output bag, and its check for ``--resume``.
+
+A finished output bag holds :data:`RECORD_NAME`: the input's digest, the
+settings' fingerprint, the sets and the messages written per topic. The bag is
+assembled under a temporary name and renamed into place with its record, so an
+output folder with a record is complete; ``--resume`` still checks that the
+input and settings are unchanged and that the bag holds the recorded messages.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple, Union
+
+from .work import BatchSettings
+from ..replay.bag import open_reader
+from ..replay.errors import ReplayError
+
+RECORD_NAME = 'dr_stereo_batch.json'
+RECORD_VERSION = 1
+
+
+def file_digest(path: Union[str, Path]) -> str:
+    """Return the sha256 of a file."""
+    digest = hashlib.sha256()
+    with open(path, 'rb') as stream:
+        for block in iter(lambda: stream.read(1 << 20), b''):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def settings_fingerprint(settings: BatchSettings, weights: str) -> Dict[str, Any]:
+    """
+    Return what decides an output's content besides its input, JSON-ready.
+
+    :param settings: the batch's settings (previews excluded: they are not the bag).
+    :param weights: a digest of the weights (see :func:`file_digest`).
+    """
+    values = dataclasses.asdict(settings)
+    values.pop('preview')
+    values['weights'] = weights
+    return json.loads(json.dumps(values, sort_keys=True))
+
+
+def read_record(output_bag: Union[str, Path]) -> Optional[Dict[str, Any]]:
+    """Return the record of an output bag, or None when it has none (or a broken one)."""
+    path = Path(output_bag) / RECORD_NAME
+    try:
+        record = json.loads(path.read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def write_record(output_bag: Union[str, Path], record: Dict[str, Any]) -> None:
+    """Write ``record`` into an output bag folder."""
+    data = dict(record, record_version=RECORD_VERSION)
+    (Path(output_bag) / RECORD_NAME).write_text(json.dumps(data, indent=2, sort_keys=True),
+                                                encoding='utf-8')
+
+
+def check_complete(output_bag: Union[str, Path], input_digest: str,
+                   fingerprint: Dict[str, Any]) -> Tuple[bool, str]:
+    """
+    Tell whether an existing output bag is the complete output of this input.
+
+    :return: (True, '') when its record matches the input digest and settings and
+        the bag opens and holds the recorded messages per topic; else (False, why).
+    """
+    record = read_record(output_bag)
+    if record is None:
+        return False, f'{output_bag} has no batch record ({RECORD_NAME})'
+    if record.get('record_version') != RECORD_VERSION:
+        return False, f'its record has version {record.get("record_version")!r}'
+    if record.get('input_digest') != input_digest:
+        return False, 'the input bag changed since (its digest differs)'
+    if record.get('settings') != fingerprint:
+        return False, 'the settings or weights changed since'
+    try:
+        reader = open_reader(output_bag)
+    except ReplayError as exc:
+        return False, f'the output bag does not open: {exc}'
+    try:
+        counts = {topic: info.msgcount for topic, info in reader.topics.items()}
+    finally:
+        reader.close()
+    if counts != record.get('outputs_written'):
+        return False, (f'the output bag holds {counts} messages, its record says '
+                       f'{record.get("outputs_written")}')
+    return True, ''

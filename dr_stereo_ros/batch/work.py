@@ -1,0 +1,151 @@
+"""
+What a worker does: load the model once, then replay units of bags.
+
+:class:`BagWorker` is the one piece both engines run (a local process, a Ray
+actor). Each unit is :func:`~dr_stereo_ros.replay.offline.replay_bag` itself
+(the very function of ``dr-stereo-replay``) over the unit's range of sets, into
+the unit's part bag, at the batch's torch thread count.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import shutil
+import socket
+import time
+import traceback
+from typing import Any, Callable, Dict, Optional
+
+from .planning import WorkUnit
+from ..inference.threads import DEFAULT_THREADS
+from ..processing import create_estimator, StereoConfig
+from ..replay.errors import ReplayError
+from ..replay.offline import replay_bag
+from ..replay.topics import TopicChoice
+
+#: Makes the estimator of a worker from the batch's settings (tests pass stubs).
+EstimatorFactory = Callable[[StereoConfig], Any]
+
+
+@dataclass(frozen=True)
+class BatchSettings:
+    """
+    The replay settings every bag of a batch gets (as ``dr-stereo-replay``'s options).
+
+    :ivar config: the node settings (``--params-file``, ``--device``).
+    :ivar topics: input topics given explicitly.
+    :ivar storage: output storage; None = each input's.
+    :ivar output_namespace: namespace of the output topics; None = the inputs'.
+    :ivar limit: process at most this many sets per bag.
+    :ivar threads: torch intra-op threads per worker.
+    :ivar preview: folder of the previews (one subfolder per bag), or None.
+    """
+
+    config: StereoConfig = field(default_factory=StereoConfig)
+    topics: TopicChoice = field(default_factory=TopicChoice)
+    storage: Optional[str] = None
+    output_namespace: Optional[str] = None
+    limit: Optional[int] = None
+    threads: int = DEFAULT_THREADS
+    preview: Optional[str] = None
+
+
+@dataclass(frozen=True)
+class UnitResult:
+    """
+    What a worker sends back for one unit.
+
+    :ivar bag_index: the unit's bag.
+    :ivar part: the unit's index within its bag.
+    :ivar report: the unit's :class:`~dr_stereo_ros.replay.ReplayReport` as a dict
+        (the sets of its range), or None when it failed before reading.
+    :ivar error: why the unit failed (the bag then fails), or None.
+    :ivar seconds: wall time of the unit in the worker.
+    :ivar worker: host and process id of the worker.
+    """
+
+    bag_index: int
+    part: int
+    report: Optional[Dict[str, Any]] = None
+    error: Optional[str] = None
+    seconds: float = 0.0
+    worker: str = ''
+
+
+class BagWorker:
+    """
+    A worker: one model, loaded once, at a fixed torch thread count.
+
+    :param settings: the batch's settings.
+    :param estimator_factory: builds the estimator; None = ``create_estimator`` of
+        ``settings.config`` (bundled weights by default).
+    :param device: overrides ``settings.config.model.device`` (e.g. the GPU a
+        local worker was given); None keeps it.
+
+    A model that cannot be loaded is not raised here (a Ray actor would die of
+    it and be retried): every unit then fails with the loading error.
+    """
+
+    def __init__(self, settings: BatchSettings,
+                 estimator_factory: Optional[EstimatorFactory] = None,
+                 device: Optional[str] = None) -> None:
+        """Set the thread count and load the model."""
+        import dataclasses
+
+        import torch
+
+        torch.set_num_threads(settings.threads)
+        config = settings.config
+        if device is not None:
+            config = dataclasses.replace(
+                config, model=dataclasses.replace(config.model, device=device))
+        self.settings = dataclasses.replace(settings, config=config)
+        self.warnings = []
+        self.load_error: Optional[str] = None
+        self.name = f'{socket.gethostname()}:{os.getpid()}'
+        try:
+            if estimator_factory is not None:
+                self.estimator = estimator_factory(config)
+            else:
+                self.estimator = create_estimator(config.model, config.processing,
+                                                  warn=self.warnings.append)
+        except Exception as exc:  # reported with every unit
+            self.estimator = None
+            self.load_error = f'the worker cannot load the model: {type(exc).__name__}: {exc}'
+
+    def run(self, unit: WorkUnit) -> UnitResult:
+        """
+        Replay one unit into its part bag (emptied first: it may be a retry).
+
+        Never raises for a bad bag or an unexpected error: the result says why.
+        """
+        started = time.perf_counter()
+        if self.load_error is not None:
+            return UnitResult(unit.bag_index, unit.part, error=self.load_error,
+                              worker=self.name)
+        part_dir = Path(unit.part_dir)
+        if part_dir.exists():
+            shutil.rmtree(part_dir)
+        part_dir.mkdir(parents=True)
+        settings = self.settings
+        report = None
+        error = None
+        try:
+            replay = replay_bag(unit.input_bag, unit.part_bag, config=settings.config,
+                                topics=settings.topics, estimator=self.estimator,
+                                storage=settings.storage,
+                                output_namespace=settings.output_namespace,
+                                preview_dir=unit.preview_dir if settings.preview else None,
+                                warn=lambda message: None, sets=unit.sets)
+            replay.warnings[:0] = self.warnings
+            report = replay.to_dict()
+        except ReplayError as exc:
+            error = str(exc)
+            report = exc.report.to_dict() if exc.report is not None else None
+        except Exception as exc:  # a bug must fail its bag, not the batch
+            where = traceback.format_exc(limit=-1).strip().splitlines()[-2:]
+            error = f'unexpected {type(exc).__name__}: {exc} ({" ".join(where)})'
+        return UnitResult(unit.bag_index, unit.part, report, error,
+                          time.perf_counter() - started, self.name)
