@@ -1,9 +1,9 @@
 """
 From the command line's inputs to the work: bags, their outputs, and units.
 
-An input is a bag (a rosbag2 directory, or a lone ``.mcap`` / ``.db3`` file), a
-folder searched recursively for bags (a bag's own folder is not searched
-further), or a glob pattern (``**`` recursive) matching either. Each bag becomes
+An input is a bag (a rosbag2 folder with its metadata.yaml, or a lone ``.mcap``
+/ ``.db3`` file), a folder searched recursively for bags (a bag's own folder is
+not searched further), or a glob pattern (``**`` recursive) matching either. Each bag becomes
 one or more :class:`WorkUnit` s: one per bag, or one per chunk of
 ``chunk_sets`` synchronised sets for long bags. A bag that cannot be planned
 (unreadable, no stereo topics) gets an error instead of units and fails alone.
@@ -89,14 +89,10 @@ class BagPlan:
 
 
 def is_bag(path: Path) -> bool:
-    """Return True for a rosbag2 folder (metadata.yaml or a bag file) or bag file."""
+    """Return True for a rosbag2 folder (with metadata.yaml) or a bag file."""
     if path.is_file():
         return path.suffix in BAG_SUFFIXES
-    if not path.is_dir():
-        return False
-    if (path / 'metadata.yaml').is_file():
-        return True
-    return any(child.suffix in BAG_SUFFIXES and child.is_file() for child in path.iterdir())
+    return (path / 'metadata.yaml').is_file()
 
 
 def _bags_under(folder: Path) -> List[Path]:
