@@ -60,8 +60,12 @@ def make_dying_stub(config, deaths, marker):
     return StubEstimator(deaths, marker)
 
 
-def write_long_bag(path, sets=23, storage='mcap', size=LONG_SIZE):
-    """Write a bag of ``sets`` stereo sets under /cam, all textures different."""
+def write_long_bag(path, sets=23, storage='mcap', size=LONG_SIZE, garbage_at=None):
+    """
+    Write a bag of ``sets`` stereo sets under /cam, all textures different.
+
+    ``garbage_at``: the left image of that set is 16 bytes that are no Image.
+    """
     height, width = size
     writer = BagWriter(path, storage, TYPESTORE)
     try:
@@ -74,6 +78,9 @@ def write_long_bag(path, sets=23, storage='mcap', size=LONG_SIZE):
                     ('/cam/right/camera_info', right_info),
                     ('/cam/left/image_rect', image_msg(CLASSES, left, 'rgb8', stamp)),
                     ('/cam/right/image_rect', image_msg(CLASSES, right, 'rgb8', stamp)))):
+                if i == garbage_at and topic == '/cam/left/image_rect':
+                    writer.write_raw(topic, msg.__msgtype__, bytes(range(16)), stamp + 3_000_000)
+                    continue
                 writer.write(topic, msg, stamp + 1_000_000 * (k + 1))
     finally:
         writer.close()

@@ -11,9 +11,7 @@ from dr_stereo_ros.batch.local import LocalEngine
 from dr_stereo_ros.batch.runner import BatchRun, WORK_DIR
 from dr_stereo_ros.batch.summary import BagStatus
 from dr_stereo_ros.batch.work import BatchSettings
-from dr_stereo_ros.inference.threads import torch_threads
 from dr_stereo_ros.replay import replay_bag
-from dr_stereo_ros.replay.cli import main as replay_main
 import pytest
 
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
@@ -144,20 +142,17 @@ def test_dead_worker_retried_once_then_reported(bags, expected, tmp_path):
     assert len(list(marker.iterdir())) == 3
 
 
-def test_cli_real_weights_two_workers_equal_replay(tmp_path, capsys):
+def test_cli_real_weights_two_workers_equal_replay(synthetic_replay, tmp_path, capsys):
     """dr-stereo-batch --workers 2 writes replay's disparities, bit for bit (real weights)."""
-    params = str(BAGS / 'params' / 'synthetic.yaml')
-    with torch_threads(2):  # replay's --threads default (1) applies, not this
-        assert replay_main([str(BAGS / 'synthetic'), str(tmp_path / 'replay'),
-                            '--params-file', params, '--limit', '2', '--no-progress']) == 0
     capsys.readouterr()
     code = batch_main([str(BAGS / 'synthetic'), '--output-dir', str(tmp_path / 'out'),
-                       '--workers', '2', '--chunk-sets', '1', '--params-file', params,
-                       '--limit', '2', '--json'])
+                       '--workers', '2', '--chunk-sets', '1', '--params-file',
+                       str(BAGS / 'params' / 'synthetic.yaml'), '--limit', '2', '--json'])
     report = json.loads(capsys.readouterr().out)
     assert code == 0, report
     assert report['counts'] == {'done': 1, 'complete': 0, 'failed': 0}
     bag = report['bags'][0]
     assert (bag['units'], bag['report']['processed']) == (2, 2)
     assert 'dr_stereo_lite.pt' in bag['report']['weights']
-    assert bag_bytes(tmp_path / 'out' / 'synthetic') == bag_bytes(tmp_path / 'replay')
+    assert bag_bytes(tmp_path / 'out' / 'synthetic') == bag_bytes(synthetic_replay)
+

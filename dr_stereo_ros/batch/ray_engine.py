@@ -62,8 +62,10 @@ class RayEngine:
         self.settings = settings
         self._factory = estimator_factory
         self._owns = False
-        self.address = address or 'local cluster'
-        if not ray.is_initialized():
+        self.address = address or 'new local cluster'
+        if ray.is_initialized():
+            self.address = 'cluster of this process'
+        else:
             if address is None:
                 ray.init(address='local', num_cpus=num_cpus, include_dashboard=False,
                          object_store_memory=LOCAL_OBJECT_STORE_BYTES,
