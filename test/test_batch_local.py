@@ -155,4 +155,3 @@ def test_cli_real_weights_two_workers_equal_replay(synthetic_replay, tmp_path, c
     assert (bag['units'], bag['report']['processed']) == (2, 2)
     assert 'dr_stereo_lite.pt' in bag['report']['weights']
     assert bag_bytes(tmp_path / 'out' / 'synthetic') == bag_bytes(synthetic_replay)
-

@@ -413,6 +413,8 @@ def test_processing_errors_are_logged_first_n_and_counted_in_the_cli_json(
     (['--storage', 'mcap'], '--storage is offline-only'),
     (['--output-namespace', '/x'], '--output-namespace is offline-only'),
     (['--no-progress'], '--no-progress is offline-only'),
+    (['--threads', '2'], '--threads is offline-only (not with --live): the running node'),
+    (['--device', 'cpu'], '--device is offline-only'),
     (['--preview', 'dir', '--json', '--limit', '1'],
      '--limit, --preview and --json are offline-only'),
 ])

@@ -13,10 +13,10 @@ from pathlib import Path
 import shutil
 from typing import Any, Dict, List, Mapping, Sequence, Union
 
+from ..processing.errors import Reason
 from ..replay.bag import BagWriter, jazzy_typestore, open_reader, read_messages
 from ..replay.offline import MAX_WARNINGS, UNMATCHED_IMAGE
 from ..replay.report import ReplayReport
-from ..processing.errors import Reason
 
 #: Skip reasons about the whole message stream (not about a set): each unit
 #: counts them over what it read, and only the last unit read the whole bag.

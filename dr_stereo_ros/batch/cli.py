@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help='worker processes (or Ray actors); default: cores // --threads')
     batch.add_argument('--ray', nargs='?', const='', default=None, metavar='ADDRESS',
                        help="run on Ray: no ADDRESS starts a local cluster; 'auto', "
-                       "HOST:PORT or ray://HOST:PORT attaches to a running one")
+                       'HOST:PORT or ray://HOST:PORT attaches to a running one')
     batch.add_argument('--chunk-sets', type=int, default=DEFAULT_CHUNK_SETS, metavar='N',
                        help='split bags with more synchronised sets into units of N sets '
                        '(default %(default)s)')
