@@ -54,25 +54,32 @@ def expected(bags, tmp_path_factory):
     out = tmp_path_factory.mktemp('replays')
     messages = {}
     for bag in bags:
-        replay_bag(bag, out / bag.name, estimator=StubEstimator(), warn=lambda m: None)
+        previews = out / 'previews' if bag.name == 'long' else None
+        replay_bag(bag, out / bag.name, estimator=StubEstimator(), warn=lambda m: None,
+                   preview_dir=previews)
         messages[bag.name] = bag_bytes(out / bag.name)
+    messages['previews'] = {p.name: p.read_bytes() for p in (out / 'previews').iterdir()}
     return messages
 
 
-def run(inputs, out, engine, **kwargs):
+def run(inputs, out, engine, settings=SETTINGS, **kwargs):
     """Run a batch of ``inputs`` into ``out`` on ``engine``; return the summary."""
     kwargs.setdefault('chunk_sets', 5)
-    return BatchRun([str(i) for i in inputs], str(out), SETTINGS, **kwargs).run(
+    return BatchRun([str(i) for i in inputs], str(out), settings, **kwargs).run(
         lambda: engine)
 
 
 def test_two_workers_write_what_replay_writes(bags, expected, engine, tmp_path):
     """Per bag and per chunk of a long bag: the bytes, stamps and order of a replay."""
-    summary = run(bags, tmp_path / 'out', engine)
+    summary = run(bags[2:], tmp_path / 'out', engine,
+                  BatchSettings(preview=str(tmp_path / 'previews')))
+    summary.bags += run(bags[:2], tmp_path / 'out', engine).bags
     assert summary.ok, summary.summary()
-    assert [b.units for b in summary.bags] == [1, 1, 5]
+    assert [b.units for b in summary.bags] == [5, 1, 1]
     for bag in bags:
         assert bag_bytes(tmp_path / 'out' / bag.name) == expected[bag.name]
+    previews = {p.name: p.read_bytes() for p in (tmp_path / 'previews' / 'long').iterdir()}
+    assert len(previews) == 3 * 23 and previews == expected['previews']  # numbered as one
     assert summary.totals()['processed'] == 3 + 5 + 23
     assert not (tmp_path / 'out' / WORK_DIR).exists()
     text = summary.summary()
@@ -98,23 +105,31 @@ def test_corrupt_bag_fails_alone(bags, expected, engine, tmp_path):
 def test_resume_after_an_interrupted_run(bags, expected, engine, tmp_path):
     """An interrupt keeps finished bags; --resume verifies them and does the rest."""
     out = tmp_path / 'out'
+    finished = []
 
     def interrupt(line):
         if line.startswith('done'):
+            finished.append('long' if '/long:' in line else 'synthetic')
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
         run([bags[1], bags[2]], out, engine, log=interrupt)
     engine.engine.close()  # as BatchRun closes its own engine: stops the units in flight
-    assert bag_bytes(out / 'synthetic') == expected['synthetic']
-    assert not (out / 'long').exists()  # its finished chunks are parts, not an output
-    again = run([bags[1]], out, engine)
-    assert again.bags[0].status is BagStatus.FAILED
-    assert 'exists already; --resume' in again.bags[0].error
+    first, = finished
+    rest = ({'long', 'synthetic'} - {first}).pop()
+    assert bag_bytes(out / first) == expected[first]
+    assert not (out / rest).exists()  # what it had done is in parts, not an output
+    again = run([bags[1], bags[2]], out, engine)
+    status = {Path(b.output_bag).name: b.status for b in again.bags}
+    assert status == {first: BagStatus.FAILED, rest: BagStatus.DONE}
+    assert 'exists already; --resume' in again.bags[0 if first == 'synthetic' else 1].error
+    shutil.rmtree(out / rest)
     resumed = run([bags[1], bags[2]], out, engine, resume=True)
-    assert [b.status for b in resumed.bags] == [BagStatus.COMPLETE, BagStatus.DONE]
+    status = {Path(b.output_bag).name: b.status for b in resumed.bags}
+    assert status == {first: BagStatus.COMPLETE, rest: BagStatus.DONE}
     assert resumed.bags[0].report['processed'] == 5
-    assert bag_bytes(out / 'long') == expected['long']
+    for name in ('synthetic', 'long'):
+        assert bag_bytes(out / name) == expected[name]
     assert not (out / WORK_DIR).exists()
     # a changed input is made again; a record that lies is not trusted
     record = json.loads((out / 'long' / 'dr_stereo_batch.json').read_text())
@@ -133,7 +148,7 @@ def test_dead_worker_retried_once_then_reported(bags, expected, tmp_path):
     factory = functools.partial(make_dying_stub, deaths=((48, 64, 1), (40, 56, 2)),
                                 marker=str(marker))
     summary = BatchRun([str(bags[2]), str(other)], str(tmp_path / 'out'), SETTINGS,
-                       chunk_sets=12).run(lambda: LocalEngine(2, SETTINGS, factory))
+                       chunk_sets=12).run(lambda: LocalEngine(1, SETTINGS, factory))
     long_bag, dying = summary.bags
     assert long_bag.status is BagStatus.DONE and long_bag.retries == 1
     assert bag_bytes(tmp_path / 'out' / 'long') == expected['long']

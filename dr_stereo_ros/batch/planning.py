@@ -41,6 +41,7 @@ class WorkUnit:
     :ivar part_dir: folder of this unit's part bag (``part_dir / output name``) and
         previews (``part_dir / 'previews'``); emptied before every attempt.
     :ivar output_name: the name of the output bag (and of the part bag).
+    :ivar previews: whether to write previews (into ``preview_dir``).
     """
 
     bag_index: int
@@ -49,6 +50,7 @@ class WorkUnit:
     sets: SetRange
     part_dir: str
     output_name: str
+    previews: bool = False
 
     @property
     def part_bag(self) -> Path:

@@ -78,6 +78,10 @@ class RayEngine:
             gpus = int(resources.get('GPU', 0))
             self.gpu_per_worker = 1 if gpus and settings.config.model.device != 'cpu' else 0
             cpus = max(1, int(resources.get('CPU', 1)))
+            if settings.threads > cpus:
+                msg = (f'each actor asks for --threads {settings.threads} CPUs but the '
+                       f'cluster has {cpus}; lower --threads')
+                raise ValueError(msg)
             fit = cpus // settings.threads
             if self.gpu_per_worker:
                 fit = min(fit, gpus)

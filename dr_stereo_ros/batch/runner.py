@@ -162,7 +162,8 @@ class BatchRun:
         if state.work.exists():
             shutil.rmtree(state.work)  # what an interrupted run left
         state.units = [WorkUnit(plan.index, part, plan.input_bag, sets,
-                                str(state.work / f'part-{part:04d}'), plan.output_name)
+                                str(state.work / f'part-{part:04d}'), plan.output_name,
+                                previews=bool(self.settings.preview))
                        for part, sets in enumerate(plan.ranges)]
         outcome.units = len(state.units)
         return state

@@ -137,7 +137,7 @@ class BagWorker:
                                 topics=settings.topics, estimator=self.estimator,
                                 storage=settings.storage,
                                 output_namespace=settings.output_namespace,
-                                preview_dir=unit.preview_dir if settings.preview else None,
+                                preview_dir=unit.preview_dir if unit.previews else None,
                                 warn=lambda message: None, sets=unit.sets)
             replay.warnings[:0] = self.warnings
             report = replay.to_dict()
