@@ -49,6 +49,10 @@ def test_split_sets_covers_every_set_once():
     assert split_sets(23, 30, limit=12) == (SetRange(0, 12),)
     with pytest.raises(ValueError, match='chunk_sets'):
         split_sets(3, 0)
+    assert split_sets(256) == (SetRange(0, None),)
+    assert split_sets(257) == (SetRange(0, 256), SetRange(256, None))
+    ranges = split_sets(18_000)  # a 10-minute 30 Hz bag: 16 units of 1,125 sets
+    assert len(ranges) == 16 and ranges[1] == SetRange(1125, 2250)
 
 
 def test_plan_names_bounds_and_errors(fleet, tmp_path):

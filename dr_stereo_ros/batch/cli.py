@@ -21,7 +21,7 @@ import json
 import sys
 from typing import Optional, Sequence
 
-from .planning import DEFAULT_CHUNK_SETS
+from .planning import DEFAULT_CHUNK_SETS, MAX_AUTO_CHUNKS
 from ..replay.cli import (add_offline_options, add_topic_options, check_offline_options,
                           config_from_args, topic_choice)
 
@@ -48,9 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument('--ray', nargs='?', const='', default=None, metavar='ADDRESS',
                        help="run on Ray: no ADDRESS starts a local cluster; 'auto', "
                        'HOST:PORT or ray://HOST:PORT attaches to a running one')
-    batch.add_argument('--chunk-sets', type=int, default=DEFAULT_CHUNK_SETS, metavar='N',
+    batch.add_argument('--chunk-sets', type=int, metavar='N',
                        help='split bags with more synchronised sets into units of N sets '
-                       '(default %(default)s)')
+                       f'(default: {DEFAULT_CHUNK_SETS}, or more to keep a bag to '
+                       f'{MAX_AUTO_CHUNKS} units)')
     batch.add_argument('--resume', action='store_true',
                        help='skip bags whose output is complete (checked against the '
                        "input's digest, the settings and the recorded message counts)")
@@ -70,7 +71,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     check_offline_options(parser, args)
     if args.workers is not None and args.workers < 1:
         parser.error('--workers must be >= 1')
-    if args.chunk_sets < 1:
+    if args.chunk_sets is not None and args.chunk_sets < 1:
         parser.error('--chunk-sets must be >= 1')
     try:
         return _run(args)

@@ -5,7 +5,8 @@ An input is a bag (a rosbag2 folder with its metadata.yaml, or a lone ``.mcap``
 / ``.db3`` file), a folder searched recursively for bags (a bag's own folder is
 not searched further), or a glob pattern (``**`` recursive) matching either. Each bag becomes
 one or more :class:`WorkUnit` s: one per bag, or one per chunk of
-``chunk_sets`` synchronised sets for long bags. A bag that cannot be planned
+``chunk_sets`` synchronised sets for long bags (automatic: 256, or more so that
+a bag has at most 16 units). A bag that cannot be planned
 (unreadable, no stereo topics) gets an error instead of units and fails alone.
 """
 
@@ -25,8 +26,11 @@ from ..replay.topics import find_stereo_topics, TopicChoice
 
 BAG_SUFFIXES = ('.mcap', '.db3')
 _GLOB_CHARS = frozenset('*?[')
-#: Default sets per unit: long bags are split into chunks of this many sets.
+#: Fewest sets per unit when the chunk size is automatic.
 DEFAULT_CHUNK_SETS = 256
+#: Most units per bag when the chunk size is automatic: every unit reads the bag
+#: from its start, so the reading grows with the square of the chunk count.
+MAX_AUTO_CHUNKS = 16
 
 
 @dataclass(frozen=True)
@@ -170,19 +174,27 @@ def max_sets(bag: Path, topics: TopicChoice = TopicChoice()) -> int:
         reader.close()
 
 
-def split_sets(count: int, chunk_sets: int, limit: Optional[int] = None) -> Tuple[SetRange, ...]:
+def auto_chunk_sets(count: int) -> int:
+    """Return the automatic chunk size: 256 sets, more if that gives over 16 chunks."""
+    return max(DEFAULT_CHUNK_SETS, -(-count // MAX_AUTO_CHUNKS))
+
+
+def split_sets(count: int, chunk_sets: Optional[int] = None,
+               limit: Optional[int] = None) -> Tuple[SetRange, ...]:
     """
     Return the set ranges of a bag with at most ``count`` sets.
 
-    One range when ``count <= chunk_sets``; else chunks of ``chunk_sets`` sets. The
-    last range is open (to the end, or to ``limit``), so that sets beyond the
-    estimate are never lost.
+    One range when ``count <= chunk_sets``; else chunks of ``chunk_sets`` sets
+    (None: :func:`auto_chunk_sets`). The last range is open (to the end, or to
+    ``limit``), so that sets beyond the estimate are never lost.
     """
+    if limit is not None:
+        count = min(count, limit)
+    if chunk_sets is None:
+        chunk_sets = auto_chunk_sets(count)
     if chunk_sets < 1:
         msg = f'chunk_sets must be >= 1, got {chunk_sets}'
         raise ValueError(msg)
-    if limit is not None:
-        count = min(count, limit)
     if count <= chunk_sets:
         return (SetRange(0, limit),)
     starts = list(range(0, count, chunk_sets))
@@ -191,7 +203,7 @@ def split_sets(count: int, chunk_sets: int, limit: Optional[int] = None) -> Tupl
 
 
 def plan_bags(bags: Iterable[Path], *, topics: TopicChoice = TopicChoice(),
-              chunk_sets: int = DEFAULT_CHUNK_SETS,
+              chunk_sets: Optional[int] = None,
               limit: Optional[int] = None) -> List[BagPlan]:
     """
     Plan every bag: output name, set bound and unit ranges (or why it cannot run).

@@ -18,8 +18,7 @@ from typing import Callable, Dict, Iterable, List, Optional
 from tqdm import tqdm
 
 from .assemble import merge_part_bags, merge_previews, merge_reports
-from .planning import (bag_digest, BagPlan, DEFAULT_CHUNK_SETS, find_bags, plan_bags,
-                       WorkUnit)
+from .planning import bag_digest, BagPlan, find_bags, plan_bags, WorkUnit
 from .records import check_complete, file_digest, read_record, settings_fingerprint, \
     write_record
 from .scheduler import Engine, run_units
@@ -67,13 +66,14 @@ class BatchRun:
     :param settings: the replay settings of every bag.
     :param resume: skip bags whose output is complete (verified by its record);
         otherwise an existing output fails its bag.
-    :param chunk_sets: bags with more sets are split into units of this many.
+    :param chunk_sets: bags with more sets are split into units of this many;
+        None = :func:`~.planning.auto_chunk_sets` per bag.
     :param progress: show a progress bar over the sets (stderr).
     :param log: receives one line per finished bag.
     """
 
     def __init__(self, inputs: Iterable[str], output_dir: str, settings: BatchSettings, *,
-                 resume: bool = False, chunk_sets: int = DEFAULT_CHUNK_SETS,
+                 resume: bool = False, chunk_sets: Optional[int] = None,
                  progress: bool = False, log: Callable[[str], None] = print) -> None:
         """Plan nothing yet."""
         self.inputs = list(inputs)
