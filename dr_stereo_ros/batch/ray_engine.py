@@ -66,13 +66,17 @@ class RayEngine:
         if ray.is_initialized():
             self.address = 'cluster of this process'
         else:
-            if address is None:
-                ray.init(address='local', num_cpus=num_cpus, include_dashboard=False,
-                         object_store_memory=LOCAL_OBJECT_STORE_BYTES,
-                         log_to_driver=False, configure_logging=False)
-            else:
-                ray.init(address=address, log_to_driver=False, configure_logging=False)
-            self._owns = True
+            self._owns = True  # from here on, close() shuts down what init started
+            try:
+                if address is None:
+                    ray.init(address='local', num_cpus=num_cpus, include_dashboard=False,
+                             object_store_memory=LOCAL_OBJECT_STORE_BYTES,
+                             log_to_driver=False, configure_logging=False)
+                else:
+                    ray.init(address=address, log_to_driver=False, configure_logging=False)
+            except BaseException:
+                self.close()
+                raise
         try:
             resources = ray.cluster_resources()
             gpus = int(resources.get('GPU', 0))

@@ -56,10 +56,10 @@ def run(configs: Sequence[str], copies: int, ray: bool, work: Path) -> Dict[str,
     rows = []
     first: Dict[int, Dict[str, Any]] = {}
     engines = [('local', c) for c in configs] + ([('ray', c) for c in configs] if ray else [])
-    for kind, spec in engines:
+    for number, (kind, spec) in enumerate(engines):
         workers, threads = (int(v) for v in spec.split('x'))
         settings = BatchSettings(config=config, threads=threads)
-        out = work / f'{kind}_{spec}'
+        out = work / f'{number}_{kind}_{spec}'
         if kind == 'local':
             def factory(w=workers, s=settings):
                 return LocalEngine(w, s)
@@ -69,10 +69,14 @@ def run(configs: Sequence[str], copies: int, ray: bool, work: Path) -> Dict[str,
             def factory(w=workers, s=settings):
                 return RayEngine(s, workers=w)
         started = time.perf_counter()
+        load = os.getloadavg()[0]
         summary = BatchRun(inputs, str(out), settings, progress=False,
                            log=lambda line: None).run(factory)
         wall = time.perf_counter() - started
         processed = summary.totals()['processed']
+        busy = sum(b.report['seconds'] for b in summary.bags if b.report)
+        if not summary.ok:
+            print(summary.summary(), file=sys.stderr)
         outputs = {b.output_bag: _messages(Path(b.output_bag)) for b in summary.bags}
         key = threads
         same = None
@@ -84,9 +88,12 @@ def run(configs: Sequence[str], copies: int, ray: bool, work: Path) -> Dict[str,
         rows.append({'engine': kind, 'workers': workers, 'threads': threads,
                      'processed': processed, 'wall_s': wall,
                      'sets_per_s': processed / wall, 'ok': summary.ok,
+                     'load_average_before': load,
+                     'worker_s_per_set': busy / processed if processed else 0.0,
                      'identical_to_first_at_these_threads': same})
         print(f'{kind:5} {workers} worker(s) x {threads} thread(s): {processed} sets in '
-              f'{wall:.1f} s = {processed / wall:.3f} sets/s'
+              f'{wall:.1f} s = {processed / wall:.3f} sets/s (load {load:.1f} before), '
+              f'{busy / max(processed, 1):.2f} s per set in a worker'
               + ('' if same is None else f', bit-identical: {same}'), flush=True)
     return {'machine': machine_info(torch.device('cpu')), 'load_average': os.getloadavg(),
             'copies': copies, 'rows': rows}
@@ -106,13 +113,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         result = run(args.configs.split(','), args.copies, args.ray, Path(tmp))
     print(f"\n{result['machine']['cpu']}, {result['machine']['cpu_count']} cores, load "
           f"average at the end {result['load_average'][0]:.2f}\n")
-    print('| engine | workers x threads | sets | wall s | sets/s | vs 1x1 |')
-    print('| --- | --- | --- | --- | --- | --- |')
+    print('| engine | workers x threads | sets | wall s | sets/s | vs first | s/set in a worker '
+          '| load before |')
+    print('| --- | --- | --- | --- | --- | --- | --- | --- |')
     base = result['rows'][0]['sets_per_s']
     for row in result['rows']:
         print(f"| {row['engine']} | {row['workers']} x {row['threads']} | {row['processed']} "
               f"| {row['wall_s']:.1f} | {row['sets_per_s']:.3f} | "
-              f"{row['sets_per_s'] / base:.2f}x |")
+              f"{row['sets_per_s'] / base:.2f}x | {row['worker_s_per_set']:.2f} | "
+              f"{row['load_average_before']:.1f} |")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2), encoding='utf-8')
     return 0 if all(r['ok'] for r in result['rows']) else 1
