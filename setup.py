@@ -10,12 +10,15 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['weights/*.pt', 'weights/*.json']},
+    package_data={package_name: ['weights/*.pt', 'weights/*.json', 'transport/*.xml']},
     include_package_data=True,
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # The Fast DDS profile for camera drivers (docs/transport.md); one copy in the source.
+        ('share/' + package_name + '/config',
+         [package_name + '/transport/fastdds_large_messages.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     # Dependencies are pinned in requirements.txt (pip) and declared in package.xml

@@ -14,13 +14,19 @@ say where each camera's ``image_rect`` (and ``image_rect/compressed``) and
 
 The default parameters file is the installed ``config/dr_stereo.yaml``; its
 ``/**/dr_stereo_node`` key applies in any namespace.
+
+Unless you set a Fast DDS profile or transport of your own (or another rmw), the
+nodes this launch starts send with the bundled Fast DDS profile (full-size images
+and depth maps between processes; docs/transport.md): a camera driver added to
+this launch description gets it too.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from dr_stereo_ros.transport import bundled_profile_variables, transport_in_force
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -37,7 +43,7 @@ def camera_remappings(side: str, camera_namespace: LaunchConfiguration) -> list:
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Return the launch description: five arguments and the node."""
+    """Return the launch description: five arguments, the transport and the node."""
     default_params = os.path.join(get_package_share_directory(PACKAGE), 'config',
                                   'dr_stereo.yaml')
     namespace = LaunchConfiguration('namespace')
@@ -45,7 +51,9 @@ def generate_launch_description() -> LaunchDescription:
     use_sim_time = LaunchConfiguration('use_sim_time')
     remappings = (camera_remappings('left', LaunchConfiguration('left_namespace'))
                   + camera_remappings('right', LaunchConfiguration('right_namespace')))
-    return LaunchDescription([
+    transport = [SetEnvironmentVariable(name, value) for name, value in
+                 bundled_profile_variables(transport_in_force(os.environ)).items()]
+    return LaunchDescription(transport + [
         DeclareLaunchArgument(
             'namespace', default_value='',
             description='namespace of the node, its inputs (left/image_rect, ...) and '

@@ -96,10 +96,11 @@ def _stand_ins():
     """Return fake launch / launch_ros modules with recording classes."""
     classes = {name: type(name, (_Recorded,), {}) for name in (
         'LaunchDescription', 'DeclareLaunchArgument', 'LaunchConfiguration', 'Node',
-        'ParameterValue')}
+        'ParameterValue', 'SetEnvironmentVariable')}
     modules = {
         'launch': {'LaunchDescription': classes['LaunchDescription']},
-        'launch.actions': {'DeclareLaunchArgument': classes['DeclareLaunchArgument']},
+        'launch.actions': {'DeclareLaunchArgument': classes['DeclareLaunchArgument'],
+                           'SetEnvironmentVariable': classes['SetEnvironmentVariable']},
         'launch.substitutions': {'LaunchConfiguration': classes['LaunchConfiguration']},
         'launch_ros': {},
         'launch_ros.actions': {'Node': classes['Node']},
@@ -177,3 +178,34 @@ def test_generate_launch_description(tmp_path, monkeypatch):
         f'{side}/{topic}': (f'{side}_namespace', f'/{topic}')
         for side in ('left', 'right')
         for topic in ('image_rect', 'image_rect/compressed', 'camera_info')}
+
+
+def _launch_entities(tmp_path, monkeypatch):
+    """Return the entities and stand-in classes of the launch description (stand-ins)."""
+    import ament_index_python.packages as packages
+    monkeypatch.setattr(packages, 'get_package_share_directory', lambda name: str(tmp_path))
+    fakes, classes = _stand_ins()
+    for name, module in fakes.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    return _load_launch_module().generate_launch_description().args[0], classes
+
+
+def test_launch_sets_the_bundled_transport_unless_the_user_chose_one(tmp_path, monkeypatch):
+    """Nothing set: both profile variables name the bundled profile; a user's stays."""
+    from dr_stereo_ros.transport import bundled_profile
+    monkeypatch.chdir(tmp_path)
+    for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'FASTDDS_BUILTIN_TRANSPORTS', 'RMW_IMPLEMENTATION'):
+        monkeypatch.delenv(name, raising=False)
+    entities, classes = _launch_entities(tmp_path, monkeypatch)
+    settings = {e.args for e in entities if isinstance(e, classes['SetEnvironmentVariable'])}
+    profile = str(bundled_profile())
+    assert settings == {('FASTRTPS_DEFAULT_PROFILES_FILE', profile),
+                        ('FASTDDS_DEFAULT_PROFILES_FILE', profile)}
+    # Set before the node action, so that it (and any node after) inherits them.
+    kinds = [type(e).__name__ for e in entities]
+    assert kinds.index('Node') > max(i for i, k in enumerate(kinds)
+                                     if k == 'SetEnvironmentVariable')
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(tmp_path / 'mine.xml'))
+    entities, classes = _launch_entities(tmp_path, monkeypatch)
+    assert not [e for e in entities if isinstance(e, classes['SetEnvironmentVariable'])]

@@ -6,6 +6,13 @@ from dataclasses import dataclass
 import enum
 from typing import List, Sequence, Tuple
 
+from ..transport import DOCS_SECTION as TRANSPORT_DOCS
+
+#: Fewer images than this fraction of a camera's CameraInfos means images are lost.
+MIN_IMAGE_FRACTION = 0.5
+#: CameraInfos a camera needs in the window before its image count is judged.
+MIN_INFOS = 3
+
 
 class Level(enum.IntEnum):
     """``diagnostic_msgs/DiagnosticStatus`` levels."""
@@ -13,6 +20,32 @@ class Level(enum.IntEnum):
     OK = 0
     WARN = 1
     ERROR = 2
+
+
+@dataclass(frozen=True)
+class CameraTraffic:
+    """
+    Messages one camera delivered over the window.
+
+    :ivar image_topic: its image topic (as named in the messages).
+    :ivar images: images received.
+    :ivar infos: CameraInfos received.
+    """
+
+    image_topic: str
+    images: int
+    infos: int
+
+    @property
+    def images_lost(self) -> bool:
+        """
+        Return True when CameraInfos arrive but few of the same camera's images do.
+
+        A driver publishes one CameraInfo per image; when at least :data:`MIN_INFOS`
+        infos came and fewer than :data:`MIN_IMAGE_FRACTION` as many images, the
+        large messages are being lost on the way (the small ones get through).
+        """
+        return self.infos >= MIN_INFOS and self.images < MIN_IMAGE_FRACTION * self.infos
 
 
 @dataclass(frozen=True)
@@ -30,6 +63,7 @@ class HealthSnapshot:
     :ivar silent_inputs: input topics without a message for longer than the window
         (once the node has run that long).
     :ivar window_seconds: that window, for the messages.
+    :ivar cameras: images and CameraInfos per camera over that window.
     """
 
     random_weights: bool = False
@@ -39,6 +73,7 @@ class HealthSnapshot:
     subscribed: bool = False
     silent_inputs: Sequence[str] = ()
     window_seconds: float = 5.0
+    cameras: Sequence[CameraTraffic] = ()
 
 
 def assess(snapshot: HealthSnapshot) -> Tuple[Level, List[str]]:
@@ -47,8 +82,10 @@ def assess(snapshot: HealthSnapshot) -> Tuple[Level, List[str]]:
 
     ERROR when sets failed with unexpected errors and none was processed (the node
     publishes nothing); WARN for random weights, bad input, occasional processing
-    errors, and inputs that went silent while an output has subscribers. Sets
-    replaced by newer ones (the newest-wins worker) are normal and no problem.
+    errors, inputs that went silent while an output has subscribers, and images
+    lost in transport (:attr:`CameraTraffic.images_lost`, reported instead of
+    their topics being silent). Sets replaced by newer ones (the newest-wins
+    worker) are normal and no problem.
     """
     level, problems = Level.OK, []
     window = f'{snapshot.window_seconds:g} s'
@@ -63,9 +100,16 @@ def assess(snapshot: HealthSnapshot) -> Tuple[Level, List[str]]:
         problems.append('random weights')
     if snapshot.bad_inputs:
         problems.append(f'{snapshot.bad_inputs} bad inputs')
-    if snapshot.subscribed and snapshot.silent_inputs:
-        problems.append(f'no messages on {", ".join(snapshot.silent_inputs)} for over '
-                        f'{window}')
+    starved = [c for c in snapshot.cameras if c.images_lost]
+    if starved:
+        counts = ', '.join(f'{c.images} on {c.image_topic} for {c.infos} CameraInfos'
+                           for c in starved)
+        problems.append(f'images lost: {counts} in {window}; large messages are probably '
+                        "lost in transport (the sender's Fast DDS shared memory is too "
+                        f'small): configure the camera driver as {TRANSPORT_DOCS} says')
+    silent = [t for t in snapshot.silent_inputs if t not in {c.image_topic for c in starved}]
+    if snapshot.subscribed and silent:
+        problems.append(f'no messages on {", ".join(silent)} for over {window}')
     if problems and level is Level.OK:
         level = Level.WARN
     return level, problems

@@ -12,6 +12,9 @@ the node's input names::
 
     dr-stereo-replay --live bags/synthetic --rate 0.5 --namespace /stereo
 
+It sends full-size images with the bundled Fast DDS profile unless you set a
+profile or transport of your own (docs/transport.md).
+
 Options of the other mode are refused (exit code 2), not ignored: in ``--live``
 mode the running node has its own parameters and writes nothing, so
 ``--params-file``, ``--preview``, ``--limit``, ``--storage``,
@@ -29,6 +32,7 @@ from typing import Dict, List, Optional, Sequence
 from .errors import ReplayError
 from .topics import TopicChoice
 from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
+from ..transport import apply_bundled_profile
 
 _NOTHING_WRITTEN = 'live mode writes nothing, the node publishes the outputs'
 #: Offline-only options (argparse dest) and why they mean nothing with --live.
@@ -158,11 +162,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 def _live(args: argparse.Namespace, choice: TopicChoice, ros_args: List[str]) -> int:
     from .live import LiveSettings, play_bag  # lazy: needs rclpy
 
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
     settings = LiveSettings(rate=args.rate, loop=args.loop, namespace=args.namespace,
                             wait_for_subscribers=args.wait_for_subscribers)
+    # A sender's transport decides whether full-size images arrive: before rclpy.init.
+    log(f'transport: {apply_bundled_profile().describe()}')
     try:
         play_bag(args.input_bag, settings, choice, args=['dr-stereo-replay'] + ros_args,
-                 log=lambda m: print(m, file=sys.stderr, flush=True))
+                 log=log)
     except ReplayError as exc:
         print(f'dr-stereo-replay: error: {exc}', file=sys.stderr)
         return 1

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 import sys
 import threading
 import time
-from typing import Any, Dict, FrozenSet, List
+from typing import Any, Dict, FrozenSet, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -40,8 +41,9 @@ from ..processing import (build_output_messages, create_estimator, InputError, O
                           settings_from_parameters, Slot, StereoProcessor,
                           StereoSynchronizer, SyncedSet, SyncStats, WindowStats)
 from ..processing.errors import PROCESSING_ERROR
-from ..processing.health import assess, HealthSnapshot, Level
+from ..processing.health import assess, CameraTraffic, HealthSnapshot, Level
 from ..processing.parameters import NODE_NAME
+from ..transport import apply_bundled_profile, transport_in_force, TransportSettings
 
 OUTPUT_TYPES = {
     Output.DISPARITY: DisparityImage, Output.UNCERTAINTY: Image, Output.DEPTH: Image,
@@ -50,6 +52,8 @@ OUTPUT_TYPES = {
 }
 INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
                 Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
+#: Each camera's (image, CameraInfo) inputs.
+CAMERAS = ((Slot.LEFT_IMAGE, Slot.LEFT_INFO), (Slot.RIGHT_IMAGE, Slot.RIGHT_INFO))
 LOG_THROTTLE_SECONDS = 5.0
 _DIAGNOSTIC_LEVELS = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
                       Level.ERROR: DiagnosticStatus.ERROR}
@@ -77,12 +81,16 @@ class DrStereoNode(Node):
     The DR-Stereo depth node.
 
     :param node_name: ROS node name.
+    :param transport: the transport settings the process's context was created
+        with, for the startup log (default: read from the environment; ``main``
+        passes what :func:`~dr_stereo_ros.transport.apply_bundled_profile` chose).
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace,
         parameter_overrides, cli_args, context...).
     :raises ValueError: for invalid parameter values (the node does not start).
     """
 
-    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+    def __init__(self, node_name: str = NODE_NAME, *,
+                 transport: Optional[TransportSettings] = None, **kwargs: Any) -> None:
         """Declare parameters, load the network and wire topics, worker and timer."""
         super().__init__(node_name, **kwargs)
         for spec in PARAMETERS:
@@ -126,6 +134,8 @@ class DrStereoNode(Node):
             f'{self._estimator.describe()}; weights {weights}; inputs '
             f'{", ".join(self.resolve_topic_name(self._input_topic(s)) for s in Slot)} '
             f'({"approximate" if self._config.sync.approximate else "exact"} sync)')
+        transport = transport or transport_in_force(os.environ)
+        self.get_logger().info(f'transport: {transport.describe()}')
         self._log_unbounded_sync(self._config.sync)
 
     # --- wiring -------------------------------------------------------------
@@ -342,6 +352,9 @@ class DrStereoNode(Node):
         })
         errors = bad.get(PROCESSING_ERROR, 0)
         running_long = now - self._started > STATS_WINDOW_SECONDS
+        window = {slot: w.count_in_window(now) for slot, w in self._input_rates.items()}
+        cameras = [CameraTraffic(INPUT_TOPICS[image], window[image], window[info])
+                   for image, info in CAMERAS] if running_long else []
         level, problems = assess(HealthSnapshot(
             random_weights=self._estimator.checkpoint is None,
             bad_inputs=(bad_total - errors) - (self._last_bad_total - self._last_errors),
@@ -351,7 +364,7 @@ class DrStereoNode(Node):
             silent_inputs=[INPUT_TOPICS[s] for s, w in self._input_rates.items()
                            if running_long and (w.last() is None
                                                 or now - w.last() > STATS_WINDOW_SECONDS)],
-            window_seconds=STATS_WINDOW_SECONDS))
+            window_seconds=STATS_WINDOW_SECONDS, cameras=cameras))
         self._last_bad_total, self._last_errors = bad_total, errors
         status = DiagnosticStatus(
             level=_DIAGNOSTIC_LEVELS[level],
@@ -381,6 +394,8 @@ def main(args: Any = None) -> int:
     # Before any thread exists (DDS's, the worker), so that all share the heap that
     # keeps freed memory (inference/allocator.py; DR_STEREO_MALLOC=default opts out).
     allocator.reuse_freed_memory()
+    # Before the participant exists: Fast DDS reads its profile once (docs/transport.md).
+    transport = apply_bundled_profile()
     rclpy.init(args=args)
     # The executor exists before the (slow) node start, so that Ctrl-C at any time
     # after the startup log line lands in spin() or in this try block.
@@ -388,7 +403,7 @@ def main(args: Any = None) -> int:
     node = None
     try:
         try:
-            node = DrStereoNode()
+            node = DrStereoNode(transport=transport)
         except (ValueError, FileNotFoundError, ParameterException) as exc:
             rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
             return 1
