@@ -14,3 +14,5 @@ def pytest_configure(config):
     """Register the markers used by the ament linters."""
     for marker in ('flake8', 'linter', 'pep257'):
         config.addinivalue_line('markers', f'{marker}: ament linter test')
+    config.addinivalue_line('markers', 'transport: full-size images between processes over '
+                            'DDS at default QoS (about a minute; -m "not transport" skips)')

@@ -12,6 +12,11 @@ Compressed bag images go on ``.../image_rect/compressed``, which the node only
 subscribes to with ``image_transport: compressed``: a note at the start says
 which transport is published and how to start the node for it, and a warning
 comes when a topic still has no subscriber a moment after the start.
+
+A sender's DDS transport decides whether full-size images arrive: the
+``dr-stereo-replay --live`` command selects the bundled Fast DDS profile before
+the ROS context exists (:mod:`dr_stereo_ros.transport`, docs/transport.md);
+:func:`play_bag` uses whatever its process was started with.
 """
 
 from __future__ import annotations
@@ -31,6 +36,9 @@ from ..processing.sync import Slot
 #: The node's input names per slot (relative: they resolve in ``namespace``).
 NODE_INPUTS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
                Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
+#: After every topic has a subscriber (this side's view), how long the subscribers'
+#: side may take to match ours: a best-effort reader drops what comes sooner.
+MATCH_SETTLE_SECONDS = 0.5
 
 
 @dataclass(frozen=True)
@@ -199,6 +207,7 @@ def _wait_for_subscribers(publishers: Dict[str, Any], timeout: float,
     while timeout > 0:
         waiting = [p.topic_name for p in publishers.values() if not p.get_subscription_count()]
         if not waiting:
+            time.sleep(MATCH_SETTLE_SECONDS)
             return
         if time.monotonic() > deadline:
             log(f'no subscriber on {", ".join(waiting)} after {timeout:g} s; starting anyway')

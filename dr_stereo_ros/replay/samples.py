@@ -11,12 +11,13 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 import hashlib
+import itertools
 import json
 from pathlib import Path
 import shutil
 import sys
 import tempfile
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -137,16 +138,32 @@ class _SetWriter:
             self.writer.write(topic, self.image(pixels, header), stamp + LOG_DELAYS_NS[side])
 
 
-def write_motorcycle_bag(path: Path) -> Path:
-    """Write the Motorcycle bag: the same pair and calibration, ``MOTORCYCLE.frames`` times."""
-    pair = load_motorcycle()
-    out = _SetWriter(path, MOTORCYCLE, pair.calibration)
+def write_stereo_bag(path: Path, sample: SampleBag, calibration: StereoCalibration,
+                     pairs: Iterable[Tuple[np.ndarray, np.ndarray]]) -> Path:
+    """
+    Write a stereo bag laid out as the sample bags are: one set per stamp of ``sample``.
+
+    :param path: the bag directory to create.
+    :param sample: storage, frame count and image transport (raw or png).
+    :param calibration: the CameraInfos' calibration (its size is the images').
+    :param pairs: (left, right) ``rgb8`` pixels, one pair per frame (at least
+        ``sample.frames``; the rest are ignored).
+    :return: ``path``.
+    """
+    out = _SetWriter(path, sample, calibration)
     try:
-        for stamp in MOTORCYCLE.stamps():
-            out.write_set(stamp, pair.left, pair.right)
+        for stamp, (left, right) in zip(sample.stamps(), pairs):
+            out.write_set(stamp, left, right)
     finally:
         out.writer.close()
     return path
+
+
+def write_motorcycle_bag(path: Path) -> Path:
+    """Write the Motorcycle bag: the same pair and calibration, ``MOTORCYCLE.frames`` times."""
+    pair = load_motorcycle()
+    return write_stereo_bag(path, MOTORCYCLE, pair.calibration,
+                            itertools.repeat((pair.left, pair.right)))
 
 
 def synthetic_samples() -> List[Any]:

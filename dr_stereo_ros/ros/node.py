@@ -8,6 +8,10 @@ through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
 ``disparity``, ``uncertainty``, ``depth/image_rect`` with ``depth/camera_info``,
 ``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
 (only outputs with subscribers are computed) and ``/diagnostics`` at 1 Hz.
+
+``main`` selects the bundled Fast DDS profile before ``rclpy.init`` unless the
+user chose a transport (:mod:`dr_stereo_ros.transport`, docs/transport.md), so
+that full-size outputs reach best-effort subscribers in other processes.
 """
 
 from __future__ import annotations
@@ -134,8 +138,8 @@ class DrStereoNode(Node):
             f'{self._estimator.describe()}; weights {weights}; inputs '
             f'{", ".join(self.resolve_topic_name(self._input_topic(s)) for s in Slot)} '
             f'({"approximate" if self._config.sync.approximate else "exact"} sync)')
-        transport = transport or transport_in_force(os.environ)
-        self.get_logger().info(f'transport: {transport.describe()}')
+        self._transport = transport or transport_in_force(os.environ)
+        self.get_logger().info(f'transport: {self._transport.describe()}')
         self._log_unbounded_sync(self._config.sync)
 
     # --- wiring -------------------------------------------------------------
@@ -349,6 +353,7 @@ class DrStereoNode(Node):
             'weights': str(self._estimator.checkpoint or 'random initialisation'),
             'iterations': str(self._estimator.iterations),
             'downscale': f'{self._estimator.downscale:g}',
+            'transport': self._transport.describe(),
         })
         errors = bad.get(PROCESSING_ERROR, 0)
         running_long = now - self._started > STATS_WINDOW_SECONDS
