@@ -189,9 +189,9 @@ def account(observer, before, started, stamps, label):
     received = observer.received(stamps)
     with observer.cond:
         missing = sorted(stamps.index(s) for s in set(stamps) - observer.stamps['disparity'])
-    print(f'{label}: frames without disparity: {missing}')
     print(f'{label}: {synced}/{len(stamps)} pairs synced, {processed} processed '
-          f'({others} dropped/rejected/unsubscribed), best-effort subscriber got {received}')
+          f'({others} dropped/rejected/unsubscribed), best-effort subscriber got {received}; '
+          f'frames without disparity: {missing}')
     assert synced >= 0.95 * len(stamps), (synced, after)
     assert processed + others == synced and processed >= len(stamps) // 2, after
     for name, got in received.items():
@@ -243,6 +243,11 @@ def test_b_an_unconfigured_driver_makes_diagnostics_name_the_transport(ros):
     assert not [t for t in named if t in silent], status.message
     synced = observer.latest()['sets_synced'] - before['sets_synced']
     print(f'unconfigured sender: {synced}/{COUNT} pairs synced; {status.message}')
+    # The verdict is about the last 5 s: it clears once the sender has stopped.
+    stopped = time.monotonic()
+    observer.wait(lambda: [s for t, s in observer.diagnostics
+                           if t > stopped and LOST_IN_TRANSPORT not in s.message],
+                  'the warning to clear', timeout=15.0)
 
 
 def test_c_live_replay_of_a_full_size_raw_bag_reaches_the_node(ros, tmp_path):
