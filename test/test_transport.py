@@ -36,8 +36,8 @@ def test_nothing_set_gets_the_bundled_profile_in_both_variables(tmp_path):
 
 
 @pytest.mark.parametrize('user, source, described', [
-    ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}, TransportSource.USER_PROFILE,
-     'your Fast DDS profile FASTRTPS_DEFAULT_PROFILES_FILE=/etc/mine.xml'),
+    ({'FASTRTPS_DEFAULT_PROFILES_FILE': __file__}, TransportSource.USER_PROFILE,
+     f'your Fast DDS profile FASTRTPS_DEFAULT_PROFILES_FILE={__file__}'),
     ({'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}, TransportSource.USER_PROFILE,
      'your Fast DDS profile FASTDDS_DEFAULT_PROFILES_FILE=/etc/mine.xml; Fast DDS 3 reads '
      "FASTDDS_DEFAULT_PROFILES_FILE; Jazzy's Fast DDS 2 reads only "
@@ -113,3 +113,19 @@ def test_packaging_ships_the_profile_and_the_module_prints_its_path():
     out = subprocess.run([sys.executable, '-m', 'dr_stereo_ros.transport'], check=True,
                          capture_output=True, text=True, cwd=ROOT).stdout
     assert out == PROFILE + '\n' and Path(out.strip()).is_file()
+
+
+def test_an_installed_copy_of_the_profile_counts_as_the_bundled_one(tmp_path):
+    """share/dr_stereo_ros/config/... (colcon) is the same file: described as bundled."""
+    copy = tmp_path / 'share' / 'fastdds_large_messages.xml'
+    copy.parent.mkdir()
+    copy.write_bytes(bundled_profile().read_bytes())
+    settings = transport_in_force({'FASTRTPS_DEFAULT_PROFILES_FILE': str(copy)}, tmp_path)
+    assert settings.source is TransportSource.BUNDLED_PROFILE and settings.setting == str(copy)
+    copy.write_text(copy.read_text().replace('16777216', '4194304'))  # edited: the user's
+    settings = transport_in_force({'FASTRTPS_DEFAULT_PROFILES_FILE': str(copy)}, tmp_path)
+    assert settings.source is TransportSource.USER_PROFILE
+    missing = transport_in_force({'FASTRTPS_DEFAULT_PROFILES_FILE': str(tmp_path / 'no.xml')})
+    assert missing.source is TransportSource.USER_PROFILE
+    assert missing.describe().endswith('; the file does not exist, so Fast DDS runs with its '
+                                       'defaults')

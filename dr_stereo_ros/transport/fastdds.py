@@ -104,8 +104,12 @@ def bundled_profile() -> Path:
 
 
 def _is_bundled(path: str) -> bool:
+    """Return True for the bundled file or a copy of it (e.g. the installed share/ one)."""
     try:
-        return Path(path).resolve() == bundled_profile()
+        candidate = Path(path).resolve()
+        return candidate == bundled_profile() or (
+            candidate.name == PROFILE_NAME
+            and candidate.read_bytes() == bundled_profile().read_bytes())
     except (OSError, RuntimeError):
         return False
 
@@ -124,9 +128,13 @@ def transport_in_force(environ: Mapping[str, str],
         return TransportSettings(TransportSource.OTHER_RMW, rmw)
     profile = environ.get(PROFILE_VARIABLE)
     if profile:
-        source = (TransportSource.BUNDLED_PROFILE if _is_bundled(profile)
-                  else TransportSource.USER_PROFILE)
-        return TransportSettings(source, rmw, PROFILE_VARIABLE, profile)
+        if _is_bundled(profile):
+            return TransportSettings(TransportSource.BUNDLED_PROFILE, rmw, PROFILE_VARIABLE,
+                                     profile)
+        missing = '' if Path(profile).is_file() else (
+            'the file does not exist, so Fast DDS runs with its defaults')
+        return TransportSettings(TransportSource.USER_PROFILE, rmw, PROFILE_VARIABLE, profile,
+                                 missing)
     profile = environ.get(PROFILE_VARIABLE_3)
     if profile and not _is_bundled(profile):
         return TransportSettings(
