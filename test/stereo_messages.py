@@ -4,7 +4,7 @@ from dr_stereo_ros.processing.image_codec import image_fields
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-# Middlebury 2014 Motorcycle at quarter resolution (DESIGN.md section 6).
+# Middlebury 2014 Motorcycle at quarter resolution (bags/README.md, `motorcycle`).
 MOTORCYCLE_F = 994.978
 MOTORCYCLE_B = 0.193001
 MOTORCYCLE_DOFFS = 31.086  # cx_r - cx_l

@@ -47,12 +47,12 @@ def test_bundled_weights_record_their_motorcycle_numbers(motorcycle):
     precision, estimator, summary = motorcycle
     # The lite architecture; the update count and UDR step are the export's choice.
     assert architecture_of(estimator.config) == architecture_of(DRStereoConfig.lite())
-    assert (estimator.config.valid_iters, estimator.config.udr_step) == (1, 1.5)  # README
+    assert (estimator.config.valid_iters, estimator.config.udr_step) == (1, 1.5)  # docs/training.md
     record = estimator.metadata.get('motorcycle')
     if record is None:  # weights exported before --export recorded Motorcycle
         pytest.skip('the bundled weights carry no Motorcycle record yet')
     assert 'fp32' in record['settings']
-    # The metadata (and README) numbers are those of the shipped file (fp32); bf16
+    # The metadata (and docs/training.md) numbers are those of the shipped file (fp32); bf16
     # rounding moves them a little (run 9's EPE by 0.005 px, 0.3 %).
     tolerance = 1e-4 if precision == 'fp32' else 1e-2
     for key in ('bad2', 'epe', 'auc'):

@@ -16,7 +16,7 @@ CLASSES = MessageClasses.from_typestore(get_typestore(Stores.ROS2_JAZZY))
 
 
 def test_motorcycle_calibration():
-    """f, B, principal points and the offset come from P as DESIGN.md section 3 says."""
+    """f, B, principal points and the offset come from P as docs/node.md (Depth) says."""
     left, right = motorcycle_infos(CLASSES, 64, 96, cx_left=50.0)
     calib = stereo_calibration(left, right, (64, 96))
     assert calib.fx == pytest.approx(MOTORCYCLE_F)

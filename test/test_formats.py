@@ -60,7 +60,7 @@ def test_middlebury_calibration_parsing(tmp_path):
     stereo = calib.stereo_calibration()
     assert stereo.baseline == pytest.approx(0.193001)
     assert stereo.doffs == pytest.approx(124.343)
-    # At quarter size this is the Motorcycle calibration of DESIGN.md.
+    # At quarter size this is the Motorcycle calibration of bags/README.md.
     assert stereo.fx / 4 == pytest.approx(994.978, abs=1e-3)
     (tmp_path / 'short.txt').write_text('cam0=[1 0 0; 0 1 0; 0 0 1]\n')
     with pytest.raises(ValueError, match='lacks'):

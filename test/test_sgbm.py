@@ -61,6 +61,6 @@ def test_sgbm_on_motorcycle_matches_the_documented_baseline():
     pair = load_motorcycle()
     disparity = SGBMBaseline().compute(pair.left, pair.right)
     scores = metrics.disparity_metrics(disparity, pair.disparity, pair.valid)
-    # DESIGN.md section 6: bad-2 about 18 % counting holes, density below 1.
+    # docs/performance.md: SGBM bad-2 18.7 % counting holes, density 86.8 %.
     assert 0.15 < scores['bad2'] < 0.22
     assert 0.8 < scores['density'] < 0.95

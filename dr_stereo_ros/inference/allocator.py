@@ -21,7 +21,7 @@ thread) instead of dropping between calls, and may first grow by a few blocks
 while the heap settles. Set ``DR_STEREO_MALLOC=default`` in the
 environment to leave the allocator alone in a process (e.g. a component container
 shared with other nodes); ``dr-stereo-bench --malloc default`` does the same, for
-A/B runs in alternating processes (``scripts/bench_ab.sh``; README, Speed). An
+A/B runs in alternating processes (``scripts/bench_ab.sh``; docs/performance.md). An
 allocator preloaded instead of glibc's (jemalloc, tcmalloc) ignores the settings,
 though :func:`freed_memory_reused` may then still say True.
 """

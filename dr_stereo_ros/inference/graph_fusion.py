@@ -60,7 +60,7 @@ def resolve_graph_fusion(value: Optional[bool], device: torch.device,
     Return whether to run :data:`FUSED_SUBNETWORKS` as fused oneDNN graphs.
 
     ``None`` (auto) chooses it for bf16 on the CPU, where it is faster
-    (``dr-stereo-bench``, variant ``nofuse``; README) with the same output to bf16
+    (``dr-stereo-bench``, variant ``nofuse``; docs/performance.md) with the same output to bf16
     rounding. fp32 (the reference path) and CUDA stay eager; forcing it on is
     refused off the CPU or outside bf16, the only case it is made for.
 

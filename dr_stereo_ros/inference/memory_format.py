@@ -17,7 +17,7 @@ def resolve_channels_last(value: Optional[bool], device: torch.device) -> bool:
 
     ``None`` (auto) chooses it on the CPU, where oneDNN's kernels prefer
     channels-last: faster (``dr-stereo-bench`` variants ``nocl`` and ``fp32+nocl``;
-    README), with the same output to rounding (bundled weights on Motorcycle: bf16
+    docs/performance.md), with the same output to rounding (bundled weights on Motorcycle: bf16
     0.02 px disparity and 0.002 uncertainty at most, fp32 2e-5 px on average).
     CUDA keeps the contiguous layout.
 

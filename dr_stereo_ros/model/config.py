@@ -129,10 +129,10 @@ class DRStereoConfig:
         CPU default: same architecture, narrower and shallower (< 1/4 FLOPs).
 
         It runs 4 GRU updates in training and at inference: 8 were no more accurate
-        on synthetic validation pairs and took 1.5x as long (README, Speed), and
+        on synthetic validation pairs and took 1.5x as long (docs/performance.md), and
         training with 4 takes 2.2 s per step instead of 3.3 s on 2 CPU cores. The
-        bundled weights store their own run settings (1 update, UDR step 1.5; README,
-        Bundled weights).
+        bundled weights store their own run settings (1 update, UDR step 1.5;
+        docs/training.md).
         """
         return cls(
             hidden_dims=(64, 64, 64),

@@ -31,7 +31,7 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
     Computed as matrix products: for every row and group, a chunk of ``T`` left
     pixels against the ``T + bins - 1`` right pixels they can match, whose band of
     ``bins`` diagonals is the volume. That is several times faster in bf16 on the
-    CPU than one product and channel mean per disparity (README, Speed), and equal
+    CPU than one product and channel mean per disparity (docs/performance.md), and equal
     to rounding. The right view's columns are reversed, so that disparity ``d`` of
     left pixel ``i`` is entry ``T - 1 - i + d`` of its product row: a band with
     positive strides, copied straight into the volume in the layout of ``left``

@@ -4,7 +4,7 @@
 Examples::
 
     dr-stereo-bench                                   # full run, table on stdout
-    dr-stereo-bench --markdown --json bench.json      # README table + machine record
+    dr-stereo-bench --markdown --json bench.json      # docs table + machine record
     dr-stereo-bench --quick                           # smoke run (seconds)
     dr-stereo-bench --presets lite --variants default,bf16+ds0.5 --node
 
@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                         + ' unless given')
     parser.add_argument('--json', type=Path, metavar='FILE', help='write the result as JSON')
     parser.add_argument('--markdown', action='store_true',
-                        help='print a Markdown table (README) instead of the plain one')
+                        help='print a Markdown table (docs/performance.md) instead of the plain one')
     return parser
 
 

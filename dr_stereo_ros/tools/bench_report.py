@@ -92,7 +92,7 @@ def format_table(result: Dict[str, Any]) -> str:
 
 def format_markdown(result: Dict[str, Any]) -> str:
     """
-    Return the result as a Markdown table (for the README) with its context lines.
+    Return the result as a Markdown table (for docs/performance.md) with its context lines.
 
     :param result: a :func:`~.bench_core.run_benchmark` result.
     """

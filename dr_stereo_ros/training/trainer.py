@@ -56,7 +56,7 @@ class TrainConfig:
         others, where emulated bf16 is several times slower than fp32.
     :ivar channels_last: convolution weights in channels-last memory; None chooses it
         where inference does (on the CPU, whose oneDNN kernels prefer
-        channels-last; README, Training). Only rounding differs.
+        channels-last; docs/training.md). Only rounding differs.
     :ivar checkpoint_minutes: wall-clock interval between checkpoints.
     :ivar validate_every: steps between validations (0: never).
     :ivar val_samples: synthetic validation pairs (fixed seed, never real test data);
