@@ -47,7 +47,8 @@ def test_bundled_weights_record_their_motorcycle_numbers(motorcycle):
     precision, estimator, summary = motorcycle
     # The lite architecture; the update count and UDR step are the export's choice.
     assert architecture_of(estimator.config) == architecture_of(DRStereoConfig.lite())
-    assert (estimator.config.valid_iters, estimator.config.udr_step) == (1, 1.5)  # docs/training.md
+    # The shipped run settings (docs/training.md).
+    assert (estimator.config.valid_iters, estimator.config.udr_step) == (1, 1.5)
     record = estimator.metadata.get('motorcycle')
     if record is None:  # weights exported before --export recorded Motorcycle
         pytest.skip('the bundled weights carry no Motorcycle record yet')

@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                         + ' unless given')
     parser.add_argument('--json', type=Path, metavar='FILE', help='write the result as JSON')
     parser.add_argument('--markdown', action='store_true',
-                        help='print a Markdown table (docs/performance.md) instead of the plain one')
+                        help='print a Markdown table (docs/performance.md), not the plain one')
     return parser
 
 
