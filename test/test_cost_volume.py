@@ -285,3 +285,41 @@ def test_window_gather_and_row_gather_read_the_same_values():
     torch.testing.assert_close(windows, rows.detach(), rtol=0, atol=0)
     assert float(windows[0, 0].abs().max()) == 0.0  # wholly left of level 0
     assert float(windows[4, 1].abs().max()) == 0.0  # wholly right of level 1
+
+
+def test_band_view_equals_the_strided_window_it_replaced():
+    """``_band`` (reshapes and slices) reads what ``as_strided`` read, t = 1 included."""
+    gen = torch.Generator().manual_seed(6)
+    for t, span in ((32, 48), (8, 3), (1, 5), (2, 1)):
+        products = torch.randn(3, t, t + span - 1, generator=gen)
+        s_r, s_i, s_j = products.stride()
+        strided = products.as_strided((3, t, span), (s_r, s_i - s_j, s_j),
+                                      products.storage_offset() + (t - 1) * s_j)
+        torch.testing.assert_close(cost_volume._band(products, span), strided,
+                                   rtol=0, atol=0)
+
+
+@pytest.mark.parametrize('channels_last', [False, True])
+def test_traced_paths_equal_the_eager_ones(monkeypatch, channels_last):
+    """What an ONNX export records (concatenations, row gathers) equals eager inference."""
+    gen = torch.Generator().manual_seed(7)
+    b, c, d, h, w = 1, 2, 12, 3, 20
+    layout = torch.channels_last if channels_last else torch.contiguous_format
+    left = torch.randn(b, 8, h, w, generator=gen).contiguous(memory_format=layout)
+    right = torch.randn(b, 8, h, w, generator=gen).contiguous(memory_format=layout)
+    volume = torch.randn(b, c, d, h, w, generator=gen)
+    disp = torch.rand(b, 1, h, w, generator=gen) * 16 - 2
+
+    def run():
+        with torch.no_grad():
+            corr = [groupwise_correlation_volume(left, right, bins, 4) for bins in (6, 24)]
+            lookup = GeometryLookup(left, right, volume, levels=2, radius=2).lookup(disp)
+        return corr + [lookup]
+
+    monkeypatch.setattr(cost_volume, '_CORRELATION_CHUNK', 8)
+    eager = run()
+    monkeypatch.setattr(cost_volume, 'tracing', lambda: True)
+    traced = run()
+    for got, want in zip(traced, eager):
+        assert got.stride() == want.stride()
+        torch.testing.assert_close(got, want, rtol=0, atol=0)

@@ -20,6 +20,36 @@ from .layers import ConvBnAct, FeatureAttention, is_channels_last
 _CORRELATION_CHUNK = 32
 
 
+def tracing() -> bool:
+    """
+    Return True while the network is being traced (ONNX export, ``torch.jit.trace``).
+
+    A trace records operators, not Python: the eager fast paths here write into
+    views of preallocated tensors and read overlapping ``as_strided`` windows, which
+    ONNX has no equivalent of (the export runs and computes something else). Traced,
+    they take the functional paths instead: concatenations, and gathers of one row
+    per index. The values are the same (``test_cost_volume``).
+    """
+    return torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()
+
+
+def _band(products: torch.Tensor, span: int) -> torch.Tensor:
+    """
+    Return ``band[r, i, d] = products[r, i, t - 1 - i + d]`` of (rows, t, t + span - 1).
+
+    A view by reshapes and slices only (no ``as_strided``): row ``i`` of the band
+    starts ``t - 1`` values into the flattened row ``i`` of the product, and each
+    product row is one value longer than the stride ``t + span - 2`` the band rows
+    take, so the flat run from ``t - 1`` read in rows of that stride is the band
+    (whose first ``span`` columns are kept).
+    """
+    rows, t, length = products.shape
+    if t == 1:
+        return products
+    flat = products.reshape(rows, t * length)[:, t - 1:t - 1 + t * (length - 1)]
+    return flat.reshape(rows, t, length - 1)[:, :, :span]
+
+
 def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: int,
                                  groups: int) -> torch.Tensor:
     """
@@ -52,20 +82,28 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
     rg = right.reshape(b, groups, per_group, h, w).permute(0, 1, 3, 2, 4)
     rg = F.pad(rg.reshape(rows, per_group, w).flip(-1), (0, span - 1))
     layout = torch.channels_last_3d if is_channels_last(left) else torch.contiguous_format
-    volume = torch.empty((b, groups, bins, h, w), dtype=lg.dtype, device=lg.device,
-                         memory_format=layout)
-    if bins > span:
-        volume[:, :, span:].zero_()
-    target = volume[:, :, :span].permute(0, 1, 3, 4, 2)  # (B, groups, H, W, span) view
+    bands = []
     for x0 in range(0, w, _CORRELATION_CHUNK):
         t = min(_CORRELATION_CHUNK, w - x0)
         first = w - x0 - t  # reversed column of right pixel x0 + t - 1
         products = torch.bmm(lg[:, x0:x0 + t], rg[:, :, first:first + t + span - 1])
         # products[r, i, t - 1 - i + d]: left pixel x0 + i against right x0 + i - d.
-        s_r, s_i, s_j = products.stride()
-        band = products.as_strided((rows, t, span), (s_r, s_i - s_j, s_j),
-                                   products.storage_offset() + (t - 1) * s_j)
+        bands.append(_band(products, span))
+    if tracing():  # concatenated and padded: no writes into views (see tracing)
+        volume = torch.cat(bands, dim=1).view(b, groups, h, w, span).permute(0, 1, 4, 2, 3)
+        if bins > span:
+            volume = F.pad(volume, (0, 0, 0, 0, 0, bins - span))
+        return volume.contiguous(memory_format=layout)
+    volume = torch.empty((b, groups, bins, h, w), dtype=lg.dtype, device=lg.device,
+                         memory_format=layout)
+    if bins > span:
+        volume[:, :, span:].zero_()
+    target = volume[:, :, :span].permute(0, 1, 3, 4, 2)  # (B, groups, H, W, span) view
+    x0 = 0
+    for band in bands:
+        t = band.shape[1]
         target[:, :, :, x0:x0 + t] = band.view(b, groups, h, t, span)
+        x0 += t
     return volume
 
 
@@ -168,9 +206,10 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
     weight = (start - row0).to(store.dtype).view(n, k, 1, 1)
     first = torch.clamp(row0.long() + offsets, bounds[0], bounds[1])
     first = first + (torch.arange(n, device=store.device) * length).view(n, 1)
-    if torch.is_grad_enabled() and store.requires_grad:
+    if tracing() or (torch.is_grad_enabled() and store.requires_grad):
         # One index per row: the backward of a gather from overlapping windows
-        # (below) is a slow generic path, this one an index_add.
+        # (below) is a slow generic path, this one an index_add; and ONNX has no
+        # overlapping windows (see tracing).
         rows = first.unsqueeze(-1) + torch.arange(taps + 1, device=store.device)
         samples = store.reshape(n * length, channels).index_select(0, rows.view(-1))
     else:
@@ -208,8 +247,19 @@ def _level_store(first: torch.Tensor, levels: int, taps: int,
         lengths.append(lengths[-1] // 2)
     offsets = [padding + sum(lengths[:i]) + padding * i for i in range(levels)]
     ends = [o + size for o, size in zip(offsets, lengths)]  # first zero row after
-    store = first.new_empty((n, ends[-1] + padding, channels),
-                            dtype=first.dtype if dtype is None else dtype)
+    dtype = first.dtype if dtype is None else dtype
+    device = first.device
+    bounds = torch.tensor([[o - padding for o in offsets], ends], device=device)
+    offsets_t = torch.tensor(offsets, device=device)
+    if tracing():  # the same rows, concatenated (see tracing)
+        zeros = first.new_zeros((n, padding, channels), dtype=dtype)
+        level = first.to(dtype)
+        parts = [zeros, level, zeros]
+        for size in lengths[1:]:
+            level = torch.lerp(level[:, 0:2 * size:2], level[:, 1:2 * size:2], 0.5)
+            parts += [level, zeros]
+        return torch.cat(parts, dim=1), offsets_t, bounds
+    store = first.new_empty((n, ends[-1] + padding, channels), dtype=dtype)
     store[:, :padding].zero_()
     store[:, padding:padding + length].copy_(first)
     for i in range(1, levels):
@@ -219,9 +269,7 @@ def _level_store(first: torch.Tensor, levels: int, taps: int,
         store[:, offsets[i]:offsets[i] + lengths[i]] = pooled
     for end in ends:  # the zero rows after each level (before the next one)
         store[:, end:end + padding].zero_()
-    device = first.device
-    bounds = torch.tensor([[o - padding for o in offsets], ends], device=device)
-    return store, torch.tensor(offsets, device=device), bounds
+    return store, offsets_t, bounds
 
 
 class GeometryLookup:
@@ -315,7 +363,8 @@ class GeometryLookup:
                               self._corr_offsets, self._corr_bounds, taps)
         # Joined channel-major per level: geometry channel c tap t, then the taps of
         # the correlation. Without autograd both are copied straight into place.
-        if torch.is_grad_enabled() and (geo.requires_grad or corr.requires_grad):
+        if tracing() or (torch.is_grad_enabled()
+                         and (geo.requires_grad or corr.requires_grad)):
             out = torch.cat((geo.transpose(2, 3).reshape(n, self.levels, -1),
                              corr.reshape(n, self.levels, taps)), dim=2)
         else:
