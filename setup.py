@@ -35,6 +35,7 @@ setup(
             'dr-stereo-eval = dr_stereo_ros.evaluation.cli:main',
             'dr-stereo-replay = dr_stereo_ros.replay.cli:main',
             'dr-stereo-bench = dr_stereo_ros.tools.bench:main',
+            'dr-stereo-export = dr_stereo_ros.tools.export:main',
         ],
     },
 )

@@ -7,6 +7,7 @@
     checkpoint: ''          # empty = bundled weights (random lite network + warning if none)
     device: auto            # auto | cpu | cuda | cuda:N
     precision: auto         # auto (bf16 on AMX/AVX512-BF16 CPUs and CUDA) | fp32 | bf16 | fp16
+    backend: torch          # torch | onnxruntime | openvino (ONNX export, cached per size)
     image_transport: raw    # raw | compressed (.../image_rect/compressed, jpeg or png)
     # --- processing (live: `ros2 param set` applies from the next pair) ---
     iterations: 0           # GRU updates per pair; 0 = the network's default

@@ -20,12 +20,13 @@ def test_config_file_holds_exactly_the_defaults():
     assert config.processing == ProcessingSettings()
     assert config.sync == SyncSettings()
     assert config.image_transport == 'raw'
+    assert config.model.backend == 'torch'
 
 
 def test_read_only_parameters_are_the_reload_ones():
     """Exactly the parameters that need a reload are read-only."""
     read_only = {spec.name for spec in PARAMETERS if spec.read_only}
-    assert read_only == {'checkpoint', 'device', 'precision', 'image_transport'}
+    assert read_only == {'checkpoint', 'device', 'precision', 'backend', 'image_transport'}
     assert all(spec.description for spec in PARAMETERS)
 
 
@@ -53,6 +54,7 @@ def test_params_file_sections(tmp_path):
     {'iterations': 1.5},
     {'uncertainty_threshold': 1.5},
     {'precision': 'fp8'},
+    {'backend': 'tensorrt'},
     {'image_transport': 'theora'},
     {'min_depth': 5.0, 'max_depth': 2.0},
 ])

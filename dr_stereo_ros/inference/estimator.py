@@ -13,8 +13,11 @@ from torch import nn
 import torch.nn.functional as F
 
 from . import allocator
+from .backends import (Backend, backend_precision, onnxruntime_runner, openvino_runner,
+                       Runner)
 from .batch_norm_folding import fold_batch_norms
 from .devices import resolve_device, resolve_precision
+from .export import cached_export, ExportSpec, file_sha256, state_sha256
 from .graph_fusion import fuse_graphs, resolve_graph_fusion
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
@@ -73,6 +76,15 @@ class StereoEstimator:
         (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
         CPU; False leaves the allocator as it is, and so does
         ``DR_STEREO_MALLOC=default`` in the environment, whatever this says.
+    :param backend: where the network runs (:class:`~.backends.Backend` or its
+        value): 'torch' (default), or 'onnxruntime' / 'openvino', which run an ONNX
+        export of this network at the padded input size and update count, exported on
+        first use into ``cache_dir`` and reused after (see :mod:`.backends`). They run
+        fp32 (OpenVINO also 'int8'); the torch network then stays fp32 on the CPU
+        (``device`` 'auto' or 'cpu'), as the exporter needs it, and
+        ``channels_last``/``graph_fusion`` do not apply.
+    :param cache_dir: where exports are cached (default
+        :func:`~.export.default_cache_dir`).
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
@@ -80,10 +92,19 @@ class StereoEstimator:
                  precision: str = 'auto', iterations: Optional[int] = None,
                  downscale: float = 1.0, channels_last: Optional[bool] = None,
                  graph_fusion: Optional[bool] = None,
-                 reuse_freed_memory: Optional[bool] = None) -> None:
+                 reuse_freed_memory: Optional[bool] = None,
+                 backend: Union[Backend, str] = Backend.TORCH,
+                 cache_dir: Optional[Union[str, Path]] = None) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
-        self.device = resolve_device(device)
+        self._backend = Backend.parse(backend)
+        exported = self._backend is not Backend.TORCH
+        self.device = resolve_device('cpu' if exported and device == 'auto' else device)
+        if exported and self.device.type != 'cpu':
+            msg = (f'backend {self._backend.value!r} runs an export of the CPU network; '
+                   f"device {device!r} is for the torch backend (use 'auto' or 'cpu'; "
+                   'ONNX Runtime picks its CUDA/TensorRT providers itself)')
+            raise ValueError(msg)
         if reuse_freed_memory or (reuse_freed_memory is None and self.device.type == 'cpu'):
             allocator.reuse_freed_memory()
         if checkpoint is not None:
@@ -91,7 +112,8 @@ class StereoEstimator:
         else:
             model = DRStereo(config or DRStereoConfig.lite())
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
-        self._precision = resolve_precision(precision, self.device)
+        self._precision = (backend_precision(self._backend, precision) if exported
+                           else resolve_precision(precision, self.device))
         self.model = model.to(self.device).eval()
         # Inference-only network: its BatchNorms become part of the convolutions
         # before them (same values to rounding; one pass less over the activations).
@@ -106,15 +128,19 @@ class StereoEstimator:
             for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
                     module.float()
-        self._channels_last = resolve_channels_last(channels_last, self.device)
+        self._channels_last = (not exported
+                               and resolve_channels_last(channels_last, self.device))
         if self._channels_last:
             to_channels_last(self.model)
-        self._graph_fusion = resolve_graph_fusion(graph_fusion, self.device,
-                                                  self._precision)
+        self._graph_fusion = (not exported and resolve_graph_fusion(
+            graph_fusion, self.device, self._precision))
         if self._graph_fusion:
             fuse_graphs(self.model)  # last: graphs freeze the weights at first use
         self.iterations = iterations
         self.downscale = downscale
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self._weights_sha256: Optional[str] = None
+        self._runner: Optional[Tuple[ExportSpec, Path, Runner]] = None
 
     @classmethod
     def from_pretrained(cls, **kwargs: Any) -> 'StereoEstimator':
@@ -134,6 +160,24 @@ class StereoEstimator:
     def precision(self) -> str:
         """Numeric precision the network runs in: 'fp32', 'bf16' or 'fp16'."""
         return self._precision
+
+    @property
+    def backend(self) -> Backend:
+        """Where the network runs."""
+        return self._backend
+
+    @property
+    def weights_sha256(self) -> str:
+        """Return the sha256 of the checkpoint file (of the weights without one)."""
+        if self._weights_sha256 is None:
+            self._weights_sha256 = (file_sha256(self.checkpoint) if self.checkpoint
+                                    else state_sha256(self.model))
+        return self._weights_sha256
+
+    @property
+    def exported_path(self) -> Optional[Path]:
+        """Return the export the last estimate ran (None for the torch backend or before)."""
+        return None if self._runner is None else self._runner[1]
 
     @property
     def channels_last(self) -> bool:
@@ -188,13 +232,10 @@ class StereoEstimator:
         r_t = to_network_tensor(right, run_size, self.device)
         l_t, r_t, crop = _pad_to_multiple(l_t, r_t, 32)
         t1 = time.perf_counter()
-        with torch.inference_mode(), self._autocast():
-            out = self.model(l_t, r_t, iters=self.iterations)
-        if self.device.type == 'cuda':
-            torch.cuda.synchronize(self.device)
+        disp, unc = self._network(l_t, r_t)
         t2 = time.perf_counter()
-        disp = out.disparity[..., :crop[0], :crop[1]].float()
-        unc = out.uncertainty[..., :crop[0], :crop[1]].float()
+        disp = disp[..., :crop[0], :crop[1]].float()
+        unc = unc[..., :crop[0], :crop[1]].float()
         if run_size != (height, width):
             disp = F.interpolate(disp, (height, width), mode='bilinear',
                                  align_corners=False) * (width / run_size[1])
@@ -205,6 +246,33 @@ class StereoEstimator:
         timings = {'preprocess': 1e3 * (t1 - t0), 'network': 1e3 * (t2 - t1),
                    'postprocess': 1e3 * (t3 - t2), 'total': 1e3 * (t3 - t0)}
         return StereoResult(disparity, uncertainty, timings)
+
+    def _network(self, left: torch.Tensor, right: torch.Tensor
+                 ) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Return the network's (disparity, uncertainty) for padded (1, 3, H, W) images."""
+        if self._backend is Backend.TORCH:
+            with torch.inference_mode(), self._autocast():
+                out = self.model(left, right, iters=self.iterations)
+            if self.device.type == 'cuda':
+                torch.cuda.synchronize(self.device)
+            return out.disparity, out.uncertainty
+        spec = ExportSpec(left.shape[-2], left.shape[-1], self.iterations)
+        if self._runner is None or self._runner[0] != spec:
+            self._runner = None  # free the old session before building the next
+            self._runner = (spec, *self._load_runner(spec))
+        disparity, uncertainty = self._runner[2](left.numpy(), right.numpy())
+        return torch.from_numpy(disparity), torch.from_numpy(uncertainty)
+
+    def _load_runner(self, spec: ExportSpec) -> Tuple[Path, Runner]:
+        """Export (or find in the cache) the graph at ``spec`` and open a runtime on it."""
+        path = cached_export(self.model, spec, self.weights_sha256, self.cache_dir)
+        threads = torch.get_num_threads()
+        if self._backend is Backend.ONNXRUNTIME:
+            return path, onnxruntime_runner(path, threads)
+        if self._precision == 'int8':
+            from .quantization import cached_int8_model  # lazy: needs nncf
+            path = cached_int8_model(path)
+        return path, openvino_runner(path, threads)
 
     def _autocast(self):
         if self.precision == 'fp32':
@@ -217,7 +285,9 @@ class StereoEstimator:
         weights = self.checkpoint.name if self.checkpoint else 'random init'
         layout = ', channels-last' if self.channels_last else ''
         layout += ', fused graphs' if self.graph_fusion else ''
-        return (f'DR-Stereo ({weights}) on {self.device} {self.precision}{layout}, '
+        where = (str(self.device) if self._backend is Backend.TORCH
+                 else f'{self._backend.value} (cpu)')
+        return (f'DR-Stereo ({weights}) on {where} {self.precision}{layout}, '
                 f"{self.iterations} GRU update{'s' if self.iterations != 1 else ''}, "
                 f'downscale {self.downscale:g}')
 

@@ -107,6 +107,14 @@ def architecture_of(config: DRStereoConfig) -> Dict[str, Any]:
     return {k: v for k, v in config.to_dict().items() if k not in RUN_SETTINGS}
 
 
+def preset_name(config: DRStereoConfig) -> str:
+    """Return the preset whose architecture ``config`` has (run settings may differ)."""
+    for name in ('lite', 'paper'):
+        if architecture_of(config) == architecture_of(DRStereoConfig.preset(name)):
+            return name
+    return 'custom'
+
+
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
                     ) -> Tuple[DRStereo, Dict[str, Any]]:
     """

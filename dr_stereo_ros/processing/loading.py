@@ -25,7 +25,7 @@ def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettin
     is called with :data:`RANDOM_WEIGHTS_WARNING` and a randomly initialised lite
     network is returned (check ``estimator.checkpoint is None``).
 
-    :param model: checkpoint, device and precision.
+    :param model: checkpoint, device, precision and backend.
     :param processing: initial iterations and downscale (default settings if None).
     :param warn: receives the warning about random weights.
     :raises FileNotFoundError: when a non-empty checkpoint does not exist.
@@ -33,6 +33,7 @@ def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettin
     """
     processing = processing or ProcessingSettings()
     kwargs = {'device': model.device, 'precision': model.precision,
+              'backend': model.backend,
               'iterations': processing.iterations or None,
               'downscale': processing.downscale}
     if model.checkpoint:

@@ -16,6 +16,7 @@ import yaml
 
 from .settings import ModelSettings, ProcessingSettings
 from .sync import SyncSettings
+from ..inference.backends import BACKENDS
 from ..inference.devices import PRECISIONS
 
 NODE_NAME = 'dr_stereo_node'
@@ -81,6 +82,9 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     ParameterSpec('precision', 'auto', "'auto' (bf16 on CPUs with AMX/AVX512-BF16, else "
                   "fp32; bf16/fp16 on CUDA), 'fp32', 'bf16' or 'fp16' (CUDA only)",
                   read_only=True, choices=PRECISIONS),
+    ParameterSpec('backend', 'torch', "'torch', or 'onnxruntime' / 'openvino' (fp32 CPU "
+                  'runtimes of an ONNX export of the network, exported on first use at '
+                  'each padded image size and cached)', read_only=True, choices=BACKENDS),
     ParameterSpec('image_transport', 'raw', "'raw' subscribes to .../image_rect "
                   "(sensor_msgs/Image), 'compressed' to .../image_rect/compressed "
                   '(sensor_msgs/CompressedImage, jpeg or png)', read_only=True,
@@ -153,7 +157,7 @@ def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
               if name in SPECS})
     return StereoConfig(
         model=ModelSettings(checkpoint=v['checkpoint'], device=v['device'],
-                            precision=v['precision']),
+                            precision=v['precision'], backend=v['backend']),
         processing=ProcessingSettings(
             iterations=v['iterations'], downscale=v['downscale'],
             max_disparity=v['max_disparity'],

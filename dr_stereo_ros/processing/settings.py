@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from ..inference.backends import BACKENDS
 from ..inference.devices import PRECISIONS
 
 
@@ -17,16 +18,22 @@ class ModelSettings:
         initialised lite network, with a loud warning, when there are none).
     :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'.
     :ivar precision: 'auto', 'fp32', 'bf16' or 'fp16' (CUDA only).
+    :ivar backend: 'torch', 'onnxruntime' or 'openvino'
+        (:class:`~dr_stereo_ros.inference.backends.Backend`).
     """
 
     checkpoint: str = ''
     device: str = 'auto'
     precision: str = 'auto'
+    backend: str = 'torch'
 
     def __post_init__(self) -> None:
-        """Validate the precision name (devices are checked when loading)."""
+        """Validate the precision and backend names (devices are checked when loading)."""
         if self.precision not in PRECISIONS:
             msg = f'precision must be one of {PRECISIONS}, got {self.precision!r}'
+            raise ValueError(msg)
+        if self.backend not in BACKENDS:
+            msg = f'backend must be one of {BACKENDS}, got {self.backend!r}'
             raise ValueError(msg)
 
 

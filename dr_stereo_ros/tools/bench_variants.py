@@ -30,7 +30,7 @@ from torch import nn
 from ..inference import StereoEstimator
 from ..inference.devices import PRECISIONS
 from ..model import DRStereoConfig
-from ..model.checkpoint import architecture_of
+from ..model.checkpoint import preset_name
 
 #: Variants timed for a model with weights (the accuracy of each is measured too).
 DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+nocl', 'fp32+it16', 'bf16', 'bf16+nocl',
@@ -242,7 +242,7 @@ def build_estimator(source: ModelSource, variant: Variant,
     else:
         torch.manual_seed(source.seed)
         estimator = StereoEstimator(None, DRStereoConfig.preset(source.preset), **kwargs)
-    if source.trained and _preset_name(estimator.config) != source.preset:
+    if source.trained and preset_name(estimator.config) != source.preset:
         # A checkpoint of another architecture would be reported under a wrong name.
         msg = (f'{source.weights} is not a {source.preset!r} network; pass it with the '
                'matching preset')
@@ -250,14 +250,6 @@ def build_estimator(source: ModelSource, variant: Variant,
     if variant.compiled:
         estimator.model = torch.compile(estimator.model)
     return estimator
-
-
-def _preset_name(config: DRStereoConfig) -> str:
-    """Return the preset whose architecture ``config`` has (run settings may differ)."""
-    for name in ('lite', 'paper'):
-        if architecture_of(config) == architecture_of(DRStereoConfig.preset(name)):
-            return name
-    return 'custom'
 
 
 def uncompiled(model: nn.Module) -> nn.Module:
