@@ -127,6 +127,17 @@ def test_variant_specs_round_trip_and_reject_bad_tokens():
             parse_variant(bad)
 
 
+def test_backend_tokens_pick_the_exported_runtimes():
+    """Tokens ort / ov select a backend; int8 only with ov; torch-only ones are refused."""
+    assert parse_variant('ov+int8') == Variant('int8', backend='openvino')
+    assert parse_variant('int8+ov').name == 'ov+int8'
+    kwargs = parse_variant('ort+it4').estimator_kwargs()
+    assert kwargs == {'backend': 'onnxruntime', 'iterations': 4}
+    for bad in ('ort+int8', 'int8', 'ov+bf16', 'ort+cl', 'ov+compile', 'ort+ov'):
+        with pytest.raises(ValueError):
+            parse_variant(bad)
+
+
 def test_sizes_are_crops_with_ground_truth_or_resizes_without():
     """A WxH inside the pair is a crop (left edge, GT kept); a larger one a resize."""
     assert parse_size('motorcycle') is None and parse_size('640x480') == (480, 640)

@@ -10,7 +10,8 @@ Examples::
 
 Variants are tokens joined by '+': default, fp32|bf16|fp16|auto, itN (GRU
 updates), dsX (downscale), cl / nocl (channels-last on / off), fuse / nofuse
-(fused oneDNN graphs on / off) and compile (torch.compile).
+(fused oneDNN graphs on / off), compile (torch.compile), and ort / ov (the
+ONNX Runtime / OpenVINO backends; ov+int8 for OpenVINO int8).
 
 ``--malloc default`` keeps the C allocator's defaults, which every estimator on
 the CPU otherwise changes for the whole process (``reuse``, see
@@ -33,8 +34,8 @@ import torch
 
 from .bench_core import BenchSettings, ModelPlan, run_benchmark
 from .bench_report import format_markdown, format_node, format_table
-from .bench_variants import (COMPILE_VARIANTS, DEFAULT_VARIANTS, ModelSource, PAPER_VARIANTS,
-                             parse_variant, parse_variants)
+from .bench_variants import (BACKEND_VARIANTS, COMPILE_VARIANTS, DEFAULT_VARIANTS,
+                             ModelSource, PAPER_VARIANTS, parse_variant, parse_variants)
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
@@ -63,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--compile', action='store_true',
                         help=f"add {', '.join(COMPILE_VARIANTS)} to the lite variants "
                         '(each compiles for minutes; failures are reported as unavailable)')
+    parser.add_argument('--backends', action='store_true',
+                        help=f"add {', '.join(BACKEND_VARIANTS)} to the lite variants (the "
+                        'warm-up exports, and quantizes int8, on a cache miss: minutes)')
     parser.add_argument('--sizes', default=None,
                         help="'motorcycle' (741x500) and/or WxH crops of it "
                         f"(default: {DEFAULTS['sizes']})")
@@ -74,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--warmup', type=int, default=None,
                         help=f"untimed calls per row first (default {DEFAULTS['warmup']})")
     parser.add_argument('--threads', type=int, default=None,
-                        help='torch and OpenCV threads (default: their own defaults)')
+                        help='torch and OpenCV threads, and those of the ort/ov backends '
+                        '(default: their own defaults)')
     parser.add_argument('--device', default=None, help="'cpu', 'cuda[:N]' (default: auto)")
     parser.add_argument('--malloc', choices=('reuse', 'default'), default='reuse',
                         help="'reuse': malloc keeps freed memory, as every CPU estimator "
@@ -140,9 +145,10 @@ def build_settings(args: argparse.Namespace) -> BenchSettings:
     for preset in dict.fromkeys(presets):
         if preset == 'lite':
             variants = parse_variants(args.variants)
-            if args.compile:
-                variants = parse_variants(','.join([v.name for v in variants]
-                                                   + list(COMPILE_VARIANTS)))
+            extra = (list(COMPILE_VARIANTS) if args.compile else []) + (
+                list(BACKEND_VARIANTS) if args.backends else [])
+            if extra:
+                variants = parse_variants(','.join([v.name for v in variants] + extra))
             if args.checkpoint is not None:
                 source = ModelSource('lite', checkpoint=args.checkpoint)
             else:

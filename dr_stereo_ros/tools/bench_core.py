@@ -235,7 +235,8 @@ def _warm_up(row: _Row, warmup: int, unavailable: List[Dict[str, str]],
     """Run the untimed calls; return False (and record why) when a compile fails."""
     # A compiled network compiles and fused graphs trace at their first call.
     traces = row.variant is not None and (
-        row.variant.compiled or getattr(row.estimator, 'graph_fusion', False))
+        row.variant.compiled or getattr(row.estimator, 'graph_fusion', False)
+        or row.variant.backend is not None)  # exports (and quantizes) at the first call
     calls = max(warmup, 1) if traces else warmup
     try:
         for _ in range(calls):
@@ -405,6 +406,7 @@ def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
         out.update({'preset': 'sgbm', 'variant': 'sgbm', 'weights': None,
                     'precision': None, 'iterations': None, 'downscale': None,
                     'channels_last': False, 'graph_fusion': False, 'compiled': False,
+                    'backend': None,
                     'network_median_ms': None,
                     'accuracy_na': None if row.accuracy is not None else 'no ground truth',
                     'gflops': None, 'gflops_per_s': None, 'peak_fraction': None})
@@ -415,7 +417,7 @@ def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
         'weights': row.source.weights, 'precision': estimator.precision,
         'iterations': estimator.iterations, 'downscale': estimator.downscale,
         'channels_last': estimator.channels_last, 'graph_fusion': estimator.graph_fusion,
-        'compiled': row.variant.compiled,
+        'compiled': row.variant.compiled, 'backend': estimator.backend.value,
         'network_median_ms': latency_stats(row.network_ms).median_ms,
         'accuracy_na': None if row.accuracy is not None else (
             'random init' if not row.source.trained else 'no ground truth'),

@@ -13,7 +13,10 @@ A variant is written as tokens joined by ``+``:
 - ``fuse`` / ``nofuse``: force the fused oneDNN graphs of the 2-D convolution stacks
   on or off (auto: on for bf16 on the CPU);
 - ``compile``: ``torch.compile`` of the network (inductor; may be unavailable), with
-  the graph fusion off unless ``fuse`` is given.
+  the graph fusion off unless ``fuse`` is given;
+- ``ort`` / ``ov``: the ONNX Runtime / OpenVINO backend (an ONNX export, made in the
+  warm-up on a cache miss), fp32 unless ``int8`` (OpenVINO only: quantized on
+  synthetic pairs, also in the warm-up) is given.
 
 e.g. ``bf16+ds0.5+it6``. Tokens not given keep the estimator's defaults.
 """
@@ -28,6 +31,7 @@ import torch
 from torch import nn
 
 from ..inference import StereoEstimator
+from ..inference.backends import Backend
 from ..inference.devices import PRECISIONS
 from ..model import DRStereoConfig
 from ..model.checkpoint import preset_name
@@ -40,6 +44,10 @@ DEFAULT_VARIANTS = ('default', 'fp32', 'fp32+nocl', 'fp32+it16', 'bf16', 'bf16+n
 PAPER_VARIANTS = ('fp32', 'bf16', 'bf16+ds0.5')
 #: Added to each preset's list by ``--compile``.
 COMPILE_VARIANTS = ('fp32+compile', 'bf16+compile')
+#: Added to the lite list by ``--backends``: fp32 exports and OpenVINO int8.
+BACKEND_VARIANTS = ('ort', 'ov', 'ov+int8')
+_BACKEND_TOKENS = {Backend.ONNXRUNTIME.value: 'ort', Backend.OPENVINO.value: 'ov'}
+_TOKEN_BACKENDS = {token: name for name, token in _BACKEND_TOKENS.items()}
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,7 @@ class Variant:
     :ivar graph_fusion: force the fused graphs on (True) or off (False), or None for
         the estimator's auto setting.
     :ivar compiled: wrap the network in ``torch.compile``.
+    :ivar backend: 'onnxruntime' or 'openvino', or None for torch.
     """
 
     precision: Optional[str] = None
@@ -63,10 +72,13 @@ class Variant:
     channels_last: Optional[bool] = None
     graph_fusion: Optional[bool] = None
     compiled: bool = False
+    backend: Optional[str] = None
 
     def __post_init__(self) -> None:
         """Reject values the estimator would refuse, at construction."""
-        if self.precision is not None and self.precision not in PRECISIONS:
+        if self.backend is not None:
+            self._check_backend()
+        elif self.precision is not None and self.precision not in PRECISIONS:
             msg = f'unknown precision {self.precision!r}; choose one of {PRECISIONS}'
             raise ValueError(msg)
         if self.iterations is not None and self.iterations < 1:
@@ -82,10 +94,25 @@ class Variant:
             msg = 'fuse and compile exclude each other (torch.compile cannot trace TorchScript)'
             raise ValueError(msg)
 
+    def _check_backend(self) -> None:
+        if Backend.parse(self.backend) is Backend.TORCH:
+            msg = 'the torch backend is the default: leave backend None'
+            raise ValueError(msg)
+        if self.precision not in (None, 'fp32', 'int8') or (
+                self.precision == 'int8' and self.backend != Backend.OPENVINO.value):
+            msg = f'backend {self.backend} runs fp32 (openvino also int8), not {self.precision}'
+            raise ValueError(msg)
+        if (self.channels_last is not None or self.graph_fusion is not None
+                or self.compiled):
+            msg = 'cl/nocl, fuse/nofuse and compile are torch settings, not for ort/ov'
+            raise ValueError(msg)
+
     @property
     def name(self) -> str:
         """Return the canonical spec (``parse_variant(v.name) == v``)."""
         tokens = []
+        if self.backend is not None:
+            tokens.append(_BACKEND_TOKENS[self.backend])
         if self.precision is not None:
             tokens.append(self.precision)
         if self.iterations is not None:
@@ -103,6 +130,8 @@ class Variant:
     def estimator_kwargs(self) -> Dict[str, Any]:
         """Return the :class:`StereoEstimator` keyword arguments this variant sets."""
         kwargs: Dict[str, Any] = {}
+        if self.backend is not None:
+            kwargs['backend'] = self.backend
         if self.precision is not None:
             kwargs['precision'] = self.precision
         if self.iterations is not None:
@@ -131,8 +160,10 @@ def parse_variant(spec: str) -> Variant:
     values: Dict[str, Any] = {}
     for token in spec.split('+'):
         token = token.strip()
-        if token in PRECISIONS:
+        if token in PRECISIONS or token == 'int8':
             key, value = 'precision', token
+        elif token in _TOKEN_BACKENDS:
+            key, value = 'backend', _TOKEN_BACKENDS[token]
         elif token.startswith('it') and token[2:].isdigit():
             key, value = 'iterations', int(token[2:])
         elif token.startswith('ds'):
@@ -145,7 +176,8 @@ def parse_variant(spec: str) -> Variant:
             key, value = 'compiled', True
         else:
             msg = (f'unknown token {token!r} in variant {spec!r}; use default, a precision '
-                   f'{PRECISIONS}, itN, dsX, cl, nocl, fuse, nofuse or compile joined by +')
+                   f'{PRECISIONS} or int8, itN, dsX, cl, nocl, fuse, nofuse, compile, ort or '
+                   'ov joined by +')
             raise ValueError(msg)
         if key in values:
             msg = f'variant {spec!r} sets {key} twice'

@@ -1,0 +1,86 @@
+"""
+int8 post-training quantization of an ONNX export for OpenVINO's CPU plugin (NNCF).
+
+Calibration uses procedural pairs only (:mod:`dr_stereo_ros.training.synthetic`,
+seed :data:`CALIBRATION_SEED`, disjoint from the training seeds 0..7 and the
+validation seed 12345), rendered at the export's size: never a real pair. The
+quantized model is an OpenVINO IR saved next to the export, its name keyed by the
+export's and the calibration's settings, and reused after.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Dict, List
+
+import numpy as np
+
+#: Seed of the calibration pairs (no training or validation run uses it).
+CALIBRATION_SEED = 2026
+#: Pairs the activation ranges are estimated on.
+CALIBRATION_PAIRS = 24
+#: Bump when the quantization settings change (the file name includes it).
+QUANTIZATION_VERSION = 1
+
+
+def calibration_inputs(height: int, width: int, count: int = CALIBRATION_PAIRS,
+                       seed: int = CALIBRATION_SEED) -> List[Dict[str, np.ndarray]]:
+    """Return ``count`` synthetic pairs as the network's inputs (1x3xHxW float32)."""
+    from ..training.synthetic import SyntheticConfig, SyntheticStereo
+
+    max_disparity = min(160.0, 4.0 * width)
+    config = SyntheticConfig(height=height, width=width, max_disparity=max_disparity,
+                             typical_max_disparity=min(100.0, max_disparity))
+    dataset = SyntheticStereo(config, length=count, seed=seed)
+    inputs = []
+    for index in range(count):
+        sample = dataset.sample(index)
+        inputs.append({name: np.ascontiguousarray(
+            image.transpose(2, 0, 1)[None], dtype=np.float32)
+            for name, image in (('left', sample.left), ('right', sample.right))})
+    return inputs
+
+
+def int8_path(onnx_path: Path, count: int = CALIBRATION_PAIRS,
+              seed: int = CALIBRATION_SEED) -> Path:
+    """Return where the int8 IR of ``onnx_path`` is cached."""
+    return onnx_path.with_name(
+        f'{onnx_path.stem}_int8_cal{count}s{seed}_q{QUANTIZATION_VERSION}.xml')
+
+
+def quantize_int8(onnx_path: Path, output: Path, count: int = CALIBRATION_PAIRS,
+                  seed: int = CALIBRATION_SEED) -> Path:
+    """
+    Quantize the ONNX export ``onnx_path`` to int8 and save it as an IR at ``output``.
+
+    NNCF's default (performance) preset: symmetric int8 weights and activations for
+    the convolutions and matrix products, with ranges from ``count`` synthetic pairs
+    at the export's size (read from its inputs). The index arithmetic of the lookups
+    stays as it is (NNCF quantizes only the weighted and matrix operations).
+    """
+    try:
+        import nncf
+        import openvino as ov
+    except ImportError as exc:
+        msg = f'int8 needs the nncf and openvino packages (pinned in requirements.txt): {exc}'
+        raise ImportError(msg) from exc
+    core = ov.Core()
+    model = core.read_model(str(onnx_path))
+    shape = model.input('left').get_shape()
+    inputs = calibration_inputs(int(shape[2]), int(shape[3]), count, seed)
+    quantized = nncf.quantize(model, nncf.Dataset(inputs), subset_size=count,
+                              fast_bias_correction=True)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.with_name(output.stem + '.tmp.xml')
+    ov.save_model(quantized, str(tmp), compress_to_fp16=False)
+    tmp.with_suffix('.bin').replace(output.with_suffix('.bin'))
+    tmp.replace(output)
+    return output
+
+
+def cached_int8_model(onnx_path: Path) -> Path:
+    """Return the cached int8 IR of ``onnx_path``, quantizing it on a miss."""
+    path = int8_path(onnx_path)
+    if not (path.is_file() and path.with_suffix('.bin').is_file()):
+        quantize_int8(onnx_path, path)
+    return path
