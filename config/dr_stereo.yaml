@@ -6,7 +6,7 @@
     # --- model (read-only: a change needs a restart) ---
     checkpoint: ''          # empty = bundled weights (random lite network + warning if none)
     device: auto            # auto | cpu | cuda | cuda:N
-    precision: auto         # auto (bf16 on AMX/AVX512-BF16 CPUs and CUDA) | fp32 | bf16 | fp16
+    precision: auto         # auto (bf16 on AMX/AVX512-BF16 CPUs and CUDA) | fp32 | bf16 | fp16 | int8 (openvino)
     backend: torch          # torch | onnxruntime | openvino (ONNX export, cached per size)
     image_transport: raw    # raw | compressed (.../image_rect/compressed, jpeg or png)
     # --- processing (live: `ros2 param set` applies from the next pair) ---

@@ -20,6 +20,7 @@ from .evaluate import evaluate_pairs
 from .sgbm import SGBMConfig
 from .sources import DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED
 from ..help_text import doc_description
+from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
 from ..inference.devices import PRECISIONS
 from ..training.synthetic import SyntheticConfig
 
@@ -60,8 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--downscale', type=float, default=1.0,
                         help='run the network on images resized by this factor '
                         '(default: %(default)s)')
-    parser.add_argument('--precision', choices=PRECISIONS, default='auto',
-                        help='auto: bf16 on CPUs with AMX/AVX512-BF16 and on CUDA, else fp32')
+    parser.add_argument('--precision', choices=PRECISIONS + EXPORTED_PRECISIONS,
+                        default='auto', help='auto: bf16 on CPUs with AMX/AVX512-BF16 and '
+                        'on CUDA, else fp32 (int8: --backend openvino only)')
+    parser.add_argument('--backend', choices=BACKENDS, default='torch',
+                        help='torch, or onnxruntime / openvino (an ONNX export per size, '
+                        'cached; default: %(default)s)')
     parser.add_argument('--device', default='auto',
                         help="'auto' (CUDA when available), 'cpu', 'cuda[:N]'")
     parser.add_argument('--sgbm-disparities', default='auto', metavar='N|auto',
@@ -89,7 +94,8 @@ def make_estimator(args: argparse.Namespace):
     from ..model import DRStereoConfig
 
     options = {'device': args.device, 'precision': args.precision,
-               'iterations': args.iterations, 'downscale': args.downscale}
+               'iterations': args.iterations, 'downscale': args.downscale,
+               'backend': args.backend}
     if args.random_init:
         config = DRStereoConfig.paper() if args.preset == 'paper' else DRStereoConfig.lite()
         return StereoEstimator(config=config, **options)

@@ -47,6 +47,8 @@ class Backend(Enum):
 
 
 BACKENDS: Tuple[str, ...] = tuple(b.value for b in Backend)
+#: Precisions only an exported backend runs (OpenVINO's int8).
+EXPORTED_PRECISIONS: Tuple[str, ...] = ('int8',)
 
 
 def backend_precision(backend: Backend, precision: str) -> str:

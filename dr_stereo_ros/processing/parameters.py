@@ -16,7 +16,7 @@ import yaml
 
 from .settings import ModelSettings, ProcessingSettings
 from .sync import SyncSettings
-from ..inference.backends import BACKENDS
+from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
 from ..inference.devices import PRECISIONS
 
 NODE_NAME = 'dr_stereo_node'
@@ -80,8 +80,9 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     ParameterSpec('device', 'auto', "torch device: 'auto' (CUDA if available), 'cpu', "
                   "'cuda' or 'cuda:N'", read_only=True),
     ParameterSpec('precision', 'auto', "'auto' (bf16 on CPUs with AMX/AVX512-BF16, else "
-                  "fp32; bf16/fp16 on CUDA), 'fp32', 'bf16' or 'fp16' (CUDA only)",
-                  read_only=True, choices=PRECISIONS),
+                  "fp32; bf16/fp16 on CUDA), 'fp32', 'bf16', 'fp16' (CUDA only) or 'int8' "
+                  '(backend openvino only)', read_only=True,
+                  choices=PRECISIONS + EXPORTED_PRECISIONS),
     ParameterSpec('backend', 'torch', "'torch', or 'onnxruntime' / 'openvino' (fp32 CPU "
                   'runtimes of an ONNX export of the network, exported on first use at '
                   'each padded image size and cached)', read_only=True, choices=BACKENDS),

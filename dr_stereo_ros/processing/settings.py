@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from ..inference.backends import BACKENDS
+from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
 from ..inference.devices import PRECISIONS
 
 
@@ -17,7 +17,8 @@ class ModelSettings:
     :ivar checkpoint: a checkpoint file; empty = the bundled weights (a randomly
         initialised lite network, with a loud warning, when there are none).
     :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'.
-    :ivar precision: 'auto', 'fp32', 'bf16' or 'fp16' (CUDA only).
+    :ivar precision: 'auto', 'fp32', 'bf16', 'fp16' (CUDA only) or 'int8' (backend
+        openvino only).
     :ivar backend: 'torch', 'onnxruntime' or 'openvino'
         (:class:`~dr_stereo_ros.inference.backends.Backend`).
     """
@@ -29,8 +30,9 @@ class ModelSettings:
 
     def __post_init__(self) -> None:
         """Validate the precision and backend names (devices are checked when loading)."""
-        if self.precision not in PRECISIONS:
-            msg = f'precision must be one of {PRECISIONS}, got {self.precision!r}'
+        if self.precision not in PRECISIONS + EXPORTED_PRECISIONS:
+            msg = (f'precision must be one of {PRECISIONS + EXPORTED_PRECISIONS}, got '
+                   f'{self.precision!r}')
             raise ValueError(msg)
         if self.backend not in BACKENDS:
             msg = f'backend must be one of {BACKENDS}, got {self.backend!r}'
