@@ -41,7 +41,7 @@ def test_a_named_checkpoint_must_exist(tmp_path):
 
 
 def test_the_backend_setting_reaches_the_estimator():
-    """backend and int8 come through; nothing is exported before the first estimate."""
+    """The backend and int8 come through; nothing is exported before the first estimate."""
     estimator = loading.create_estimator(ModelSettings(backend='openvino', precision='int8'))
     assert estimator.backend.value == 'openvino' and estimator.precision == 'int8'
     assert estimator.exported_path is None and not estimator.channels_last
