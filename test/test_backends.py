@@ -75,7 +75,7 @@ def test_a_new_size_exports_again_and_a_known_one_reuses_the_cache(tiny, tmp_pat
     onnx = StereoEstimator(None, DRStereoConfig.lite(), backend='onnxruntime',
                            iterations=2, cache_dir=tmp_path)
     assert onnx.weights_sha256 == tiny.weights_sha256
-    for height, width in ((40, 60), (70, 60)):  # padded to 64x64 and 96x64
+    for height, width in ((64, 64), (70, 60)):  # unpadded, and padded to 96x64
         left, right = _pair(height, width)
         got, want = onnx.estimate(left, right), tiny.estimate(left, right)
         assert got.disparity.shape == (height, width)

@@ -260,7 +260,10 @@ class StereoEstimator:
         if self._runner is None or self._runner[0] != spec:
             self._runner = None  # free the old session before building the next
             self._runner = (spec, *self._load_runner(spec))
-        disparity, uncertainty = self._runner[2](left.numpy(), right.numpy())
+        # A 32-multiple image is not padded: its tensor is a permuted view of the
+        # HWC image, which the runtimes need as one NCHW block.
+        disparity, uncertainty = self._runner[2](np.ascontiguousarray(left.numpy()),
+                                                 np.ascontiguousarray(right.numpy()))
         return torch.from_numpy(disparity), torch.from_numpy(uncertainty)
 
     def _load_runner(self, spec: ExportSpec) -> Tuple[Path, Runner]:

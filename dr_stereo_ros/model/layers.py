@@ -110,7 +110,9 @@ class InstanceNorm2d(nn.InstanceNorm2d):
         if self.affine or self.track_running_stats or x.dim() != 4:
             return super().forward(x)
         # CUDA autocast runs group_norm in fp32 (not instance_norm): keep x's dtype.
-        return F.group_norm(x, x.shape[1], eps=self.eps).to(x.dtype)
+        # The group count is the constructor's (not x.shape[1]): an ONNX export needs
+        # it constant, and a traced shape is not where a padding came before.
+        return F.group_norm(x, self.num_features, eps=self.eps).to(x.dtype)
 
 
 class ConvInAct(nn.Module):
