@@ -18,9 +18,18 @@ import numpy as np
 #: Seed of the calibration pairs (no training or validation run uses it).
 CALIBRATION_SEED = 2026
 #: Pairs the activation ranges are estimated on.
-CALIBRATION_PAIRS = 24
+CALIBRATION_PAIRS = 16
 #: Bump when the quantization settings change (the file name includes it).
-QUANTIZATION_VERSION = 1
+QUANTIZATION_VERSION = 2
+#: Operations left in fp32: everything but the convolutions. On 8 synthetic
+#: validation pairs (seed 12345, 320x256) NNCF's defaults, which also quantize the
+#: elementwise arithmetic and the correlation products, cost 8 points of bad-2
+#: (16.3 % fp32, 24.5 % int8); convolutions alone cost 2.9 (19.1 %).
+FP32_TYPES = ('MatMul', 'Einsum', 'Multiply', 'Add', 'Subtract', 'Divide', 'ReduceSum',
+              'ReduceMean', 'Interpolate', 'AvgPool', 'MVN', 'Concat', 'Power',
+              'SquaredDifference')
+#: Convolutions also left in fp32, by node name (regular expressions).
+FP32_PATTERNS: tuple = ()
 
 
 def calibration_inputs(height: int, width: int, count: int = CALIBRATION_PAIRS,
@@ -53,10 +62,10 @@ def quantize_int8(onnx_path: Path, output: Path, count: int = CALIBRATION_PAIRS,
     """
     Quantize the ONNX export ``onnx_path`` to int8 and save it as an IR at ``output``.
 
-    NNCF's default (performance) preset: symmetric int8 weights and activations for
-    the convolutions and matrix products, with ranges from ``count`` synthetic pairs
-    at the export's size (read from its inputs). The index arithmetic of the lookups
-    stays as it is (NNCF quantizes only the weighted and matrix operations).
+    NNCF's mixed preset (symmetric int8 weights, asymmetric activations) for the
+    convolutions only (:data:`FP32_TYPES`, :data:`FP32_PATTERNS` stay fp32), with
+    ranges from ``count`` synthetic pairs at the export's size (read from its
+    inputs). The index arithmetic of the lookups is never quantized.
     """
     try:
         import nncf
@@ -68,7 +77,10 @@ def quantize_int8(onnx_path: Path, output: Path, count: int = CALIBRATION_PAIRS,
     model = core.read_model(str(onnx_path))
     shape = model.input('left').get_shape()
     inputs = calibration_inputs(int(shape[2]), int(shape[3]), count, seed)
+    ignored = nncf.IgnoredScope(types=list(FP32_TYPES), patterns=list(FP32_PATTERNS),
+                                validate=False)
     quantized = nncf.quantize(model, nncf.Dataset(inputs), subset_size=count,
+                              preset=nncf.QuantizationPreset.MIXED, ignored_scope=ignored,
                               fast_bias_correction=True)
     output.parent.mkdir(parents=True, exist_ok=True)
     tmp = output.with_name(output.stem + '.tmp.xml')
