@@ -153,6 +153,7 @@ def export_onnx(model: DRStereo, path: Union[str, Path], spec: ExportSpec,
             entry = proto.metadata_props.add()
             entry.key, entry.value = key, value
         onnx.save(proto, str(tmp))
+        tmp.chmod(0o644)  # mkstemp's 0600 would hide the file from other users
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)

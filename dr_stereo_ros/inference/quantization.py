@@ -10,6 +10,7 @@ export's and the calibration's settings, and reused after.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Dict, List
 
@@ -73,6 +74,7 @@ def quantize_int8(onnx_path: Path, output: Path, count: int = CALIBRATION_PAIRS,
     except ImportError as exc:
         msg = f'int8 needs the nncf and openvino packages (pinned in requirements.txt): {exc}'
         raise ImportError(msg) from exc
+    nncf.set_log_level(logging.WARNING)  # not one INFO line per unquantized node
     core = ov.Core()
     model = core.read_model(str(onnx_path))
     shape = model.input('left').get_shape()
