@@ -39,6 +39,7 @@ setup(
             'dr-stereo-replay = dr_stereo_ros.replay.cli:main',
             'dr-stereo-batch = dr_stereo_ros.batch.cli:main',
             'dr-stereo-bench = dr_stereo_ros.tools.bench:main',
+            'dr-stereo-export = dr_stereo_ros.tools.export:main',
         ],
     },
 )

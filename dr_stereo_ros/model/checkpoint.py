@@ -19,7 +19,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import torch
 
-from .config import DRStereoConfig
+from .config import DRStereoConfig, PRESETS
 from .dr_stereo import DRStereo
 
 CHECKPOINT_FORMAT = 'dr_stereo_ros/checkpoint'
@@ -105,6 +105,14 @@ RUN_SETTINGS = ('train_iters', 'valid_iters', 'udr_step')
 def architecture_of(config: DRStereoConfig) -> Dict[str, Any]:
     """Return ``config``'s fields without :data:`RUN_SETTINGS`: what the weights fix."""
     return {k: v for k, v in config.to_dict().items() if k not in RUN_SETTINGS}
+
+
+def preset_name(config: DRStereoConfig) -> str:
+    """Return the preset whose architecture ``config`` has (run settings may differ)."""
+    for name in PRESETS:
+        if architecture_of(config) == architecture_of(DRStereoConfig.preset(name)):
+            return name
+    return 'custom'
 
 
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
