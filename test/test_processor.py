@@ -3,8 +3,9 @@
 from types import SimpleNamespace
 
 from dr_stereo_ros.inference import StereoEstimator, StereoResult
-from dr_stereo_ros.processing import (build_output_messages, InputError, MessageClasses,
-                                      Output, ProcessingSettings, Reason, StereoProcessor)
+from dr_stereo_ros.processing import (build_output_messages, GateMode, InputError,
+                                      MessageClasses, Output, ProcessingSettings, Reason,
+                                      StereoProcessor)
 from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
 import numpy as np
 import pytest
@@ -57,7 +58,7 @@ def processor(**settings):
 
 def test_motorcycle_depth_disparity_convention_and_gating():
     """Disparity is pre-adjusted (d + doffs); depth = f*B/(d + doffs); gating by U."""
-    proc = processor(uncertainty_threshold=0.5)
+    proc = processor(gate_mode=GateMode.THRESHOLD, uncertainty_threshold=0.5)
     result = proc.process(*stereo_set())
     raw, unc = ramp()
     np.testing.assert_allclose(result.disparity, raw + MOTORCYCLE_DOFFS, rtol=1e-6)
@@ -72,6 +73,28 @@ def test_motorcycle_depth_disparity_convention_and_gating():
     np.testing.assert_array_equal(result.uncertainty, unc)
     assert result.issues == () and result.skipped == {}
     assert result.outputs == frozenset(Output) - {Output.POINTS}
+
+
+def test_error_rate_gate_keeps_the_most_certain_pixels_per_frame():
+    """error_rate mode: the kept pixels' mean U is <= max_error_rate; modes switch."""
+    raw, unc = ramp()  # U rises by row: 0, 1/15, ..., 1
+    proc = processor(gate_mode=GateMode.ERROR_RATE, max_error_rate=0.1)
+    result = proc.process(*stereo_set())
+    kept = np.isfinite(result.depth_filtered)
+    assert np.all(unc[kept] <= result.gate_threshold)
+    assert np.all(unc[~kept] > result.gate_threshold)
+    assert unc[kept].mean() == pytest.approx(0.1)  # the next row would overshoot
+    assert unc[unc <= unc[~kept].min()].mean() > 0.11
+    assert result.kept_fraction == pytest.approx(kept.mean()) and 0 < kept.mean() < 1
+    assert result.gate_threshold == pytest.approx(3 / 15)  # rows 0-3: mean 0.1
+    proc.settings = ProcessingSettings(gate_mode=GateMode.THRESHOLD, uncertainty_threshold=1.0)
+    result = proc.process(*stereo_set())
+    assert np.isfinite(result.depth_filtered).all() and result.gate_threshold == 1.0
+    assert result.kept_fraction == 1.0
+    with pytest.raises(ValueError, match='gate_mode'):
+        ProcessingSettings(gate_mode='error_rate')
+    with pytest.raises(ValueError, match='max_error_rate'):
+        ProcessingSettings(max_error_rate=1.5)
 
 
 def test_messages_fields_headers_and_serialisation():
@@ -112,7 +135,8 @@ def test_messages_fields_headers_and_serialisation():
 
 def test_point_cloud_matches_gated_depth():
     """points2 is organised, xyz of depth_filtered plus the left image's colour."""
-    result = processor(publish_points=True, uncertainty_threshold=0.5).process(*stereo_set())
+    result = processor(publish_points=True, gate_mode=GateMode.THRESHOLD,
+                       uncertainty_threshold=0.5).process(*stereo_set())
     cloud = build_output_messages(result, CLASSES, [Output.POINTS])[Output.POINTS]
     assert (cloud.height, cloud.width, cloud.point_step) == (H, W, 16)
     assert [f.name for f in cloud.fields] == ['x', 'y', 'z', 'rgb']
@@ -259,7 +283,8 @@ def test_failed_and_unmeasurable_matches():
     disparity = np.full((H, W), 10.0, np.float32)
     disparity[2, 40] = -0.5
     fake = FakeEstimator(disparity, np.zeros((H, W), np.float32))
-    result = StereoProcessor(fake, ProcessingSettings(uncertainty_threshold=0.5)).process(
+    result = StereoProcessor(fake, ProcessingSettings(
+        gate_mode=GateMode.THRESHOLD, uncertainty_threshold=0.5)).process(
         *stereo_set())
     assert np.isnan(result.disparity[2, 40]) and np.isnan(result.depth[2, 40])
     assert result.uncertainty[2, 40] == 1.0

@@ -6,6 +6,7 @@ Examples::
     dr-stereo-eval --pair motorcycle                 # bundled weights, held-out pair
     dr-stereo-eval --checkpoint run/best.pt --dataset kitti2015 --root ~/kitti --json
     dr-stereo-eval --random-init --dataset synthetic --limit 5 --save previews/
+    dr-stereo-eval --dataset synthetic --plots docs/   # reliability + risk-coverage PNGs
 """
 
 from __future__ import annotations
@@ -13,15 +14,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
+from .calibration_data import domain_pairs, SyntheticDomain
 from .evaluate import evaluate_pairs
+from .plots import reliability_diagram, risk_coverage_plot
 from .sgbm import SGBMConfig
-from .sources import DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED
+from .sources import (DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED,
+                      SYNTHETIC_VALIDATION_SIZE)
 from ..help_text import doc_description
 from ..inference.devices import PRECISIONS
 from ..training.synthetic import SyntheticConfig
+from ..visualization import write_png
 
 _TABLE_COLUMNS = (
     ('EPE', 'epe', '{:.2f}'), ('bad-1', 'bad1', '{:.1%}'), ('bad-2', 'bad2', '{:.1%}'),
@@ -55,6 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--synthetic-size', default='256x320', metavar='HxW',
                         help='image size of the synthetic validation pairs '
                         '(default: %(default)s)')
+    parser.add_argument('--synthetic-domain', choices=[d.value for d in SyntheticDomain],
+                        default=SyntheticDomain.STANDARD.value,
+                        help='synthetic held-out domain: standard (seed '
+                        f'{SYNTHETIC_VALIDATION_SEED}), or a shifted one: photometric '
+                        '(blur, noise, left/right differences), camera (384x512, small '
+                        'disparities) (default: %(default)s)')
     parser.add_argument('--iterations', type=int, default=None,
                         help="GRU updates (default: the config's valid_iters)")
     parser.add_argument('--downscale', type=float, default=1.0,
@@ -74,6 +86,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='time the first network call too')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--save', metavar='DIR', help='write colourised PNGs here')
+    parser.add_argument('--plots', metavar='DIR',
+                        help='write the reliability diagram and the risk-coverage curve '
+                        '(<data>_reliability.png, <data>_risk_coverage.png) here')
+    parser.add_argument('--raw-uncertainty', action='store_true',
+                        help="ignore the checkpoint's uncertainty calibration (the UEC's "
+                        'raw output, as before dr-stereo-calibrate)')
     return parser
 
 
@@ -89,7 +107,8 @@ def make_estimator(args: argparse.Namespace):
     from ..model import DRStereoConfig
 
     options = {'device': args.device, 'precision': args.precision,
-               'iterations': args.iterations, 'downscale': args.downscale}
+               'iterations': args.iterations, 'downscale': args.downscale,
+               'calibrate': not getattr(args, 'raw_uncertainty', False)}
     if args.random_init:
         config = DRStereoConfig.paper() if args.preset == 'paper' else DRStereoConfig.lite()
         return StereoEstimator(config=config, **options)
@@ -120,10 +139,19 @@ def run(args: argparse.Namespace) -> Dict[str, Any]:
     elif args.split is not None:
         msg = '--split applies to --dataset sceneflow only'
         raise ValueError(msg)
-    pairs, count = open_pairs(pair=args.pair, dataset=args.dataset, root=args.root,
-                              limit=args.limit,
-                              synthetic_config=_synthetic_config(args.synthetic_size),
-                              **reader_options)
+    domain = SyntheticDomain(getattr(args, 'synthetic_domain', 'standard'))
+    if domain is not SyntheticDomain.STANDARD and args.dataset != 'synthetic':
+        msg = '--synthetic-domain applies to --dataset synthetic only'
+        raise ValueError(msg)
+    if domain is SyntheticDomain.STANDARD:
+        pairs, count = open_pairs(pair=args.pair, dataset=args.dataset, root=args.root,
+                                  limit=args.limit,
+                                  synthetic_config=_synthetic_config(args.synthetic_size),
+                                  **reader_options)
+    else:
+        count = args.limit or SYNTHETIC_VALIDATION_SIZE
+        pairs = domain_pairs(domain, count, held_out=True,
+                             base=_synthetic_config(args.synthetic_size))
     sgbm = None if args.no_sgbm else _sgbm_option(args.sgbm_disparities)
     estimator = make_estimator(args)
     result = evaluate_pairs(estimator, pairs, sgbm=sgbm, auc_threshold=args.auc_threshold,
@@ -132,7 +160,39 @@ def run(args: argparse.Namespace) -> Dict[str, Any]:
                                'iterations': estimator.iterations,
                                'precision': estimator.precision,
                                'device': str(estimator.device)})
+    if getattr(args, 'plots', None):
+        result['plots'] = write_plots(result, args.plots, data_name(args))
     return result
+
+
+def data_name(args: argparse.Namespace) -> str:
+    """Return the file-name stem of the evaluated data ('motorcycle', 'synthetic'...)."""
+    name = args.dataset or args.pair or 'motorcycle'
+    domain = getattr(args, 'synthetic_domain', 'standard')
+    return name if domain == SyntheticDomain.STANDARD.value else f'{name}_{domain}'
+
+
+def write_plots(result: Dict[str, Any], directory: str, name: str) -> Dict[str, str]:
+    """
+    Write the reliability diagram and the risk-coverage curve of ``result``.
+
+    :param result: an :func:`evaluate_pairs` result.
+    :param directory: output directory (created).
+    :param name: file-name stem of the data.
+    :return: kind -> file path.
+    """
+    calibration = result['model']['calibration']
+    title = f"{name} ({result['count']} pair{'s' if result['count'] != 1 else ''})"
+    threshold = calibration['bad_threshold']
+    reliability = reliability_diagram(calibration['reliability'],
+                                      f'{title}: P(|e| > {threshold:g} px)',
+                                      ece=calibration['ece'])
+    risk = risk_coverage_plot(calibration['risk_coverage'],
+                              f'{title}: bad-{threshold:g} of kept pixels',
+                              gate=calibration['gate'])
+    out = Path(directory)
+    return {'reliability': str(write_png(out / f'{name}_reliability.png', reliability)),
+            'risk_coverage': str(write_png(out / f'{name}_risk_coverage.png', risk))}
 
 
 def format_table(result: Dict[str, Any]) -> str:
@@ -173,6 +233,19 @@ def format_table(result: Dict[str, Any]) -> str:
         lines += ['', f'depth_filtered: pixels kept at each uncertainty_threshold, and their '
                       f'bad-{threshold:g} rate and EPE (DR-Stereo, {label})']
         lines += _gating_lines(gating)
+    calibration = result['model'].get('calibration')
+    if calibration:
+        lines += ['', f"uncertainty as P(|e| > {threshold:g} px): ECE {calibration['ece']:.3f} "
+                      '(10 equal-mass bins, all pairs pooled); error-rate gate per frame:']
+        lines += _aligned([['max_error_rate'] + [f"{r['target']:.0%}" for r in
+                                                 calibration['gate']],
+                           ['achieved bad %'] + [_cell(None if r['achieved'] is None else
+                                                       r['achieved'] * 100, '{:.1f}')
+                                                 for r in calibration['gate']],
+                           ['kept %'] + [_cell(r['kept'] * 100, '{:.1f}')
+                                         for r in calibration['gate']]], label_columns=1)
+    for kind, path in result.get('plots', {}).items():
+        lines.append(f'{kind}: {path}')
     return '\n'.join(lines)
 
 

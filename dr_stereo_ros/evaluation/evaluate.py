@@ -16,7 +16,9 @@ from typing import Any, Dict, Iterable, List, Optional, Union
 
 import numpy as np
 
-from .metrics import disparity_metrics, gating_table, uncertainty_metrics
+from .metrics import (_errors_and_uncertainty, disparity_metrics, expected_calibration_error,
+                      GATE_TARGETS, gating_table, reliability_bins, risk_coverage,
+                      uncertainty_metrics, valid_ground_truth)
 from .pairs import StereoPairWithGT
 from .sgbm import disparities_for, round_up_disparities, SGBMBaseline, SGBMConfig
 from .. import visualization as vis
@@ -66,6 +68,7 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
         raise ValueError(msg)
     save_path = None if save_dir is None else Path(save_dir)
     results: List[Dict[str, Any]] = []
+    pooled = _PooledPixels(auc_threshold)
     sgbm_names = set()
     for index, pair in enumerate(pairs):
         if index == 0 and warmup:
@@ -83,6 +86,7 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
         model['runtime_ms'] = float(getattr(result, 'timings', {}).get('total', wall_ms))
         model['gating'] = gating_table(result.disparity, pair.disparity, result.uncertainty,
                                        pair.valid, bad_threshold=auc_threshold)
+        pooled.add(result.disparity, result.uncertainty, pair)
         entry['model'] = model
         sgbm_disp = None
         if sgbm is not None:
@@ -113,7 +117,8 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
                      'holes': 'every valid-GT pixel counts; a hole is an error'},
         'model': {'name': describe() if callable(describe) else type(estimator).__name__,
                   **_mean(r['model'] for r in results),
-                  'gating': _mean_gating([r['model']['gating'] for r in results])},
+                  'gating': _mean_gating([r['model']['gating'] for r in results]),
+                  'calibration': pooled.summary()},
         'sgbm': None,
         'pairs': results,
     }
@@ -122,6 +127,56 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
             f'OpenCV StereoSGBM ({len(sgbm_names)} search ranges)'
         summary['sgbm'] = {'name': name, **_mean(r['sgbm'] for r in results)}
     return summary
+
+
+class _PooledPixels:
+    """The counted pixels of every pair, for calibration and error-rate gate numbers."""
+
+    def __init__(self, bad_threshold: float) -> None:
+        self.bad_threshold = bad_threshold
+        self.probability: List[np.ndarray] = []
+        self.bad: List[np.ndarray] = []
+        self.gate = {t: [0, 0, 0] for t in GATE_TARGETS}  # kept, kept bad, counted
+
+    def add(self, disparity: np.ndarray, uncertainty: np.ndarray,
+            pair: StereoPairWithGT) -> None:
+        # Here, not at the top: importing the inference package loads torch, which
+        # dr-stereo-eval --help should not wait for.
+        from ..inference.gating import error_rate_gate
+
+        err, _, u = _errors_and_uncertainty(disparity, pair.disparity, uncertainty,
+                                            pair.valid)
+        bad = err > self.bad_threshold
+        finite = np.isfinite(u)
+        self.probability.append(u[finite])
+        self.bad.append(bad[finite])
+        counted = valid_ground_truth(pair.disparity, pair.valid)
+        for target, sums in self.gate.items():
+            kept = error_rate_gate(uncertainty, target)[counted]  # per frame, as the node
+            sums[0] += int(kept.sum())
+            sums[1] += int(bad[kept].sum())
+            sums[2] += int(kept.size)
+
+    def summary(self) -> Dict[str, Any]:
+        """
+        ECE (10 equal-mass bins), reliability bins, risk-coverage and gate outcomes.
+
+        ``gate`` rows: ``target`` rate, ``achieved`` bad rate of the kept pixels (None
+        when none is kept) and ``kept`` fraction, pooled over pairs.
+        """
+        probability = np.concatenate(self.probability)
+        bad = np.concatenate(self.bad)
+        if probability.size == 0:
+            return {}
+        return {
+            'ece': expected_calibration_error(probability, bad, 10),
+            'reliability': reliability_bins(probability, bad, 10),
+            'risk_coverage': risk_coverage(bad, probability),
+            'gate': [{'target': t, 'achieved': (k_bad / kept) if kept else None,
+                      'kept': kept / max(total, 1)}
+                     for t, (kept, k_bad, total) in self.gate.items()],
+            'bad_threshold': self.bad_threshold,
+        }
 
 
 def _sgbm_config(sgbm: Union[str, SGBMConfig], pair: StereoPairWithGT) -> SGBMConfig:

@@ -293,3 +293,80 @@ def gating_table(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarray,
             'epe': float(epe_terms[kept].mean()) if count else None,
         })
     return rows
+
+
+#: Targets of the error-rate gate that the evaluation reports.
+GATE_TARGETS = (0.02, 0.03, 0.05, 0.1)
+
+
+def reliability_bins(probability: np.ndarray, is_error: np.ndarray,
+                     bins: int = 10) -> List[Dict[str, float]]:
+    """
+    Return equal-mass bins of predicted error probability with the observed rate.
+
+    Pixels are sorted by ``probability`` and split into ``bins`` groups of (almost)
+    equal size; each row has the group's ``count``, mean ``predicted`` probability,
+    ``observed`` error rate and its ``low``/``high`` probability.
+
+    :param probability: (N,) predicted probabilities of an error (NaN-free).
+    :param is_error: (N,) bool, the pixel is in error.
+    :param bins: number of groups.
+    :raises ValueError: on mismatched or empty inputs.
+    """
+    probability = np.asarray(probability, np.float64).ravel()
+    is_error = np.asarray(is_error, bool).ravel()
+    if probability.shape != is_error.shape or probability.size == 0:
+        msg = (f'need as many probabilities as error flags (and some), got '
+               f'{probability.size} and {is_error.size}')
+        raise ValueError(msg)
+    order = np.argsort(probability, kind='stable')
+    rows = []
+    for chunk in np.array_split(order, min(bins, probability.size)):
+        p = probability[chunk]
+        rows.append({'count': int(chunk.size), 'predicted': float(p.mean()),
+                     'observed': float(is_error[chunk].mean()),
+                     'low': float(p[0]), 'high': float(p[-1])})
+    return rows
+
+
+def expected_calibration_error(probability: np.ndarray, is_error: np.ndarray,
+                               bins: int = 10) -> float:
+    """
+    Return the ECE over equal-mass bins: sum of |predicted - observed| by bin share.
+
+    :param probability: (N,) predicted probabilities of an error.
+    :param is_error: (N,) bool, the pixel is in error.
+    :param bins: number of equal-mass bins (10 in the reports).
+    """
+    rows = reliability_bins(probability, is_error, bins)
+    total = sum(r['count'] for r in rows)
+    return float(sum(r['count'] / total * abs(r['predicted'] - r['observed']) for r in rows))
+
+
+def risk_coverage(is_error: np.ndarray, score: np.ndarray,
+                  steps: int = 50) -> Dict[str, List[float]]:
+    """
+    Return the error rate of the kept pixels against the kept fraction.
+
+    Pixels are kept lowest ``score`` first; ``coverage`` runs from 1/steps to 1.
+    ``model`` ranks by ``score``, ``oracle`` by the error itself (errors last) and
+    ``random`` is the overall rate at every coverage.
+
+    :param is_error: (N,) bool errors.
+    :param score: (N,) uncertainty (NaN counts as most uncertain).
+    :param steps: points of the curves.
+    """
+    is_error = np.asarray(is_error, bool).ravel()
+    score = np.nan_to_num(np.asarray(score, np.float64).ravel(), nan=np.inf)
+    coverage = np.arange(1, steps + 1) / steps
+    counts = np.maximum(1, np.round(coverage * is_error.size)).astype(int)
+
+    def curve(order: np.ndarray) -> List[float]:
+        cumulative = np.cumsum(is_error[order])
+        return (cumulative[counts - 1] / counts).tolist()
+
+    oracle = np.sort(is_error.astype(np.int8), kind='stable').astype(bool)
+    return {'coverage': coverage.tolist(),
+            'model': curve(np.argsort(score, kind='stable')),
+            'oracle': (np.cumsum(oracle)[counts - 1] / counts).tolist(),
+            'random': [float(is_error.mean())] * steps}

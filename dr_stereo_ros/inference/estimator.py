@@ -14,12 +14,13 @@ import torch.nn.functional as F
 
 from . import allocator
 from .batch_norm_folding import fold_batch_norms
+from .calibration import UncertaintyCalibration
 from .devices import resolve_device, resolve_precision
 from .graph_fusion import fuse_graphs, resolve_graph_fusion
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
-from ..model.checkpoint import load_checkpoint
+from ..model.checkpoint import CheckpointError, load_checkpoint
 
 BUNDLED_WEIGHTS = Path(__file__).resolve().parent.parent / 'weights' / 'dr_stereo_lite.pt'
 
@@ -31,7 +32,9 @@ class StereoResult:
 
     :ivar disparity: (H, W) float32 left-view disparity in pixels, as the network
         predicted it (not clamped: a negative value is a failed match).
-    :ivar uncertainty: (H, W) float32 UEC uncertainty in [0, 1] (1 = likely wrong).
+    :ivar uncertainty: (H, W) float32 in [0, 1] (1 = likely wrong): with a calibrated
+        checkpoint the probability that the disparity is off by more than 2 px
+        (:attr:`StereoEstimator.calibration`), else the UEC's raw output.
     :ivar timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
         'total'.
     """
@@ -68,6 +71,8 @@ class StereoEstimator:
         (:mod:`~.graph_fusion`); None (auto) does for bf16 on the CPU. The first
         estimate at each input size traces them (about two seconds); the output is the
         same to bf16 rounding.
+    :param calibrate: apply the checkpoint's uncertainty calibration (the default);
+        False publishes the UEC's raw output (what ``dr-stereo-calibrate`` fits on).
     :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
         the next estimate rather than fault in fresh pages for every large tensor
         (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
@@ -80,7 +85,7 @@ class StereoEstimator:
                  precision: str = 'auto', iterations: Optional[int] = None,
                  downscale: float = 1.0, channels_last: Optional[bool] = None,
                  graph_fusion: Optional[bool] = None,
-                 reuse_freed_memory: Optional[bool] = None) -> None:
+                 reuse_freed_memory: Optional[bool] = None, calibrate: bool = True) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
         self.device = resolve_device(device)
@@ -91,6 +96,13 @@ class StereoEstimator:
         else:
             model = DRStereo(config or DRStereoConfig.lite())
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
+        try:
+            stored = UncertaintyCalibration.from_metadata(self.metadata)
+        except ValueError as exc:
+            msg = f'{checkpoint}: {exc}'
+            raise CheckpointError(msg) from exc
+        #: The map from the UEC's output to P(|e| > 2 px); None publishes it raw.
+        self.calibration: Optional[UncertaintyCalibration] = stored if calibrate else None
         self._precision = resolve_precision(precision, self.device)
         self.model = model.to(self.device).eval()
         # Inference-only network: its BatchNorms become part of the convolutions
@@ -201,6 +213,8 @@ class StereoEstimator:
             unc = F.interpolate(unc, (height, width), mode='bilinear', align_corners=False)
         disparity = disp[0, 0].cpu().numpy().astype(np.float32)
         uncertainty = unc[0, 0].clamp(0.0, 1.0).cpu().numpy().astype(np.float32)
+        if self.calibration is not None:
+            uncertainty = self.calibration(uncertainty)
         t3 = time.perf_counter()
         timings = {'preprocess': 1e3 * (t1 - t0), 'network': 1e3 * (t2 - t1),
                    'postprocess': 1e3 * (t3 - t2), 'total': 1e3 * (t3 - t0)}
@@ -217,9 +231,11 @@ class StereoEstimator:
         weights = self.checkpoint.name if self.checkpoint else 'random init'
         layout = ', channels-last' if self.channels_last else ''
         layout += ', fused graphs' if self.graph_fusion else ''
+        calibration = (self.calibration.describe() if self.calibration is not None
+                       else 'raw (uncalibrated) UEC uncertainty')
         return (f'DR-Stereo ({weights}) on {self.device} {self.precision}{layout}, '
                 f"{self.iterations} GRU update{'s' if self.iterations != 1 else ''}, "
-                f'downscale {self.downscale:g}')
+                f'downscale {self.downscale:g}, {calibration}')
 
 
 def _scaled_size(height: int, width: int, factor: float) -> Tuple[int, int]:

@@ -97,6 +97,27 @@ def read_checkpoint(path: PathLike) -> Dict[str, Any]:
     return payload
 
 
+def update_metadata(path: PathLike, updates: Mapping[str, Any], *,
+                    output: Optional[PathLike] = None) -> Path:
+    """
+    Merge ``updates`` into a checkpoint's metadata; everything else stays as stored.
+
+    :param path: a dr_stereo_ros checkpoint.
+    :param updates: metadata entries to add or replace.
+    :param output: where to write (default: ``path`` itself, replaced atomically).
+    :return: the file written.
+    :raises CheckpointError: when ``path`` is not a readable checkpoint.
+    """
+    payload = read_checkpoint(path)
+    payload['metadata'] = {**dict(payload.get('metadata') or {}), **dict(updates)}
+    target = Path(output) if output is not None else Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + '.tmp')
+    torch.save(payload, tmp)
+    tmp.replace(target)
+    return target
+
+
 #: Config fields that do not affect the weights (the update counts and the UDR
 #: step): on loading, a requested config's values replace the stored ones.
 RUN_SETTINGS = ('train_iters', 'valid_iters', 'udr_step')

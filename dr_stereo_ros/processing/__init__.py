@@ -26,11 +26,12 @@ from .messages import build_output_messages, MessageClasses
 from .parameters import (load_parameters_file, PARAMETERS, ParameterSpec,
                          settings_from_parameters, StereoConfig)
 from .processor import ALL_OUTPUTS, HeaderData, Output, ProcessingResult, StereoProcessor
-from .settings import ModelSettings, ProcessingSettings
+from .settings import GateMode, ModelSettings, ProcessingSettings
 from .sync import Slot, StereoSynchronizer, SyncedSet, SyncSettings, SyncStats
 
 __all__ = [
-    'ALL_OUTPUTS', 'DecodedImage', 'HeaderData', 'InputError', 'Issue', 'MessageClasses',
+    'ALL_OUTPUTS', 'DecodedImage', 'GateMode', 'HeaderData', 'InputError', 'Issue',
+    'MessageClasses',
     'ModelSettings', 'Output', 'PARAMETERS', 'ParameterSpec', 'ProcessingResult',
     'ProcessingSettings', 'Reason', 'ReasonCounter', 'Slot', 'StereoCalibration',
     'StereoConfig', 'StereoProcessor', 'StereoSynchronizer', 'SyncSettings', 'SyncStats',

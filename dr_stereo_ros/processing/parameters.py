@@ -14,7 +14,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 import yaml
 
-from .settings import ModelSettings, ProcessingSettings
+from .settings import GateMode, ModelSettings, ProcessingSettings
 from .sync import SyncSettings
 from ..inference.devices import PRECISIONS
 
@@ -92,9 +92,17 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     ParameterSpec('max_disparity', 0.0, 'disparities x_l - x_r (input pixels) above this '
                   "are invalid; 0 = the network's range (max_disp / downscale)",
                   minimum=0.0, maximum=8192.0),
-    ParameterSpec('uncertainty_threshold', 0.5, 'depth_filtered (and points2) keep pixels '
-                  'whose uncertainty is at most this; 1 keeps all', minimum=0.0,
-                  maximum=1.0),
+    ParameterSpec('gate_mode', GateMode.ERROR_RATE.value, 'how depth_filtered (and '
+                  "points2) keep pixels: 'error_rate' keeps, per frame, the most certain "
+                  'pixels whose mean error probability is at most max_error_rate; '
+                  "'threshold' keeps those whose uncertainty is at most "
+                  'uncertainty_threshold', choices=tuple(m.value for m in GateMode)),
+    ParameterSpec('max_error_rate', 0.05, "gate_mode 'error_rate': the expected fraction "
+                  'of kept pixels off by more than 2 px (0 keeps only certain ones, 1 '
+                  'keeps all)', minimum=0.0, maximum=1.0),
+    ParameterSpec('uncertainty_threshold', 0.5, "gate_mode 'threshold': depth_filtered "
+                  '(and points2) keep pixels whose uncertainty is at most this; 1 keeps '
+                  'all', minimum=0.0, maximum=1.0),
     ParameterSpec('min_depth', 0.0, 'metres; closer depths are published as -Inf '
                   '(REP 117); 0 = no limit', minimum=0.0, maximum=1e4),
     ParameterSpec('max_depth', 0.0, 'metres; farther depths are published as +Inf '
@@ -156,7 +164,8 @@ def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
                             precision=v['precision']),
         processing=ProcessingSettings(
             iterations=v['iterations'], downscale=v['downscale'],
-            max_disparity=v['max_disparity'],
+            max_disparity=v['max_disparity'], gate_mode=GateMode(v['gate_mode']),
+            max_error_rate=v['max_error_rate'],
             uncertainty_threshold=v['uncertainty_threshold'], min_depth=v['min_depth'],
             max_depth=v['max_depth'], publish_points=v['publish_points']),
         sync=SyncSettings(approximate=v['approximate_sync'],

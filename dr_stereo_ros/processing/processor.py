@@ -22,7 +22,8 @@ from .depth import depth_from_disparity, gate_by_uncertainty, pack_rgb, points_f
 from .errors import InputError, Issue, Reason
 from .image_codec import decode_image
 from .network_input import network_pair, NetworkPair
-from .settings import ProcessingSettings
+from .settings import GateMode, ProcessingSettings
+from ..inference.gating import error_rate_threshold
 
 
 class Output(str, enum.Enum):
@@ -97,7 +98,8 @@ class ProcessingResult:
     :ivar uncertainty: (H, W) float32 in [0, 1]; 1 where the disparity is invalid and
         where the match falls left of the right image (never measured).
     :ivar depth: (H, W) float32 metres with REP 117 NaN/+Inf/-Inf.
-    :ivar depth_filtered: ``depth`` with NaN where uncertainty > threshold.
+    :ivar depth_filtered: ``depth`` with NaN where the gate drops the pixel
+        (uncertainty > ``gate_threshold``).
     :ivar points: (H, W, 3) float32 XYZ of ``depth_filtered``, NaN where invalid.
     :ivar colors: (H, W) float32 packed RGB of the left image for ``points``.
     :ivar left_info: the input left CameraInfo when ``depth/camera_info`` was
@@ -111,6 +113,10 @@ class ProcessingResult:
     :ivar valid_window: (x_offset, y_offset, width, height) of potentially valid
         disparities: the whole image (the network estimates every pixel; invalid
         ones are NaN).
+    :ivar gate_threshold: the uncertainty cut of ``depth_filtered``: the
+        ``uncertainty_threshold``, or the one the error-rate gate chose for this frame
+        (-inf when it keeps nothing); NaN when the gate did not run.
+    :ivar kept_fraction: the fraction of pixels the gate kept (NaN when it did not run).
     :ivar issues: non-fatal problems of this set (each one a diagnostics count).
     :ivar skipped: requested outputs that could not be produced, with why.
     :ivar timings: milliseconds: 'decode', 'network', 'depth', 'total'.
@@ -133,6 +139,8 @@ class ProcessingResult:
     max_disparity: float = 0.0
     delta_d: float = 0.0
     valid_window: Tuple[int, int, int, int] = (0, 0, 0, 0)
+    gate_threshold: float = float('nan')
+    kept_fraction: float = float('nan')
     issues: Tuple[Issue, ...] = ()
     skipped: Dict[Output, Reason] = field(default_factory=dict)
     timings: Dict[str, float] = field(default_factory=dict)
@@ -282,7 +290,11 @@ class StereoProcessor:
             values['depth'] = depth
         if not wanted & {Output.DEPTH_FILTERED, Output.POINTS}:
             return values
-        filtered = gate_by_uncertainty(depth, uncertainty, settings.uncertainty_threshold)
+        threshold = gate_threshold(uncertainty, settings)
+        filtered = gate_by_uncertainty(depth, uncertainty, threshold)
+        with np.errstate(invalid='ignore'):
+            values['kept_fraction'] = float(np.mean(uncertainty <= threshold))
+        values['gate_threshold'] = threshold
         if Output.DEPTH_FILTERED in wanted:
             values['depth_filtered'] = filtered
         if Output.POINTS in wanted:
@@ -290,6 +302,20 @@ class StereoProcessor:
                                                  calibration.cx_left, calibration.cy)
             values['colors'] = pack_rgb(pair.left_rgb())
         return values
+
+
+def gate_threshold(uncertainty: np.ndarray, settings: ProcessingSettings) -> float:
+    """
+    Return the uncertainty cut of ``depth_filtered`` for one frame.
+
+    ``threshold`` mode: ``settings.uncertainty_threshold``. ``error_rate`` mode: the
+    cut of :func:`~dr_stereo_ros.inference.error_rate_threshold` at
+    ``settings.max_error_rate`` over the frame's uncertainty, in which unmeasurable
+    pixels count with uncertainty 1 (-inf when nothing can be kept).
+    """
+    if settings.gate_mode is GateMode.THRESHOLD:
+        return float(settings.uncertainty_threshold)
+    return error_rate_threshold(uncertainty, settings.max_error_rate)
 
 
 def _mask_invalid(disparity: np.ndarray, uncertainty: np.ndarray, pair: NetworkPair,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import enum
 import math
 
 from ..inference.devices import PRECISIONS
@@ -30,6 +31,20 @@ class ModelSettings:
             raise ValueError(msg)
 
 
+class GateMode(str, enum.Enum):
+    """
+    How ``depth_filtered`` (and ``points2``) choose the pixels they keep.
+
+    ``THRESHOLD`` keeps pixels whose uncertainty is at most ``uncertainty_threshold``;
+    ``ERROR_RATE`` keeps, per frame, the most certain pixels whose mean uncertainty
+    (a calibrated error probability) is at most ``max_error_rate``
+    (:func:`~dr_stereo_ros.inference.error_rate_gate`).
+    """
+
+    THRESHOLD = 'threshold'
+    ERROR_RATE = 'error_rate'
+
+
 @dataclass(frozen=True)
 class ProcessingSettings:
     """
@@ -41,8 +56,11 @@ class ProcessingSettings:
         outputs stay at input resolution.
     :ivar max_disparity: disparities (x_l - x_r, input pixels) above this are
         invalid; 0 = the network's range, ``max_disp / downscale``.
-    :ivar uncertainty_threshold: ``depth_filtered`` is NaN where the uncertainty
-        exceeds this (1 keeps every pixel).
+    :ivar gate_mode: how ``depth_filtered`` gates (:class:`GateMode`).
+    :ivar uncertainty_threshold: in ``threshold`` mode, ``depth_filtered`` is NaN where
+        the uncertainty exceeds this (1 keeps every pixel).
+    :ivar max_error_rate: in ``error_rate`` mode, the largest mean error probability
+        (expected bad-2 rate) of the pixels ``depth_filtered`` keeps.
     :ivar min_depth: metres; closer depths become -Inf (REP 117); 0 disables.
     :ivar max_depth: metres; farther depths become +Inf (REP 117); 0 disables.
     :ivar publish_points: whether the ``points2`` cloud is produced.
@@ -51,7 +69,9 @@ class ProcessingSettings:
     iterations: int = 0
     downscale: float = 1.0
     max_disparity: float = 0.0
+    gate_mode: GateMode = GateMode.ERROR_RATE
     uncertainty_threshold: float = 0.5
+    max_error_rate: float = 0.05
     min_depth: float = 0.0
     max_depth: float = 0.0
     publish_points: bool = False
@@ -69,6 +89,13 @@ class ProcessingSettings:
             raise ValueError(msg)
         if not 0.0 <= self.uncertainty_threshold <= 1.0:
             msg = f'uncertainty_threshold must be in [0, 1], got {self.uncertainty_threshold}'
+            raise ValueError(msg)
+        if not isinstance(self.gate_mode, GateMode):
+            msg = (f'gate_mode must be a GateMode ({", ".join(m.value for m in GateMode)}), '
+                   f'got {self.gate_mode!r}')
+            raise ValueError(msg)
+        if not 0.0 <= self.max_error_rate <= 1.0:
+            msg = f'max_error_rate must be in [0, 1], got {self.max_error_rate}'
             raise ValueError(msg)
         if self.min_depth < 0 or self.max_depth < 0:
             msg = f'min_depth and max_depth must be >= 0, got {self.min_depth}, {self.max_depth}'

@@ -104,6 +104,8 @@ class DrStereoNode(Node):
         self._counts_lock = threading.Lock()
         self._counts = {'sets': 0, 'submitted': 0, 'dropped': 0, 'processed': 0,
                         'rejected': 0, 'no_subscribers': 0}
+        #: (threshold, kept fraction) of the newest depth_filtered gate.
+        self._last_gate = (float('nan'), float('nan'))
         self._last_bad_total = 0
         self._last_errors = 0
         self._error_times = WindowStats(STATS_WINDOW_SECONDS)
@@ -246,6 +248,9 @@ class DrStereoNode(Node):
             return
         for out, msg in messages.items():
             self._publishers_by_output[out].publish(msg)
+        if result.kept_fraction == result.kept_fraction:  # the gate ran (not NaN)
+            with self._counts_lock:
+                self._last_gate = (result.gate_threshold, result.kept_fraction)
         done = time.monotonic()
         latency_ns = self.get_clock().now().nanoseconds - result.header.stamp_ns
         self._latency.add(done, latency_ns * 1e-6)
@@ -334,6 +339,17 @@ class DrStereoNode(Node):
             'sync_resets': str(sync_stats.resets),
         })
         values.update({f'bad_input.{reason}': str(n) for reason, n in sorted(bad.items())})
+        settings = self._processor.settings
+        with self._counts_lock:
+            gate_threshold, kept = self._last_gate
+        values.update({
+            'gate_mode': settings.gate_mode.value,
+            'gate.max_error_rate': f'{settings.max_error_rate:g}',
+            'gate.uncertainty_threshold': f'{gate_threshold:.4f}',
+            'gate.kept_fraction': f'{kept:.4f}',
+            'uncertainty': ('calibrated' if getattr(self._estimator, 'calibration', None)
+                            is not None else 'raw'),
+        })
         values.update({
             'device': str(self._estimator.device), 'precision': self._estimator.precision,
             'weights': str(self._estimator.checkpoint or 'random initialisation'),

@@ -1,0 +1,131 @@
+"""
+Fit the monotone U -> P(|e| > 2 px) map from pixels with ground truth.
+
+The pixels of many pairs are grouped into equal-mass bins of U; the bad-pixel rate
+per bin is made monotone by weighted isotonic regression (pool adjacent
+violators). ``quantile`` > 0.5 makes the fit conservative against scene-to-scene
+variation: the bins' rates are bootstrapped over whole pairs and each knot takes
+that quantile of the bootstrapped curves (an upper confidence bound of the rate
+on a new scene, not of the mean).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List, Sequence, Tuple
+
+import numpy as np
+
+from ..inference.calibration import knots_from_points, MAX_KNOTS
+
+
+@dataclass(frozen=True)
+class PixelSample:
+    """
+    The counted pixels of one pair: raw U and whether each one is bad.
+
+    :ivar uncertainty: (N,) raw uncertainty in [0, 1].
+    :ivar bad: (N,) bool, |e| above the error threshold (holes are bad).
+    """
+
+    uncertainty: np.ndarray
+    bad: np.ndarray
+
+
+def isotonic(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """
+    Return the weighted least-squares non-decreasing fit of ``values``.
+
+    Pool adjacent violators: blocks whose means fall are merged until none does.
+
+    :param values: (N,) values in order.
+    :param weights: (N,) positive weights.
+    """
+    means: List[float] = []
+    totals: List[float] = []
+    sizes: List[int] = []
+    for value, weight in zip(np.asarray(values, np.float64), np.asarray(weights, np.float64)):
+        means.append(value)
+        totals.append(weight)
+        sizes.append(1)
+        while len(means) > 1 and means[-2] > means[-1]:
+            weight = totals[-2] + totals[-1]
+            mean = (means[-2] * totals[-2] + means[-1] * totals[-1]) / weight
+            size = sizes[-2] + sizes[-1]
+            del means[-1], totals[-1], sizes[-1]
+            means[-1], totals[-1], sizes[-1] = mean, weight, size
+    return np.repeat(means, sizes)
+
+
+def bin_edges(samples: Sequence[PixelSample], bins: int) -> np.ndarray:
+    """Return ``bins + 1`` edges of equal-mass U bins over all ``samples`` (0 and 1 outside)."""
+    pooled = np.concatenate([s.uncertainty for s in samples])
+    inner = np.unique(np.quantile(pooled, np.linspace(0, 1, bins + 1)[1:-1]))
+    return np.concatenate(([-np.inf], inner, [np.inf]))
+
+
+def _binned(samples: Sequence[PixelSample], edges: np.ndarray
+            ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pair and bin: pixel count, bad count and sum of U (arrays pairs x bins)."""
+    nbins = edges.size - 1
+    counts = np.zeros((len(samples), nbins))
+    bad = np.zeros_like(counts)
+    u_sum = np.zeros_like(counts)
+    for row, sample in enumerate(samples):
+        index = np.clip(np.searchsorted(edges, sample.uncertainty, side='right') - 1,
+                        0, nbins - 1)
+        counts[row] = np.bincount(index, minlength=nbins)
+        bad[row] = np.bincount(index, weights=sample.bad.astype(np.float64), minlength=nbins)
+        u_sum[row] = np.bincount(index, weights=sample.uncertainty.astype(np.float64),
+                                 minlength=nbins)
+    return counts, bad, u_sum
+
+
+def fit_curve(samples: Sequence[PixelSample], *, bins: int = 100, quantile: float = 0.5,
+              bootstrap: int = 200, seed: int = 0) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Fit the monotone curve: (bin-centre U, calibrated probability), both increasing.
+
+    :param samples: the pixels of each calibration pair.
+    :param bins: equal-mass U bins.
+    :param quantile: 0.5 fits the pooled rate; above 0.5 each bin takes this
+        quantile of ``bootstrap`` resamplings of whole pairs (conservative).
+    :param bootstrap: resamplings when ``quantile`` != 0.5.
+    :param seed: resampling seed.
+    :raises ValueError: without samples, or for a quantile outside (0, 1).
+    """
+    if not samples:
+        msg = 'no calibration pixels'
+        raise ValueError(msg)
+    if not 0.0 < quantile < 1.0:
+        msg = f'quantile must be in (0, 1), got {quantile}'
+        raise ValueError(msg)
+    edges = bin_edges(samples, bins)
+    counts, bad, u_sum = _binned(samples, edges)
+    total = counts.sum(0)
+    keep = total > 0
+    counts, bad, u_sum, total = counts[:, keep], bad[:, keep], u_sum[:, keep], total[keep]
+    centres = u_sum.sum(0) / total
+    if quantile == 0.5:
+        rates = isotonic(bad.sum(0) / total, total)
+    else:
+        rng = np.random.default_rng(seed)
+        curves = []
+        for _ in range(bootstrap):
+            pick = np.bincount(rng.integers(0, len(samples), len(samples)),
+                               minlength=len(samples)).astype(np.float64)
+            n = pick @ counts
+            b = pick @ bad
+            # A bin no resampled pair reaches borrows the pooled rate.
+            rate = np.where(n > 0, b / np.maximum(n, 1), bad.sum(0) / total)
+            curves.append(isotonic(rate, np.maximum(n, 1)))
+        rates = isotonic(np.quantile(np.stack(curves), quantile, axis=0), total)
+    return centres, np.clip(rates, 0.0, 1.0)
+
+
+def fit_knots(samples: Sequence[PixelSample], *, max_knots: int = MAX_KNOTS, **kwargs
+              ) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
+    """Return the knots (u, p) of :func:`fit_curve` thinned to ``max_knots``."""
+    centres, rates = fit_curve(samples, **kwargs)
+    centres, index = np.unique(centres, return_index=True)
+    return knots_from_points(centres, rates[index], max_knots)
