@@ -13,7 +13,7 @@
     downscale: 1.0          # network input scale in (0, 1]; outputs stay full size
     max_disparity: 0.0      # px; larger disparities are invalid; 0 = network range
     gate_mode: error_rate   # depth_filtered: error_rate (per-frame risk control) | threshold
-    max_error_rate: 0.05    # error_rate: expected bad-2 fraction of the kept pixels
+    max_error_rate: 0.03    # error_rate: expected bad-2 fraction of the kept pixels
     uncertainty_threshold: 0.5  # threshold: keeps pixels with uncertainty <= this
     min_depth: 0.0          # m; closer -> -Inf (REP 117); 0 = no limit
     max_depth: 0.0          # m; farther -> +Inf (REP 117); 0 = no limit

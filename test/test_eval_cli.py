@@ -4,6 +4,7 @@ from dataclasses import dataclass, field
 import json
 from typing import Dict
 
+import cv2
 from dr_stereo_ros.evaluation import cli, metrics
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs, METRIC_KEYS
 from dr_stereo_ros.evaluation.sgbm import SGBMBaseline, SGBMConfig
@@ -145,3 +146,29 @@ def test_table_output_and_option_errors(capsys, monkeypatch, tmp_path, one_threa
     assert '--checkpoint' in err and 'missing.pt' in err
     assert cli.to_json({'a': float('nan'), 'b': [1.0, float('inf')]}) == \
         '{\n  "a": null,\n  "b": [\n    1.0,\n    null\n  ]\n}'
+
+
+def test_calibration_numbers_gate_and_plots(tmp_path):
+    """ECE, the per-frame error-rate gate and the two PNGs of dr-stereo-eval."""
+    pairs = list(synthetic_pairs(2, config=TINY))
+    result = evaluate_pairs(_FakeEstimator(pairs), pairs, sgbm=None, warmup=False)
+    calibration = result['model']['calibration']
+    # Pixels with U 0.9 are all bad (+5 px), U 0 ones only in the hole (3x7 per pair).
+    u = np.concatenate([np.where(np.arange(48)[:, None] < 5, 0.9, 0.0) * np.ones((1, 80))
+                        for _ in pairs]).ravel()
+    bad = (u > 0) | np.concatenate([np.pad(np.ones((3, 7)), ((45, 0), (0, 73)))
+                                    for _ in pairs]).ravel().astype(bool)
+    assert calibration['ece'] == pytest.approx(metrics.expected_calibration_error(u, bad))
+    assert sum(r['count'] for r in calibration['reliability']) == u.size
+    gate = {row['target']: row for row in calibration['gate']}
+    # Every target below 0.9 keeps exactly the U = 0 rows (the hole is their only error).
+    assert gate[0.05]['kept'] == pytest.approx(43 / 48)
+    assert gate[0.05]['achieved'] == pytest.approx(21 / (43 * 80))
+    table = cli.format_table(result)
+    assert f"ECE {calibration['ece']:.3f}" in table and 'max_error_rate' in table
+    files = cli.write_plots(result, str(tmp_path), 'synthetic')
+    for kind in ('reliability', 'risk_coverage'):
+        image = cv2.imread(files[kind])
+        assert image.shape[0] > 400 and image.std() > 10  # drawn, not blank
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        'synthetic_reliability.png', 'synthetic_risk_coverage.png']

@@ -151,3 +151,26 @@ def test_sparsification_curve_refuses_bad_input():
         metrics.sparsification_curve([True, False], [0.1], 2)
     with pytest.raises(ValueError, match='steps must be >= 1'):
         metrics.sparsification_curve([True], [0.1], 0)
+
+
+def test_reliability_bins_and_ece_on_a_hand_made_case():
+    p = np.array([0.1] * 5 + [0.5] * 5)
+    bad = np.array([0, 0, 0, 0, 1] + [1, 1, 0, 0, 0], bool)  # observed .2 and .4
+    rows = metrics.reliability_bins(p, bad, bins=2)
+    assert [r['count'] for r in rows] == [5, 5]
+    assert [r['observed'] for r in rows] == pytest.approx([0.2, 0.4])
+    assert metrics.expected_calibration_error(p, bad, bins=2) == pytest.approx(0.1)
+    assert metrics.expected_calibration_error(bad.astype(float), bad) == 0.0
+    with pytest.raises(ValueError, match='as many'):
+        metrics.reliability_bins(p, bad[:3])
+
+
+def test_risk_coverage_model_oracle_and_random():
+    bad = np.array([1, 0, 0, 1], bool)
+    curves = metrics.risk_coverage(bad, np.array([0.9, 0.1, 0.2, np.nan]), steps=4)
+    assert curves['coverage'] == [0.25, 0.5, 0.75, 1.0]
+    assert curves['model'] == pytest.approx([0, 0, 1 / 3, 0.5])
+    assert curves['oracle'] == pytest.approx([0, 0, 1 / 3, 0.5])
+    assert curves['random'] == [0.5] * 4
+    worst = metrics.risk_coverage(bad, np.array([0.0, 1.0, 1.0, 0.0]), steps=2)['model']
+    assert worst == pytest.approx([1.0, 0.5])

@@ -216,7 +216,8 @@ def test_runtime_parameters_gate_and_reach_the_network(ros):
     try:
         client = AsyncParameterClient(client_node, '/stereo/dr_stereo_node')
         assert client.wait_for_services(timeout_sec=TIMEOUT)
-        future = client.set_parameters([Parameter('uncertainty_threshold', value=0.0),
+        future = client.set_parameters([Parameter('gate_mode', value='threshold'),
+                                        Parameter('uncertainty_threshold', value=0.0),
                                         Parameter('iterations', value=2)])
         wait_until(future.done, what='parameter service')
         assert all(r.successful for r in future.result().results)
@@ -239,6 +240,23 @@ def test_runtime_parameters_gate_and_reach_the_network(ros):
     np.testing.assert_array_equal(decode_image(msgs[Output.DEPTH_FILTERED]).pixels, depth)
     assert (depth == np.inf).all()  # Motorcycle f*B / (d + 31) is > 1 m for d < 160
     assert all(r.successful for r in set_params(node, max_depth=0.0))
+
+    # Back to the error-rate gate: it keeps the most certain pixels up to the rate.
+    assert all(r.successful for r in set_params(node, gate_mode='error_rate',
+                                                max_error_rate=0.2))
+    stamp = next_stamp()
+    harness.publish(stamp)
+    msgs = harness.wait_for([Output.UNCERTAINTY, Output.DEPTH_FILTERED], stamp)
+    u = decode_image(msgs[Output.UNCERTAINTY]).pixels
+    kept = np.isfinite(decode_image(msgs[Output.DEPTH_FILTERED]).pixels)
+    values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+    assert values['gate_mode'] == 'error_rate' and values['gate.max_error_rate'] == '0.2'
+    threshold = float(values['gate.uncertainty_threshold'])
+    assert float(values['gate.kept_fraction']) == pytest.approx(np.mean(u <= threshold),
+                                                                abs=1e-3)
+    assert not kept.any() or u[kept].mean() <= 0.2 + 1e-6
+    assert not set_params(node, gate_mode='risk')[0].successful
+    assert not set_params(node, max_error_rate=1.5)[0].successful
 
     assert not set_params(node, checkpoint='/elsewhere.pt')[0].successful
     assert not set_params(node, downscale=2.0)[0].successful

@@ -52,6 +52,8 @@ def test_params_file_sections(tmp_path):
     {'downscale': 'half'},
     {'iterations': 1.5},
     {'uncertainty_threshold': 1.5},
+    {'gate_mode': 'risk'},
+    {'max_error_rate': -0.1},
     {'precision': 'fp8'},
     {'image_transport': 'theora'},
     {'min_depth': 5.0, 'max_depth': 2.0},

@@ -12,6 +12,7 @@ Examples::
     dr-stereo-calibrate --checkpoint run/best.pt              # in place
     dr-stereo-calibrate --checkpoint run/best.pt --output run/calibrated.pt
     dr-stereo-calibrate --checkpoint run/best.pt --dry-run    # fit and print only
+    dr-stereo-calibrate --checkpoint run/best.pt --dry-run --leave-one-domain-out
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from ..inference.devices import PRECISIONS
 #: The shipped fit: isotonic, each knot at this quantile of pair-bootstrapped curves.
 DEFAULT_QUANTILE = 0.9
 DEFAULT_BINS = 100
+#: Quantiles compared by --leave-one-domain-out, and its gate target.
+LODO_QUANTILES = (0.5, 0.7, 0.8, 0.9, 0.95)
+LODO_TARGET = 0.03
 ERROR_THRESHOLD_PX = 2.0
 
 
@@ -59,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='network precision while fitting (default: %(default)s)')
     parser.add_argument('--device', default='auto',
                         help="'auto' (CUDA when available), 'cpu', 'cuda[:N]'")
+    parser.add_argument('--leave-one-domain-out', action='store_true',
+                        help='also fit on two domains and check on the third, for each '
+                        f'quantile of {LODO_QUANTILES} (how --quantile was chosen)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
@@ -128,6 +135,44 @@ def fit_calibration(samples: Dict[SyntheticDomain, List[PixelSample]], *,
     return calibration, {'ece': ece, 'knots': len(u)}
 
 
+def leave_one_domain_out(samples: Dict[SyntheticDomain, List[PixelSample]], *,
+                         quantiles: Sequence[float] = LODO_QUANTILES,
+                         target: float = LODO_TARGET, bins: int = DEFAULT_BINS
+                         ) -> List[Dict[str, Any]]:
+    """
+    Fit on all domains but one, check on that one's pairs, for each quantile.
+
+    The left-out domain stands for a camera the fit never saw. Rows: ``quantile``,
+    ``ece`` (mean over left-out domains), ``overshoot`` (largest achieved/target of
+    the per-frame error-rate gate at ``target`` over left-out domains) and
+    ``per_domain`` (left-out domain -> (ECE, achieved, kept)).
+    """
+    from ..inference.gating import error_rate_gate
+
+    rows = []
+    for quantile in quantiles:
+        per_domain = {}
+        for held_out, test in samples.items():
+            fit = [s for d, rows_ in samples.items() if d != held_out for s in rows_]
+            u, p = fit_knots(fit, quantile=quantile, bins=bins)
+            kept = bad = total = 0
+            for sample in test:
+                mask = error_rate_gate(np.interp(sample.uncertainty, u, p), target)
+                kept += int(mask.sum())
+                bad += int(sample.bad[mask].sum())
+                total += mask.size
+            raw = np.concatenate([r.uncertainty for r in test])
+            is_bad = np.concatenate([r.bad for r in test])
+            per_domain[held_out.value] = (
+                expected_calibration_error(np.interp(raw, u, p), is_bad),
+                bad / kept if kept else 0.0, kept / max(total, 1))
+        rows.append({'quantile': quantile,
+                     'ece': float(np.mean([v[0] for v in per_domain.values()])),
+                     'overshoot': max(v[1] for v in per_domain.values()) / target,
+                     'per_domain': per_domain})
+    return rows
+
+
 def run(args: argparse.Namespace, progress: Callable[[str], None] = print
         ) -> Tuple[Any, Dict[str, Any]]:
     """
@@ -160,6 +205,8 @@ def run(args: argparse.Namespace, progress: Callable[[str], None] = print
               f'{estimator.iterations} GRU updates')
     calibration, report = fit_calibration(samples, quantile=args.quantile, bins=args.bins,
                                           source=source)
+    if args.leave_one_domain_out:
+        report['leave_one_domain_out'] = leave_one_domain_out(samples, bins=args.bins)
     report['seconds'] = time.perf_counter() - started
     report['written'] = None
     if not args.dry_run:
@@ -185,9 +232,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     if args.json:
         print(json.dumps({'calibration': calibration.to_dict(),
+                          'leave_one_domain_out': report.get('leave_one_domain_out'),
                           'seconds': report['seconds'], 'written': report['written']},
                          indent=2))
         return 0
+    for row in report.get('leave_one_domain_out') or ():
+        cells = ', '.join(f'{d} ECE {e:.3f} gate {a:.1%}/{k:.0%} kept'
+                          for d, (e, a, k) in row['per_domain'].items())
+        print(f"leave one domain out, q{row['quantile']:g}: mean ECE {row['ece']:.3f}, "
+              f"{LODO_TARGET:.0%} gate overshoot x{row['overshoot']:.2f} ({cells})")
     print(f'map: {calibration.describe()}')
     for domain, (raw, calibrated) in report['ece'].items():
         print(f'  {domain}: ECE on the fit pairs {raw:.3f} raw -> {calibrated:.3f}')

@@ -123,9 +123,22 @@ def fit_curve(samples: Sequence[PixelSample], *, bins: int = 100, quantile: floa
     return centres, np.clip(rates, 0.0, 1.0)
 
 
+#: Weight of the identity mixed into the fitted map, so that it rises strictly.
+RANKING_MIX = 1e-3
+
+
 def fit_knots(samples: Sequence[PixelSample], *, max_knots: int = MAX_KNOTS, **kwargs
               ) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
-    """Return the knots (u, p) of :func:`fit_curve` thinned to ``max_knots``."""
+    """
+    Return the knots (u, p) of :func:`fit_curve` thinned to ``max_knots``.
+
+    The isotonic curve has flat runs; ``(1 - m) p + m u`` with ``m`` =
+    :data:`RANKING_MIX` rises strictly, so the map keeps the network's ranking of
+    pixels (sparsification AUC, the gate's resolution) at a cost of at most ``m`` in
+    probability.
+    """
     centres, rates = fit_curve(samples, **kwargs)
     centres, index = np.unique(centres, return_index=True)
-    return knots_from_points(centres, rates[index], max_knots)
+    u, p = knots_from_points(centres, rates[index], max_knots)
+    u = np.asarray(u)
+    return tuple(u.tolist()), tuple(((1 - RANKING_MIX) * np.asarray(p) + RANKING_MIX * u).tolist())

@@ -51,7 +51,7 @@ class _Axes:
                       _TEXT, 1)
         x0, y0 = self.origin
         _text(self.image, x_label, (x0 + self.size[0] // 2 - 4 * len(x_label), y0 + 38), 0.45)
-        _text(self.image, y_label, (8, y0 - self.size[1] - 12), 0.45)
+        _text(self.image, y_label, (8, y0 - self.size[1] - 14), 0.45)
 
     def polyline(self, xs: Sequence[float], ys: Sequence[float], colour, width: int = 2,
                  dashed: bool = False) -> None:
@@ -99,11 +99,11 @@ def reliability_diagram(rows: Sequence[Dict[str, float]], title: str,
     :param ece: printed in the legend when given.
     :param size: plot area side in pixels.
     """
-    width, height = size + 90, size + 110
+    width, height = size + 90, size + 120
     image = _canvas(width, height, title)
     top = max([r['predicted'] for r in rows] + [r['observed'] for r in rows] + [0.1])
     limit = min(1.0, math.ceil(top * 10 + 0.5) / 10)
-    axes = _Axes(image, (62, size + 50), (size, size), limit, limit)
+    axes = _Axes(image, (62, size + 60), (size, size), limit, limit)
     axes.frame('predicted P(error)', 'observed error rate')
     axes.polyline([0, limit], [0, limit], RANDOM, 1, dashed=True)
     xs = [r['predicted'] for r in rows]
@@ -116,7 +116,8 @@ def reliability_diagram(rows: Sequence[Dict[str, float]], title: str,
     label = 'bins (equal mass, pixel counts)'
     if ece is not None:
         label += f', ECE {ece:.3f}'
-    _legend(image, [(label, MODEL), ('perfect calibration', RANDOM)], (74, 50))
+    _legend(image, [(label, MODEL), ('perfect calibration', RANDOM)],
+            (62 + size // 3, size + 20))
     return image
 
 
@@ -131,11 +132,11 @@ def risk_coverage_plot(curves: Dict[str, List[float]], title: str,
         points.
     :param size: plot area side in pixels.
     """
-    width, height = size + 90, size + 110
+    width, height = size + 90, size + 120
     image = _canvas(width, height, title)
     top = max(curves['random'][0], max(curves['model']), 0.02)
     limit = math.ceil(top * 1.1 * 20) / 20
-    axes = _Axes(image, (62, size + 50), (size, size), 1.0, limit)
+    axes = _Axes(image, (62, size + 60), (size, size), 1.0, limit)
     axes.frame('kept fraction', 'bad rate of kept pixels')
     axes.polyline(curves['coverage'], curves['random'], RANDOM, 2, dashed=True)
     axes.polyline(curves['coverage'], curves['oracle'], ORACLE)
@@ -149,5 +150,5 @@ def risk_coverage_plot(curves: Dict[str, List[float]], title: str,
         _text(image, f"{row['target']:.0%}", (centre[0] - 10, centre[1] - 8), 0.38, GATE)
     if gate:
         entries.append(('error-rate gate at its target', GATE))
-    _legend(image, entries, (74, 50))
+    _legend(image, entries, (74, 60 + size // 3))
     return image

@@ -97,7 +97,7 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   'pixels whose mean error probability is at most max_error_rate; '
                   "'threshold' keeps those whose uncertainty is at most "
                   'uncertainty_threshold', choices=tuple(m.value for m in GateMode)),
-    ParameterSpec('max_error_rate', 0.05, "gate_mode 'error_rate': the expected fraction "
+    ParameterSpec('max_error_rate', 0.03, "gate_mode 'error_rate': the expected fraction "
                   'of kept pixels off by more than 2 px (0 keeps only certain ones, 1 '
                   'keeps all)', minimum=0.0, maximum=1.0),
     ParameterSpec('uncertainty_threshold', 0.5, "gate_mode 'threshold': depth_filtered "

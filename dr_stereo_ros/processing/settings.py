@@ -71,7 +71,7 @@ class ProcessingSettings:
     max_disparity: float = 0.0
     gate_mode: GateMode = GateMode.ERROR_RATE
     uncertainty_threshold: float = 0.5
-    max_error_rate: float = 0.05
+    max_error_rate: float = 0.03
     min_depth: float = 0.0
     max_depth: float = 0.0
     publish_points: bool = False

@@ -246,11 +246,11 @@ class DrStereoNode(Node):
             with self._counts_lock:
                 self._counts['rejected'] += 1
             return
-        for out, msg in messages.items():
-            self._publishers_by_output[out].publish(msg)
         if result.kept_fraction == result.kept_fraction:  # the gate ran (not NaN)
             with self._counts_lock:
                 self._last_gate = (result.gate_threshold, result.kept_fraction)
+        for out, msg in messages.items():
+            self._publishers_by_output[out].publish(msg)
         done = time.monotonic()
         latency_ns = self.get_clock().now().nanoseconds - result.header.stamp_ns
         self._latency.add(done, latency_ns * 1e-6)

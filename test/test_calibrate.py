@@ -1,0 +1,104 @@
+"""Fitting the uncertainty calibration, and dr-stereo-calibrate end to end."""
+
+import json
+
+from dr_stereo_ros.evaluation import calibrate
+from dr_stereo_ros.evaluation.calibration_data import (CALIBRATION_SEEDS, HELD_OUT_SEEDS,
+                                                       SyntheticDomain)
+from dr_stereo_ros.evaluation.calibration_fit import fit_curve, fit_knots, isotonic, PixelSample
+from dr_stereo_ros.evaluation.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
+from dr_stereo_ros.inference import StereoEstimator, UncertaintyCalibration
+from dr_stereo_ros.inference.calibration import METADATA_KEY
+from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model.checkpoint import read_checkpoint, save_checkpoint
+from dr_stereo_ros.training.synthetic import SyntheticConfig
+import numpy as np
+import pytest
+import torch
+
+
+def test_isotonic_pools_adjacent_violators():
+    np.testing.assert_allclose(isotonic(np.array([1.0, 3.0, 2.0, 4.0]), np.ones(4)),
+                               [1.0, 2.5, 2.5, 4.0])
+    np.testing.assert_allclose(isotonic(np.array([3.0, 1.0]), np.array([1.0, 3.0])),
+                               [1.5, 1.5])
+    flat = isotonic(np.array([5.0, 4.0, 3.0]), np.ones(3))
+    np.testing.assert_allclose(flat, [4.0, 4.0, 4.0])
+
+
+def simulated(pairs, scale, seed=0):
+    """Return pairs whose pixels are bad with probability scale * U**2 (U uniform)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(pairs):
+        u = rng.uniform(0, 1, 4000).astype(np.float32)
+        out.append(PixelSample(u, rng.uniform(0, 1, u.size) < scale * u ** 2))
+    return out
+
+
+def test_fit_recovers_a_known_calibration_and_the_quantile_is_conservative():
+    samples = simulated(12, 0.8)
+    centres, rates = fit_curve(samples, bins=20)
+    assert np.all(np.diff(rates) >= 0)
+    np.testing.assert_allclose(rates, 0.8 * centres ** 2, atol=0.05)
+    # Scenes differ: half of them twice as error-prone. A high quantile leans to them.
+    mixed = simulated(6, 0.4, seed=1) + simulated(6, 0.8, seed=2)
+    _, median = fit_curve(mixed, bins=20)
+    _, upper = fit_curve(mixed, bins=20, quantile=0.9, bootstrap=50)
+    assert np.all(upper >= median - 1e-9) and np.mean(upper - median) > 0.02
+    u, p = fit_knots(mixed, bins=20, max_knots=16)
+    assert len(u) <= 16 and np.all(np.diff(p) > 0)  # strictly: the ranking is kept
+    UncertaintyCalibration(u, p)
+
+
+def test_leave_one_domain_out_checks_each_domain_on_a_fit_without_it():
+    samples = {SyntheticDomain.STANDARD: simulated(4, 0.4, seed=1),
+               SyntheticDomain.PHOTOMETRIC: simulated(4, 0.4, seed=2),
+               SyntheticDomain.CAMERA: simulated(4, 0.9, seed=3)}  # the odd one
+    rows = calibrate.leave_one_domain_out(samples, quantiles=(0.5, 0.9), bins=10)
+    assert [r['quantile'] for r in rows] == [0.5, 0.9]
+    for row in rows:
+        assert set(row['per_domain']) == {d.value for d in SyntheticDomain}
+        ece, achieved, kept = row['per_domain']['camera']
+        # Fitted on the easier domains, the camera domain's errors are under-predicted.
+        assert achieved > calibrate.LODO_TARGET and ece > 0.05 and 0 < kept < 1
+        assert row['overshoot'] == pytest.approx(achieved / calibrate.LODO_TARGET)
+
+
+def test_seeds_are_disjoint_from_training_and_each_other():
+    seeds = list(CALIBRATION_SEEDS.values()) + list(HELD_OUT_SEEDS.values())
+    assert len(set(seeds)) == len(seeds) and not set(seeds) & set(range(8))
+    assert HELD_OUT_SEEDS[SyntheticDomain.STANDARD] == SYNTHETIC_VALIDATION_SEED
+    assert SYNTHETIC_VALIDATION_SEED not in CALIBRATION_SEEDS.values()
+
+
+def test_cli_fits_writes_and_the_estimator_applies(tmp_path, capsys, monkeypatch):
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    tiny = SyntheticConfig(height=48, width=80, max_disparity=24.0,
+                           typical_max_disparity=16.0, min_objects=2, max_objects=4)
+    domains = []
+
+    def tiny_pairs(domain, count, *, held_out):
+        domains.append((domain, count, held_out))
+        return synthetic_pairs(count, config=tiny, seed=CALIBRATION_SEEDS[domain])
+
+    monkeypatch.setattr(calibrate, 'domain_pairs', tiny_pairs)
+    path = save_checkpoint(tmp_path / 'w.pt', DRStereo(DRStereoConfig.lite()),
+                           metadata={'steps': 1})
+    out = tmp_path / 'calibrated.pt'
+    args = ['--checkpoint', str(path), '--output', str(out), '--pairs-scale', '0.02',
+            '--bins', '10', '--device', 'cpu', '--json']
+    assert calibrate.main(args) == 0
+    printed = json.loads(capsys.readouterr().out)
+    stored = read_checkpoint(out)['metadata']
+    assert stored['steps'] == 1 and stored[METADATA_KEY] == printed['calibration']
+    assert domains == [(d, 1, False) for d in SyntheticDomain]
+    calibration = UncertaintyCalibration.from_dict(stored[METADATA_KEY])
+    assert 'synthetic only' in calibration.fitted_on['data']
+    assert StereoEstimator(out, device='cpu').calibration == calibration
+    assert METADATA_KEY not in read_checkpoint(path)['metadata']  # input untouched
+    assert calibrate.main(['--checkpoint', str(tmp_path / 'no.pt')]) == 2
+    assert 'does not exist' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        calibrate.main([])
