@@ -1,6 +1,6 @@
 """Tests of the plain-text --help built from reStructuredText docstrings."""
 
-from dr_stereo_ros.evaluation import cli as eval_cli
+from dr_stereo_ros.evaluation import calibrate, cli as eval_cli
 from dr_stereo_ros.help_text import doc_description, plain_text
 from dr_stereo_ros.tools import bench
 from dr_stereo_ros.training import cli as train_cli
@@ -40,7 +40,8 @@ def test_description_is_the_first_paragraph_on_one_line():
 
 
 @pytest.mark.parametrize('module, prog', [
-    (eval_cli, 'dr-stereo-eval'), (train_cli, 'dr-stereo-train'), (bench, 'dr-stereo-bench')])
+    (eval_cli, 'dr-stereo-eval'), (train_cli, 'dr-stereo-train'), (bench, 'dr-stereo-bench'),
+    (calibrate, 'dr-stereo-calibrate')])
 def test_cli_descriptions_have_no_markup(module, prog):
     """The tools' --help starts with their name and a clean summary."""
     parser = module.build_parser()

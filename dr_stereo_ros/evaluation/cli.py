@@ -182,7 +182,8 @@ def write_plots(result: Dict[str, Any], directory: str, name: str) -> Dict[str, 
     :return: kind -> file path.
     """
     calibration = result['model']['calibration']
-    title = f"{name} ({result['count']} pair{'s' if result['count'] != 1 else ''})"
+    kind = 'raw U' if 'raw (uncalibrated)' in result['model']['name'] else 'calibrated'
+    title = f"{name} ({result['count']} pair{'s' if result['count'] != 1 else ''}, {kind})"
     threshold = calibration['bad_threshold']
     reliability = reliability_diagram(calibration['reliability'],
                                       f'{title}: P(|e| > {threshold:g} px)',

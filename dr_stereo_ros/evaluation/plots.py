@@ -109,10 +109,13 @@ def reliability_diagram(rows: Sequence[Dict[str, float]], title: str,
     xs = [r['predicted'] for r in rows]
     ys = [r['observed'] for r in rows]
     axes.polyline(xs, ys, MODEL)
+    last = None
     for row, x, y in zip(rows, xs, ys):
         centre = axes.point(x, y)
         cv2.circle(image, centre, 4, MODEL, -1, cv2.LINE_AA)
-        _text(image, _count(row['count']), (centre[0] + 6, centre[1] + 14), 0.35, RANDOM)
+        if last is None or abs(centre[0] - last[0]) + abs(centre[1] - last[1]) > 24:
+            _text(image, _count(row['count']), (centre[0] + 6, centre[1] + 14), 0.35, RANDOM)
+            last = centre  # crowded bins near 0 share the first one's label
     label = 'bins (equal mass, pixel counts)'
     if ece is not None:
         label += f', ECE {ece:.3f}'
