@@ -88,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--save', metavar='DIR', help='write colourised PNGs here')
     parser.add_argument('--plots', metavar='DIR',
                         help='write the reliability diagram and the risk-coverage curve '
-                        '(<data>_reliability.png, <data>_risk_coverage.png) here')
+                        '(<data>_reliability.png, <data>_risk_coverage.png; _raw before '
+                        '.png with --raw-uncertainty) here')
     parser.add_argument('--raw-uncertainty', action='store_true',
                         help="ignore the checkpoint's uncertainty calibration (the UEC's "
                         'raw output, as before dr-stereo-calibrate)')
@@ -192,8 +193,10 @@ def write_plots(result: Dict[str, Any], directory: str, name: str) -> Dict[str, 
                               f'{title}: bad-{threshold:g} of kept pixels',
                               gate=calibration['gate'])
     out = Path(directory)
-    return {'reliability': str(write_png(out / f'{name}_reliability.png', reliability)),
-            'risk_coverage': str(write_png(out / f'{name}_risk_coverage.png', risk))}
+    suffix = '_raw' if kind == 'raw U' else ''
+    return {'reliability': str(write_png(out / f'{name}_reliability{suffix}.png',
+                                         reliability)),
+            'risk_coverage': str(write_png(out / f'{name}_risk_coverage{suffix}.png', risk))}
 
 
 def format_table(result: Dict[str, Any]) -> str:
