@@ -172,3 +172,28 @@ def test_calibration_numbers_gate_and_plots(tmp_path):
         assert image.shape[0] > 400 and image.std() > 10  # drawn, not blank
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         'synthetic_reliability.png', 'synthetic_risk_coverage.png']
+
+
+def test_a_baseline_checkpoint_is_scored_on_the_same_pairs(tmp_path, capsys, one_thread):
+    from dr_stereo_ros.model import DRStereo, DRStereoConfig
+    from dr_stereo_ros.model.checkpoint import save_checkpoint
+    torch.manual_seed(0)
+    paths = [save_checkpoint(tmp_path / f'{name}.pt', DRStereo(DRStereoConfig.preset(name)))
+             for name in ('lite', 'lite-imagenet')]
+    common = ['--dataset', 'synthetic', '--limit', '2', '--synthetic-size', '48x80',
+              '--iterations', '1', '--precision', 'fp32', '--device', 'cpu', '--no-sgbm',
+              '--no-warmup']
+    assert cli.main(['--checkpoint', str(paths[1]), '--baseline', str(paths[0]), '--json']
+                    + common) == 0
+    both = json.loads(capsys.readouterr().out)
+    assert cli.main(['--checkpoint', str(paths[0]), '--json'] + common) == 0
+    alone = json.loads(capsys.readouterr().out)
+    # The baseline's scores are what evaluating it alone gives, pair by pair.
+    assert both['baseline']['bad2'] == pytest.approx(alone['model']['bad2'])
+    assert [p['baseline']['epe'] for p in both['pairs']] == pytest.approx(
+        [p['model']['epe'] for p in alone['pairs']])
+    assert both['model']['epe'] != pytest.approx(both['baseline']['epe'])
+    assert cli.main(['--checkpoint', str(paths[1]), '--baseline', str(paths[0])]
+                    + common) == 0
+    table = capsys.readouterr().out
+    assert 'baseline: ' in table and '  baseline  ' in table

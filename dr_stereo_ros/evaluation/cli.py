@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
                         '(default: %(default)s)')
     parser.add_argument('--no-warmup', action='store_true',
                         help='time the first network call too')
+    parser.add_argument('--baseline', metavar='CHECKPOINT', default=None,
+                        help='a second checkpoint (e.g. the previous weights) evaluated on '
+                        'the same pairs with the same options, reported side by side')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--save', metavar='DIR', help='write colourised PNGs here')
     parser.add_argument('--plots', metavar='DIR',
@@ -102,11 +105,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def make_estimator(args: argparse.Namespace):
+def make_estimator(args: argparse.Namespace, checkpoint: Optional[str] = None):
     """
     Build the StereoEstimator the options ask for.
 
     :param args: parsed options.
+    :param checkpoint: these weights instead of the ones the options name.
     :raises FileNotFoundError: when the bundled weights are missing.
     """
     # Imported here so that --help and option errors do not pay torch's start-up.
@@ -118,10 +122,9 @@ def make_estimator(args: argparse.Namespace):
                'backend': args.backend,
                'calibrate': not getattr(args, 'raw_uncertainty', False)}
     if args.random_init:
-        config = DRStereoConfig.paper() if args.preset == 'paper' else DRStereoConfig.lite()
-        return StereoEstimator(config=config, **options)
-    if args.checkpoint:
-        return StereoEstimator(args.checkpoint, **options)
+        return StereoEstimator(config=DRStereoConfig.preset(args.preset), **options)
+    if checkpoint or args.checkpoint:
+        return StereoEstimator(checkpoint or args.checkpoint, **options)
     try:
         return StereoEstimator.from_pretrained(**options)
     except FileNotFoundError as err:
@@ -151,19 +154,30 @@ def run(args: argparse.Namespace) -> Dict[str, Any]:
     if domain is not SyntheticDomain.STANDARD and args.dataset != 'synthetic':
         msg = '--synthetic-domain applies to --dataset synthetic only'
         raise ValueError(msg)
-    if domain is SyntheticDomain.STANDARD:
-        pairs, count = open_pairs(pair=args.pair, dataset=args.dataset, root=args.root,
-                                  limit=args.limit,
-                                  synthetic_config=_synthetic_config(args.synthetic_size),
-                                  **reader_options)
-    else:
+
+    def the_pairs():
+        if domain is SyntheticDomain.STANDARD:
+            return open_pairs(pair=args.pair, dataset=args.dataset, root=args.root,
+                              limit=args.limit,
+                              synthetic_config=_synthetic_config(args.synthetic_size),
+                              **reader_options)
         count = args.limit or SYNTHETIC_VALIDATION_SIZE
-        pairs = domain_pairs(domain, count, held_out=True,
-                             base=_synthetic_config(args.synthetic_size))
+        return domain_pairs(domain, count, held_out=True,
+                            base=_synthetic_config(args.synthetic_size)), count
+
+    pairs, count = the_pairs()
     sgbm = None if args.no_sgbm else _sgbm_option(args.sgbm_disparities)
     estimator = make_estimator(args)
     result = evaluate_pairs(estimator, pairs, sgbm=sgbm, auc_threshold=args.auc_threshold,
                             warmup=not args.no_warmup, save_dir=args.save)
+    if getattr(args, 'baseline', None):
+        # The same pairs through the other weights, one after the other in this run.
+        other = make_estimator(args, checkpoint=args.baseline)
+        scored = evaluate_pairs(other, the_pairs()[0], sgbm=None,
+                                auc_threshold=args.auc_threshold, warmup=not args.no_warmup)
+        result['baseline'] = scored['model']
+        for pair, theirs in zip(result['pairs'], scored['pairs']):
+            pair['baseline'] = theirs['model']
     result['settings'].update({'pairs_requested': count, 'downscale': args.downscale,
                                'iterations': estimator.iterations,
                                'precision': estimator.precision,
@@ -213,6 +227,8 @@ def format_table(result: Dict[str, Any]) -> str:
     :param result: the result dict.
     """
     lines = [f"model: {result['model']['name']}"]
+    if result.get('baseline') is not None:
+        lines.append(f"baseline: {result['baseline']['name']}")
     if result['sgbm'] is not None:
         lines.append(f"SGBM:  {result['sgbm']['name']}")
     names = ', '.join(p['name'] for p in result['pairs'][:5])
@@ -230,6 +246,8 @@ def format_table(result: Dict[str, Any]) -> str:
                 rows.append((p['name'], 'SGBM', p['sgbm']))
     label = 'mean' if result['count'] > 1 else result['pairs'][0]['name']
     rows.append((label, 'DR-Stereo', result['model']))
+    if result.get('baseline') is not None:
+        rows.append((label, 'baseline', result['baseline']))
     if result['sgbm'] is not None:
         rows.append((label, 'SGBM', result['sgbm']))
     header = ['pair', 'method'] + [c[0] for c in _TABLE_COLUMNS]
