@@ -11,7 +11,6 @@ input and settings are unchanged and that the bag holds the recorded messages.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple, Union
@@ -24,21 +23,13 @@ RECORD_NAME = 'dr_stereo_batch.json'
 RECORD_VERSION = 1
 
 
-def file_digest(path: Union[str, Path]) -> str:
-    """Return the sha256 of a file."""
-    digest = hashlib.sha256()
-    with open(path, 'rb') as stream:
-        for block in iter(lambda: stream.read(1 << 20), b''):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def settings_fingerprint(settings: BatchSettings, weights: str) -> Dict[str, Any]:
     """
     Return what decides an output's content besides its input, JSON-ready.
 
     :param settings: the batch's settings (previews excluded: they are not the bag).
-    :param weights: a digest of the weights (see :func:`file_digest`).
+    :param weights: a digest of the weights
+        (:func:`~dr_stereo_ros.inference.export.file_sha256`).
     """
     values = dataclasses.asdict(settings)
     values.pop('preview')

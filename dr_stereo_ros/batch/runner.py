@@ -19,12 +19,13 @@ from tqdm import tqdm
 
 from .assemble import merge_part_bags, merge_previews, merge_reports
 from .planning import bag_digest, BagPlan, find_bags, plan_bags, WorkUnit
-from .records import check_complete, file_digest, read_record, settings_fingerprint, \
+from .records import check_complete, read_record, settings_fingerprint, \
     write_record
 from .scheduler import Engine, run_units
 from .summary import BagOutcome, BagStatus, BatchSummary
 from .work import BatchSettings, UnitResult
 from ..inference import BUNDLED_WEIGHTS
+from ..inference.export import file_sha256
 from ..replay.errors import ReplayError
 from ..replay.offline import check_outcome
 from ..replay.report import ReplayReport
@@ -40,7 +41,7 @@ def weights_digest(settings: BatchSettings) -> str:
         msg = (f'checkpoint {checkpoint!r} does not exist; give a dr_stereo_ros checkpoint '
                'file or leave it empty for the bundled weights')
         raise FileNotFoundError(msg)
-    return file_digest(path) if path.is_file() else 'none'
+    return file_sha256(path) if path.is_file() else 'none'
 
 
 class _Bag:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
-import hashlib
 import itertools
 import json
 from pathlib import Path
@@ -26,6 +25,7 @@ from .errors import ReplayError
 from .offline import replay_bag
 from .references import read_output_images, save_reference
 from ..evaluation.motorcycle import load_motorcycle
+from ..inference.export import file_sha256
 from ..processing import (create_estimator, encode_compressed, HeaderData, load_parameters_file,
                           MessageClasses, settings_from_parameters, StereoCalibration)
 from ..processing.messages import header_message, image_message
@@ -198,14 +198,6 @@ def make_sample_bags(bags_dir: Path) -> List[Path]:
     return written
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, 'rb') as stream:
-        for block in iter(lambda: stream.read(1 << 20), b''):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def make_reference(sample: SampleBag, bags_dir: Path) -> Dict[str, Any]:
     """
     Replay ``sample`` with its parameters file and store its reference outputs.
@@ -230,7 +222,7 @@ def make_reference(sample: SampleBag, bags_dir: Path) -> Dict[str, Any]:
     stamps = [sample.stamps()[i] for i in sample.reference_frames]
     metadata = {
         'bag': sample.name, 'params': params, 'weights': Path(estimator.checkpoint).name,
-        'weights_sha256': _sha256(Path(estimator.checkpoint)),
+        'weights_sha256': file_sha256(Path(estimator.checkpoint)),
         'torch': torch.__version__, 'numpy': np.__version__,
         'device': str(estimator.device), 'precision': estimator.precision,
         'stride': sample.reference_stride, 'seconds_per_pair': report.seconds_per_pair,
