@@ -1,8 +1,10 @@
-"""Inference API: ``StereoEstimator``, its ``StereoResult`` and the error-rate gate."""
+"""Inference API: ``StereoEstimator``, its ``StereoResult``, the error-rate gate, ``Weights``."""
 
 from .calibration import CalibrationError, UncertaintyCalibration
-from .estimator import BUNDLED_WEIGHTS, StereoEstimator, StereoResult
+from .estimator import StereoEstimator, StereoResult
 from .gating import error_rate_gate, error_rate_threshold
+from .weights import BUNDLED_WEIGHTS, Weights, WeightsInfo, WeightsMetrics
 
 __all__ = ['BUNDLED_WEIGHTS', 'CalibrationError', 'StereoEstimator', 'StereoResult',
-           'UncertaintyCalibration', 'error_rate_gate', 'error_rate_threshold']
+           'UncertaintyCalibration', 'Weights', 'WeightsInfo', 'WeightsMetrics',
+           'error_rate_gate', 'error_rate_threshold']

@@ -22,10 +22,9 @@ from .export import cached_export, ExportSpec, file_sha256, state_sha256
 from .graph_fusion import fuse_graphs, resolve_graph_fusion
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
+from .weights import Weights
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import CheckpointError, load_checkpoint
-
-BUNDLED_WEIGHTS = Path(__file__).resolve().parent.parent / 'weights' / 'dr_stereo_lite.pt'
 
 
 @dataclass(frozen=True)
@@ -156,13 +155,15 @@ class StereoEstimator:
         self._runner: Optional[Tuple[ExportSpec, Path, Runner]] = None
 
     @classmethod
-    def from_pretrained(cls, **kwargs: Any) -> 'StereoEstimator':
-        """Load the bundled ``lite`` weights shipped inside the package."""
-        if not BUNDLED_WEIGHTS.is_file():
-            msg = (f'bundled weights {BUNDLED_WEIGHTS} are missing; reinstall the package '
-                   'or pass checkpoint=PATH')
+    def from_pretrained(cls, weights: Weights = Weights.DEFAULT,
+                        **kwargs: Any) -> 'StereoEstimator':
+        """Load shipped weights (:class:`~.weights.Weights`; default: ``Weights.DEFAULT``)."""
+        path = weights.info.path
+        if not path.is_file():
+            msg = (f'shipped weights {path} ({weights.name}) are missing; reinstall the '
+                   'package or pass checkpoint=PATH')
             raise FileNotFoundError(msg)
-        return cls(BUNDLED_WEIGHTS, **kwargs)
+        return cls(path, **kwargs)
 
     @property
     def config(self) -> DRStereoConfig:

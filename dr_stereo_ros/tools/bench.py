@@ -41,7 +41,7 @@ from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
 from ..inference import allocator
-from ..inference.estimator import BUNDLED_WEIGHTS
+from ..inference import BUNDLED_WEIGHTS
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',

@@ -1,0 +1,148 @@
+"""
+The registry of shipped weights: which file, which network, how it was made, how it scored.
+
+Each :class:`Weights` member names one file under ``dr_stereo_ros/weights/`` and carries
+a :class:`WeightsInfo`: the preset, the recipe that produced the file (the commands, in
+order), and the scores it was chosen and reported by (:class:`WeightsMetrics`).
+``Weights.DEFAULT`` is what :meth:`StereoEstimator.from_pretrained`, the node (empty
+``checkpoint`` parameter), replay and batch load.
+
+The numbers are data, not prose: the README's results table is rendered from them
+(``python -m dr_stereo_ros.readme_tables``), and a test checks that they match what
+the file's own metadata recorded at export.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import enum
+from pathlib import Path
+from typing import Optional, Tuple
+
+#: The folder of the shipped weights files (inside the installed package).
+WEIGHTS_DIR = Path(__file__).resolve().parent.parent / 'weights'
+
+
+@dataclass(frozen=True)
+class WeightsMetrics:
+    """
+    The scores of one weights file, as fractions (bad-2 0.125 is 12.5 %).
+
+    ``synthetic_*``: the 48-pair synthetic validation set (seed 12345) that chooses
+    weights. ``motorcycle_*``: the held-out Motorcycle pair at full density (fp32, one
+    update), reported and never used to choose, with OpenCV SGBM in the same run.
+    """
+
+    synthetic_bad2: float
+    synthetic_epe: float
+    motorcycle_bad2: float
+    motorcycle_epe: float
+    motorcycle_density: float
+    motorcycle_auc: float
+    motorcycle_oracle_auc: float
+    motorcycle_random_auc: float
+    sgbm_bad2: float
+    sgbm_epe: float
+    sgbm_density: float
+
+
+@dataclass(frozen=True)
+class WeightsTiming:
+    """One side-by-side ``dr-stereo-bench`` run at Motorcycle size (median ms)."""
+
+    cpu: str
+    precision: str
+    milliseconds: float
+    sgbm_milliseconds: float
+
+
+@dataclass(frozen=True)
+class WeightsInfo:
+    """One shipped weights file and how it came to be."""
+
+    file_name: str
+    preset: str
+    title: str
+    training_data: str
+    recipe: Tuple[str, ...]
+    metrics: WeightsMetrics
+    timing: Optional[WeightsTiming] = None
+
+    @property
+    def path(self) -> Path:
+        """Return the file inside the installed package."""
+        return WEIGHTS_DIR / self.file_name
+
+
+class Weights(enum.Enum):
+    """The shipped weights; ``DEFAULT`` is an alias of the one loaded by default."""
+
+    LITE_SYNTHETIC = WeightsInfo(
+        file_name='dr_stereo_lite.pt',
+        preset='lite',
+        title='DR-Stereo `lite`, bundled',
+        training_data='procedural synthetic scenes only (no real images)',
+        recipe=(
+            'dr-stereo-train --run-dir RUN9 --preset lite --steps 3000 --lr 3e-5 '
+            '--train-iters 4 --udr-step 1.5 --seed 7 --validate-every 500 '
+            '--val-samples 48 --init-weights RUN8/best.pt',
+            'dr-stereo-train --run-dir RUN9 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
+            '--valid-iters 1 --bn-batches 50 --udr-step 1.5',
+            'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_lite.pt',
+        ),
+        metrics=WeightsMetrics(
+            synthetic_bad2=0.2219, synthetic_epe=3.13,
+            motorcycle_bad2=0.1253, motorcycle_epe=1.80, motorcycle_density=1.0,
+            motorcycle_auc=0.036, motorcycle_oracle_auc=0.012, motorcycle_random_auc=0.125,
+            sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
+        timing=WeightsTiming(cpu='2-core Intel Xeon with AMX', precision='bf16',
+                             milliseconds=305, sgbm_milliseconds=34),
+    )
+    DEFAULT = LITE_SYNTHETIC
+
+    @property
+    def info(self) -> WeightsInfo:
+        """Return the member's :class:`WeightsInfo`."""
+        return self.value
+
+    @classmethod
+    def parse(cls, name: str) -> 'Weights':
+        """Return the member called ``name`` (case-insensitive), with the choices on error."""
+        try:
+            return cls[name.upper().replace('-', '_')]
+        except KeyError:
+            choices = ', '.join(member.lower() for member in cls.__members__)
+            raise ValueError(f'unknown weights {name!r}; choose one of: {choices}') from None
+
+
+#: The default weights file (kept as a name for existing callers).
+BUNDLED_WEIGHTS = Weights.DEFAULT.info.path
+
+
+def _percent(fraction: float) -> str:
+    return f'{100 * fraction:.1f} %'
+
+
+def results_table(members: Tuple[Weights, ...] = (Weights.DEFAULT,)) -> str:
+    """
+    Render the README's results table: each of ``members`` and SGBM on Motorcycle.
+
+    The SGBM row comes from the first member's run (the same run, side by side).
+    """
+    rows = ['| method | bad-2 | EPE (px) | density | uncertainty AUC, lower is better '
+            '(oracle / random) | time (ms) |',
+            '| --- | ---: | ---: | ---: | --- | ---: |']
+    for member in members:
+        metrics, timing = member.info.metrics, member.info.timing
+        time = '–' if timing is None else f'{timing.milliseconds:.0f}'
+        rows.append(f'| {member.info.title} | **{_percent(metrics.motorcycle_bad2)}** | '
+                    f'**{metrics.motorcycle_epe:.2f}** | '
+                    f'{100 * metrics.motorcycle_density:.0f} % | '
+                    f'{metrics.motorcycle_auc:.3f} ({metrics.motorcycle_oracle_auc:.3f} / '
+                    f'{metrics.motorcycle_random_auc:.3f}) | {time} |')
+    first = members[0].info
+    sgbm_time = '–' if first.timing is None else f'{first.timing.sgbm_milliseconds:.0f}'
+    rows.append(f'| OpenCV SGBM (3-way, 64 disparities) | {_percent(first.metrics.sgbm_bad2)} | '
+                f'{first.metrics.sgbm_epe:.2f} | {100 * first.metrics.sgbm_density:.1f} % | – | '
+                f'{sgbm_time} |')
+    return '\n'.join(rows)
