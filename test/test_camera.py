@@ -1,9 +1,10 @@
-"""Tests of the stereo calibration type and of reading it from two CameraInfos."""
+"""Tests of reading the stereo calibration from two CameraInfos."""
 
 import dataclasses
 
-from dr_stereo_ros.evaluation import pairs
-from dr_stereo_ros.processing.camera import stereo_calibration, StereoCalibration
+from dr_stereo_ros import processing
+from dr_stereo_ros.geometry import StereoCalibration
+from dr_stereo_ros.processing.camera import stereo_calibration
 from dr_stereo_ros.processing.errors import InputError, Reason
 from dr_stereo_ros.processing.messages import MessageClasses
 import numpy as np
@@ -28,8 +29,8 @@ def test_motorcycle_calibration():
 
 
 def test_one_calibration_type_for_the_node_and_the_evaluation():
-    """The evaluation code re-exports the processing core's class."""
-    assert pairs.StereoCalibration is StereoCalibration
+    """The node reads the geometry layer's one calibration type (also processing's name)."""
+    assert processing.StereoCalibration is StereoCalibration
 
 
 def test_calibration_from_infos_round_trips_through_projection():
@@ -43,45 +44,6 @@ def test_calibration_from_infos_round_trips_through_projection():
     depth = calib.depth_from_disparity(np.array([[100.0 - MOTORCYCLE_DOFFS, 0.0]]))
     assert depth[0, 0] == pytest.approx(MOTORCYCLE_F * MOTORCYCLE_B / 100.0)
     assert depth[0, 1] == pytest.approx(MOTORCYCLE_F * MOTORCYCLE_B / MOTORCYCLE_DOFFS)
-
-
-def test_calibration_values_matrices_and_scaling():
-    """K, P, f*B, the offsets, depth and a resize of a hand-made calibration."""
-    calib = StereoCalibration(fx=500.0, fy=520.0, cx_left=319.5, cx_right=339.5, cy=239.5,
-                              baseline=0.12, width=640, height=480)
-    assert calib.focal_baseline == pytest.approx(60.0)
-    assert calib.principal_offset == pytest.approx(-20.0)
-    assert calib.doffs == pytest.approx(20.0)
-    np.testing.assert_allclose(calib.intrinsics('left'),
-                               [[500, 0, 319.5], [0, 520, 239.5], [0, 0, 1]])
-    np.testing.assert_allclose(calib.projection('right'),
-                               [[500, 0, 339.5, -60.0], [0, 520, 239.5, 0], [0, 0, 1, 0]])
-    # 60 / (40 + 20) = 1 m, 60 / (10 + 20) = 2 m; d + doffs <= 0 and NaN are undefined.
-    np.testing.assert_allclose(
-        calib.depth_from_disparity(np.array([40.0, 10.0, -20.0, -30.0, np.nan])),
-        [1.0, 2.0, np.nan, np.nan, np.nan])
-    half = calib.scaled(0.5)
-    assert (half.fx, half.fy, half.baseline) == (250.0, 260.0, 0.12)
-    assert (half.cx_left, half.cx_right, half.cy) == (159.5, 169.5, 119.5)
-    assert (half.width, half.height) == (320, 240)
-    assert calib.scaled(1e-4).width == 1  # never an empty image
-    with pytest.raises(ValueError, match='factor'):
-        calib.scaled(0.0)
-    with pytest.raises(ValueError, match='side'):
-        calib.projection('middle')
-
-
-@pytest.mark.parametrize('field, value', [
-    ('fx', 0.0), ('fx', -500.0), ('fy', -520.0), ('baseline', 0.0), ('baseline', -0.1),
-    ('width', 0), ('height', 0)])
-def test_calibration_rejects_impossible_values(field, value):
-    """Construction refuses fx, fy, baseline <= 0 and an empty size with ValueError."""
-    values = {'fx': 500.0, 'fy': 500.0, 'cx_left': 10.0, 'cx_right': 10.0, 'cy': 10.0,
-              'baseline': 0.1, 'width': 20, 'height': 20}
-    values[field] = value
-    with pytest.raises(ValueError) as info:
-        StereoCalibration(**values)
-    assert not isinstance(info.value, InputError)
 
 
 def _expect(reason, left, right, size=(64, 96)):

@@ -2,8 +2,8 @@
 
 import math
 
-from dr_stereo_ros.processing.depth import (depth_from_disparity, gate_by_uncertainty,
-                                            pack_rgb, points_from_depth)
+from dr_stereo_ros.geometry import depth_from_disparity, points_from_depth
+from dr_stereo_ros.processing.depth import gate_by_uncertainty, pack_rgb
 import numpy as np
 import pytest
 from stereo_messages import MOTORCYCLE_B, MOTORCYCLE_DOFFS, MOTORCYCLE_F

@@ -65,3 +65,17 @@ def test_middlebury_calibration_parsing(tmp_path):
     (tmp_path / 'short.txt').write_text('cam0=[1 0 0; 0 1 0; 0 0 1]\n')
     with pytest.raises(ValueError, match='lacks'):
         formats.read_middlebury_calibration(tmp_path / 'short.txt')
+
+
+def test_middlebury_doffs_gives_the_depth_middlebury_defines(tmp_path):
+    """Z = baseline * f / (d + doffs) (Middlebury 2014), doffs taken from the file."""
+    (tmp_path / 'calib.txt').write_text(CALIB)
+    stereo = formats.read_middlebury_calibration(tmp_path / 'calib.txt').stereo_calibration()
+    d = np.array([100.0, 250.0])
+    expected = 0.193001 * 3979.911 / (d + 124.343)
+    np.testing.assert_allclose(stereo.depth_from_disparity(d), expected, rtol=1e-6)
+    # A file whose cam1 cx disagrees with doffs: depth still follows doffs.
+    (tmp_path / 'odd.txt').write_text(CALIB.replace('1369.115', '1244.772'))
+    odd = formats.read_middlebury_calibration(tmp_path / 'odd.txt').stereo_calibration()
+    assert odd.doffs == pytest.approx(124.343)
+    np.testing.assert_allclose(odd.depth_from_disparity(d), expected, rtol=1e-6)

@@ -12,7 +12,7 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from ..processing.camera import StereoCalibration
+from ..geometry import StereoCalibration
 
 __all__ = ['StereoCalibration', 'StereoPairWithGT']
 

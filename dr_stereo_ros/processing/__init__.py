@@ -16,9 +16,9 @@ Typical use (bag replay does exactly this; the node adds threads and topics)::
         messages = build_output_messages(result, classes)  # {Output: message}
 """
 
-from .camera import stereo_calibration, StereoCalibration
+from .camera import stereo_calibration
 from .counters import ReasonCounter, WindowStats
-from .depth import depth_from_disparity, gate_by_uncertainty, points_from_depth
+from .depth import gate_by_uncertainty
 from .errors import InputError, Issue, Reason
 from .image_codec import decode_image, DecodedImage, encode_compressed, image_fields
 from .loading import create_estimator
@@ -28,6 +28,8 @@ from .parameters import (load_parameters_file, PARAMETERS, ParameterSpec,
 from .processor import ALL_OUTPUTS, HeaderData, Output, ProcessingResult, StereoProcessor
 from .settings import GateMode, ModelSettings, ProcessingSettings
 from .sync import Slot, StereoSynchronizer, SyncedSet, SyncSettings, SyncStats
+# Part of this package's public API (docs/api.md), defined in the geometry layer.
+from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration
 
 __all__ = [
     'ALL_OUTPUTS', 'DecodedImage', 'GateMode', 'HeaderData', 'InputError', 'Issue',

@@ -1,138 +1,17 @@
-"""Rectified stereo calibration: the pinhole geometry of a pair, and reading it from CameraInfo."""
+"""Reading the :class:`~dr_stereo_ros.geometry.StereoCalibration` of a pair from CameraInfo."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 from typing import Any, Tuple
 
 import numpy as np
 
-from .depth import depth_from_disparity
 from .errors import InputError, Reason
+from ..geometry import StereoCalibration
 
 #: Relative difference allowed between the two cameras' fx, fy and cy.
 RECTIFIED_TOLERANCE = 1e-3
-
-
-@dataclass(frozen=True)
-class StereoCalibration:
-    """
-    Pinhole calibration of a rectified stereo pair (pixels of the images it describes).
-
-    The principal points may differ in x (Middlebury's ``doffs = cx_right - cx_left``),
-    so depth is ``Z = fx * B / (d + doffs)``, not ``fx * B / d``. Read from two
-    CameraInfos (:func:`stereo_calibration`) the values come from the projection
-    matrices P, as in stereo_image_proc.
-
-    :ivar fx: focal length in x (px) of both cameras, > 0; the right camera's P[0].
-    :ivar fy: focal length in y (px) of both cameras, > 0; the left camera's P[5].
-    :ivar cx_left: principal point x of the left camera (px), P_l[2].
-    :ivar cx_right: principal point x of the right camera (px), P_r[2].
-    :ivar cy: principal point y of both cameras (px), P_l[6].
-    :ivar baseline: distance between the optical centres (m), > 0;
-        B = -P_r[3] / P_r[0].
-    :ivar width: image width (px), >= 1.
-    :ivar height: image height (px), >= 1.
-    :raises ValueError: on construction with fx, fy or baseline <= 0 or an empty size.
-    """
-
-    fx: float
-    fy: float
-    cx_left: float
-    cx_right: float
-    cy: float
-    baseline: float
-    width: int
-    height: int
-
-    def __post_init__(self) -> None:
-        """Reject impossible values."""
-        if self.fx <= 0 or self.fy <= 0 or self.baseline <= 0:
-            msg = f'fx, fy and baseline must be > 0, got {self.fx}, {self.fy}, {self.baseline}'
-            raise ValueError(msg)
-        if self.width < 1 or self.height < 1:
-            msg = f'image size must be positive, got {self.width}x{self.height}'
-            raise ValueError(msg)
-
-    @property
-    def principal_offset(self) -> float:
-        """Return cx_l - cx_r, subtracted from x_l - x_r to get Z = f*B/d."""
-        return self.cx_left - self.cx_right
-
-    @property
-    def doffs(self) -> float:
-        """Return ``cx_right - cx_left`` in pixels (Middlebury's doffs, -principal_offset)."""
-        return self.cx_right - self.cx_left
-
-    @property
-    def focal_baseline(self) -> float:
-        """Return f*B in pixel-metres."""
-        return self.fx * self.baseline
-
-    def intrinsics(self, side: str = 'left') -> np.ndarray:
-        """
-        Return the 3x3 camera matrix K of one camera.
-
-        :param side: 'left' or 'right'.
-        :raises ValueError: for another side.
-        """
-        cx = self._cx(side)
-        return np.array([[self.fx, 0.0, cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    def projection(self, side: str = 'left') -> np.ndarray:
-        """
-        Return the 3x4 projection matrix P as in sensor_msgs/CameraInfo.
-
-        The right camera has ``P[0, 3] = -fx * baseline``.
-
-        :param side: 'left' or 'right'.
-        :raises ValueError: for another side.
-        """
-        p = np.zeros((3, 4))
-        p[:, :3] = self.intrinsics(side)
-        if side == 'right':
-            p[0, 3] = -self.focal_baseline
-        return p
-
-    def depth_from_disparity(self, disparity: np.ndarray) -> np.ndarray:
-        """
-        Return depth in metres, ``fx * B / (d + doffs)``; NaN where undefined.
-
-        Unlike the node's depth output there is no 'out of range' here (ground
-        truth): REP 117's +/-Inf become NaN.
-
-        :param disparity: (H, W) disparity in px; non-finite marks invalid pixels.
-        """
-        depth = depth_from_disparity(disparity, self.fx, self.baseline,
-                                     principal_offset=self.principal_offset)
-        depth[~np.isfinite(depth)] = np.nan
-        return depth
-
-    def scaled(self, factor: float) -> StereoCalibration:
-        """
-        Return the calibration of the images resized by ``factor``.
-
-        :param factor: resize factor (> 0), e.g. 0.5 for half size.
-        :raises ValueError: for a non-positive factor.
-        """
-        if factor <= 0:
-            msg = f'factor must be > 0, got {factor}'
-            raise ValueError(msg)
-        # Pixel centres at integer coordinates: x' = (x + 0.5) * factor - 0.5.
-        cx_l, cx_r, cy = ((c + 0.5) * factor - 0.5
-                          for c in (self.cx_left, self.cx_right, self.cy))
-        return StereoCalibration(
-            self.fx * factor, self.fy * factor, cx_l, cx_r, cy, self.baseline,
-            max(1, round(self.width * factor)), max(1, round(self.height * factor)))
-
-    def _cx(self, side: str) -> float:
-        if side == 'left':
-            return self.cx_left
-        if side == 'right':
-            return self.cx_right
-        msg = f"side must be 'left' or 'right', got {side!r}"
-        raise ValueError(msg)
 
 
 def projection(info: Any) -> np.ndarray:
@@ -244,7 +123,5 @@ def stereo_calibration(left_info: Any, right_info: Any,
             msg = (f'{name} camera_info describes {size[1]}x{size[0]} images{window} but '
                    f'the images are {image_size[1]}x{image_size[0]}')
             raise InputError(Reason.INFO_SIZE_MISMATCH, msg)
-    return StereoCalibration(fx=fx, fy=float(p_l[1, 1]), cx_left=float(p_l[0, 2]),
-                             cx_right=float(p_r[0, 2]), cy=float(p_l[1, 2]),
-                             baseline=baseline, width=int(image_size[1]),
-                             height=int(image_size[0]))
+    return StereoCalibration.from_projections(p_l, p_r, width=int(image_size[1]),
+                                              height=int(image_size[0]))

@@ -17,12 +17,13 @@ from typing import Any, Dict, FrozenSet, Iterable, Optional, Tuple
 
 import numpy as np
 
-from .camera import stereo_calibration, StereoCalibration
-from .depth import depth_from_disparity, gate_by_uncertainty, pack_rgb, points_from_depth
+from .camera import stereo_calibration
+from .depth import gate_by_uncertainty, pack_rgb
 from .errors import InputError, Issue, Reason
 from .image_codec import decode_image
 from .network_input import network_pair, NetworkPair
 from .settings import GateMode, ProcessingSettings
+from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration
 from ..inference.gating import error_rate_threshold
 
 

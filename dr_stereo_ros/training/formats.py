@@ -15,7 +15,7 @@ from typing import Dict, Tuple, Union
 import cv2
 import numpy as np
 
-from ..processing.camera import StereoCalibration
+from ..geometry import StereoCalibration
 
 PathLike = Union[str, Path]
 
@@ -157,10 +157,17 @@ class MiddleburyCalibration:
     extras: Dict[str, float] = field(default_factory=dict)
 
     def stereo_calibration(self) -> StereoCalibration:
-        """Return the calibration as :class:`StereoCalibration` (baseline in metres)."""
+        """
+        Return the calibration as :class:`StereoCalibration` (baseline in metres).
+
+        ``doffs`` is kept: the right principal point is ``cam0 cx + doffs``, so depth
+        is ``fx * B / (d + doffs)`` as Middlebury defines it, also where ``cam1``'s cx
+        and ``doffs`` disagree (``doffs`` is the value depth is defined with).
+        """
+        cx_left = float(self.cam0[0, 2])
         return StereoCalibration(
             fx=float(self.cam0[0, 0]), fy=float(self.cam0[1, 1]),
-            cx_left=float(self.cam0[0, 2]), cx_right=float(self.cam1[0, 2]),
+            cx_left=cx_left, cx_right=cx_left + float(self.doffs),
             cy=float(self.cam0[1, 2]), baseline=self.baseline / 1000.0,
             width=self.width, height=self.height)
 
