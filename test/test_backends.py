@@ -5,8 +5,8 @@ Exports are slow (seconds), so each module-scoped fixture exports once; the
 Motorcycle pair runs at half size (network input 256x384) to keep this fast.
 """
 
+from dr_stereo_ros.data.motorcycle import load_motorcycle
 from dr_stereo_ros.evaluation.metrics import bad_pixel_rate
-from dr_stereo_ros.evaluation.motorcycle import load_motorcycle
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
 from dr_stereo_ros.inference.backends import Backend, backend_precision
 from dr_stereo_ros.model import DRStereoConfig

@@ -8,8 +8,8 @@ through the same evaluation code as the CLI (every valid-GT pixel counts; a hole
 an error), in fp32 (the reference path) and in bf16 (the default on AMX CPUs).
 """
 
+from dr_stereo_ros.data.motorcycle import load_motorcycle
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs
-from dr_stereo_ros.evaluation.motorcycle import load_motorcycle
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import architecture_of

@@ -2,16 +2,16 @@
 
 import json
 
+from dr_stereo_ros.data.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
+from dr_stereo_ros.data.synthetic import SyntheticConfig
 from dr_stereo_ros.evaluation import calibrate
 from dr_stereo_ros.evaluation.calibration_data import (CALIBRATION_SEEDS, HELD_OUT_SEEDS,
                                                        SyntheticDomain)
 from dr_stereo_ros.evaluation.calibration_fit import fit_curve, fit_knots, isotonic, PixelSample
-from dr_stereo_ros.evaluation.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
 from dr_stereo_ros.inference import StereoEstimator, UncertaintyCalibration
 from dr_stereo_ros.inference.calibration import METADATA_KEY
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import read_checkpoint, save_checkpoint
-from dr_stereo_ros.training.synthetic import SyntheticConfig
 import numpy as np
 import pytest
 import torch

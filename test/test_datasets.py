@@ -3,7 +3,7 @@
 from pathlib import Path
 
 import cv2
-from dr_stereo_ros.training import datasets, formats
+from dr_stereo_ros.data import datasets, formats
 import numpy as np
 import pytest
 import torch

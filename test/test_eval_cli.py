@@ -5,12 +5,12 @@ import json
 from typing import Dict
 
 import cv2
+from dr_stereo_ros.data.sources import synthetic_pairs
+from dr_stereo_ros.data.synthetic import SyntheticConfig
 from dr_stereo_ros.evaluation import cli, metrics
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs, METRIC_KEYS
 from dr_stereo_ros.evaluation.sgbm import SGBMBaseline, SGBMConfig
-from dr_stereo_ros.evaluation.sources import synthetic_pairs
 from dr_stereo_ros.inference import estimator as estimator_module
-from dr_stereo_ros.training.synthetic import SyntheticConfig
 import numpy as np
 import pytest
 import torch

@@ -1,7 +1,7 @@
 """Tests of the dataset file formats on tiny files written into tmp_path."""
 
 import cv2
-from dr_stereo_ros.training import formats
+from dr_stereo_ros.data import formats
 import numpy as np
 import pytest
 

@@ -1,6 +1,6 @@
 """Tests of the held-out Motorcycle pair loader (evaluation only)."""
 
-from dr_stereo_ros.evaluation.motorcycle import load_motorcycle, MOTORCYCLE_CALIBRATION
+from dr_stereo_ros.data.motorcycle import load_motorcycle, MOTORCYCLE_CALIBRATION
 import numpy as np
 import pytest
 

@@ -10,7 +10,7 @@ The committed sample bags, their regeneration, and the rosbag reference tests.
 import hashlib
 from pathlib import Path
 
-from dr_stereo_ros.evaluation.motorcycle import load_motorcycle, MOTORCYCLE_CALIBRATION
+from dr_stereo_ros.data.motorcycle import load_motorcycle, MOTORCYCLE_CALIBRATION
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
 from dr_stereo_ros.processing.image_codec import decode_image

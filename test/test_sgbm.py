@@ -1,7 +1,7 @@
 """Tests of the SGBM baseline."""
 
+from dr_stereo_ros.data.motorcycle import load_motorcycle
 from dr_stereo_ros.evaluation import metrics
-from dr_stereo_ros.evaluation.motorcycle import load_motorcycle
 from dr_stereo_ros.evaluation.sgbm import (disparities_for, median_runtime_ms,
                                            round_up_disparities, sgbm_disparity, SGBMBaseline,
                                            SGBMConfig)

@@ -1,7 +1,7 @@
 """Tests of the evaluation pair sources."""
 
-from dr_stereo_ros.evaluation import sources
-from dr_stereo_ros.training.synthetic import SyntheticConfig, SyntheticStereo
+from dr_stereo_ros.data import sources
+from dr_stereo_ros.data.synthetic import SyntheticConfig, SyntheticStereo
 import numpy as np
 import pytest
 

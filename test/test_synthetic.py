@@ -1,8 +1,8 @@
 """Tests of the procedural stereo generator (small images, exact ground truth)."""
 
 import cv2
-from dr_stereo_ros.training import synthetic
-from dr_stereo_ros.training.synthetic import render_pair, SyntheticConfig, SyntheticStereo
+from dr_stereo_ros.data import synthetic
+from dr_stereo_ros.data.synthetic import render_pair, SyntheticConfig, SyntheticStereo
 import numpy as np
 import pytest
 import torch

@@ -1,19 +1,16 @@
 """
-Evaluation: metrics, the SGBM baseline, the held-out Motorcycle pair, ``dr-stereo-eval``.
+Evaluation: metrics, the SGBM baseline, calibration of the uncertainty, ``dr-stereo-eval``.
 
-The CLI (``cli``) and the pair sources (``sources``, which read training datasets)
-are not imported here, so that the training package can import the pair types.
+The pairs it scores (the held-out Motorcycle pair, datasets, the synthetic validation
+set) come from :mod:`dr_stereo_ros.data`.
 """
 
 from .evaluate import evaluate_pairs
 from .metrics import (bad_pixel_rate, d1_error, density, disparity_metrics, endpoint_error,
                       uncertainty_metrics)
-from .motorcycle import load_motorcycle, MOTORCYCLE_CALIBRATION
-from .pairs import StereoCalibration, StereoPairWithGT
 from .sgbm import SGBMBaseline, SGBMConfig
 
 __all__ = [
     'bad_pixel_rate', 'd1_error', 'density', 'disparity_metrics', 'endpoint_error',
-    'evaluate_pairs', 'load_motorcycle', 'MOTORCYCLE_CALIBRATION', 'SGBMBaseline',
-    'SGBMConfig', 'StereoCalibration', 'StereoPairWithGT', 'uncertainty_metrics',
+    'evaluate_pairs', 'SGBMBaseline', 'SGBMConfig', 'uncertainty_metrics',
 ]

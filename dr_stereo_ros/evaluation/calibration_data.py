@@ -22,9 +22,9 @@ import dataclasses
 import enum
 from typing import Dict, Iterator
 
-from .pairs import StereoPairWithGT
-from .sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
-from ..training.synthetic import SyntheticConfig
+from ..data.pair import StereoPair
+from ..data.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
+from ..data.synthetic import SyntheticConfig
 
 
 class SyntheticDomain(str, enum.Enum):
@@ -70,7 +70,7 @@ def domain_config(domain: SyntheticDomain,
 
 
 def domain_pairs(domain: SyntheticDomain, count: int, *, held_out: bool,
-                 base: SyntheticConfig = SyntheticConfig()) -> Iterator[StereoPairWithGT]:
+                 base: SyntheticConfig = SyntheticConfig()) -> Iterator[StereoPair]:
     """
     Yield ``count`` pairs of ``domain``: its calibration pairs or its held-out ones.
 

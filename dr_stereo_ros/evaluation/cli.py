@@ -22,13 +22,13 @@ from .calibration_data import domain_pairs, SyntheticDomain
 from .evaluate import evaluate_pairs
 from .plots import reliability_diagram, risk_coverage_plot
 from .sgbm import SGBMConfig
-from .sources import (DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED,
-                      SYNTHETIC_VALIDATION_SIZE)
+from ..data.sources import (DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED,
+                            SYNTHETIC_VALIDATION_SIZE)
+from ..data.synthetic import SyntheticConfig
 from ..help_text import doc_description
 from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
 from ..inference.devices import PRECISIONS
 from ..model.config import PRESETS
-from ..training.synthetic import SyntheticConfig
 from ..visualization import write_png
 
 _TABLE_COLUMNS = (

@@ -19,16 +19,16 @@ import numpy as np
 from .metrics import (_errors_and_uncertainty, disparity_metrics, expected_calibration_error,
                       GATE_TARGETS, gating_table, reliability_bins, risk_coverage,
                       uncertainty_metrics, valid_ground_truth)
-from .pairs import StereoPairWithGT
 from .sgbm import disparities_for, round_up_disparities, SGBMBaseline, SGBMConfig
 from .. import visualization as vis
+from ..data.pair import StereoPair
 
 DISPARITY_KEYS = ('epe', 'bad1', 'bad2', 'bad3', 'd1', 'density')
 UNCERTAINTY_KEYS = ('auc', 'oracle_auc', 'random_auc', 'pue')
 METRIC_KEYS = DISPARITY_KEYS + UNCERTAINTY_KEYS + ('runtime_ms',)
 
 
-def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
+def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPair], *,
                    sgbm: Union[str, SGBMConfig, None] = 'auto', auc_threshold: float = 2.0,
                    sparsification_steps: int = 20, warmup: bool = True,
                    save_dir: Optional[Union[str, Path]] = None,
@@ -61,7 +61,8 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
     :param warmup: run the estimator once on the first pair before timing.
     :param save_dir: when set, write colourised PNGs of every pair there.
     :param max_error: error (px) shown with the last colour in error maps.
-    :raises ValueError: when ``pairs`` is empty or ``sgbm`` is not understood.
+    :raises ValueError: when ``pairs`` is empty, a pair has no ground truth or ``sgbm``
+        is not understood.
     """
     if not (sgbm is None or sgbm == 'auto' or isinstance(sgbm, SGBMConfig)):
         msg = f"sgbm must be 'auto', an SGBMConfig or None, got {sgbm!r}"
@@ -71,6 +72,7 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPairWithGT], *,
     pooled = _PooledPixels(auc_threshold)
     sgbm_names = set()
     for index, pair in enumerate(pairs):
+        pair.require_ground_truth()
         if index == 0 and warmup:
             estimator.estimate(pair.left, pair.right)
         entry: Dict[str, Any] = {'name': pair.name, 'height': pair.size[0],
@@ -139,7 +141,7 @@ class _PooledPixels:
         self.gate = {t: [0, 0, 0] for t in GATE_TARGETS}  # kept, kept bad, counted
 
     def add(self, disparity: np.ndarray, uncertainty: np.ndarray,
-            pair: StereoPairWithGT) -> None:
+            pair: StereoPair) -> None:
         # Here, not at the top: importing the inference package loads torch, which
         # dr-stereo-eval --help should not wait for.
         from ..inference.gating import error_rate_gate
@@ -179,7 +181,7 @@ class _PooledPixels:
         }
 
 
-def _sgbm_config(sgbm: Union[str, SGBMConfig], pair: StereoPairWithGT) -> SGBMConfig:
+def _sgbm_config(sgbm: Union[str, SGBMConfig], pair: StereoPair) -> SGBMConfig:
     if isinstance(sgbm, SGBMConfig):
         return sgbm
     ndisp = pair.metadata.get('ndisp') if pair.metadata else None
@@ -208,7 +210,7 @@ def _mean_gating(tables: List[List[Dict[str, Any]]]) -> List[Dict[str, Optional[
     return rows
 
 
-def save_previews(directory: Path, pair: StereoPairWithGT, disparity: np.ndarray,
+def save_previews(directory: Path, pair: StereoPair, disparity: np.ndarray,
                   uncertainty: np.ndarray, sgbm_disparity: Optional[np.ndarray] = None,
                   max_error: float = 8.0) -> Dict[str, str]:
     """

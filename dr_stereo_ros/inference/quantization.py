@@ -1,7 +1,7 @@
 """
 int8 post-training quantization of an ONNX export for OpenVINO's CPU plugin (NNCF).
 
-Calibration uses procedural pairs only (:mod:`dr_stereo_ros.training.synthetic`,
+Calibration uses procedural pairs only (:mod:`dr_stereo_ros.data.synthetic`,
 seed :data:`CALIBRATION_SEED`, disjoint from the training seeds 0..7 and the
 validation seed 12345), rendered at the export's size: never a real pair. The
 quantized model is an OpenVINO IR saved next to the export, its name keyed by the
@@ -36,7 +36,7 @@ FP32_PATTERNS: tuple = ()
 def calibration_inputs(height: int, width: int, count: int = CALIBRATION_PAIRS,
                        seed: int = CALIBRATION_SEED) -> List[Dict[str, np.ndarray]]:
     """Return ``count`` synthetic pairs as the network's inputs (1x3xHxW float32)."""
-    from ..training.synthetic import SyntheticConfig, SyntheticStereo
+    from ..data.synthetic import SyntheticConfig, SyntheticStereo
 
     max_disparity = min(160.0, 4.0 * width)
     config = SyntheticConfig(height=height, width=width, max_disparity=max_disparity,

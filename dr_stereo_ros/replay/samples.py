@@ -24,12 +24,12 @@ from .bag import BagWriter, jazzy_typestore
 from .errors import ReplayError
 from .offline import replay_bag
 from .references import read_output_images, save_reference
-from ..evaluation.motorcycle import load_motorcycle
+from ..data.motorcycle import load_motorcycle
+from ..data.synthetic import render_pair, SyntheticConfig
 from ..inference.export import file_sha256
 from ..processing import (create_estimator, encode_compressed, HeaderData, load_parameters_file,
                           MessageClasses, settings_from_parameters, StereoCalibration)
 from ..processing.messages import header_message, image_message
-from ..training.synthetic import render_pair, SyntheticConfig
 
 #: First stamp of every sample bag: 2025-01-01T00:00:00Z.
 START_NS = 1_735_689_600 * 1_000_000_000
@@ -167,7 +167,7 @@ def write_motorcycle_bag(path: Path) -> Path:
 
 
 def synthetic_samples() -> List[Any]:
-    """Return the :class:`~dr_stereo_ros.training.synthetic.SyntheticSample` of each frame."""
+    """Return the :class:`~dr_stereo_ros.data.synthetic.SyntheticSample` of each frame."""
     rng = np.random.default_rng(SYNTHETIC_SEED)
     return [render_pair(rng, SYNTHETIC_CONFIG) for _ in range(SYNTHETIC.frames)]
 

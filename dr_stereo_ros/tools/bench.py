@@ -37,7 +37,7 @@ from .bench_report import format_markdown, format_node, format_table
 from .bench_variants import (BACKEND_VARIANTS, checkpoint_preset, COMPILE_VARIANTS,
                              DEFAULT_VARIANTS, ModelSource, PAPER_VARIANTS, parse_variant,
                              parse_variants)
-from ..evaluation.motorcycle import load_motorcycle
+from ..data.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
 from ..inference import allocator

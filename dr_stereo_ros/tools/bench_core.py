@@ -24,8 +24,8 @@ from torch.utils.flop_counter import FlopCounterMode
 from .bench_data import bench_image, BenchImage
 from .bench_stats import gemm_gflops, GemmRate, latency_stats
 from .bench_variants import build_estimator, ModelSource, uncompiled, Variant
+from ..data.motorcycle import load_motorcycle
 from ..evaluation.metrics import disparity_metrics
-from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import SGBMBaseline, SGBMConfig
 from ..inference import allocator, StereoEstimator
 from ..inference.graph_fusion import eager_subnetworks

@@ -17,8 +17,9 @@ from typing import Optional, Tuple
 import cv2
 import numpy as np
 
-from ..evaluation.motorcycle import load_motorcycle
-from ..evaluation.pairs import StereoCalibration, StereoPairWithGT
+from ..data.motorcycle import load_motorcycle
+from ..data.pair import StereoPair
+from ..geometry import StereoCalibration
 
 FULL = 'motorcycle'
 
@@ -77,7 +78,7 @@ def parse_size(spec: str) -> Optional[Tuple[int, int]]:
     return height, width
 
 
-def bench_image(spec: str, pair: Optional[StereoPairWithGT] = None) -> BenchImage:
+def bench_image(spec: str, pair: Optional[StereoPair] = None) -> BenchImage:
     """
     Return the Motorcycle pair at the size ``spec`` names.
 

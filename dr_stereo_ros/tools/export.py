@@ -31,8 +31,8 @@ import numpy as np
 import torch
 
 from .bench_data import parse_size
+from ..data.motorcycle import load_motorcycle
 from ..evaluation.metrics import bad_pixel_rate
-from ..evaluation.motorcycle import load_motorcycle
 from ..help_text import doc_description, plain_text
 from ..inference import BUNDLED_WEIGHTS, StereoEstimator
 from ..inference.backends import onnxruntime_runner

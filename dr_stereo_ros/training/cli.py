@@ -123,13 +123,13 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
 
 
 def _synthetic_data(config: TrainConfig):
-    from .synthetic import SyntheticConfig, SyntheticStereo
+    from ..data.synthetic import SyntheticConfig, SyntheticStereo
     height, width = config.crop
     synth = SyntheticConfig(height=height, width=width)
     train = SyntheticStereo(synth, length=config.steps * config.batch_size + 1000,
                             seed=config.seed)
     val = SyntheticStereo(synth, length=1000, seed=12345)
-    meta = {'training_data': 'dr_stereo_ros.training.synthetic procedural scenes '
+    meta = {'training_data': 'dr_stereo_ros.data.synthetic procedural scenes '
                              f'({height}x{width}, seed {config.seed}); no real data',
             'synthetic_config': repr(synth)}
     return train, val, meta
@@ -216,7 +216,7 @@ def _recompute_batch_norm(run_dir: Path, model: torch.nn.Module, metadata: dict,
 def _motorcycle_record(weights: Path) -> dict:
     """Return the held-out Motorcycle metrics of ``weights`` and of SGBM, same run."""
     from ..evaluation.evaluate import evaluate_pairs
-    from ..evaluation.motorcycle import load_motorcycle
+    from ..data.motorcycle import load_motorcycle
     from ..inference import StereoEstimator
 
     estimator = StereoEstimator(weights, device='cpu', precision='fp32')  # reference path

@@ -2,13 +2,13 @@
 Readers for stereo datasets on disk: SceneFlow, KITTI 2012/2015, Middlebury 2014, ETH3D.
 
 Every reader finds its files under a root directory and yields the same items as
-:class:`~dr_stereo_ros.training.synthetic.SyntheticStereo`: ``left``/``right`` float32
+:class:`~dr_stereo_ros.data.synthetic.SyntheticStereo`: ``left``/``right`` float32
 (3, H, W) in [0, 255], ``disparity`` float32 (1, H, W) in left-view pixels (0 where
 unknown) and ``valid`` bool (1, H, W). :meth:`StereoDataset.read` returns the same
-pair as a numpy :class:`~dr_stereo_ros.evaluation.pairs.StereoPairWithGT` (unknown
+pair as a numpy :class:`~dr_stereo_ros.data.pair.StereoPair` (unknown
 disparity NaN) for evaluation.
 
-File formats are read by :mod:`dr_stereo_ros.training.formats`; random training
+File formats are read by :mod:`dr_stereo_ros.data.formats`; random training
 crops are in :mod:`dr_stereo_ros.training.augment`.
 """
 
@@ -25,7 +25,7 @@ from torch.utils.data import Dataset
 
 from .formats import (PathLike, read_image, read_kitti_disparity, read_middlebury_calibration,
                       read_pfm)
-from ..evaluation.pairs import StereoPairWithGT
+from .pair import StereoPair
 
 
 # ------------------------------------------------------------------------ datasets
@@ -69,7 +69,7 @@ class StereoDataset(Dataset):
         """Return the number of pairs."""
         return len(self.files)
 
-    def read(self, index: int) -> StereoPairWithGT:
+    def read(self, index: int) -> StereoPair:
         """
         Read pair ``index`` as numpy arrays (unknown disparity NaN).
 
@@ -88,8 +88,7 @@ class StereoDataset(Dataset):
             msg = (f'{entry.name}: left {left.shape}, right {right.shape} and disparity '
                    f'{disparity.shape} sizes differ')
             raise ValueError(msg)
-        return StereoPairWithGT(entry.name, left, right, disparity, valid, calibration,
-                                metadata)
+        return StereoPair(entry.name, left, right, disparity, valid, calibration, metadata)
 
     def __getitem__(self, index: int) -> Dict[str, torch.Tensor]:
         """Read pair ``index`` as a dict of tensors (see the module docstring)."""
@@ -103,7 +102,7 @@ class StereoDataset(Dataset):
         return np.where(valid, disparity, np.nan).astype(np.float32), valid
 
 
-def pair_to_tensors(pair: StereoPairWithGT) -> Dict[str, torch.Tensor]:
+def pair_to_tensors(pair: StereoPair) -> Dict[str, torch.Tensor]:
     """
     Convert a numpy pair to the training dict (unknown disparity set to 0).
 

@@ -7,10 +7,10 @@ from typing import Iterator, Optional, Tuple, Union
 
 import numpy as np
 
+from .datasets import open_dataset
 from .motorcycle import load_motorcycle
-from .pairs import StereoPairWithGT
-from ..training.datasets import open_dataset
-from ..training.synthetic import SyntheticConfig, SyntheticStereo
+from .pair import StereoPair
+from .synthetic import SyntheticConfig, SyntheticStereo
 
 # Validation seed of the synthetic set; training uses other seeds (default 0).
 SYNTHETIC_VALIDATION_SEED = 12345
@@ -20,7 +20,7 @@ DATASET_NAMES = ('sceneflow', 'kitti2015', 'kitti2012', 'middlebury', 'eth3d', '
 
 def synthetic_pairs(count: int = SYNTHETIC_VALIDATION_SIZE, *,
                     config: SyntheticConfig = SyntheticConfig(),
-                    seed: int = SYNTHETIC_VALIDATION_SEED) -> Iterator[StereoPairWithGT]:
+                    seed: int = SYNTHETIC_VALIDATION_SEED) -> Iterator[StereoPair]:
     """
     Yield ``count`` generated pairs (augmented views) as a fixed validation set.
 
@@ -31,19 +31,18 @@ def synthetic_pairs(count: int = SYNTHETIC_VALIDATION_SIZE, *,
     dataset = SyntheticStereo(config, length=max(1, count), seed=seed)
     for index in range(count):
         s = dataset.sample(index)
-        yield StereoPairWithGT(f'synthetic_{index:04d}', s.left, s.right, s.disparity,
-                               np.isfinite(s.disparity),
-                               metadata={'dataset': 'synthetic', 'seed': seed,
-                                         'index': index,
-                                         'occluded_fraction': float(s.occluded.mean())})
+        yield StereoPair(f'synthetic_{index:04d}', s.left, s.right, s.disparity,
+                         np.isfinite(s.disparity),
+                         metadata={'dataset': 'synthetic', 'seed': seed, 'index': index,
+                                   'occluded_fraction': float(s.occluded.mean())})
 
 
 def dataset_pairs(name: str, root: Union[str, Path], limit: Optional[int] = None,
-                  **kwargs) -> Tuple[Iterator[StereoPairWithGT], int]:
+                  **kwargs) -> Tuple[Iterator[StereoPair], int]:
     """
     Return an iterator over a dataset's pairs and how many it will yield.
 
-    :param name: a reader name of :func:`~dr_stereo_ros.training.datasets.open_dataset`.
+    :param name: a reader name of :func:`~dr_stereo_ros.data.datasets.open_dataset`.
     :param root: the dataset directory.
     :param limit: at most this many pairs (first ones, in sorted order).
     :param kwargs: reader options.
@@ -57,7 +56,7 @@ def dataset_pairs(name: str, root: Union[str, Path], limit: Optional[int] = None
 def open_pairs(*, pair: Optional[str] = None, dataset: Optional[str] = None,
                root: Optional[Union[str, Path]] = None, limit: Optional[int] = None,
                synthetic_config: SyntheticConfig = SyntheticConfig(),
-               **kwargs) -> Tuple[Iterator[StereoPairWithGT], int]:
+               **kwargs) -> Tuple[Iterator[StereoPair], int]:
     """
     Return the pairs named by the CLI options and their count.
 

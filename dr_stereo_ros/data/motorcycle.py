@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .pairs import StereoCalibration, StereoPairWithGT
+from .pair import StereoPair
+from ..geometry import StereoCalibration
 
 # Calibration of the quarter-resolution pair (skimage docstring; Middlebury calib / 4).
 MOTORCYCLE_CALIBRATION = StereoCalibration(
@@ -19,7 +20,7 @@ MOTORCYCLE_CALIBRATION = StereoCalibration(
 MOTORCYCLE_SIZE = (500, 741)
 
 
-def load_motorcycle() -> StereoPairWithGT:
+def load_motorcycle() -> StereoPair:
     """
     Load Middlebury 2014 Motorcycle (quarter size) with its GT and calibration.
 
@@ -39,7 +40,7 @@ def load_motorcycle() -> StereoPairWithGT:
         disparity = disparity[..., 0]
     valid = np.isfinite(disparity) & (disparity > 0)
     disparity = np.where(valid, disparity, np.nan).astype(np.float32)
-    return StereoPairWithGT(
+    return StereoPair(
         'motorcycle', np.ascontiguousarray(left, np.uint8),
         np.ascontiguousarray(right, np.uint8), disparity, valid,
         calibration=MOTORCYCLE_CALIBRATION,
