@@ -1,8 +1,11 @@
 """Tests of the procedural stereo generator (small images, exact ground truth)."""
 
 import cv2
-from dr_stereo_ros.data import synthetic
-from dr_stereo_ros.data.synthetic import render_pair, SyntheticConfig, SyntheticStereo
+from dr_stereo_ros.data.synthetic import (PHOTO_TEXTURES, render_pair, SyntheticConfig,
+                                          SyntheticStereo)
+from dr_stereo_ros.data.synthetic.render import occlusion, render_view
+from dr_stereo_ros.data.synthetic.scene import Layer, Plane, Shape
+from dr_stereo_ros.data.synthetic.texture import Texture
 import numpy as np
 import pytest
 import torch
@@ -92,22 +95,20 @@ def test_disparity_never_exceeds_the_configured_maximum():
 def test_square_in_front_of_a_plane_occludes_exactly_its_left_band():
     h, w = 40, 60
     # Background at d = 2, a 10x10 px square (left x = 30..39, y = 15..24) at d = 10.
-    flat = synthetic._Texture(np.full((4, 4, 3), 128, np.uint8), np.eye(3),
-                              cv2.BORDER_REPLICATE, np.ones(3, np.float32),
-                              np.full(3, 100.0, np.float32))
+    flat = Texture(np.full((4, 4, 3), 128, np.uint8), np.eye(3), cv2.BORDER_REPLICATE,
+                   np.ones(3, np.float32), np.full(3, 100.0, np.float32))
     square = np.array([[30.0, 15.0], [39.0, 15.0], [39.0, 24.0], [30.0, 24.0]])
     layers = [
-        synthetic._Layer(synthetic._Plane(2.0, 0.0, 0.0), flat, None),
-        synthetic._Layer(synthetic._Plane(10.0, 0.0, 0.0), flat,
-                         (synthetic._Shape(square, 1, convex=True),)),
+        Layer(Plane(2.0, 0.0, 0.0), flat, None),
+        Layer(Plane(10.0, 0.0, 0.0), flat, (Shape(square, 1, convex=True),)),
     ]
-    _, disp_l, ids_l = synthetic._render_view(layers, h, w, right_view=False)
-    _, disp_r, ids_r = synthetic._render_view(layers, h, w, right_view=True)
+    _, disp_l, ids_l = render_view(layers, h, w, right_view=False)
+    _, disp_r, ids_r = render_view(layers, h, w, right_view=True)
     assert np.all(disp_l[15:25, 30:40] == 10.0) and disp_l[14, 30] == 2.0
     assert disp_l[15, 29] == 2.0 and disp_l[15, 40] == 2.0
     # In the right view the square moved 10 px to the left.
     assert np.all(disp_r[15:25, 20:30] == 10.0) and np.all(disp_r[15:25, 30:40] == 2.0)
-    occluded = synthetic._occlusion(disp_l, ids_l, disp_r, ids_r)
+    occluded = occlusion(disp_l, ids_l, disp_r, ids_r)
     expected = np.zeros((h, w), bool)
     expected[:, :2] = True  # background leaves the right image (x - 2 < 0)
     expected[15:25, 22:30] = True  # background hidden by the square in the right view
@@ -150,4 +151,4 @@ def test_invalid_configs_are_rejected(kwargs):
 
 def test_photo_textures_never_include_the_held_out_pair():
     assert all('stereo' not in name and 'motorcycle' not in name
-               for name in synthetic.PHOTO_TEXTURES)
+               for name in PHOTO_TEXTURES)

@@ -1,0 +1,70 @@
+"""The generator as a map-style torch dataset, deterministic per (seed, index)."""
+
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from .config import SyntheticConfig
+from .render import render_pair, SyntheticSample
+
+
+class SyntheticStereo(Dataset):
+    """
+    Map-style dataset of procedural stereo pairs, deterministic per (seed, index).
+
+    Items are dicts of torch tensors: ``left``/``right`` float32 (3, H, W) in
+    [0, 255] (augmented), ``disparity`` float32 (1, H, W) left-view pixels,
+    ``valid`` bool (1, H, W) (ground truth defined: every pixel, occluded ones
+    included) and ``occluded`` bool (1, H, W).
+
+    :param config: generator settings.
+    :param length: number of items.
+    :param seed: dataset seed; use different seeds for training and validation.
+    """
+
+    def __init__(self, config: SyntheticConfig = SyntheticConfig(), *,
+                 length: int = 100_000, seed: int = 0) -> None:
+        """Store the settings; textures load lazily on the first item."""
+        if length < 1:
+            msg = f'length must be >= 1, got {length}'
+            raise ValueError(msg)
+        if seed < 0:
+            msg = f'seed must be >= 0, got {seed}'
+            raise ValueError(msg)
+        self.config = config
+        self.length = int(length)
+        self.seed = int(seed)
+
+    def __len__(self) -> int:
+        """Return the number of items."""
+        return self.length
+
+    def sample(self, index: int) -> SyntheticSample:
+        """
+        Render item ``index`` as numpy arrays.
+
+        :param index: item index in ``[0, len)``.
+        :raises IndexError: when the index is out of range.
+        """
+        index = int(index)
+        if not 0 <= index < self.length:
+            msg = f'index {index} out of range for a dataset of length {self.length}'
+            raise IndexError(msg)
+        rng = np.random.default_rng([self.seed, index])
+        return render_pair(rng, self.config)
+
+    def __getitem__(self, index: int) -> Dict[str, torch.Tensor]:
+        """Render item ``index`` as a dict of tensors (see the class docstring)."""
+        s = self.sample(index)
+        disparity = torch.from_numpy(s.disparity)[None]
+        return {
+            'left': torch.from_numpy(s.left.transpose(2, 0, 1).astype(np.float32)),
+            'right': torch.from_numpy(s.right.transpose(2, 0, 1).astype(np.float32)),
+            'disparity': disparity,
+            'valid': torch.isfinite(disparity),
+            'occluded': torch.from_numpy(s.occluded)[None],
+        }
