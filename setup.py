@@ -34,7 +34,7 @@ setup(
     entry_points={
         'console_scripts': [
             'dr_stereo_node = dr_stereo_ros.ros.node:main',
-            'dr-stereo-train = dr_stereo_ros.training.cli:main',
+            'dr-stereo-train = dr_stereo_ros.train_cli:main',
             'dr-stereo-eval = dr_stereo_ros.evaluation.cli:main',
             'dr-stereo-calibrate = dr_stereo_ros.evaluation.calibrate:main',
             'dr-stereo-replay = dr_stereo_ros.replay.cli:main',

@@ -1,8 +1,8 @@
 """``dr-stereo-train --export``: the shipped-weights file and its recorded numbers."""
 
+from dr_stereo_ros import train_cli as cli
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import read_checkpoint, save_checkpoint
-from dr_stereo_ros.training import cli
 import pytest
 import torch
 

@@ -6,6 +6,10 @@ Examples::
     dr-stereo-train --run-dir runs/lite --preset lite --steps 20000
     dr-stereo-train --run-dir runs/lite --minutes 90          # resume, stop after 90 min
     dr-stereo-train --run-dir runs/lite --export dr_stereo_ros/weights/dr_stereo_lite.pt
+
+The command sits above the training and evaluation packages (neither imports the
+other): it trains with :mod:`dr_stereo_ros.training` and records the exported
+weights' held-out Motorcycle numbers with :mod:`dr_stereo_ros.evaluation`.
 """
 
 from __future__ import annotations
@@ -18,10 +22,11 @@ from typing import List, Optional
 
 import torch
 
-from .trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
-from ..help_text import doc_description
-from ..model.checkpoint import load_checkpoint, save_checkpoint
-from ..model.config import PRESETS
+from .evaluation.record import motorcycle_record
+from .help_text import doc_description
+from .model.checkpoint import load_checkpoint, save_checkpoint
+from .model.config import PRESETS
+from .training.trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -123,7 +128,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
 
 
 def _synthetic_data(config: TrainConfig):
-    from ..data.synthetic import SyntheticConfig, SyntheticStereo
+    from .data.synthetic import SyntheticConfig, SyntheticStereo
     height, width = config.crop
     synth = SyntheticConfig(height=height, width=width)
     train = SyntheticStereo(synth, length=config.steps * config.batch_size + 1000,
@@ -175,7 +180,7 @@ def _export(run_dir: Path, target: Path, last: bool = False,
     staged = save_checkpoint(target.with_name(target.name + '.staged'), model,
                              metadata=metadata, half_precision=True)
     try:
-        metadata['motorcycle'] = _motorcycle_record(staged)
+        metadata['motorcycle'] = motorcycle_record(staged)
     finally:
         staged.unlink()
     save_checkpoint(target, model, metadata=metadata, half_precision=True)
@@ -211,24 +216,6 @@ def _recompute_batch_norm(run_dir: Path, model: torch.nn.Module, metadata: dict,
     used = trainer.recompute_batch_norm()
     model.load_state_dict(trainer.model.state_dict())
     return used
-
-
-def _motorcycle_record(weights: Path) -> dict:
-    """Return the held-out Motorcycle metrics of ``weights`` and of SGBM, same run."""
-    from ..evaluation.evaluate import evaluate_pairs
-    from ..data.motorcycle import load_motorcycle
-    from ..inference import StereoEstimator
-
-    estimator = StereoEstimator(weights, device='cpu', precision='fp32')  # reference path
-    summary = evaluate_pairs(estimator, [load_motorcycle()], warmup=False)
-    ours, sgbm = summary['model'], summary['sgbm']
-    record = {key: ours[key] for key in ('epe', 'bad1', 'bad2', 'bad3', 'density', 'auc',
-                                         'oracle_auc', 'random_auc', 'pue')}
-    record.update({f'sgbm_{key}': sgbm[key] for key in ('epe', 'bad2', 'bad3', 'density')})
-    record['settings'] = (f'{estimator.device} {estimator.precision}, '
-                          f'{estimator.iterations} updates, downscale {estimator.downscale:g}')
-    record['command'] = 'dr-stereo-eval --pair motorcycle'
-    return record
 
 
 if __name__ == '__main__':
