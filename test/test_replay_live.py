@@ -23,7 +23,7 @@ from dr_stereo_ros.replay import replay_bag
 from dr_stereo_ros.replay.bag import open_reader, read_messages
 from dr_stereo_ros.replay.live import LiveSettings, play_bag, play_messages
 from dr_stereo_ros.replay.references import read_output_images, TOLERANCES
-from dr_stereo_ros.replay.samples import SYNTHETIC
+from make_sample_bags import SYNTHETIC
 import numpy as np
 import pytest
 import rclpy

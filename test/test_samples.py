@@ -18,8 +18,8 @@ from dr_stereo_ros.replay import replay_bag
 from dr_stereo_ros.replay.bag import jazzy_typestore
 from dr_stereo_ros.replay.references import (compare_to_reference, load_reference,
                                              read_output_images, TOLERANCES)
-from dr_stereo_ros.replay.samples import (GT_TOPIC, make_sample_bags, MOTORCYCLE, SAMPLE_BAGS,
-                                          SYNTHETIC, SYNTHETIC_CALIBRATION)
+from make_sample_bags import (GT_TOPIC, make_sample_bags, MOTORCYCLE, SAMPLE_BAGS, SYNTHETIC,
+                              SYNTHETIC_CALIBRATION)
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader

@@ -21,8 +21,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dr_stereo_ros.processing import StereoCalibration
 from dr_stereo_ros.processing.health import TRANSPORT_DOCS
-from dr_stereo_ros.replay.samples import SampleBag, write_stereo_bag
 from dr_stereo_ros.transport import bundled_profile
+from make_sample_bags import SampleBag, write_stereo_bag
 import numpy as np
 import pytest
 import rclpy

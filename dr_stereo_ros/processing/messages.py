@@ -16,6 +16,7 @@ import numpy as np
 
 from .image_codec import image_fields
 from .processor import HeaderData, Output, ProcessingResult
+from ..geometry import StereoCalibration
 
 
 def _uint8_ndarray(data: bytes) -> np.ndarray:
@@ -114,6 +115,24 @@ def camera_info_message(classes: MessageClasses, header: HeaderData, info: Any) 
         roi=classes.region_of_interest(x_offset=int(roi.x_offset), y_offset=int(roi.y_offset),
                                        height=int(roi.height), width=int(roi.width),
                                        do_rectify=bool(roi.do_rectify)))
+
+
+def calibration_info_message(classes: MessageClasses, calibration: StereoCalibration,
+                             side: str, header: HeaderData) -> Any:
+    """
+    Return the rectified CameraInfo of one camera of ``calibration`` (no distortion).
+
+    :param side: 'left' or 'right' (the right one's P holds -fx * baseline).
+    :raises ValueError: for another side.
+    """
+    roi = classes.region_of_interest(x_offset=0, y_offset=0, height=0, width=0,
+                                     do_rectify=False)
+    return classes.camera_info(
+        header=header_message(classes, header), height=calibration.height,
+        width=calibration.width, distortion_model='plumb_bob',
+        d=classes.float64_sequence(np.zeros(5)),
+        k=calibration.intrinsics(side).reshape(-1), r=np.eye(3).reshape(-1),
+        p=calibration.projection(side).reshape(-1), binning_x=0, binning_y=0, roi=roi)
 
 
 def point_cloud_message(classes: MessageClasses, header: HeaderData, points: np.ndarray,

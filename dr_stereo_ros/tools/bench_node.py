@@ -31,8 +31,7 @@ from .bench_data import bench_image, BenchImage
 from .bench_stats import median, percentile
 from .bench_variants import Variant
 from ..processing import HeaderData, Output
-from ..processing.messages import image_message
-from ..replay.samples import camera_info
+from ..processing.messages import calibration_info_message, image_message
 from ..ros.messages import rclpy_message_classes
 from ..ros.node import DrStereoNode
 
@@ -256,7 +255,7 @@ class _Harness:
         for side in ('left', 'right'):
             header = HeaderData(sec, nanosec, f'bench_{side}_optical')
             self.publishers[f'{side}_info'].publish(
-                camera_info(self._classes, self._image.calibration, side, header))
+                calibration_info_message(self._classes, self._image.calibration, side, header))
         for side, pixels in (('left', self._image.left), ('right', self._image.right)):
             header = HeaderData(sec, nanosec, f'bench_{side}_optical')
             self.publishers[side].publish(
