@@ -1,0 +1,148 @@
+"""
+The allowed import directions between the package's parts, read from the source.
+
+Every ``import`` of every module (also the lazy ones inside functions) is parsed with
+``ast``, so nothing is imported or run. A part is a subpackage (``data/``) or a
+top-level module (``geometry.py``). Each part may import only the parts its row of
+:data:`ALLOWED` names; the table itself must have no cycle, so the parts form layers.
+"""
+
+import ast
+from pathlib import Path
+from typing import Dict, FrozenSet, Iterator, List, Tuple
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / 'dr_stereo_ros'
+
+_BASE = frozenset()
+_DATA = frozenset({'geometry'})
+_MODEL = frozenset()
+_INFERENCE = frozenset({'model', 'data', 'geometry'})  # data: int8 calibration pairs
+_PROCESSING = frozenset({'inference', 'model', 'geometry', 'transport'})
+_OFFLINE = frozenset({'training', 'evaluation', 'data', 'model', 'inference', 'geometry',
+                      'help_text', 'visualization'})
+
+#: part -> the parts it may import. Lower layers first; read a row as "may use".
+ALLOWED: Dict[str, FrozenSet[str]] = {
+    # Leaves: import nothing from the package.
+    'geometry': _BASE,
+    'help_text': _BASE,
+    'visualization': _BASE,
+    'transport': _BASE,
+    'model': _MODEL,
+    # Data: pairs, formats, datasets, the synthetic generator.
+    'data': _DATA,
+    # The network at run time.
+    'inference': _INFERENCE,
+    # The ROS-free processing core, and its drivers.
+    'processing': _PROCESSING,
+    'ros': frozenset({'processing', 'inference', 'geometry', 'transport'}),
+    'replay': frozenset({'processing', 'inference', 'geometry', 'transport',
+                         'visualization'}),
+    'batch': frozenset({'replay', 'processing', 'inference', 'transport'}),
+    # Offline work on pairs: neither imports the other.
+    'training': frozenset({'data', 'model', 'inference', 'geometry'}),
+    'evaluation': frozenset({'data', 'model', 'inference', 'geometry', 'help_text',
+                             'visualization'}),
+    # Commands that compose the layers below.
+    'train_cli': _OFFLINE,
+    'adaptation': _OFFLINE | {'replay', 'processing', 'transport'},
+    'readme_tables': frozenset({'inference', 'processing', 'model'}),
+    # The benchmarks measure everything, the node included.
+    'benchmark': _OFFLINE | {'batch', 'replay', 'processing', 'ros', 'transport'},
+    'tools': _OFFLINE | {'batch', 'replay', 'processing', 'ros', 'transport'},
+}
+
+
+def _parts() -> List[str]:
+    names = [p.name for p in PACKAGE.iterdir() if (p / '__init__.py').is_file()]
+    names += [p.stem for p in PACKAGE.glob('*.py') if p.name != '__init__.py']
+    return sorted(names)
+
+
+def _imports(path: Path) -> Iterator[Tuple[int, str]]:
+    """Yield (line, absolute module) of every dr_stereo_ros import in ``path``."""
+    rel = path.relative_to(PACKAGE.parent).with_suffix('')
+    package = list(rel.parts[:-1])  # a module's package; an __init__'s own package
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - (node.level - 1)]
+                module = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ''
+            if module == PACKAGE.name:  # from dr_stereo_ros import x / from .. import x
+                for alias in node.names:
+                    yield node.lineno, f'{module}.{alias.name}'
+            else:
+                yield node.lineno, module
+
+
+def _part_of(module: str) -> str:
+    parts = module.split('.')
+    return parts[1] if len(parts) > 1 and parts[0] == PACKAGE.name else ''
+
+
+def _edges() -> Iterator[Tuple[str, str, str]]:
+    """Yield (importing part, imported part, 'file:line imports module')."""
+    for path in sorted(PACKAGE.rglob('*.py')):
+        source = _part_of('.'.join(path.relative_to(PACKAGE.parent).with_suffix('').parts))
+        for line, module in _imports(path):
+            target = _part_of(module)
+            if target and target != source:
+                where = f'{path.relative_to(PACKAGE.parent)}:{line} imports {module}'
+                yield source, target, where
+
+
+def test_every_part_has_a_row():
+    missing = [p for p in _parts() if p not in ALLOWED]
+    assert not missing, (f'{missing}: new parts of the package; add a row to ALLOWED in '
+                         'test/test_architecture.py naming what each may import')
+
+
+def test_the_table_has_no_cycle():
+    order, state = [], {}
+
+    def visit(part: str, path: Tuple[str, ...]) -> None:
+        if state.get(part) == 'done':
+            return
+        assert state.get(part) != 'open', f'import cycle in ALLOWED: {" -> ".join(path)}'
+        state[part] = 'open'
+        for lower in sorted(ALLOWED.get(part, ())):
+            visit(lower, path + (lower,))
+        state[part] = 'done'
+        order.append(part)
+
+    for part in ALLOWED:
+        visit(part, (part,))
+    assert set(order) == set(ALLOWED)
+
+
+def test_imports_follow_the_allowed_directions():
+    bad = [f'{where}: {source} may not import {target} (allowed: '
+           f'{", ".join(sorted(ALLOWED.get(source, ()))) or "nothing"})'
+           for source, target, where in _edges()
+           if target not in ALLOWED.get(source, frozenset())]
+    assert not bad, 'imports against the layering:\n' + '\n'.join(bad)
+
+
+@pytest.mark.parametrize('lower, upper', [('training', 'evaluation'),
+                                          ('evaluation', 'training'),
+                                          ('data', 'training'), ('geometry', 'processing')])
+def test_the_named_layers_stay_apart(lower, upper):
+    """The cycles this table replaced: none of these imports exists, lazy ones included."""
+    found = [where for source, target, where in _edges() if (source, target) == (lower, upper)]
+    assert not found, '\n'.join(found)
+
+
+def test_the_checker_sees_relative_lazy_and_package_imports():
+    """The parser resolves ``..x``, ``from .. import x`` and imports inside functions."""
+    module = PACKAGE / 'evaluation' / 'evaluate.py'
+    found = {m for _, m in _imports(module)}
+    assert 'dr_stereo_ros.visualization' in found  # from .. import visualization
+    assert 'dr_stereo_ros.inference.gating' in found  # lazy, inside a method
+    assert 'dr_stereo_ros.data.pair' in found
