@@ -14,7 +14,7 @@ import sys
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import load_checkpoint
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_gpu_script_trains_and_exports_like_the_shipped_weights(tmp_path):

@@ -17,3 +17,17 @@ def test_pair_rejects_mismatched_arrays():
     with pytest.raises(ValueError, match='uint8'):
         StereoPair('bad', image.astype(float), image.astype(float), disp,
                    np.ones((4, 5), bool))
+
+
+def test_ground_truth_is_optional_and_valid_defaults_to_finite_pixels():
+    image = np.zeros((2, 3, 3), np.uint8)
+    bare = StereoPair('bare', image, image)
+    assert not bare.has_ground_truth and bare.valid is None and bare.size == (2, 3)
+    with pytest.raises(ValueError, match='no ground-truth'):
+        bare.require_ground_truth()
+    disp = np.array([[1.0, np.nan, 2.0], [np.inf, 3.0, 4.0]], np.float32)
+    pair = StereoPair('gt', image, image, disp)
+    assert pair.require_ground_truth() is pair
+    np.testing.assert_array_equal(pair.valid, [[True, False, True], [False, True, True]])
+    with pytest.raises(ValueError, match='needs a ground-truth'):
+        StereoPair('bad', image, image, valid=np.ones((2, 3), bool))
