@@ -23,9 +23,13 @@ _PROCESSING = frozenset({'inference', 'model', 'geometry', 'transport'})
 _OFFLINE = frozenset({'training', 'evaluation', 'data', 'model', 'inference', 'geometry',
                       'help_text', 'visualization'})
 
-#: part -> the parts it may import. Lower layers first; read a row as "may use".
+#: Leaf modules that import nothing of the package and that every part may use.
+EVERYWHERE = frozenset({'ranges'})  # the one table of value ranges
+
+#: part -> the parts it may import (besides EVERYWHERE). Lower layers first.
 ALLOWED: Dict[str, FrozenSet[str]] = {
     # Leaves: import nothing from the package.
+    'ranges': _BASE,
     'geometry': _BASE,
     'help_text': _BASE,
     'visualization': _BASE,
@@ -53,6 +57,10 @@ ALLOWED: Dict[str, FrozenSet[str]] = {
     'benchmark': _OFFLINE | {'batch', 'replay', 'processing', 'ros', 'transport'},
     'tools': _OFFLINE | {'batch', 'replay', 'processing', 'ros', 'transport'},
 }
+
+
+def _allowed(part: str) -> FrozenSet[str]:
+    return ALLOWED.get(part, frozenset()) | (EVERYWHERE - {part})
 
 
 def _parts() -> List[str]:
@@ -112,7 +120,7 @@ def test_the_table_has_no_cycle():
             return
         assert state.get(part) != 'open', f'import cycle in ALLOWED: {" -> ".join(path)}'
         state[part] = 'open'
-        for lower in sorted(ALLOWED.get(part, ())):
+        for lower in sorted(_allowed(part)):
             visit(lower, path + (lower,))
         state[part] = 'done'
         order.append(part)
@@ -124,9 +132,8 @@ def test_the_table_has_no_cycle():
 
 def test_imports_follow_the_allowed_directions():
     bad = [f'{where}: {source} may not import {target} (allowed: '
-           f'{", ".join(sorted(ALLOWED.get(source, ()))) or "nothing"})'
-           for source, target, where in _edges()
-           if target not in ALLOWED.get(source, frozenset())]
+           f'{", ".join(sorted(_allowed(source))) or "nothing"})'
+           for source, target, where in _edges() if target not in _allowed(source)]
     assert not bad, 'imports against the layering:\n' + '\n'.join(bad)
 
 
