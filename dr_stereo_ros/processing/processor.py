@@ -10,7 +10,6 @@ from the result is :mod:`.messages`' job.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import enum
 import threading
 import time
 from typing import Any, Dict, FrozenSet, Iterable, Optional, Tuple
@@ -23,28 +22,11 @@ from .errors import InputError, Issue, Reason
 from .image_codec import decode_image
 from .network_input import network_pair, NetworkPair
 from .settings import GateMode, ProcessingSettings
+from .stamps import stamp_to_ns
+from .topics import ALL_OUTPUTS, Output
 from ..inference.gating import error_rate_threshold
 
 
-class Output(str, enum.Enum):
-    """
-    The outputs; values are the node's (relative) topic names.
-
-    Each depth image sits beside its CameraInfo, as a camera driver's image and
-    ``camera_info`` do (REP 118; image_transport and depth_image_proc find the
-    calibration as the image topic's sibling ``camera_info``).
-    """
-
-    DISPARITY = 'disparity'
-    UNCERTAINTY = 'uncertainty'
-    DEPTH = 'depth/image_rect'
-    DEPTH_INFO = 'depth/camera_info'
-    DEPTH_FILTERED = 'depth_filtered/image_rect'
-    DEPTH_FILTERED_INFO = 'depth_filtered/camera_info'
-    POINTS = 'points2'
-
-
-ALL_OUTPUTS: FrozenSet[Output] = frozenset(Output)
 #: The CameraInfo outputs (the left camera's, restamped): no network needed.
 INFO_OUTPUTS: FrozenSet[Output] = frozenset({Output.DEPTH_INFO, Output.DEPTH_FILTERED_INFO})
 #: Outputs that need the network to run.
@@ -78,7 +60,7 @@ class HeaderData:
     @property
     def stamp_ns(self) -> int:
         """Return the stamp in nanoseconds."""
-        return self.sec * 1_000_000_000 + self.nanosec
+        return stamp_to_ns(self)
 
 
 @dataclass(frozen=True)

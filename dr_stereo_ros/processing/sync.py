@@ -39,6 +39,8 @@ from dataclasses import dataclass
 import enum
 from typing import Any, Callable, Dict, List, Optional, Tuple
 
+from .stamps import header_stamp_ns
+
 
 class Slot(str, enum.Enum):
     """The four inputs."""
@@ -144,12 +146,6 @@ class SyncStats:
     incomplete_sets: int = 0
     dropped_images: int = 0
     resets: int = 0
-
-
-def header_stamp_ns(msg: Any) -> int:
-    """Return ``msg.header.stamp`` in nanoseconds."""
-    stamp = msg.header.stamp
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class StereoSynchronizer:

@@ -32,10 +32,8 @@ from .errors import ReplayError
 from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
 from ..processing.parameters import load_parameters_file
 from ..processing.sync import Slot
+from ..processing.topics import input_topic
 
-#: The node's input names per slot (relative: they resolve in ``namespace``).
-NODE_INPUTS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
-               Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
 #: After every topic has a subscriber (this side's view), how long the subscribers'
 #: side may take to match ours: a best-effort reader drops what comes sooner.
 MATCH_SETTLE_SECONDS = 0.5
@@ -77,10 +75,7 @@ class LiveSettings:
 
 def node_topic(slot: Slot, msgtype: str, namespace: str) -> str:
     """Return the node input topic a bag topic of ``slot`` and ``msgtype`` maps to."""
-    name = NODE_INPUTS[slot]
-    if msgtype == COMPRESSED_IMAGE_TYPE:
-        name += '/compressed'
-    return f'{namespace.rstrip("/")}/{name}' if namespace else name
+    return input_topic(slot, msgtype == COMPRESSED_IMAGE_TYPE, namespace)
 
 
 def bag_params_file(path: Union[str, Path]) -> Optional[Path]:

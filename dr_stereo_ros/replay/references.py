@@ -20,7 +20,8 @@ from .bag import deserialize, jazzy_typestore, open_reader, read_messages
 from .errors import ReplayError
 from .topics import output_topic
 from ..processing.image_codec import decode_image
-from ..processing.processor import Output
+from ..processing.stamps import header_stamp_ns
+from ..processing.topics import Output
 
 #: The outputs stored in references, by their names in a reference file.
 REFERENCE_OUTPUTS: Dict[str, Output] = {'disparity': Output.DISPARITY,
@@ -93,7 +94,7 @@ def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[
             msg = deserialize(typestore, data, connection.msgtype, connection.topic, log_time)
             name = topics[connection.topic]
             image = msg.image if REFERENCE_OUTPUTS[name] is Output.DISPARITY else msg
-            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            stamp = header_stamp_ns(msg)
             frames[name][stamp] = np.array(decode_image(image).pixels, np.float32)
     finally:
         reader.close()

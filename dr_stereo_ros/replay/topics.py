@@ -17,6 +17,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 from .errors import ReplayError
 from ..processing.sync import Slot
+from ..processing.topics import output_topic  # noqa: F401 (part of this API)
 
 IMAGE_TYPE = 'sensor_msgs/msg/Image'
 COMPRESSED_IMAGE_TYPE = 'sensor_msgs/msg/CompressedImage'
@@ -83,11 +84,6 @@ class StereoTopics:
         """Return the topics keyed by input name (for reports)."""
         return {'left_image': self.left_image, 'right_image': self.right_image,
                 'left_info': self.left_info, 'right_info': self.right_info}
-
-
-def output_topic(namespace: str, name: str) -> str:
-    """Return the absolute topic of output ``name`` (e.g. 'depth/image_rect')."""
-    return namespace.rstrip('/') + '/' + name
 
 
 def side_of(topic: str) -> Optional[str]:

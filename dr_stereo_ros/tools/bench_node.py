@@ -32,13 +32,14 @@ from .bench_stats import median, percentile
 from .bench_variants import Variant
 from ..processing import HeaderData, Output
 from ..processing.messages import image_message
+from ..processing.stamps import header_stamp_ns, ns_to_stamp
+from ..processing.sync import Slot
+from ..processing.topics import INPUT_TOPICS
 from ..replay.samples import camera_info
 from ..ros.messages import rclpy_message_classes
 from ..ros.node import DrStereoNode
 
 NAMESPACE = 'dr_stereo_bench'
-NODE_INPUTS = ('left/image_rect', 'right/image_rect', 'left/camera_info',
-               'right/camera_info')
 #: Outputs subscribed to: the node computes only outputs that have subscribers.
 NODE_OUTPUTS = (Output.DISPARITY.value, Output.DEPTH.value)
 DIAGNOSTIC_KEYS = ('latency_ms.mean', 'latency_ms.max', 'processing_ms.mean',
@@ -132,7 +133,7 @@ def run_node_benchmark(settings: NodeBenchSettings,
     nodes: List[Any] = []
     try:
         overrides = [Parameter(k, value=v) for k, v in node_parameters(settings).items()]
-        for topic in NODE_INPUTS:
+        for topic in INPUT_TOPICS.values():
             prefix = f'qos_overrides./{NAMESPACE}/{topic}.subscription.'
             overrides += [Parameter(prefix + 'reliability', value='reliable'),
                           Parameter(prefix + 'depth', value=10)]
@@ -230,10 +231,12 @@ class _Harness:
         self._classes = rclpy_message_classes()
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.publishers = {
-            'left': self.node.create_publisher(Image, 'left/image_rect', qos),
-            'right': self.node.create_publisher(Image, 'right/image_rect', qos),
-            'left_info': self.node.create_publisher(CameraInfo, 'left/camera_info', qos),
-            'right_info': self.node.create_publisher(CameraInfo, 'right/camera_info', qos),
+            'left': self.node.create_publisher(Image, INPUT_TOPICS[Slot.LEFT_IMAGE], qos),
+            'right': self.node.create_publisher(Image, INPUT_TOPICS[Slot.RIGHT_IMAGE], qos),
+            'left_info': self.node.create_publisher(CameraInfo, INPUT_TOPICS[Slot.LEFT_INFO],
+                                                    qos),
+            'right_info': self.node.create_publisher(CameraInfo,
+                                                     INPUT_TOPICS[Slot.RIGHT_INFO], qos),
         }
         self._cond = threading.Condition()
         self._received: Dict[str, Dict[int, float]] = {out: {} for out in NODE_OUTPUTS}
@@ -252,7 +255,7 @@ class _Harness:
     def publish(self) -> int:
         """Publish the pair and both camera infos stamped now; return the stamp (ns)."""
         stamp = self.node.get_clock().now().nanoseconds
-        sec, nanosec = divmod(stamp, 1_000_000_000)
+        sec, nanosec = ns_to_stamp(stamp)
         for side in ('left', 'right'):
             header = HeaderData(sec, nanosec, f'bench_{side}_optical')
             self.publishers[f'{side}_info'].publish(
@@ -265,7 +268,7 @@ class _Harness:
 
     def _store(self, output: str, msg: Any) -> None:
         now = self.node.get_clock().now().nanoseconds
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = header_stamp_ns(msg)
         with self._cond:
             self._received[output][stamp] = 1e-6 * (now - stamp)
             self._cond.notify_all()
