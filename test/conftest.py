@@ -3,8 +3,13 @@
 import os
 from pathlib import Path
 import random
+import sys
 
 import pytest
+
+# The shared helpers (stereo_messages, stub_node, ...) live here; the tests in the
+# subfolders import them by name.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # A random domain and localhost-only discovery keep parallel runs (and other
 # machines) from seeing each other's topics. Set before rclpy is imported anywhere.

@@ -388,15 +388,15 @@ def test_drops_counted_when_inputs_outpace_inference(ros):
     """A burst is thinned to what the worker can do; the newest set always comes out."""
     _, _, node, harness = ros
     wait_until(lambda: node.idle, what='idle worker')
-    counts = dict(node.counts)
+    counts = node.counts
     stamps = [next_stamp() for _ in range(8)]
     for stamp in stamps:
         harness.publish(stamp)
     harness.wait_for([Output.DISPARITY, Output.DEPTH], stamps[-1])
     wait_until(lambda: node.idle, what='idle worker')
-    sets = node.counts['sets'] - counts['sets']
-    dropped = node.counts['dropped'] - counts['dropped']
-    processed = node.counts['processed'] - counts['processed']
+    sets = node.counts.sets - counts.sets
+    dropped = node.counts.dropped - counts.dropped
+    processed = node.counts.processed - counts.processed
     assert sets == 8 and dropped >= 1 and processed + dropped == 8
     got = [s for s in stamps if harness.has(Output.DISPARITY, s)]
     assert len(got) == processed
@@ -495,8 +495,8 @@ def test_compressed_transport_and_lazy_outputs(ros):
 
         stamp = next_stamp()
         harness.publish(stamp, left=packed(l_px, stamp), right=packed(r_px, stamp))
-        wait_until(lambda: node.counts['sets'] == 1, what='synced set')
-        assert node.counts['no_subscribers'] == 1 and node.counts['submitted'] == 0
+        wait_until(lambda: node.counts.sets == 1, what='synced set')
+        assert node.counts.no_subscribers == 1 and node.counts.submitted == 0
 
         sub = harness.create_subscription(
             OUTPUT_TYPES[Output.DEPTH], Output.DEPTH.value,
@@ -511,7 +511,7 @@ def test_compressed_transport_and_lazy_outputs(ros):
         harness.publish(good, left=packed(l_px, good, 'jpeg'), right=packed(r_px, good, 'jpeg'))
         (depth,) = harness.wait_for([Output.DEPTH], good).values()
         assert depth.encoding == '32FC1' and (depth.height, depth.width) == (H, W)
-        assert node.counts['processed'] == 1
+        assert node.counts.processed == 1
         assert node.output_subscribers()[Output.DISPARITY] == 0
         harness.destroy_subscription(sub)
     finally:

@@ -15,12 +15,12 @@ from typing import Any, Dict, List, Mapping, Sequence, Union
 
 from ..processing.errors import Reason
 from ..replay.bag import BagWriter, jazzy_typestore, open_reader, read_messages
-from ..replay.offline import MAX_WARNINGS, UNMATCHED_IMAGE
+from ..replay.offline import MAX_WARNINGS
 from ..replay.report import ReplayReport
 
 #: Skip reasons about the whole message stream (not about a set): each unit
 #: counts them over what it read, and only the last unit read the whole bag.
-STREAM_REASONS = frozenset({UNMATCHED_IMAGE, Reason.TIME_JUMP_BACKWARDS.value})
+STREAM_REASONS = frozenset({Reason.UNMATCHED_IMAGE.value, Reason.TIME_JUMP_BACKWARDS.value})
 
 
 def merge_reports(parts: Sequence[Mapping[str, Any]], output_bag: str) -> ReplayReport:

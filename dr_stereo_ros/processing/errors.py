@@ -4,10 +4,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
+from typing import FrozenSet
 
 
 class Reason(str, enum.Enum):
-    """Why an input set was rejected or only partly processed (diagnostics keys)."""
+    """
+    Why a message or set was not (or only partly) turned into outputs.
+
+    The values are the keys users see: ``bad_input.<reason>`` in the node's
+    diagnostics (:data:`BAD_INPUT_REASONS`) and the ``skipped`` / ``issues``
+    counts of a replay report.
+    """
 
     UNKNOWN_ENCODING = 'unknown_encoding'
     ENCODING_MISMATCH = 'encoding_mismatch'
@@ -24,11 +31,24 @@ class Reason(str, enum.Enum):
     NOT_RECTIFIED = 'not_rectified'
     INFO_SIZE_MISMATCH = 'info_size_mismatch'
     TIME_JUMP_BACKWARDS = 'time_jump_backwards'
+    #: The set's processing raised an unexpected exception (not an input problem).
+    PROCESSING_ERROR = 'processing_error'
+    #: An image that never found a partner (replay; the node counts
+    #: ``images_unmatched``).
+    UNMATCHED_IMAGE = 'unmatched_image'
+    #: No output had a subscriber, so the set was not processed (node).
+    NO_SUBSCRIBERS = 'no_subscribers'
+    #: The set was processed but none of the wanted outputs could be built (e.g. only
+    #: depth wanted and no usable calibration).
+    NOTHING_TO_PUBLISH = 'nothing_to_publish'
 
 
-#: Counter of a set whose processing raised an unexpected exception (not an input
-#: problem): the node's diagnostics and the replay report share the name.
-PROCESSING_ERROR = 'processing_error'
+#: The reasons counted under ``bad_input.<reason>`` in the node's diagnostics: bad
+#: messages and sets, stamp jumps and unexpected processing errors.
+BAD_INPUT_REASONS: FrozenSet[Reason] = frozenset(Reason) - {
+    Reason.UNMATCHED_IMAGE, Reason.NO_SUBSCRIBERS, Reason.NOTHING_TO_PUBLISH}
+#: Alias of :attr:`Reason.PROCESSING_ERROR` (a ``str``: usable as a counter key).
+PROCESSING_ERROR = Reason.PROCESSING_ERROR
 
 
 class InputError(ValueError):

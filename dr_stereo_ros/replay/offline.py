@@ -26,14 +26,15 @@ from .bag import (bag_storage, BagWriter, deserialize, jazzy_typestore, open_rea
 from .errors import ReplayError
 from .report import ReplayReport
 from .topics import find_stereo_topics, output_topic, TopicChoice
-from ..processing import (build_output_messages, create_estimator, InputError,
-                          MessageClasses, ProcessingResult, Slot, StereoConfig,
-                          StereoProcessor, StereoSynchronizer, SyncedSet)
-from ..processing.errors import PROCESSING_ERROR, Reason
+from ..processing import (create_estimator, MessageClasses, ProcessingResult, Slot,
+                          StereoConfig, StereoProcessor, StereoSynchronizer, SyncedSet)
+from ..processing.errors import Reason
+from ..processing.pipeline import SetOutcome, SetPipeline
+from ..processing.stamps import header_stamp_ns
+from ..processing.stats import PipelineStats
 from ..visualization import colourize_depth, colourize_disparity, colourize_uncertainty, \
     write_png
 
-UNMATCHED_IMAGE = 'unmatched_image'
 #: Skipped-set messages kept in the report (the counts are always complete).
 MAX_WARNINGS = 20
 #: Unexpected processing errors logged as they happen (the count is always complete).
@@ -92,20 +93,19 @@ def write_previews(directory: Union[str, Path], index: int, result: ProcessingRe
 class _Replay:
     """One replay's state (kept out of the public function to stay short)."""
 
-    def __init__(self, processor: StereoProcessor, writer: BagWriter, classes: MessageClasses,
-                 report: ReplayReport, namespace: str, preview_dir: Optional[Path],
+    def __init__(self, pipeline: SetPipeline, writer: BagWriter, report: ReplayReport,
+                 namespace: str, preview_dir: Optional[Path],
                  on_result: Optional[Callable[[ProcessingResult], None]],
                  warn: Callable[[str], None]) -> None:
-        self.processor = processor
+        self.pipeline = pipeline
+        self.stats = PipelineStats()
         self.writer = writer
-        self.classes = classes
         self.report = report
         self.namespace = namespace
         self.preview_dir = preview_dir
         self.on_result = on_result
         self.warn = warn
         self.log_times: Dict[int, int] = {}
-        self.network_ms = 0.0
 
     def take_log_time(self, synced: SyncedSet) -> int:
         """Return the log time of a set's left image, forgetting it and older ones."""
@@ -115,46 +115,53 @@ class _Replay:
         return log_time
 
     def process(self, synced: SyncedSet) -> None:
-        report = self.report
-        report.pairs += 1
+        self.stats.set_synced()
         log_time = self.take_log_time(synced)
-        try:
-            result = self.processor.process_set(synced)
-            messages = build_output_messages(result, self.classes)
-        except InputError as exc:
-            report.count_skip(exc.reason.value)
-            if len(report.warnings) < MAX_WARNINGS:
-                report.warnings.append(f'set at stamp {synced.stamp_ns} ns skipped: {exc}')
-            return
-        except Exception as exc:  # one bad set must not end the replay (as in the node)
-            self._processing_error(synced.stamp_ns, exc)
-            return
-        for issue in result.issues:
-            report.count_issue(issue.reason.value)
-        for out, msg in messages.items():
+        outcome = self.pipeline.run(synced)
+        index = self.stats.counts.processed
+        for out, msg in outcome.messages.items():
             self.writer.write(output_topic(self.namespace, out.value), msg, log_time)
-        report.outputs_written = dict(self.writer.counts)
-        if self.preview_dir is not None:
-            write_previews(self.preview_dir, report.processed, result)
-        self.network_ms += result.timings.get('network', 0.0)
-        report.processed += 1
-        report.network_ms = self.network_ms / report.processed
-        if self.on_result is not None:
-            self.on_result(result)
+        self.stats.record(outcome)
+        self.fill_report()
+        if outcome.skip is Reason.PROCESSING_ERROR:
+            self._processing_error(outcome)
+        elif not outcome.published:
+            if len(self.report.warnings) < MAX_WARNINGS:
+                self.report.warnings.append(
+                    f'set at stamp {outcome.stamp_ns} ns skipped: '
+                    f'[{outcome.skip.value}] {outcome.detail}')
+        else:
+            self.report.outputs_written = dict(self.writer.counts)
+            if self.preview_dir is not None:
+                write_previews(self.preview_dir, index, outcome.result)
+            if self.on_result is not None:
+                self.on_result(outcome.result)
 
-    def _processing_error(self, stamp_ns: int, exc: Exception) -> None:
-        report = self.report
-        report.count_skip(PROCESSING_ERROR)
-        count = report.skipped[PROCESSING_ERROR]
+    def count_skip(self, reason: Reason, number: int = 1) -> None:
+        """Count messages skipped outside a set (stamp jumps, unmatched images)."""
+        self.stats.count_skip(reason, number)
+        self.fill_report()
+
+    def fill_report(self) -> None:
+        """Copy the counters into the report (it is current after every set)."""
+        stats, report = self.stats, self.report
+        counts = stats.counts
+        report.pairs, report.processed = counts.sets, counts.processed
+        report.skipped = {reason.value: n for reason, n in stats.skipped().items()}
+        report.issues = {reason.value: n for reason, n in stats.issues().items()}
+        report.network_ms = stats.network_ms_mean
+
+    def _processing_error(self, outcome: SetOutcome) -> None:
+        count = self.report.skipped[Reason.PROCESSING_ERROR.value]
         if count > MAX_ERROR_LOGS:
             return
-        frames = traceback.extract_tb(exc.__traceback__)
+        frames = traceback.extract_tb(outcome.error.__traceback__) if outcome.error else []
         where = f' (at {Path(frames[-1].filename).name}:{frames[-1].lineno})' if frames else ''
-        message = (f'set at stamp {stamp_ns} ns skipped [{PROCESSING_ERROR}]: unexpected '
-                   f'{type(exc).__name__}: {exc}{where}')
+        message = (f'set at stamp {outcome.stamp_ns} ns skipped '
+                   f'[{Reason.PROCESSING_ERROR.value}]: {outcome.detail}{where}')
         if count == MAX_ERROR_LOGS:
             message += '; further processing errors are only counted'
-        _warn(report, self.warn, message)
+        _warn(self.report, self.warn, message)
 
 
 def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
@@ -224,12 +231,12 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
         typestore = jazzy_typestore()
         writer = BagWriter(output_bag, report.storage, typestore)
         slots = stereo.slots()
-        replay = _Replay(StereoProcessor(estimator, config.processing), writer,
-                         MessageClasses.from_typestore(typestore), report,
-                         report.output_namespace, Path(preview_dir) if preview_dir else None,
-                         on_result, warn)
-        sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: report.count_skip(
-            Reason.TIME_JUMP_BACKWARDS.value))
+        pipeline = SetPipeline(StereoProcessor(estimator, config.processing),
+                               MessageClasses.from_typestore(typestore))
+        replay = _Replay(pipeline, writer, report, report.output_namespace,
+                         Path(preview_dir) if preview_dir else None, on_result, warn)
+        sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: replay.count_skip(
+            Reason.TIME_JUMP_BACKWARDS))
         connections = [c for c in reader.connections if c.topic in slots]
         total = sum(c.msgcount for c in connections)
         started = time.perf_counter()
@@ -255,9 +262,7 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
                 report.messages_read[topic] = report.messages_read.get(topic, 0) + 1
                 slot = slots[topic]
                 if slot is Slot.LEFT_IMAGE:
-                    stamp = msg.header.stamp
-                    replay.log_times[int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)] = \
-                        log_time
+                    replay.log_times[header_stamp_ns(msg)] = log_time
                 for synced in sync.add(slot, msg):
                     if room():
                         handle(synced)
@@ -266,7 +271,7 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
             for synced in sync.flush() if room() else ():
                 if room():
                     handle(synced)
-        report.count_skip(UNMATCHED_IMAGE, sync.stats.dropped_images)
+        replay.count_skip(Reason.UNMATCHED_IMAGE, sync.stats.dropped_images)
         report.seconds = time.perf_counter() - started
     except ReplayError as exc:
         report.error = str(exc)

@@ -40,13 +40,14 @@ from stereo_msgs.msg import DisparityImage
 from .messages import rclpy_message_classes
 from .worker import LatestWorker
 from ..inference import allocator
-from ..processing import (build_output_messages, create_estimator, InputError, Output,
-                          PARAMETERS, ParameterSpec, Reason, ReasonCounter,
+from ..processing import (create_estimator, Output, PARAMETERS, ParameterSpec, Reason,
                           settings_from_parameters, Slot, StereoProcessor,
-                          StereoSynchronizer, SyncedSet, SyncStats, WindowStats)
-from ..processing.errors import PROCESSING_ERROR
-from ..processing.health import assess, CameraTraffic, HealthSnapshot, Level
+                          StereoSynchronizer, SyncedSet, SyncStats)
+from ..processing.health import assess, Level
 from ..processing.parameters import NODE_NAME
+from ..processing.pipeline import SetPipeline
+from ..processing.stats import LogLine, PipelineStats, SetCounts, STATS_WINDOW_SECONDS
+from ..processing.topics import COMPRESSED_SUFFIX, DIAGNOSTICS_TOPIC, IMAGE_SLOTS, INPUT_TOPICS
 from ..transport import apply_bundled_profile, transport_in_force, TransportSettings
 
 OUTPUT_TYPES = {
@@ -54,16 +55,10 @@ OUTPUT_TYPES = {
     Output.DEPTH_INFO: CameraInfo, Output.DEPTH_FILTERED: Image,
     Output.DEPTH_FILTERED_INFO: CameraInfo, Output.POINTS: PointCloud2,
 }
-INPUT_TOPICS = {Slot.LEFT_IMAGE: 'left/image_rect', Slot.RIGHT_IMAGE: 'right/image_rect',
-                Slot.LEFT_INFO: 'left/camera_info', Slot.RIGHT_INFO: 'right/camera_info'}
-#: Each camera's (image, CameraInfo) inputs.
-CAMERAS = ((Slot.LEFT_IMAGE, Slot.LEFT_INFO), (Slot.RIGHT_IMAGE, Slot.RIGHT_INFO))
-LOG_THROTTLE_SECONDS = 5.0
 _DIAGNOSTIC_LEVELS = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
                       Level.ERROR: DiagnosticStatus.ERROR}
 #: How long destroy_node waits for the estimate in progress.
 WORKER_STOP_SECONDS = 10.0
-STATS_WINDOW_SECONDS = 5.0
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -103,32 +98,17 @@ class DrStereoNode(Node):
         self._estimator = create_estimator(self._config.model, self._config.processing,
                                            warn=self.get_logger().error)
         self._processor = StereoProcessor(self._estimator, self._config.processing)
-        self._classes = rclpy_message_classes()
+        self._pipeline = SetPipeline(self._processor, rclpy_message_classes())
+        self._stats = PipelineStats(STATS_WINDOW_SECONDS)
         self._sync_lock = threading.Lock()
         self._sync = StereoSynchronizer(self._config.sync, on_time_jump=self._on_time_jump)
-        self._bad_input = ReasonCounter([r.value for r in Reason] + [PROCESSING_ERROR],
-                                        throttle_seconds=LOG_THROTTLE_SECONDS)
-        self._input_rates = {slot: WindowStats(STATS_WINDOW_SECONDS) for slot in Slot}
-        self._set_rate = WindowStats(STATS_WINDOW_SECONDS)
-        self._output_rate = WindowStats(STATS_WINDOW_SECONDS)
-        self._latency = WindowStats(STATS_WINDOW_SECONDS)
-        self._compute = WindowStats(STATS_WINDOW_SECONDS)
-        self._counts_lock = threading.Lock()
-        self._counts = {'sets': 0, 'submitted': 0, 'dropped': 0, 'processed': 0,
-                        'rejected': 0, 'no_subscribers': 0}
-        #: (threshold, kept fraction) of the newest depth_filtered gate.
-        self._last_gate = (float('nan'), float('nan'))
-        self._last_bad_total = 0
-        self._last_errors = 0
-        self._error_times = WindowStats(STATS_WINDOW_SECONDS)
-        self._started = time.monotonic()
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
         self._publishers_by_output = {  # one profile each: overrides change it in place
             out: self.create_publisher(OUTPUT_TYPES[out], out.value, copy.copy(output_qos),
                                        qos_overriding_options=overrides)
             for out in Output}
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._worker = LatestWorker(self._process, on_error=self._on_worker_error,
                                     name='dr_stereo_worker')
         self._subscriptions_by_slot = self._subscribe(self._config.image_transport)
@@ -155,9 +135,8 @@ class DrStereoNode(Node):
         rules twice (and undo a swap of the two cameras).
         """
         topic = INPUT_TOPICS[slot]
-        if slot in (Slot.LEFT_IMAGE, Slot.RIGHT_IMAGE) and \
-                self._config.image_transport == 'compressed':
-            topic = self.resolve_topic_name(topic) + '/compressed'
+        if slot in IMAGE_SLOTS and self._config.image_transport == 'compressed':
+            topic = self.resolve_topic_name(topic) + COMPRESSED_SUFFIX
         return topic
 
     def _subscribe(self, transport: str) -> Dict[Slot, Any]:
@@ -206,17 +185,18 @@ class DrStereoNode(Node):
     # --- input -----------------------------------------------------------------
     def _on_message(self, slot: Slot, msg: Any) -> None:
         now = time.monotonic()
-        self._input_rates[slot].add(now)
+        self._stats.input_received(slot, now)
         with self._sync_lock:
             sets = self._sync.add(slot, msg)
         for synced in sets:
             self._on_set(synced, now)
 
     def _on_time_jump(self, slot: Slot, previous_ns: int, stamp_ns: int) -> None:
-        self._report(Reason.TIME_JUMP_BACKWARDS.value,
-                     f'{self._input_topic(slot)} stamp went back from {previous_ns * 1e-9:.3f} '
-                     f'to {stamp_ns * 1e-9:.3f} s (looping bag or restarted driver); '
-                     'synchronisation was reset')
+        self._log(self._stats.count_skip(
+            Reason.TIME_JUMP_BACKWARDS,
+            message=f'{self._input_topic(slot)} stamp went back from {previous_ns * 1e-9:.3f} '
+                    f'to {stamp_ns * 1e-9:.3f} s (looping bag or restarted driver); '
+                    'synchronisation was reset'))
 
     def _wanted_outputs(self) -> FrozenSet[Output]:
         wanted = {out for out, pub in self._publishers_by_output.items()
@@ -226,72 +206,40 @@ class DrStereoNode(Node):
         return frozenset(wanted)
 
     def _on_set(self, synced: SyncedSet, now: float) -> None:
-        self._set_rate.add(now)
-        with self._counts_lock:
-            self._counts['sets'] += 1
+        self._stats.set_synced(now)
         if not self._wanted_outputs():
-            with self._counts_lock:
-                self._counts['no_subscribers'] += 1
+            self._stats.record(self._pipeline.run(synced, ()), now)
             return
-        replaced = self._worker.submit(synced)
-        with self._counts_lock:
-            self._counts['submitted'] += 1
-            self._counts['dropped'] += replaced is not None
+        self._stats.set_submitted(self._worker.submit(synced) is not None)
 
     # --- worker ----------------------------------------------------------------
     def _process(self, synced: SyncedSet) -> None:
-        wanted = self._wanted_outputs()
-        if not wanted:
-            with self._counts_lock:
-                self._counts['no_subscribers'] += 1
-            return
-        started = time.monotonic()
-        try:
-            result = self._processor.process_set(synced, outputs=wanted)
-        except InputError as exc:
-            with self._counts_lock:
-                self._counts['rejected'] += 1
-            self._report(exc.reason.value, f'{exc.args[0]}; set skipped')
-            return
-        for issue in result.issues:
-            self._report(issue.reason.value, issue.message)
-        messages = build_output_messages(result, self._classes, wanted)
-        if not messages:  # e.g. only disparity/depth wanted and no usable calibration
-            with self._counts_lock:
-                self._counts['rejected'] += 1
-            return
-        if result.kept_fraction == result.kept_fraction:  # the gate ran (not NaN)
-            with self._counts_lock:
-                self._last_gate = (result.gate_threshold, result.kept_fraction)
-        for out, msg in messages.items():
+        outcome = self._pipeline.run(synced, self._wanted_outputs())
+        if outcome.skip is Reason.PROCESSING_ERROR and not self.context.ok():
+            return  # shutting down: the failure is the finished context's, harmlessly
+        for out, msg in outcome.messages.items():
             self._publishers_by_output[out].publish(msg)
-        done = time.monotonic()
-        latency_ns = self.get_clock().now().nanoseconds - result.header.stamp_ns
-        self._latency.add(done, latency_ns * 1e-6)
-        self._compute.add(done, 1e3 * (done - started))
-        self._output_rate.add(done)
-        with self._counts_lock:
-            self._counts['processed'] += 1
+        latency_ms = 1e-6 * (self.get_clock().now().nanoseconds - outcome.stamp_ns)
+        for line in self._stats.record(outcome, time.monotonic(),
+                                       latency_ms if outcome.published else None):
+            self._log(line)
 
     def _on_worker_error(self, exc: Exception) -> None:
         if not self.context.ok():
             return  # shutting down: publishing into a finished context fails, harmlessly
-        self._error_times.add(time.monotonic())
-        self._report(PROCESSING_ERROR, f'unexpected {type(exc).__name__}: {exc}')
+        self._log(self._stats.record_error(f'unexpected {type(exc).__name__}: {exc}'))
 
-    def _report(self, reason: str, message: str) -> None:
-        suppressed = self._bad_input.record(reason, time.monotonic())
-        if suppressed is None:
+    def _log(self, line: Optional[LogLine]) -> None:
+        if line is None:
             return
-        more = f' (+{suppressed} more since the last report)' if suppressed else ''
-        if reason == PROCESSING_ERROR:
-            self.get_logger().error(f'processing failed [{reason}]: {message}{more}')
+        if line.is_error:
+            self.get_logger().error(line.text())
         else:
-            self.get_logger().warning(f'bad input [{reason}]: {message}{more}')
+            self.get_logger().warning(line.text())
 
-    def bad_input_counts(self) -> Dict[str, int]:
-        """Return the bad-input counters per reason."""
-        return self._bad_input.counts()
+    def bad_input_counts(self) -> Dict[Reason, int]:
+        """Return the bad-input counters per reason (a ``str`` enum: 'fx_zero' works)."""
+        return self._stats.bad_input_counts()
 
     @property
     def processor(self) -> StereoProcessor:
@@ -299,16 +247,14 @@ class DrStereoNode(Node):
         return self._processor
 
     @property
-    def counts(self) -> Dict[str, int]:
-        """
-        Return a copy of the set counters.
+    def counts(self) -> SetCounts:
+        """Return the set counters (:class:`~dr_stereo_ros.processing.stats.SetCounts`)."""
+        return self._stats.counts
 
-        'sets' synced, 'submitted' to the worker, 'dropped' (replaced by a newer set
-        before processing), 'processed' (published), 'rejected' (unusable input, or
-        nothing publishable) and 'no_subscribers' (skipped: no output had a subscriber).
-        """
-        with self._counts_lock:
-            return dict(self._counts)
+    @property
+    def stats(self) -> PipelineStats:
+        """Return the counters, rates and latencies of the node's sets."""
+        return self._stats
 
     @property
     def idle(self) -> bool:
@@ -333,60 +279,22 @@ class DrStereoNode(Node):
     def diagnostics(self) -> DiagnosticArray:
         """Return the current DiagnosticArray (published every second)."""
         now = time.monotonic()
-        counts = self.counts
-        sync_stats = self.sync_stats
-        bad = self._bad_input.counts()
-        bad_total = sum(bad.values())
-        values = {f'input_rate_hz.{INPUT_TOPICS[s]}': f'{w.rate(now):.2f}'
-                  for s, w in self._input_rates.items()}
-        values.update({
-            'synced_rate_hz': f'{self._set_rate.rate(now):.2f}',
-            'output_rate_hz': f'{self._output_rate.rate(now):.2f}',
-            'latency_ms.mean': f'{self._latency.mean(now):.1f}',
-            'latency_ms.max': f'{self._latency.maximum(now):.1f}',
-            'processing_ms.mean': f'{self._compute.mean(now):.1f}',
-            'sets_synced': str(counts['sets']), 'sets_processed': str(counts['processed']),
-            'sets_dropped': str(counts['dropped']), 'sets_rejected': str(counts['rejected']),
-            'sets_without_subscribers': str(counts['no_subscribers']),
-            'sets_without_camera_info': str(sync_stats.incomplete_sets),
-            'images_unmatched': str(sync_stats.dropped_images),
-            'sync_resets': str(sync_stats.resets),
-        })
-        values.update({f'bad_input.{reason}': str(n) for reason, n in sorted(bad.items())})
+        values = self._stats.diagnostic_values(self.sync_stats, now)
         settings = self._processor.settings
-        with self._counts_lock:
-            gate_threshold, kept = self._last_gate
         values.update({
             'gate_mode': settings.gate_mode.value,
             'gate.max_error_rate': f'{settings.max_error_rate:g}',
-            'gate.uncertainty_threshold': f'{gate_threshold:.4f}',
-            'gate.kept_fraction': f'{kept:.4f}',
             'uncertainty': ('calibrated' if getattr(self._estimator, 'calibration', None)
                             is not None else 'raw'),
-        })
-        values.update({
             'device': str(self._estimator.device), 'precision': self._estimator.precision,
             'weights': str(self._estimator.checkpoint or 'random initialisation'),
             'iterations': str(self._estimator.iterations),
             'downscale': f'{self._estimator.downscale:g}',
             'transport': self._transport.describe(),
         })
-        errors = bad.get(PROCESSING_ERROR, 0)
-        running_long = now - self._started > STATS_WINDOW_SECONDS
-        window = {slot: w.count_in_window(now) for slot, w in self._input_rates.items()}
-        cameras = [CameraTraffic(INPUT_TOPICS[image], window[image], window[info])
-                   for image, info in CAMERAS] if running_long else []
-        level, problems = assess(HealthSnapshot(
+        level, problems = assess(self._stats.health(
             random_weights=self._estimator.checkpoint is None,
-            bad_inputs=(bad_total - errors) - (self._last_bad_total - self._last_errors),
-            processing_errors=self._error_times.count_in_window(now),
-            processed=self._output_rate.count_in_window(now),
-            subscribed=any(self.output_subscribers().values()),
-            silent_inputs=[INPUT_TOPICS[s] for s, w in self._input_rates.items()
-                           if running_long and (w.last() is None
-                                                or now - w.last() > STATS_WINDOW_SECONDS)],
-            window_seconds=STATS_WINDOW_SECONDS, cameras=cameras))
-        self._last_bad_total, self._last_errors = bad_total, errors
+            subscribed=any(self.output_subscribers().values()), now=now))
         status = DiagnosticStatus(
             level=_DIAGNOSTIC_LEVELS[level],
             name=f'{self.get_fully_qualified_name()}: stereo depth',

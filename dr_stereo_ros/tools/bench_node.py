@@ -199,7 +199,7 @@ def _measure(settings: NodeBenchSettings, node: Any, harness: '_Harness') -> Dic
         **base,
         'published': len(published), 'answered': answered,
         'unanswered': len(published) - answered,
-        'worker_dropped': counts['dropped'] - counts_before['dropped'],
+        'worker_dropped': counts.dropped - counts_before.dropped,
         'input_rate_hz': input_rate,
         'output_rate_hz': during / window,
         # The worker takes the newest pair when it is free: min(input, 1 / processing).
