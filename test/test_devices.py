@@ -56,7 +56,7 @@ def test_cuda_unavailable_says_why(monkeypatch, build, why):
 
 
 @pytest.mark.parametrize('name, message', [
-    ('gpu', 'unknown device'), ('cuda:-1', 'unknown device'), ('meta', 'not supported'),
+    ('gpu', 'unknown device'), ('cuda:-1', 'unknown device'), ('meta', 'unknown device'),
 ])
 def test_unknown_or_unsupported_devices(name, message):
     """Bad names and device types give a ValueError naming the choices."""

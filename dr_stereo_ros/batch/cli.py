@@ -22,8 +22,9 @@ import sys
 from typing import Optional, Sequence
 
 from .planning import DEFAULT_CHUNK_SETS, MAX_AUTO_CHUNKS
-from ..replay.cli import (add_offline_options, add_topic_options, check_offline_options,
-                          config_from_args, topic_choice)
+from .. import ranges
+from ..replay.cli import add_offline_options, add_topic_options, config_from_args, \
+    topic_choice
 
 #: Exit code of an interrupted batch (128 + SIGINT, as shells report it).
 INTERRUPTED = 130
@@ -43,12 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_offline_options(parser.add_argument_group('replay options (as dr-stereo-replay)'),
                         preview_help='write colourised PNGs per frame into DIR/<bag name>/')
     batch = parser.add_argument_group('batch')
-    batch.add_argument('--workers', type=int, metavar='N',
+    batch.add_argument('--workers', type=ranges.argument(ranges.WORKERS), metavar='N',
                        help='worker processes (or Ray actors); default: cores // --threads')
     batch.add_argument('--ray', nargs='?', const='', default=None, metavar='ADDRESS',
                        help="run on Ray: no ADDRESS starts a local cluster; 'auto', "
                        'HOST:PORT or ray://HOST:PORT attaches to a running one')
-    batch.add_argument('--chunk-sets', type=int, metavar='N',
+    batch.add_argument('--chunk-sets', type=ranges.argument(ranges.CHUNK_SETS), metavar='N',
                        help='split bags with more synchronised sets into units of N sets '
                        f'(default: {DEFAULT_CHUNK_SETS}, or more to keep a bag to '
                        f'{MAX_AUTO_CHUNKS} units)')
@@ -68,11 +69,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    check_offline_options(parser, args)
-    if args.workers is not None and args.workers < 1:
-        parser.error('--workers must be >= 1')
-    if args.chunk_sets is not None and args.chunk_sets < 1:
-        parser.error('--chunk-sets must be >= 1')
     try:
         return _run(args)
     except KeyboardInterrupt:

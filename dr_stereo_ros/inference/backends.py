@@ -17,6 +17,8 @@ from typing import Callable, Optional, Tuple, Union
 
 import numpy as np
 
+from .devices import Precision
+
 #: ONNX Runtime providers tried in this order (the CPU one always comes last).
 #: The GPU ones are used when the installed onnxruntime has them; they are untested
 #: here (no GPU).
@@ -48,7 +50,7 @@ class Backend(Enum):
 
 BACKENDS: Tuple[str, ...] = tuple(b.value for b in Backend)
 #: Precisions only an exported backend runs (OpenVINO's int8).
-EXPORTED_PRECISIONS: Tuple[str, ...] = ('int8',)
+EXPORTED_PRECISIONS: Tuple[str, ...] = (Precision.INT8.value,)
 
 
 def backend_precision(backend: Backend, precision: str) -> str:
@@ -64,7 +66,7 @@ def backend_precision(backend: Backend, precision: str) -> str:
         msg = (f'backend {backend.value!r} runs precision {", ".join(allowed[1:])} '
                f'(or auto), not {precision!r}; use backend torch for bf16/fp16')
         raise ValueError(msg)
-    return 'fp32' if precision == 'auto' else precision
+    return 'fp32' if precision == 'auto' else str(precision)
 
 
 def onnxruntime_runner(path: Path, threads: Optional[int] = None) -> Runner:

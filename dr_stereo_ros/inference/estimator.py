@@ -22,6 +22,7 @@ from .export import cached_export, ExportSpec, file_sha256, state_sha256
 from .graph_fusion import fuse_graphs, resolve_graph_fusion
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
+from .. import ranges
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import CheckpointError, load_checkpoint
 
@@ -210,10 +211,7 @@ class StereoEstimator:
     @iterations.setter
     def iterations(self, value: Optional[int]) -> None:
         value = self.model.config.valid_iters if value is None else int(value)
-        if value < 1:
-            msg = f'iterations must be >= 1, got {value}'
-            raise ValueError(msg)
-        self._iterations = value
+        self._iterations = ranges.GRU_UPDATES.check(value)
 
     @property
     def downscale(self) -> float:
@@ -222,11 +220,7 @@ class StereoEstimator:
 
     @downscale.setter
     def downscale(self, value: float) -> None:
-        value = float(value)
-        if not 0.0 < value <= 1.0:
-            msg = f'downscale must be in (0, 1], got {value}'
-            raise ValueError(msg)
-        self._downscale = value
+        self._downscale = ranges.DOWNSCALE.check(float(value))
 
     def estimate(self, left: np.ndarray, right: np.ndarray) -> StereoResult:
         """

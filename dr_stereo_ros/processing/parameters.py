@@ -16,8 +16,10 @@ import yaml
 
 from .settings import GateMode, ModelSettings, ProcessingSettings
 from .sync import SyncSettings
-from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
-from ..inference.devices import PRECISIONS
+from .. import ranges
+from ..inference.backends import BACKENDS
+from ..inference.devices import Precision
+from ..ranges import Range
 
 NODE_NAME = 'dr_stereo_node'
 IMAGE_TRANSPORTS = ('raw', 'compressed')
@@ -34,9 +36,11 @@ class ParameterSpec:
     :ivar default: default value; bool, int, float or str.
     :ivar description: what it does (shown by ``ros2 param describe``).
     :ivar read_only: True when a change needs a restart (the node refuses it).
-    :ivar minimum: inclusive lower bound of numbers, or None.
-    :ivar maximum: inclusive upper bound of numbers, or None.
+    :ivar minimum: inclusive lower bound of numbers, or None (``limits``' when given).
+    :ivar maximum: inclusive upper bound of numbers, or None (``limits``' when given).
     :ivar choices: allowed strings, or empty for any.
+    :ivar limits: the :class:`~dr_stereo_ros.ranges.Range` of a number (the table
+        the settings check too); it sets ``minimum`` and ``maximum``.
     """
 
     name: str
@@ -46,6 +50,13 @@ class ParameterSpec:
     minimum: Optional[float] = None
     maximum: Optional[float] = None
     choices: Tuple[str, ...] = ()
+    limits: Optional[Range] = None
+
+    def __post_init__(self) -> None:
+        """Take the bounds from ``limits``."""
+        if self.limits is not None:
+            object.__setattr__(self, 'minimum', self.limits.minimum)
+            object.__setattr__(self, 'maximum', self.limits.maximum)
 
     def validate(self, value: Any) -> Union[bool, int, float, str]:
         """
@@ -82,7 +93,7 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     ParameterSpec('precision', 'auto', "'auto' (bf16 on CPUs with AMX/AVX512-BF16, else "
                   "fp32; bf16/fp16 on CUDA), 'fp32', 'bf16', 'fp16' (CUDA only) or 'int8' "
                   '(backend openvino only)', read_only=True,
-                  choices=PRECISIONS + EXPORTED_PRECISIONS),
+                  choices=tuple(p.value for p in Precision)),
     ParameterSpec('backend', 'torch', "'torch', or 'onnxruntime' / 'openvino' (fp32 CPU "
                   'runtimes of an ONNX export of the network, exported on first use at '
                   'each padded image size and cached)', read_only=True, choices=BACKENDS),
@@ -91,12 +102,12 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   '(sensor_msgs/CompressedImage, jpeg or png)', read_only=True,
                   choices=IMAGE_TRANSPORTS),
     ParameterSpec('iterations', 0, 'GRU refinement updates per pair (fewer = faster, '
-                  "coarser); 0 = the network's default", minimum=0, maximum=64),
+                  "coarser); 0 = the network's default", limits=ranges.ITERATIONS),
     ParameterSpec('downscale', 1.0, 'run the network on images resized by this factor; '
-                  'outputs stay at input resolution', minimum=0.05, maximum=1.0),
+                  'outputs stay at input resolution', limits=ranges.DOWNSCALE),
     ParameterSpec('max_disparity', 0.0, 'disparities x_l - x_r (input pixels) above this '
                   "are invalid; 0 = the network's range (max_disp / downscale)",
-                  minimum=0.0, maximum=8192.0),
+                  limits=ranges.MAX_DISPARITY),
     ParameterSpec('gate_mode', GateMode.ERROR_RATE.value, 'how depth_filtered (and '
                   "points2) keep pixels: 'error_rate' keeps, per frame, the most certain "
                   'pixels whose mean error probability is at most max_error_rate; '
@@ -104,14 +115,14 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   'uncertainty_threshold', choices=tuple(m.value for m in GateMode)),
     ParameterSpec('max_error_rate', 0.03, "gate_mode 'error_rate': the expected fraction "
                   'of kept pixels off by more than 2 px (0 keeps only certain ones, 1 '
-                  'keeps all)', minimum=0.0, maximum=1.0),
+                  'keeps all)', limits=ranges.MAX_ERROR_RATE),
     ParameterSpec('uncertainty_threshold', 0.5, "gate_mode 'threshold': depth_filtered "
                   '(and points2) keep pixels whose uncertainty is at most this; 1 keeps '
-                  'all', minimum=0.0, maximum=1.0),
+                  'all', limits=ranges.UNCERTAINTY_THRESHOLD),
     ParameterSpec('min_depth', 0.0, 'metres; closer depths are published as -Inf '
-                  '(REP 117); 0 = no limit', minimum=0.0, maximum=1e4),
+                  '(REP 117); 0 = no limit', limits=ranges.MIN_DEPTH),
     ParameterSpec('max_depth', 0.0, 'metres; farther depths are published as +Inf '
-                  '(REP 117); 0 = no limit', minimum=0.0, maximum=1e6),
+                  '(REP 117); 0 = no limit', limits=ranges.MAX_DEPTH),
     ParameterSpec('publish_points', False, 'also publish points2, an organised xyz+rgb '
                   'PointCloud2 of depth_filtered'),
     ParameterSpec('approximate_sync', False, 'pair the nearest left/right stamps (at most '
@@ -119,10 +130,9 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   'of equal stamps'),
     ParameterSpec('approximate_sync_tolerance_seconds', 0.0, 'largest stamp difference '
                   'that pairs in approximate sync (keep below half the frame period); '
-                  '0.0 = no bound, the nearest stamps pair',
-                  minimum=0.0, maximum=10.0),
+                  '0.0 = no bound, the nearest stamps pair', limits=ranges.SYNC_TOLERANCE),
     ParameterSpec('queue_size', 5, 'messages kept per input while waiting for partners',
-                  minimum=1, maximum=100),
+                  limits=ranges.QUEUE_SIZE),
 )
 
 SPECS: Dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}

@@ -6,8 +6,9 @@ from dataclasses import dataclass
 import enum
 import math
 
-from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
-from ..inference.devices import PRECISIONS
+from .. import ranges
+from ..inference.backends import BACKENDS
+from ..inference.devices import DeviceChoice, Precision
 
 
 @dataclass(frozen=True)
@@ -18,7 +19,8 @@ class ModelSettings:
     :ivar checkpoint: a checkpoint file; empty = the bundled weights (a randomly
         initialised lite network, with a loud warning, when there are none).
     :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'.
-    :ivar precision: 'auto', 'fp32', 'bf16', 'fp16' (CUDA only) or 'int8' (backend
+    :ivar precision: a :class:`~dr_stereo_ros.inference.devices.Precision` (its name is
+        accepted and parsed): auto, fp32, bf16, fp16 (CUDA only) or int8 (backend
         openvino only).
     :ivar backend: 'torch', 'onnxruntime' or 'openvino'
         (:class:`~dr_stereo_ros.inference.backends.Backend`).
@@ -26,15 +28,17 @@ class ModelSettings:
 
     checkpoint: str = ''
     device: str = 'auto'
-    precision: str = 'auto'
+    precision: Precision = Precision.AUTO
     backend: str = 'torch'
 
     def __post_init__(self) -> None:
-        """Validate the precision and backend names (devices are checked when loading)."""
-        if self.precision not in PRECISIONS + EXPORTED_PRECISIONS:
-            msg = (f'precision must be one of {PRECISIONS + EXPORTED_PRECISIONS}, got '
-                   f'{self.precision!r}')
-            raise ValueError(msg)
+        """
+        Parse the precision into a :class:`Precision`, check the device and backend names.
+
+        Whether the device exists is checked when loading.
+        """
+        object.__setattr__(self, 'precision', Precision.parse(self.precision))
+        object.__setattr__(self, 'device', str(DeviceChoice.parse(self.device)))
         if self.backend not in BACKENDS:
             msg = f'backend must be one of {BACKENDS}, got {self.backend!r}'
             raise ValueError(msg)
@@ -61,8 +65,8 @@ class ProcessingSettings:
 
     :ivar iterations: GRU updates per pair; 0 = the network's default
         (``valid_iters`` of its config).
-    :ivar downscale: the network runs on images resized by this factor in (0, 1];
-        outputs stay at input resolution.
+    :ivar downscale: the network runs on images resized by this factor in
+        :data:`~dr_stereo_ros.ranges.DOWNSCALE`; outputs stay at input resolution.
     :ivar max_disparity: disparities (x_l - x_r, input pixels) above this are
         invalid; 0 = the network's range, ``max_disp / downscale``.
     :ivar gate_mode: how ``depth_filtered`` gates (:class:`GateMode`).
@@ -87,28 +91,17 @@ class ProcessingSettings:
 
     def __post_init__(self) -> None:
         """Reject values the processor cannot use, saying which and why."""
-        if self.iterations < 0:
-            msg = f'iterations must be >= 0 (0 = network default), got {self.iterations}'
-            raise ValueError(msg)
-        if not 0.0 < self.downscale <= 1.0:
-            msg = f'downscale must be in (0, 1], got {self.downscale}'
-            raise ValueError(msg)
-        if not (self.max_disparity >= 0 and math.isfinite(self.max_disparity)):
-            msg = f'max_disparity must be >= 0 (0 = automatic), got {self.max_disparity}'
-            raise ValueError(msg)
-        if not 0.0 <= self.uncertainty_threshold <= 1.0:
-            msg = f'uncertainty_threshold must be in [0, 1], got {self.uncertainty_threshold}'
-            raise ValueError(msg)
+        ranges.ITERATIONS.check(self.iterations)
+        ranges.DOWNSCALE.check(self.downscale)
+        ranges.MAX_DISPARITY.check(self.max_disparity)
+        ranges.UNCERTAINTY_THRESHOLD.check(self.uncertainty_threshold)
         if not isinstance(self.gate_mode, GateMode):
             msg = (f'gate_mode must be a GateMode ({", ".join(m.value for m in GateMode)}), '
                    f'got {self.gate_mode!r}')
             raise ValueError(msg)
-        if not 0.0 <= self.max_error_rate <= 1.0:
-            msg = f'max_error_rate must be in [0, 1], got {self.max_error_rate}'
-            raise ValueError(msg)
-        if self.min_depth < 0 or self.max_depth < 0:
-            msg = f'min_depth and max_depth must be >= 0, got {self.min_depth}, {self.max_depth}'
-            raise ValueError(msg)
+        ranges.MAX_ERROR_RATE.check(self.max_error_rate)
+        ranges.MIN_DEPTH.check(self.min_depth)
+        ranges.MAX_DEPTH.check(self.max_depth)
         if self.max_depth and self.max_depth <= self.min_depth:
             msg = (f'max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth}); '
                    'use 0 for no limit')

@@ -32,6 +32,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 from .errors import ReplayError
 from .topics import TopicChoice
+from .. import ranges
 from ..inference.threads import DEFAULT_THREADS, torch_threads
 from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
 from ..transport import apply_bundled_profile
@@ -84,12 +85,13 @@ def add_offline_options(group: Any, *, preview_help: str = 'write colourised dis
                        'config/dr_stereo.yaml); default: the node defaults')
     group.add_argument('--device', help="torch device ('cpu', 'cuda', 'cuda:N', 'auto'); "
                        "default: the params file's device")
-    group.add_argument('--threads', type=int, default=DEFAULT_THREADS, metavar='N',
+    group.add_argument('--threads', type=ranges.argument(ranges.THREADS),
+                       default=DEFAULT_THREADS, metavar='N',
                        help='torch intra-op threads per process (default '
                        f'{DEFAULT_THREADS}); CPU results are bit-identical only at '
                        'equal thread counts')
     group.add_argument('--preview', metavar='DIR', help=preview_help)
-    group.add_argument('--limit', type=int, metavar='N',
+    group.add_argument('--limit', type=ranges.argument(ranges.SET_LIMIT), metavar='N',
                        help='stop after N synchronised sets')
     group.add_argument('--storage', choices=('mcap', 'sqlite3'),
                        help="output storage (default: the input's)")
@@ -98,14 +100,6 @@ def add_offline_options(group: Any, *, preview_help: str = 'write colourised dis
     group.add_argument('--json', action='store_true',
                        help='print the report as JSON instead of text')
     group.add_argument('--no-progress', action='store_true', help='no progress bar')
-
-
-def check_offline_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """Refuse a ``--limit`` or ``--threads`` below 1 (usage error, exit code 2)."""
-    if args.limit is not None and args.limit < 1:
-        parser.error('--limit must be >= 1')
-    if args.threads < 1:
-        parser.error('--threads must be >= 1')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -121,12 +115,13 @@ def build_parser() -> argparse.ArgumentParser:
     live = parser.add_argument_group('live (only with --live)')
     live.add_argument('--live', action='store_true',
                       help='publish INPUT_BAG over ROS instead of processing it')
-    live.add_argument('--rate', type=float, default=1.0,
+    live.add_argument('--rate', type=ranges.argument(ranges.PLAYBACK_RATE, float), default=1.0,
                       help='playback speed factor (default 1: as recorded)')
     live.add_argument('--loop', action='store_true', help='play the bag again and again')
     live.add_argument('--namespace', default='',
                       help="namespace of the node's inputs (e.g. /stereo)")
-    live.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+    live.add_argument('--wait-for-subscribers', default=0.0, metavar='SECONDS',
+                      type=ranges.argument(ranges.WAIT_SECONDS, float),
                       help='wait up to this long for subscribers before playing')
     return parser
 
@@ -193,7 +188,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error('give OUTPUT_BAG (offline) or --live, not both'
                      if args.live else 'OUTPUT_BAG is required unless --live is given')
     check_mode_options(parser, args)
-    check_offline_options(parser, args)
     choice = topic_choice(args)
     try:
         if args.live:

@@ -30,6 +30,7 @@ from typing import Any, Callable, Dict, Optional, Union
 from .bag import open_reader, read_messages, topic_types
 from .errors import ReplayError
 from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
+from .. import ranges
 from ..processing.parameters import load_parameters_file
 from ..processing.sync import Slot
 from ..processing.topics import input_topic
@@ -65,12 +66,10 @@ class LiveSettings:
 
     def __post_init__(self) -> None:
         """Reject a non-positive rate, a negative wait or check, or an empty history."""
-        if not self.rate > 0:
-            msg = f'rate must be > 0, got {self.rate}'
-            raise ValueError(msg)
-        if self.wait_for_subscribers < 0 or self.subscriber_check < 0 or self.qos_depth < 1:
-            msg = 'wait_for_subscribers and subscriber_check must be >= 0 and qos_depth >= 1'
-            raise ValueError(msg)
+        ranges.PLAYBACK_RATE.check(self.rate, 'rate')
+        ranges.WAIT_SECONDS.check(self.wait_for_subscribers, 'wait_for_subscribers')
+        ranges.SUBSCRIBER_CHECK_SECONDS.check(self.subscriber_check)
+        ranges.QOS_DEPTH.check(self.qos_depth)
 
 
 def node_topic(slot: Slot, msgtype: str, namespace: str) -> str:

@@ -37,6 +37,7 @@ from .bench_report import format_markdown, format_node, format_table
 from .bench_variants import (BACKEND_VARIANTS, checkpoint_preset, COMPILE_VARIANTS,
                              DEFAULT_VARIANTS, ModelSource, PAPER_VARIANTS, parse_variant,
                              parse_variants)
+from .. import ranges
 from ..evaluation.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
@@ -79,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                         f"(default {DEFAULTS['paper_repeats']})")
     parser.add_argument('--warmup', type=int, default=None,
                         help=f"untimed calls per row first (default {DEFAULTS['warmup']})")
-    parser.add_argument('--threads', type=int, default=None,
+    parser.add_argument('--threads', type=ranges.argument(ranges.THREADS), default=None,
                         help='torch and OpenCV threads, and those of the ort/ov backends '
                         '(default: their own defaults)')
     parser.add_argument('--device', default=None, help="'cpu', 'cuda[:N]' (default: auto)")
@@ -198,8 +199,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.threads is not None:
-        if args.threads < 1:
-            parser.error('--threads must be >= 1')
         torch.set_num_threads(args.threads)
         cv2.setNumThreads(args.threads)
     if args.malloc == 'default':

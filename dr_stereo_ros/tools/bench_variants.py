@@ -30,9 +30,10 @@ from typing import Any, Dict, Optional, Tuple
 import torch
 from torch import nn
 
+from .. import ranges
 from ..inference import StereoEstimator
 from ..inference.backends import Backend
-from ..inference.devices import PRECISIONS
+from ..inference.devices import Precision, PRECISIONS, TORCH_PRECISIONS
 from ..model import DRStereoConfig
 from ..model.checkpoint import preset_name, read_checkpoint
 
@@ -57,7 +58,8 @@ class Variant:
 
     :ivar precision: 'auto', 'fp32', 'bf16', 'fp16', or None for the default.
     :ivar iterations: GRU updates, or None for the config's ``valid_iters``.
-    :ivar downscale: network input scale in (0, 1], or None for the default (1).
+    :ivar downscale: network input scale in :data:`~dr_stereo_ros.ranges.DOWNSCALE`, or
+        None for the default (1).
     :ivar channels_last: force channels-last convolutions on (True) or off
         (False), or None for the estimator's auto setting.
     :ivar graph_fusion: force the fused graphs on (True) or off (False), or None for
@@ -78,15 +80,12 @@ class Variant:
         """Reject values the estimator would refuse, at construction."""
         if self.backend is not None:
             self._check_backend()
-        elif self.precision is not None and self.precision not in PRECISIONS:
-            msg = f'unknown precision {self.precision!r}; choose one of {PRECISIONS}'
-            raise ValueError(msg)
-        if self.iterations is not None and self.iterations < 1:
-            msg = f'iterations must be >= 1, got {self.iterations}'
-            raise ValueError(msg)
-        if self.downscale is not None and not 0.0 < self.downscale <= 1.0:
-            msg = f'downscale must be in (0, 1], got {self.downscale}'
-            raise ValueError(msg)
+        elif self.precision is not None:
+            Precision.parse(self.precision, TORCH_PRECISIONS)
+        if self.iterations is not None:
+            ranges.GRU_UPDATES.check(self.iterations)
+        if self.downscale is not None:
+            ranges.DOWNSCALE.check(self.downscale)
         if self.graph_fusion and self.precision in ('fp32', 'fp16'):
             msg = f'fuse needs bf16 (fused graphs are bf16 CPU only), not {self.precision}'
             raise ValueError(msg)
@@ -160,7 +159,7 @@ def parse_variant(spec: str) -> Variant:
     values: Dict[str, Any] = {}
     for token in spec.split('+'):
         token = token.strip()
-        if token in PRECISIONS or token == 'int8':
+        if token in {p.value for p in Precision}:
             key, value = 'precision', token
         elif token in _TOKEN_BACKENDS:
             key, value = 'backend', _TOKEN_BACKENDS[token]

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from .bench_data import parse_size
+from .. import ranges
 from ..evaluation.metrics import bad_pixel_rate
 from ..evaluation.motorcycle import load_motorcycle
 from ..help_text import doc_description, plain_text
@@ -94,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="UDR step (default: the checkpoint's)")
     parser.add_argument('--opset', type=int, default=DEFAULT_OPSET,
                         help='ONNX opset (default: %(default)s)')
-    parser.add_argument('--threads', type=int, default=None,
+    parser.add_argument('--threads', type=ranges.argument(ranges.THREADS), default=None,
                         help="CPU threads of the check (default: PyTorch's)")
     parser.add_argument('--no-check', action='store_true',
                         help='skip the PyTorch / ONNX Runtime comparison')
@@ -212,8 +213,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.threads is not None:
-        if args.threads < 1:
-            parser.error('--threads must be >= 1')
         torch.set_num_threads(args.threads)
     if args.checkpoint is not None and not args.checkpoint.is_file():
         parser.error(f'checkpoint {args.checkpoint} does not exist')

@@ -1,0 +1,129 @@
+"""
+Every numeric range of the package's settings, in one table.
+
+The node's parameter descriptors and validation
+(:mod:`~dr_stereo_ros.processing.parameters`), the frozen settings
+(:mod:`~dr_stereo_ros.processing.settings`), the estimator, the benchmark
+variants and the command lines all check their numbers against these. This
+module imports nothing of the package, so every layer may use it.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import math
+import numbers
+from typing import Callable, Type, Union
+
+Number = Union[int, float]
+
+
+@dataclass(frozen=True)
+class Range:
+    """
+    An interval of allowed values, inclusive unless ``open_minimum``.
+
+    :ivar name: the setting's name, for messages.
+    :ivar minimum: the lower bound.
+    :ivar maximum: the upper bound (``math.inf``: none).
+    :ivar open_minimum: the lower bound itself is not allowed (e.g. a rate > 0).
+    :ivar note: what a special value means, appended to the error (e.g.
+        '0 = the network default').
+    """
+
+    name: str
+    minimum: float
+    maximum: float = math.inf
+    open_minimum: bool = False
+    note: str = ''
+
+    def __contains__(self, value: object) -> bool:
+        """Return True when ``value`` is a finite number in the range."""
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return False
+        if not math.isfinite(value):
+            return False
+        low_ok = value > self.minimum if self.open_minimum else value >= self.minimum
+        return low_ok and value <= self.maximum
+
+    def describe(self) -> str:
+        """Return the range as text, e.g. '[0.05, 1]', '> 0' or '>= 1'."""
+        low = _number(self.minimum)
+        if math.isinf(self.maximum):
+            return f'> {low}' if self.open_minimum else f'>= {low}'
+        return f'{"(" if self.open_minimum else "["}{low}, {_number(self.maximum)}]'
+
+    def check(self, value: Number, name: str = '') -> Number:
+        """
+        Return ``value`` when it is in the range.
+
+        :param value: the number.
+        :param name: the name to report (default: :attr:`name`), e.g. a flag.
+        :raises ValueError: naming the setting, the range and the value.
+        """
+        if value not in self:
+            note = f' ({self.note})' if self.note else ''
+            msg = f'{name or self.name} must be {self._phrase()}{note}, got {value!r}'
+            raise ValueError(msg)
+        return value
+
+    def _phrase(self) -> str:
+        text = self.describe()
+        return text if text.startswith(('>', '<')) else f'in {text}'
+
+
+def _number(value: float) -> str:
+    return f'{value:g}'
+
+
+def argument(limits: Range, kind: Type = int) -> Callable[[str], Number]:
+    """
+    Return an argparse ``type=`` that parses a number and checks it against ``limits``.
+
+    A bad value is a usage error naming the range, e.g. 'argument --threads:
+    --threads must be >= 1, got 0'.
+
+    :param limits: the range (its :attr:`Range.name` should be the flag).
+    :param kind: ``int`` or ``float``.
+    """
+    def parse(text: str) -> Number:
+        try:
+            value = kind(text)
+        except ValueError:
+            what = 'a whole number' if kind is int else 'a number'
+            msg = f'{limits.name} must be {what}, got {text!r}'
+            raise argparse.ArgumentTypeError(msg) from None
+        try:
+            return limits.check(value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+# --- node parameters (and the settings they make) ----------------------------
+ITERATIONS = Range('iterations', 0, 64, note="0 = the network's default")
+DOWNSCALE = Range('downscale', 0.05, 1.0)
+MAX_DISPARITY = Range('max_disparity', 0.0, 8192.0, note='0 = automatic')
+MAX_ERROR_RATE = Range('max_error_rate', 0.0, 1.0)
+UNCERTAINTY_THRESHOLD = Range('uncertainty_threshold', 0.0, 1.0)
+MIN_DEPTH = Range('min_depth', 0.0, 1e4, note='0 = no limit')
+MAX_DEPTH = Range('max_depth', 0.0, 1e6, note='0 = no limit')
+SYNC_TOLERANCE = Range('approximate_sync_tolerance_seconds', 0.0, 10.0,
+                       note='0 = no bound')
+QUEUE_SIZE = Range('queue_size', 1, 100)
+
+# --- the estimator and its benchmark variants ---------------------------------
+GRU_UPDATES = Range('iterations', 1)
+
+# --- command lines -------------------------------------------------------------
+THREADS = Range('--threads', 1)
+SET_LIMIT = Range('--limit', 1)
+WORKERS = Range('--workers', 1)
+CHUNK_SETS = Range('--chunk-sets', 1)
+PLAYBACK_RATE = Range('--rate', 0.0, open_minimum=True)
+WAIT_SECONDS = Range('--wait-for-subscribers', 0.0)
+SUBSCRIBER_CHECK_SECONDS = Range('subscriber_check', 0.0)
+QOS_DEPTH = Range('qos_depth', 1)
