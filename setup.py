@@ -39,8 +39,8 @@ setup(
             'dr-stereo-calibrate = dr_stereo_ros.evaluation.calibrate:main',
             'dr-stereo-replay = dr_stereo_ros.replay.cli:main',
             'dr-stereo-batch = dr_stereo_ros.batch.cli:main',
-            'dr-stereo-bench = dr_stereo_ros.tools.bench:main',
-            'dr-stereo-export = dr_stereo_ros.tools.export:main',
+            'dr-stereo-bench = dr_stereo_ros.benchmark.bench:main',
+            'dr-stereo-export = dr_stereo_ros.benchmark.export:main',
         ],
     },
 )

@@ -2,19 +2,21 @@
 
 import json
 
+from dr_stereo_ros.benchmark import bench, bench_report, bench_stats
+from dr_stereo_ros.benchmark.bench_core import (BenchSettings, count_gflops,
+                                                count_gflops_by_module,
+                                                count_gflops_per_update, ModelPlan,
+                                                run_benchmark, summarize_targets)
+from dr_stereo_ros.benchmark.bench_data import bench_image, parse_size
+from dr_stereo_ros.benchmark.bench_report import (format_flops_by_module, format_markdown,
+                                                  format_table, verdict)
+from dr_stereo_ros.benchmark.bench_stats import gemm_gflops, latency_stats, median, \
+    percentile
+from dr_stereo_ros.benchmark.bench_variants import (build_estimator, ModelSource,
+                                                    parse_variant, parse_variants, Variant)
 from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import resolve_precision
-from dr_stereo_ros.tools import bench, bench_report, bench_stats
-from dr_stereo_ros.tools.bench_core import (BenchSettings, count_gflops,
-                                            count_gflops_by_module, count_gflops_per_update,
-                                            ModelPlan, run_benchmark, summarize_targets)
-from dr_stereo_ros.tools.bench_data import bench_image, parse_size
-from dr_stereo_ros.tools.bench_report import (format_flops_by_module, format_markdown,
-                                              format_table, verdict)
-from dr_stereo_ros.tools.bench_stats import gemm_gflops, latency_stats, median, percentile
-from dr_stereo_ros.tools.bench_variants import (build_estimator, ModelSource, parse_variant,
-                                                parse_variants, Variant)
 import numpy as np
 import pytest
 import torch
@@ -318,7 +320,7 @@ def test_quick_fills_only_options_not_given():
 
 def test_node_settings_map_to_parameters():
     """A node variant becomes node parameters; layout/compile options are refused."""
-    from dr_stereo_ros.tools.bench_node import node_parameters, NodeBenchSettings
+    from dr_stereo_ros.benchmark.bench_node import node_parameters, NodeBenchSettings
     values = node_parameters(NodeBenchSettings(variant=parse_variant('bf16+it6+ds0.5')))
     assert values == {'checkpoint': '', 'device': 'auto', 'precision': 'bf16',
                       'iterations': 6, 'downscale': 0.5}

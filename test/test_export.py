@@ -2,9 +2,9 @@
 
 import json
 
+from dr_stereo_ros.benchmark import export as export_cli
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.export import ExportSpec, file_sha256
-from dr_stereo_ros.tools import export as export_cli
 import onnx
 import pytest
 

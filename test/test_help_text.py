@@ -1,9 +1,9 @@
 """Tests of the plain-text --help built from reStructuredText docstrings."""
 
+from dr_stereo_ros.benchmark import bench
+from dr_stereo_ros.benchmark import export as export_cli
 from dr_stereo_ros.evaluation import calibrate, cli as eval_cli
 from dr_stereo_ros.help_text import doc_description, plain_text
-from dr_stereo_ros.tools import bench
-from dr_stereo_ros.tools import export as export_cli
 from dr_stereo_ros.training import cli as train_cli
 import pytest
 

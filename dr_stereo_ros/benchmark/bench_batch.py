@@ -1,5 +1,5 @@
 """
-Batch throughput against the worker count: ``python -m dr_stereo_ros.tools.bench_batch``.
+Batch throughput against the worker count: ``python -m dr_stereo_ros.benchmark.bench_batch``.
 
 Copies bags/synthetic ``--copies`` times (5 sets each), then runs
 ``dr-stereo-batch``'s code (:class:`~dr_stereo_ros.batch.runner.BatchRun`) on
