@@ -8,7 +8,7 @@ the single source. After a parameter is added or changed::
     python -m dr_stereo_ros.processing.parameter_docs            # rewrite README.md
     python -m dr_stereo_ros.processing.parameter_docs --check    # exit 1 if stale
 
-``test/test_parameter_docs.py`` fails while the README's table is stale.
+``test/processing/test_parameter_docs.py`` fails while the README's table is stale.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ from dr_stereo_ros.processing import parameter_docs
 from dr_stereo_ros.processing.parameters import PARAMETERS, ParameterSpec
 import pytest
 
-README = Path(__file__).resolve().parent.parent / 'README.md'
+README = Path(__file__).resolve().parents[2] / 'README.md'
 
 
 def test_readme_parameter_table_is_current():

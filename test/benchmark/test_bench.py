@@ -318,6 +318,7 @@ def test_quick_fills_only_options_not_given():
     assert options['repeats'] == 10 and options['sizes'] == 'motorcycle,640x480'
 
 
+@pytest.mark.ros  # bench_node imports rclpy
 def test_node_settings_map_to_parameters():
     """A node variant becomes node parameters; layout/compile options are refused."""
     from dr_stereo_ros.benchmark.bench_node import node_parameters, NodeBenchSettings

@@ -33,7 +33,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 import torch
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 BAGS = ROOT / 'bags'
 NAMESPACE = '/stereo'
 TIMEOUT = 90.0

@@ -14,7 +14,7 @@ from dr_stereo_ros.batch.work import BatchSettings
 from dr_stereo_ros.replay import replay_bag
 import pytest
 
-BAGS = Path(__file__).resolve().parent.parent / 'bags'
+BAGS = Path(__file__).resolve().parents[2] / 'bags'
 SETTINGS = BatchSettings()
 
 

@@ -17,7 +17,7 @@ import xml.etree.ElementTree as ElementTree
 from ament_flake8.main import main_with_errors
 from ament_pep257.main import main as pep257_main
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = ROOT / 'launch' / 'dr_stereo.launch.py'
 ARGUMENTS = ('namespace', 'params_file', 'use_sim_time', 'left_namespace', 'right_namespace')
 

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAGES = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md')),
          ROOT / 'bags' / 'README.md', ROOT / 'dr_stereo_ros' / 'weights' / 'README.md']
 LINK = re.compile(r'\]\(([^)\s]+)\)')

@@ -524,7 +524,7 @@ def test_compressed_transport_and_lazy_outputs(ros):
 def test_console_entry_point_with_params_file(tmp_path):
     """main() starts with --params-file (+ -p), logs its setup and exits 0 on SIGINT."""
     params = tmp_path / 'params.yaml'
-    text = (Path(__file__).resolve().parent.parent / 'config' / 'dr_stereo.yaml').read_text()
+    text = (Path(__file__).resolve().parents[2] / 'config' / 'dr_stereo.yaml').read_text()
     params.write_text(text.replace('iterations: 0', 'iterations: 3'))
     proc = subprocess.Popen(
         [sys.executable, '-m', 'dr_stereo_ros.ros.node', '--ros-args', '--params-file',

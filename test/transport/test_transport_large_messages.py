@@ -33,7 +33,7 @@ from stereo_msgs.msg import DisparityImage
 
 pytestmark = pytest.mark.transport
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1]  # the shared helpers
 NAMESPACE = '/large'
 COUNT, RATE = 20, 2.0
 HEIGHT, WIDTH = 500, 741  # the Motorcycle pair's size: 1.1 MB rgb8, 1.5 MB 32FC1

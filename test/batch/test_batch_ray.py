@@ -16,8 +16,8 @@ import pytest
 
 ray = pytest.importorskip('ray')
 
-BAGS = Path(__file__).resolve().parent.parent / 'bags'
-TESTS = Path(__file__).resolve().parent
+BAGS = Path(__file__).resolve().parents[2] / 'bags'
+TESTS = Path(__file__).resolve().parents[1]  # the shared helpers
 SETTINGS = BatchSettings()
 
 

@@ -11,7 +11,7 @@ from dr_stereo_ros.transport import (apply_bundled_profile, bundled_profile,
                                      transport_in_force, TransportSource)
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PROFILE = str(bundled_profile())
 BOTH = {'FASTRTPS_DEFAULT_PROFILES_FILE': PROFILE, 'FASTDDS_DEFAULT_PROFILES_FILE': PROFILE}
 

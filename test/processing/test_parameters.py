@@ -8,7 +8,7 @@ from dr_stereo_ros.processing.settings import ProcessingSettings
 from dr_stereo_ros.processing.sync import SyncSettings
 import pytest
 
-CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'dr_stereo.yaml'
+CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'dr_stereo.yaml'
 
 
 def test_config_file_holds_exactly_the_defaults():
