@@ -41,6 +41,7 @@ setup(
             'dr-stereo-batch = dr_stereo_ros.batch.cli:main',
             'dr-stereo-bench = dr_stereo_ros.tools.bench:main',
             'dr-stereo-export = dr_stereo_ros.tools.export:main',
+            'dr-stereo-adapt = dr_stereo_ros.adaptation.cli:main',
         ],
     },
 )

@@ -1,0 +1,252 @@
+"""
+The adaptation loop: random crops, GT-free loss, a time budget and guarded snapshots.
+
+Only the chosen parameter group (:mod:`.parameters`) is updated, with Adam; the
+network runs in eval mode throughout (BatchNorm keeps its running statistics: a
+batch of one crop has no population statistics worth using). Every
+``check_every`` steps and at the end, the network is run on the held-back frames
+and judged by the guard (:mod:`.guard`); the best accepted snapshot is what the
+run returns, so an interrupted run still returns the best state so far (or none).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import torch
+
+from .frames import crop_origin, fit_crop, padded
+from .guard import GuardScore, GuardTolerance, GuardVerdict, judge, score_frames
+from .losses import adaptation_loss, LossWeights, Photometric
+from .parameters import AdaptedParameters, select_parameters
+from .reference import FrameTensors, run_both_views
+from ..model import DRStereo
+from ..training.batch_norm_statistics import recompute_batch_norm_statistics
+
+
+class BudgetError(ValueError):
+    """The time or step budget does not allow one step and the final guard check."""
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """
+    Settings of one adaptation run.
+
+    :ivar steps: most optimiser steps.
+    :ivar minutes: wall-clock budget of the whole run (loading excluded), guard
+        checks included; the loop stops early enough for the last check.
+    :ivar crop: (height, width) of the training crops (shrunk to the frames,
+        multiples of 32).
+    :ivar lr: Adam learning rate.
+    :ivar parameters: which parameters adapt.
+    :ivar photometric: the photometric comparison.
+    :ivar weights: loss weights and thresholds.
+    :ivar check_every: steps between guard checks (the end is always checked).
+    :ivar tolerance: what the guard lets pass.
+    :ivar grad_clip: gradient norm clip.
+    :ivar seed: seed of the crops.
+    :ivar refresh_batch_norm: first recompute every BatchNorm's running statistics
+        on the training frames (AdaBN: the input statistics of the new cameras).
+    """
+
+    steps: int = 150
+    minutes: float = 12.0
+    crop: Tuple[int, int] = (256, 320)
+    lr: float = 2e-5
+    parameters: AdaptedParameters = AdaptedParameters.NORM_REFINEMENT
+    photometric: Photometric = Photometric.CENSUS
+    weights: LossWeights = LossWeights()
+    check_every: int = 50
+    tolerance: GuardTolerance = GuardTolerance()
+    grad_clip: float = 1.0
+    seed: int = 0
+    refresh_batch_norm: bool = True
+
+    def __post_init__(self) -> None:
+        """Refuse settings that cannot run."""
+        if self.steps < 1:
+            msg = f'steps must be >= 1, got {self.steps}'
+            raise BudgetError(msg)
+        if not self.minutes > 0:
+            msg = f'minutes must be > 0, got {self.minutes}'
+            raise BudgetError(msg)
+        if self.lr <= 0 or self.check_every < 1:
+            msg = 'lr must be > 0 and check_every >= 1'
+            raise ValueError(msg)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Return the settings as plain values (for checkpoint metadata)."""
+        return {'steps': self.steps, 'minutes': self.minutes, 'crop': list(self.crop),
+                'lr': self.lr, 'parameters': self.parameters.value,
+                'photometric': self.photometric.value,
+                'weights': dict(self.weights.__dict__), 'check_every': self.check_every,
+                'tolerance': dict(self.tolerance.__dict__), 'grad_clip': self.grad_clip,
+                'seed': self.seed, 'refresh_batch_norm': self.refresh_batch_norm}
+
+
+@dataclass
+class Snapshot:
+    """An accepted state of the adapted parameters and its guard verdict."""
+
+    step: int
+    state: Dict[str, torch.Tensor]
+    verdict: GuardVerdict
+
+
+@dataclass
+class AdaptResult:
+    """
+    What a run did.
+
+    :ivar steps: optimiser steps taken.
+    :ivar best: the best accepted snapshot (lowest photometric error), or None.
+    :ivar initial: the starting network's guard score.
+    :ivar checks: every guard verdict, with its step.
+    :ivar losses: the mean of each loss part over the steps.
+    :ivar seconds: wall-clock time of the loop and checks.
+    :ivar seconds_per_step: mean time of one optimiser step.
+    :ivar stop: why the loop ended ('steps', 'time', 'interrupted').
+    """
+
+    steps: int = 0
+    best: Optional[Snapshot] = None
+    initial: Optional[GuardScore] = None
+    checks: List[Tuple[int, GuardVerdict]] = field(default_factory=list)
+    losses: Dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+    seconds_per_step: float = 0.0
+    stop: str = 'steps'
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether Ctrl-C ended the run."""
+        return self.stop == 'interrupted'
+
+
+def _trainable_state(model: DRStereo) -> Dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def guard_check(model: DRStereo, held_back: Sequence[FrameTensors],
+                initial: GuardScore, tolerance: GuardTolerance) -> GuardVerdict:
+    """Run ``model`` on the held-back frames and judge it against ``initial``."""
+    model.eval()
+    scored = [FrameTensors(f.left, f.right, run_both_views(model, f.left, f.right))
+              for f in held_back]
+    return judge(initial, score_frames(scored), tolerance)
+
+
+def adapt(model: DRStereo, frames: Sequence[FrameTensors],
+          held_back: Sequence[FrameTensors], config: AdaptConfig = AdaptConfig(), *,
+          on_step: Optional[Callable[[int, Dict[str, float]], None]] = None,
+          on_check: Optional[Callable[[int, GuardVerdict], None]] = None,
+          clock: Callable[[], float] = time.monotonic,
+          started: Optional[float] = None) -> AdaptResult:
+    """
+    Adapt ``model`` in place to ``frames`` and return the best accepted snapshot.
+
+    :param model: the network, holding the initial weights; on return it holds the
+        last weights (load ``result.best.state`` for the chosen ones).
+    :param frames: the training frames with the initial network's outputs.
+    :param held_back: the guard's frames with the initial network's outputs.
+    :param on_step: called after each step with (step, loss parts).
+    :param on_check: called after each guard check.
+    :param clock: seconds (monotonic); tests pass a fake one.
+    :param started: when the budget started (default: now).
+    :raises BudgetError: when the budget left cannot fit one step and the final
+        check (measured on the first step and on the reference pass).
+    :raises ValueError: for empty frame lists.
+    """
+    if not frames or not held_back:
+        msg = 'adaptation needs at least one training and one held-back frame'
+        raise ValueError(msg)
+    started = clock() if started is None else started
+    budget = 60.0 * config.minutes
+    size = tuple(frames[0].left.shape[-2:])
+    crop = fit_crop(config.crop, size)
+    params = select_parameters(model, config.parameters)
+    optimizer = torch.optim.Adam(params, lr=config.lr)
+    rng = np.random.default_rng(config.seed)
+    result = AdaptResult(initial=score_frames(held_back))
+    sums: Dict[str, float] = {}
+    check_seconds: Optional[float] = None
+    step_seconds: List[float] = []
+    if clock() - started > budget:
+        msg = (f'a budget of {config.minutes:g} min is too small: it was spent before the '
+               "first step (reading the input and the initial network's pass)")
+        raise BudgetError(msg)
+    if config.refresh_batch_norm:
+        recompute_batch_norm_statistics(
+            model, frames, lambda f: model(padded(f.left), padded(f.right)))
+    model.eval()
+    try:
+        while result.steps < config.steps:
+            t0 = clock()
+            frame = frames[int(rng.integers(len(frames)))]
+            y, x = crop_origin(rng, size, crop)
+            window = frame.crop(y, x, *crop)
+            with torch.enable_grad():
+                out = model(window.left, window.right)
+                parts = adaptation_loss(window.left, window.right, out.disparity,
+                                        out.uncertainty, window.reference, config.weights,
+                                        config.photometric)
+                optimizer.zero_grad(set_to_none=True)
+                parts['total'].backward()
+                torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
+                optimizer.step()
+            result.steps += 1
+            values = {k: float(v.detach()) for k, v in parts.items()}
+            for key, value in values.items():
+                sums[key] = sums.get(key, 0.0) + value
+            step_seconds.append(clock() - t0)
+            if on_step is not None:
+                on_step(result.steps, values)
+            last = result.steps == config.steps
+            elapsed = clock() - started
+            if check_seconds is None:
+                check_seconds = _estimate_check(held_back, crop, step_seconds[0])
+                if elapsed + check_seconds > budget:
+                    msg = (f'a budget of {config.minutes:g} min is too small: one step took '
+                           f'{step_seconds[0]:.1f} s and the final guard check takes about '
+                           f'{check_seconds:.0f} s more; give at least '
+                           f'{(elapsed + check_seconds) / 60 * 1.2:.1f} min')
+                    raise BudgetError(msg)
+            out_of_time = elapsed + np.mean(step_seconds) + check_seconds > budget
+            if last or out_of_time or result.steps % config.check_every == 0:
+                t_check = clock()
+                _check(model, held_back, config, result, on_check)
+                check_seconds = max(check_seconds, clock() - t_check)
+            if out_of_time and not last:
+                result.stop = 'time'
+                break
+    except KeyboardInterrupt:
+        result.stop = 'interrupted'
+    result.losses = {k: v / max(result.steps, 1) for k, v in sums.items()}
+    result.seconds = clock() - started
+    result.seconds_per_step = float(np.mean(step_seconds)) if step_seconds else 0.0
+    return result
+
+
+def _estimate_check(held_back: Sequence[FrameTensors], crop: Tuple[int, int],
+                    step: float) -> float:
+    """Guess a guard check's time: two forward passes per held-back frame."""
+    pixels = sum(float(f.left.shape[-1] * f.left.shape[-2]) for f in held_back)
+    # A step is about one forward and two backward passes of a crop (~3 forwards).
+    return 2.0 * step / 3.0 * pixels / float(crop[0] * crop[1])
+
+
+def _check(model: DRStereo, held_back: Sequence[FrameTensors], config: AdaptConfig,
+           result: AdaptResult, on_check: Optional[Callable[[int, GuardVerdict], None]]
+           ) -> None:
+    verdict = guard_check(model, held_back, result.initial, config.tolerance)
+    result.checks.append((result.steps, verdict))
+    if on_check is not None:
+        on_check(result.steps, verdict)
+    best = result.best
+    if verdict.accepted and (best is None or verdict.adapted.photometric
+                             < best.verdict.adapted.photometric):
+        result.best = Snapshot(result.steps, _trainable_state(model), verdict)

@@ -1,0 +1,59 @@
+"""Which parameters of DR-Stereo the adaptation updates (the rest stay frozen)."""
+
+from __future__ import annotations
+
+import enum
+from typing import List
+
+from torch import nn
+
+from ..model import DRStereo
+
+#: Modules of the iterative refinement: the GRUs, their context biases, the
+#: upsampling weights and the UEC head.
+_REFINEMENT = ('update_block', 'context_zqr_convs', 'uec', 'spx_2_gru', 'spx_gru')
+
+
+class AdaptedParameters(enum.Enum):
+    """The parameter groups an adaptation may update."""
+
+    NORM = 'norm'                    #: BatchNorm scales and shifts only
+    NORM_REFINEMENT = 'norm_refinement'  #: those plus the GRU update, upsampling and UEC
+    REFINEMENT = 'refinement'        #: the GRU update, upsampling and UEC only
+    ALL = 'all'                      #: every parameter
+
+
+def batch_norm_parameters(model: nn.Module) -> List[nn.Parameter]:
+    """Return the affine parameters of the model's BatchNorm layers."""
+    params = []
+    for module in model.modules():
+        if isinstance(module, nn.modules.batchnorm._BatchNorm) and module.affine:
+            params.extend(p for p in (module.weight, module.bias) if p is not None)
+    return params
+
+
+def select_parameters(model: DRStereo, which: AdaptedParameters) -> List[nn.Parameter]:
+    """
+    Freeze every parameter of ``model`` except the ``which`` group; return that group.
+
+    :raises ValueError: when the group is empty for this network.
+    """
+    if which is AdaptedParameters.ALL:
+        chosen = list(model.parameters())
+    else:
+        chosen = []
+        if which in (AdaptedParameters.NORM, AdaptedParameters.NORM_REFINEMENT):
+            chosen.extend(batch_norm_parameters(model))
+        if which in (AdaptedParameters.REFINEMENT, AdaptedParameters.NORM_REFINEMENT):
+            for name in _REFINEMENT:
+                chosen.extend(getattr(model, name).parameters())
+    ids = {id(p) for p in chosen}
+    unique = []
+    for param in model.parameters():
+        param.requires_grad_(id(param) in ids)
+        if id(param) in ids:
+            unique.append(param)
+    if not unique:
+        msg = f'the network has no parameters in the group {which.value!r}'
+        raise ValueError(msg)
+    return unique
