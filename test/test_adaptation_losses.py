@@ -2,7 +2,8 @@
 
 from dr_stereo_ros.adaptation.guard import GuardScore, judge, score_frames
 from dr_stereo_ros.adaptation.losses import (adaptation_loss, census_distance,
-                                             edge_aware_smoothness, in_view,
+                                             edge_aware_smoothness, hidden_in_right_view,
+                                             in_view,
                                              left_right_difference, occlusion_mask,
                                              Photometric, photometric_error,
                                              proxy_uncertainty_target, Reference,
@@ -76,6 +77,16 @@ def test_left_right_check_finds_the_occluded_strip():
     assert not row[:4].any()         # out of the right view
     assert not row[14:18].any()      # occluded
     assert row[4:14].all() and row[18:].all()
+
+
+def test_occlusion_from_the_left_disparity_alone():
+    disparity = constant(4.0)
+    disparity[..., 20:26] = 9.0  # a nearer object: it lands on right x 11..16
+    hidden = hidden_in_right_view(disparity)[0, 0, 0]
+    # Background pixels 15..19 land on 11..15 too; 15 only just (within the margin).
+    assert hidden[16:20].all()
+    assert not hidden[:15].any() and not hidden[20:].any()
+    assert not hidden_in_right_view(constant(4.0)).any()
 
 
 def test_smoothness_is_zero_for_constant_and_lower_at_edges():

@@ -20,7 +20,7 @@ import torch
 
 from .frames import crop_origin, fit_crop, padded
 from .guard import GuardScore, GuardTolerance, GuardVerdict, judge, score_frames
-from .losses import adaptation_loss, LossWeights, Photometric
+from .losses import adaptation_loss, LossWeights, mirrored, Photometric, Reference
 from .parameters import AdaptedParameters, select_parameters
 from .reference import FrameTensors, run_both_views
 from ..model import DRStereo
@@ -131,6 +131,24 @@ def _trainable_state(model: DRStereo) -> Dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
 
+@torch.no_grad()
+def refresh_right_views(model: DRStereo, frames: List[FrameTensors]) -> None:
+    """
+    Replace each training frame's right-view disparity by the current network's.
+
+    The left-right proxy error of the UEC term then follows the adapted network;
+    the pseudo-labels (the initial network's left disparity and U) stay.
+    """
+    model.eval()
+    for i, frame in enumerate(frames):
+        height, width = frame.left.shape[-2:]
+        out = model(padded(mirrored(frame.right)), padded(mirrored(frame.left)))
+        right = mirrored(out.disparity[..., :height, :width]).float()
+        ref = frame.reference
+        frames[i] = FrameTensors(frame.left, frame.right,
+                                 Reference(ref.disparity, ref.uncertainty, right))
+
+
 def guard_check(model: DRStereo, held_back: Sequence[FrameTensors],
                 initial: GuardScore, tolerance: GuardTolerance) -> GuardVerdict:
     """Run ``model`` on the held-back frames and judge it against ``initial``."""
@@ -168,6 +186,7 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     budget = 60.0 * config.minutes
     size = tuple(frames[0].left.shape[-2:])
     crop = fit_crop(config.crop, size)
+    frames = list(frames)  # the right views are refreshed at each check
     params = select_parameters(model, config.parameters)
     optimizer = torch.optim.Adam(params, lr=config.lr)
     rng = np.random.default_rng(config.seed)
@@ -208,7 +227,7 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
             last = result.steps == config.steps
             elapsed = clock() - started
             if check_seconds is None:
-                check_seconds = _estimate_check(held_back, crop, step_seconds[0])
+                check_seconds = _estimate_check(held_back, frames, crop, step_seconds[0])
                 if elapsed + check_seconds > budget:
                     msg = (f'a budget of {config.minutes:g} min is too small: one step took '
                            f'{step_seconds[0]:.1f} s and the final guard check takes about '
@@ -218,7 +237,8 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
             out_of_time = elapsed + np.mean(step_seconds) + check_seconds > budget
             if last or out_of_time or result.steps % config.check_every == 0:
                 t_check = clock()
-                _check(model, held_back, config, result, on_check)
+                final = last or out_of_time
+                _check(model, frames, held_back, config, result, on_check, refresh=not final)
                 check_seconds = max(check_seconds, clock() - t_check)
             if out_of_time and not last:
                 result.stop = 'time'
@@ -231,18 +251,22 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     return result
 
 
-def _estimate_check(held_back: Sequence[FrameTensors], crop: Tuple[int, int],
-                    step: float) -> float:
-    """Guess a guard check's time: two forward passes per held-back frame."""
-    pixels = sum(float(f.left.shape[-1] * f.left.shape[-2]) for f in held_back)
+def _estimate_check(held_back: Sequence[FrameTensors], frames: Sequence[FrameTensors],
+                    crop: Tuple[int, int], step: float) -> float:
+    """Guess a check's time: two passes per held-back frame, one per training frame."""
+    pixels = sum(2.0 * f.left.shape[-1] * f.left.shape[-2] for f in held_back)
+    pixels += sum(float(f.left.shape[-1] * f.left.shape[-2]) for f in frames)
     # A step is about one forward and two backward passes of a crop (~3 forwards).
     return 2.0 * step / 3.0 * pixels / float(crop[0] * crop[1])
 
 
-def _check(model: DRStereo, held_back: Sequence[FrameTensors], config: AdaptConfig,
-           result: AdaptResult, on_check: Optional[Callable[[int, GuardVerdict], None]]
+def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[FrameTensors],
+           config: AdaptConfig, result: AdaptResult,
+           on_check: Optional[Callable[[int, GuardVerdict], None]], *, refresh: bool = True
            ) -> None:
     verdict = guard_check(model, held_back, result.initial, config.tolerance)
+    if refresh:  # not after the last step: nothing trains on them any more
+        refresh_right_views(model, frames)
     result.checks.append((result.steps, verdict))
     if on_check is not None:
         on_check(result.steps, verdict)

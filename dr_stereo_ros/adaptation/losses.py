@@ -45,7 +45,12 @@ class LossWeights:
     :ivar proxy_slope: a of the UEC target ``sigmoid(a * e - thr)`` (as in training).
     :ivar proxy_threshold: thr of that target.
     :ivar occlusion_px: left-right disagreement above which a pixel counts as
-        occluded (no photometric term).
+        occluded (no photometric term) when ``left_right_mask`` is set.
+    :ivar left_right_mask: mask the photometric term by the left-right check too;
+        off by default: against a right-view disparity of the initial network it
+        also masks every pixel the adaptation corrects (measured: 30-90 % of the
+        pixels of a shifted crop), so occlusion comes from the left disparity
+        (:func:`hidden_in_right_view`).
     """
 
     photometric: float = 1.0
@@ -56,6 +61,7 @@ class LossWeights:
     proxy_slope: float = 1.5
     proxy_threshold: float = 3.0
     occlusion_px: float = 1.0
+    left_right_mask: bool = False
 
 
 def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -116,6 +122,23 @@ def occlusion_mask(disparity_left: torch.Tensor, disparity_right: torch.Tensor,
     """
     agree = left_right_difference(disparity_left, disparity_right) <= threshold
     return agree & in_view(disparity_left)
+
+
+def hidden_in_right_view(disparity: torch.Tensor, margin: float = 0.5) -> torch.Tensor:
+    """
+    Return the left pixels that a nearer surface hides in the right view (True = hidden).
+
+    From the left disparity alone: the pixel ``x + k`` lands at or left of where ``x``
+    lands, and in front of it, when ``d(x + k) - d(x) >= k``. Checked for every
+    ``k`` up to the largest disparity; ``margin`` px of slack ignores sub-pixel noise.
+    """
+    width = disparity.shape[-1]
+    reach = min(width - 1, int(torch.ceil(disparity.detach().max()).item()) + 1)
+    hidden = torch.zeros_like(disparity, dtype=torch.bool)
+    for k in range(1, max(reach, 0) + 1):
+        ahead = disparity[..., k:] - disparity[..., :-k]
+        hidden[..., :-k] |= ahead >= k + margin
+    return hidden
 
 
 def _gray(image: torch.Tensor) -> torch.Tensor:
@@ -222,7 +245,9 @@ def adaptation_loss(left: torch.Tensor, right: torch.Tensor, disparity: torch.Te
     valid = torch.ones_like(disparity, dtype=torch.bool) if valid is None else valid.bool()
     with torch.no_grad():
         lr_error = left_right_difference(disparity.detach(), reference.disparity_right)
-        visible = (lr_error <= weights.occlusion_px) & in_view(disparity.detach()) & valid
+        visible = ~hidden_in_right_view(disparity.detach()) & in_view(disparity.detach()) & valid
+        if weights.left_right_mask:
+            visible &= lr_error <= weights.occlusion_px
         confident = (reference.uncertainty <= weights.confident) & valid
         target = proxy_uncertainty_target(lr_error, weights.proxy_slope,
                                           weights.proxy_threshold)

@@ -57,6 +57,12 @@ class DomainShift:
     Each view is mapped ``out = 255 * gain * (in / 255) ** gamma``, then blurred,
     then given Gaussian sensor noise and quantised to uint8.
 
+    The defaults are the shift the adaptation is tuned on: it takes the bundled
+    network from about 8 % to 29 % bad-2 on the same scenes (256x320), mostly through
+    the two cameras' gain and gamma. The noise-only texture family with blur 1.4 and noise
+    6 was tried first: there the census error at the true disparity and 1 px off
+    differ by 1 %, too little signal for any photometric self-supervision.
+
     :ivar blur_sigma: Gaussian blur of both views (pixels, 0 = none).
     :ivar noise_sigma: sensor noise standard deviation (gray levels, 0 = none).
     :ivar left_gain: per-channel (R, G, B) gain of the left camera.
@@ -66,13 +72,13 @@ class DomainShift:
     :ivar textures: the texture family of the scenes.
     """
 
-    blur_sigma: float = 1.4
-    noise_sigma: float = 6.0
+    blur_sigma: float = 1.0
+    noise_sigma: float = 3.0
     left_gain: RGB = (0.9, 0.9, 0.9)
     right_gain: RGB = (1.25, 1.15, 1.05)
     left_gamma: float = 1.35
     right_gamma: float = 0.75
-    textures: TextureFamily = TextureFamily.NOISE
+    textures: TextureFamily = TextureFamily.DEFAULT
 
     def __post_init__(self) -> None:
         """Validate, so that a bad shift fails at construction."""
