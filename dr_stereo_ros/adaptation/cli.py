@@ -68,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     method.add_argument('--check-every', type=int, default=_DEFAULTS.check_every,
                         help='steps between guard checks')
     method.add_argument('--seed', type=int, default=_DEFAULTS.seed)
+    method.add_argument('--refresh-batch-norm', action='store_true',
+                        help='first recompute the BatchNorm statistics on the frames (AdaBN)')
     add_topic_options(parser)
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -78,7 +80,8 @@ def _config(args: argparse.Namespace) -> AdaptConfig:
     return AdaptConfig(steps=args.steps, minutes=args.minutes, crop=tuple(args.crop),
                        lr=args.lr, parameters=AdaptedParameters(args.parameters),
                        photometric=Photometric(args.photometric),
-                       check_every=args.check_every, seed=args.seed)
+                       check_every=args.check_every, seed=args.seed,
+                       refresh_batch_norm=args.refresh_batch_norm)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -64,7 +64,7 @@ class AdaptConfig:
     tolerance: GuardTolerance = GuardTolerance()
     grad_clip: float = 1.0
     seed: int = 0
-    refresh_batch_norm: bool = True
+    refresh_batch_norm: bool = False
 
     def __post_init__(self) -> None:
         """Refuse settings that cannot run."""

@@ -91,8 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='the identity shift (a control: no domain gap)')
     parser.add_argument('--shift', default='{}',
                         help='JSON of DomainShift fields to override (textures by value)')
-    parser.add_argument('--no-refresh', action='store_true',
-                        help='keep the BatchNorm statistics (no AdaBN)')
+    parser.add_argument('--refresh-batch-norm', action='store_true',
+                        help='recompute the BatchNorm statistics on the frames first (AdaBN)')
     parser.add_argument('--init', default=str(BUNDLED_WEIGHTS), help='initial weights')
     return parser
 
@@ -116,7 +116,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                          photometric=Photometric(args.photometric),
                          weights=LossWeights(**json.loads(args.loss)),
                          check_every=args.check_every,
-                         refresh_batch_norm=not args.no_refresh)
+                         refresh_batch_norm=args.refresh_batch_norm)
     initial, _ = load_checkpoint(args.init)
     before = score_with_ground_truth(initial, scored)
     frames = [StereoFrame(s.left, s.right, 'synthetic', f'{i:04d}')
