@@ -20,11 +20,12 @@ def test_guard_refuses_a_damaged_network_and_passes_the_unchanged_one():
     held = [frame_tensors(model, StereoFrame(sample.left, sample.right, 'test', '0'))]
     initial = score_frames(held)
     assert initial.inconsistent < 0.2
-    assert guard_check(model, held, initial, GuardTolerance()).accepted
+    equal = GuardTolerance(photometric=0.0, inconsistent=0.0)
+    assert guard_check(model, held, initial, equal).accepted
     with torch.no_grad():  # damage the refinement: the disparity drifts
         for param in model.update_block.parameters():
             param.add_(0.5 * torch.randn_like(param) * param.abs().mean())
-    verdict = guard_check(model, held, initial, GuardTolerance())
+    verdict = guard_check(model, held, initial, equal)
     assert not verdict.accepted
     assert any('left-right inconsistent' in reason for reason in verdict.reasons)
 

@@ -1,6 +1,6 @@
 """The adaptation's GT-free losses and guard on hand-made arrays."""
 
-from dr_stereo_ros.adaptation.guard import GuardScore, judge, score_frames
+from dr_stereo_ros.adaptation.guard import GuardScore, GuardTolerance, judge, score_frames
 from dr_stereo_ros.adaptation.losses import (adaptation_loss, census_distance,
                                              edge_aware_smoothness, hidden_in_right_view,
                                              in_view,
@@ -142,12 +142,17 @@ def test_guard_scores_a_right_disparity_better_and_catches_a_collapsed_u():
     assert bad.uncertainty_ranking < 0.1  # U ranks the inconsistent pixels first
     collapsed = score_frames([frame_of(wrong_d, constant(0.0), constant(D))])
     assert collapsed.uncertainty_ranking == pytest.approx(1.0, abs=0.05)
-    verdict = judge(bad, collapsed)
-    assert not verdict.accepted and 'U ranks' in verdict.reasons[0]
-    assert judge(bad, good).accepted
+    verdict = judge(bad, collapsed, GuardTolerance(0.0, 0.0, 0.02))
+    assert not verdict.accepted and verdict.reasons == (
+        'U ranks the inconsistent pixels worse (1.000 > 0.000 of random)',)
+    assert judge(bad, good).accepted and not judge(good, good).accepted
     assert not judge(good, bad).accepted and len(judge(good, bad).reasons) == 2
 
 
-def test_guard_tolerates_equal_scores():
+def test_guard_demands_a_clear_improvement_by_default():
     score = GuardScore(0.2, 0.05, 0.3)
-    assert judge(score, score).accepted
+    assert judge(score, score, GuardTolerance(0.0, 0.0, 0.0)).accepted
+    assert not judge(score, score).accepted  # equal is not enough
+    slightly = GuardScore(0.1999, 0.0488, 0.3)  # a measured run that was worse on GT
+    assert not judge(score, slightly).accepted
+    assert judge(score, GuardScore(0.197, 0.044, 0.31)).accepted

@@ -53,15 +53,22 @@ class GuardScore:
 @dataclass(frozen=True)
 class GuardTolerance:
     """
-    How much worse than the start an adapted network may look and still be kept.
+    How an adapted network must compare with the start to be kept.
 
-    :ivar photometric: relative increase of the photometric error allowed.
-    :ivar inconsistent: absolute increase of the inconsistent share allowed.
+    A negative value demands an improvement. The defaults demand a clear one, because
+    a measured run improved both proxies a little (photometric -0.1 %, left-right
+    -0.13 points) while its bad-2 on held-back frames with ground truth got worse
+    (30.7 -> 31.6 %): small proxy gains are no evidence.
+
+    :ivar photometric: relative change of the photometric error allowed (-0.01: it
+        must drop by 1 %).
+    :ivar inconsistent: absolute change of the inconsistent share allowed (-0.005:
+        it must drop by half a point).
     :ivar uncertainty_ranking: absolute increase of the relative AUC allowed.
     """
 
-    photometric: float = 0.0
-    inconsistent: float = 0.0
+    photometric: float = -0.01
+    inconsistent: float = -0.005
     uncertainty_ranking: float = 0.02
 
 
@@ -70,7 +77,7 @@ class GuardVerdict:
     """
     The guard's decision.
 
-    :ivar accepted: True when the adapted network does not look worse.
+    :ivar accepted: True when the adapted network passes the tolerance.
     :ivar initial: the starting network's score.
     :ivar adapted: the adapted network's score.
     :ivar reasons: what looked worse (empty when accepted).
@@ -122,14 +129,16 @@ def score_frames(frames: Sequence[FrameTensors]) -> GuardScore:
 
 def judge(initial: GuardScore, adapted: GuardScore,
           tolerance: GuardTolerance = GuardTolerance()) -> GuardVerdict:
-    """Accept ``adapted`` unless a score is worse than ``initial``'s beyond ``tolerance``."""
+    """Accept ``adapted`` unless a score misses ``initial``'s by more than ``tolerance``."""
     reasons = []
-    if adapted.photometric > initial.photometric * (1.0 + tolerance.photometric):
-        reasons.append(f'photometric error {adapted.photometric:.4f} > '
-                       f'{initial.photometric:.4f}')
-    if adapted.inconsistent > initial.inconsistent + tolerance.inconsistent:
+    limit = initial.photometric * (1.0 + tolerance.photometric)
+    if adapted.photometric > limit:
+        reasons.append(f'photometric error {adapted.photometric:.4f} > {limit:.4f} '
+                       f'(start {initial.photometric:.4f})')
+    limit = initial.inconsistent + tolerance.inconsistent
+    if adapted.inconsistent > limit:
         reasons.append(f'left-right inconsistent pixels {100 * adapted.inconsistent:.2f} % > '
-                       f'{100 * initial.inconsistent:.2f} %')
+                       f'{100 * limit:.2f} % (start {100 * initial.inconsistent:.2f} %)')
     if adapted.uncertainty_ranking > initial.uncertainty_ranking + \
             tolerance.uncertainty_ranking:
         reasons.append(f'U ranks the inconsistent pixels worse ({adapted.uncertainty_ranking:.3f}'
