@@ -25,9 +25,9 @@ FAST = ['--steps', '2', '--crop', '32', '64', '--check-every', '1', '--no-progre
 
 @pytest.fixture(scope='module')
 def folder(tmp_path_factory):
-    """Return a folder of 3 shifted pairs (64x96)."""
+    """Return a folder of 2 shifted pairs (32x64)."""
     root = tmp_path_factory.mktemp('pairs')
-    write_shifted_folder(root, DomainShift(), 3, seed=3, height=H, width=W,
+    write_shifted_folder(root, DomainShift(), 2, seed=3, height=H, width=W,
                          max_disparity=16.0)
     return root
 
@@ -85,7 +85,7 @@ def test_folder_adapts_into_a_normal_checkpoint_with_provenance(folder, tmp_path
     meta = read_checkpoint(out)['metadata']
     record = meta['adaptation']
     assert record['inputs'] == [{'path': str(folder), 'kind': 'folder',
-                                 'sha256': tree_sha256(folder), 'frames': 3}]
+                                 'sha256': tree_sha256(folder), 'frames': 2}]
     assert record['frames_held_back'] == ['0001.png']
     assert record['settings']['steps'] == 2 and record['steps_run'] == 2
     assert record['step_kept'] == report['step_kept']

@@ -56,7 +56,7 @@ class AdaptConfig:
     steps: int = 150
     minutes: float = 12.0
     crop: Tuple[int, int] = (256, 320)
-    lr: float = 2e-5
+    lr: float = 5e-6
     parameters: AdaptedParameters = AdaptedParameters.NORM_REFINEMENT
     photometric: Photometric = Photometric.CENSUS
     weights: LossWeights = LossWeights()
