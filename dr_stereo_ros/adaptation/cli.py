@@ -186,7 +186,7 @@ def _text(report: Dict[str, Any]) -> str:
                          ' refit it with dr-stereo-calibrate')
     else:
         reasons = (report['last_check'] or {}).get('reasons') or ['no guard check ran']
-        lines.append('nothing written: no adapted state looked at least as good as the start '
+        lines.append('nothing written: no adapted state was clearly better than the start '
                      f"({'; '.join(reasons)})")
     return '\n'.join(lines)
 
