@@ -3,7 +3,8 @@
 import json
 
 from dr_stereo_ros.evaluation import calibrate
-from dr_stereo_ros.evaluation.calibration_data import (CALIBRATION_SEEDS, HELD_OUT_SEEDS,
+from dr_stereo_ros.evaluation.calibration_data import (CALIBRATION_SEEDS, FIT_DOMAINS,
+                                                       HELD_OUT_SEEDS, PROXY_DOMAIN,
                                                        SyntheticDomain)
 from dr_stereo_ros.evaluation.calibration_fit import fit_curve, fit_knots, isotonic, PixelSample
 from dr_stereo_ros.evaluation.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
@@ -58,11 +59,43 @@ def test_leave_one_domain_out_checks_each_domain_on_a_fit_without_it():
     rows = calibrate.leave_one_domain_out(samples, quantiles=(0.5, 0.9), bins=10)
     assert [r['quantile'] for r in rows] == [0.5, 0.9]
     for row in rows:
-        assert set(row['per_domain']) == {d.value for d in SyntheticDomain}
+        assert set(row['per_domain']) == {d.value for d in samples}
         ece, achieved, kept = row['per_domain']['camera']
         # Fitted on the easier domains, the camera domain's errors are under-predicted.
         assert achieved > calibrate.LODO_TARGET and ece > 0.05 and 0 < kept < 1
         assert row['overshoot'] == pytest.approx(achieved / calibrate.LODO_TARGET)
+
+
+def test_score_map_reports_ece_and_the_gate_of_a_calibrated_map():
+    samples = simulated(6, 0.8, seed=4)
+    u = np.linspace(0, 1, 33)
+    score = calibrate.score_map(u, 0.8 * u ** 2, samples, (0.05, 0.1))
+    assert score['ece'] < 0.02
+    for target, achieved, kept in score['gate']:
+        assert achieved == pytest.approx(target, rel=0.25) and 0 < kept < 1
+    # A map that doubles every probability is off by the mean predicted rate (0.8/3).
+    assert calibrate.score_map(u, np.minimum(1.6 * u ** 2, 1), samples)['ece'] > 0.15
+
+
+def test_compare_quantiles_scores_each_fit_on_the_proxy_and_higher_is_safer():
+    samples = {SyntheticDomain.STANDARD: simulated(4, 0.4, seed=1),
+               SyntheticDomain.SHIFTED: simulated(4, 0.8, seed=2)}
+    rows = calibrate.compare_quantiles(samples, simulated(3, 0.6, seed=3),
+                                       quantiles=(0.5, 0.9), bins=10)
+    assert [r['quantile'] for r in rows] == [0.5, 0.9]
+    (_, plain, plain_kept), (_, safe, safe_kept) = rows[0]['gate'][1], rows[1]['gate'][1]
+    assert safe <= plain and safe_kept < plain_kept
+
+
+def test_fit_domains_default_leaves_the_proxy_family_out():
+    parser = calibrate.build_parser()
+    assert parser.parse_args(['--checkpoint', 'w.pt']).fit_domains == FIT_DOMAINS
+    assert PROXY_DOMAIN not in FIT_DOMAINS
+    both = parser.parse_args(['--checkpoint', 'w.pt', '--fit-domains', 'standard, shifted'])
+    assert both.fit_domains == (SyntheticDomain.STANDARD, SyntheticDomain.SHIFTED)
+    for bad in ('standard,moon', 'camera,camera'):
+        with pytest.raises(SystemExit):
+            parser.parse_args(['--checkpoint', 'w.pt', '--fit-domains', bad])
 
 
 def test_seeds_are_disjoint_from_training_and_each_other():
@@ -93,9 +126,15 @@ def test_cli_fits_writes_and_the_estimator_applies(tmp_path, capsys, monkeypatch
     printed = json.loads(capsys.readouterr().out)
     stored = read_checkpoint(out)['metadata']
     assert stored['steps'] == 1 and stored[METADATA_KEY] == printed['calibration']
-    assert domains == [(d, 1, False) for d in SyntheticDomain]
+    # Fitted on every domain's calibration pairs, scored on the proxy's held-out ones.
+    assert domains == [(d, 1, False) for d in FIT_DOMAINS] + [(PROXY_DOMAIN, 1, True)]
     calibration = UncertaintyCalibration.from_dict(stored[METADATA_KEY])
     assert 'synthetic only' in calibration.fitted_on['data']
+    assert calibration.fitted_on['method'] == 'isotonic, q0.9 pair bootstrap'
+    proxy = calibration.fitted_on['proxy']
+    assert proxy['data'] == f'shifted seed {HELD_OUT_SEEDS[PROXY_DOMAIN]} x1'
+    assert [row[0] for row in proxy['gate']] == list(calibrate.PROXY_TARGETS)
+    assert printed['proxy']['ece'] == pytest.approx(proxy['ece'], abs=1e-4)
     assert StereoEstimator(out, device='cpu').calibration == calibration
     assert METADATA_KEY not in read_checkpoint(path)['metadata']  # input untouched
     assert calibrate.main(['--checkpoint', str(tmp_path / 'no.pt')]) == 2

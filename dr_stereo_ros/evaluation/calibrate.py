@@ -1,9 +1,10 @@
 """
 ``dr-stereo-calibrate``: fit the uncertainty calibration and store it in a checkpoint.
 
-Runs the network (its raw UEC output) on the calibration pairs of three synthetic
-domains (:mod:`.calibration_data`; never on real pairs), fits the monotone map
-from U to P(|e| > 2 px) (:mod:`.calibration_fit`) and writes it into the
+Runs the network (its raw UEC output) on the calibration pairs of synthetic
+domains (:mod:`.calibration_data`; never on real pairs), fits
+the monotone map from U to P(|e| > 2 px) (:mod:`.calibration_fit`), scores it on
+the real-scene proxy (the shifted domain's held-out pairs) and writes it into the
 checkpoint's metadata, where :class:`~dr_stereo_ros.inference.StereoEstimator`
 applies it. Rerun it whenever the weights change.
 
@@ -12,12 +13,14 @@ Examples::
     dr-stereo-calibrate --checkpoint run/best.pt              # in place
     dr-stereo-calibrate --checkpoint run/best.pt --output run/calibrated.pt
     dr-stereo-calibrate --checkpoint run/best.pt --dry-run    # fit and print only
+    dr-stereo-calibrate --checkpoint run/best.pt --dry-run --compare-quantiles
     dr-stereo-calibrate --checkpoint run/best.pt --dry-run --leave-one-domain-out
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 from pathlib import Path
@@ -28,18 +31,23 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .calibration_data import (CALIBRATION_PAIRS, CALIBRATION_SEEDS, domain_config,
-                               domain_pairs, SyntheticDomain)
+                               domain_pairs, FIT_DOMAINS, HELD_OUT_SEEDS, PROXY_DOMAIN,
+                               PROXY_PAIRS, SyntheticDomain)
 from .calibration_fit import fit_knots, PixelSample
 from .metrics import _errors_and_uncertainty, expected_calibration_error
 from ..help_text import doc_description
 from ..inference.devices import PRECISIONS
 
-#: The shipped fit: isotonic, each knot at this quantile of pair-bootstrapped curves.
+#: The shipped fit: isotonic, each knot at this quantile of pair-bootstrapped curves
+#: (0.5: the pooled rate). docs/uncertainty.md says how it was chosen.
 DEFAULT_QUANTILE = 0.9
 DEFAULT_BINS = 100
-#: Quantiles compared by --leave-one-domain-out, and its gate target.
+#: Quantiles compared by --leave-one-domain-out and --compare-quantiles.
 LODO_QUANTILES = (0.5, 0.7, 0.8, 0.9, 0.95)
+#: The gate target of the leave-one-domain-out overshoot (the node's default).
 LODO_TARGET = 0.03
+#: Gate targets scored on the proxy.
+PROXY_TARGETS = (0.02, 0.03, 0.05, 0.1)
 ERROR_THRESHOLD_PX = 2.0
 
 
@@ -52,8 +60,14 @@ def build_parser() -> argparse.ArgumentParser:
                         '(default: replace --checkpoint)')
     parser.add_argument('--dry-run', action='store_true', help='fit and report; write nothing')
     parser.add_argument('--pairs-scale', type=float, default=1.0, metavar='F',
-                        help='use F times the default pairs per domain (48, 48, 32; '
-                        'default: %(default)s)')
+                        help='use F times the default pairs per domain (48, 48, 32, 48; '
+                        f'proxy {PROXY_PAIRS}; default: %(default)s)')
+    parser.add_argument('--fit-domains', type=_domain_list, default=FIT_DOMAINS,
+                        metavar='D[,D...]',
+                        help='synthetic domains to fit on, of '
+                        f"{', '.join(d.value for d in SyntheticDomain)} (default: "
+                        f"{','.join(d.value for d in FIT_DOMAINS)}; with shifted, the "
+                        'proxy is no longer a family the fit never saw)')
     parser.add_argument('--quantile', type=float, default=DEFAULT_QUANTILE,
                         help='bootstrap quantile of the fit: 0.5 = the pooled rate, higher '
                         'is more conservative on unseen scenes (default: %(default)s)')
@@ -63,28 +77,51 @@ def build_parser() -> argparse.ArgumentParser:
                         help='network precision while fitting (default: %(default)s)')
     parser.add_argument('--device', default='auto',
                         help="'auto' (CUDA when available), 'cpu', 'cuda[:N]'")
+    parser.add_argument('--no-proxy', action='store_true',
+                        help='skip scoring the map on the real-scene proxy (the shifted '
+                        "domain's held-out pairs)")
+    parser.add_argument('--compare-quantiles', action='store_true',
+                        help=f'also score the fit at each quantile of {LODO_QUANTILES} on '
+                        'the proxy (how --quantile was chosen)')
     parser.add_argument('--leave-one-domain-out', action='store_true',
-                        help='also fit on two domains and check on the third, for each '
-                        f'quantile of {LODO_QUANTILES} (how --quantile was chosen)')
+                        help='also fit on all domains but one and check on that one, for '
+                        f'each quantile of {LODO_QUANTILES}')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
 
+def _domain_list(text: str) -> Tuple[SyntheticDomain, ...]:
+    """Parse ``--fit-domains``: comma-separated domain names, each once."""
+    try:
+        domains = tuple(SyntheticDomain(name.strip()) for name in text.split(','))
+    except ValueError:
+        msg = (f'unknown domain in {text!r}; choose from '
+               f"{', '.join(d.value for d in SyntheticDomain)}")
+        raise argparse.ArgumentTypeError(msg) from None
+    if len(set(domains)) != len(domains):
+        msg = f'a domain is named twice in {text!r}'
+        raise argparse.ArgumentTypeError(msg)
+    return domains
+
+
 def collect_samples(estimator: Any, domains: Dict[SyntheticDomain, int], *,
+                    held_out: bool = False,
                     progress: Callable[[str], None] = lambda line: None
                     ) -> Dict[SyntheticDomain, List[PixelSample]]:
     """
-    Run ``estimator`` on each domain's calibration pairs; return their pixels.
+    Run ``estimator`` on each domain's calibration (or held-out) pairs; return their pixels.
 
     :param estimator: an estimator publishing the raw UEC output (``calibrate=False``).
     :param domains: pairs per domain.
+    :param held_out: the held-out pairs instead (to score a map, never to fit one).
     :param progress: receives one line per domain.
     """
+    seeds = HELD_OUT_SEEDS if held_out else CALIBRATION_SEEDS
     samples: Dict[SyntheticDomain, List[PixelSample]] = {}
     for domain, count in domains.items():
         started = time.perf_counter()
         rows = []
-        for pair in domain_pairs(domain, count, held_out=False):
+        for pair in domain_pairs(domain, count, held_out=held_out):
             result = estimator.estimate(pair.left, pair.right)
             err, _, u = _errors_and_uncertainty(result.disparity, pair.disparity,
                                                 result.uncertainty, pair.valid)
@@ -93,9 +130,48 @@ def collect_samples(estimator: Any, domains: Dict[SyntheticDomain, int], *,
                                     err[finite] > ERROR_THRESHOLD_PX))
         samples[domain] = rows
         bad = np.concatenate([r.bad for r in rows]).mean()
-        progress(f'{domain.value}: {count} pairs (seed {CALIBRATION_SEEDS[domain]}), '
+        progress(f'{domain.value}{" held out" if held_out else ""}: {count} pairs '
+                 f'(seed {seeds[domain]}), '
                  f'bad-2 {bad:.1%}, {time.perf_counter() - started:.0f} s')
     return samples
+
+
+def score_map(u: Sequence[float], p: Sequence[float], samples: Sequence[PixelSample],
+              targets: Sequence[float] = PROXY_TARGETS) -> Dict[str, Any]:
+    """
+    Score the map (u, p) on pixels with ground truth it was not fitted on.
+
+    :return: ``ece`` (10 equal-mass bins over all pixels) and ``gate``: one
+        ``(target, achieved bad-2 of the kept pixels, kept fraction)`` per target of
+        the per-frame error-rate gate.
+    """
+    from ..inference.gating import error_rate_gate
+
+    gate = []
+    for target in targets:
+        kept = bad = total = 0
+        for sample in samples:
+            mask = error_rate_gate(np.interp(sample.uncertainty, u, p), target)
+            kept += int(mask.sum())
+            bad += int(sample.bad[mask].sum())
+            total += mask.size
+        gate.append((float(target), bad / kept if kept else 0.0, kept / max(total, 1)))
+    raw = np.concatenate([s.uncertainty for s in samples])
+    is_bad = np.concatenate([s.bad for s in samples])
+    return {'ece': expected_calibration_error(np.interp(raw, u, p), is_bad), 'gate': gate}
+
+
+def compare_quantiles(samples: Dict[SyntheticDomain, List[PixelSample]],
+                      proxy: Sequence[PixelSample], *,
+                      quantiles: Sequence[float] = LODO_QUANTILES,
+                      bins: int = DEFAULT_BINS) -> List[Dict[str, Any]]:
+    """Fit on all domains at each quantile; :func:`score_map` each fit on ``proxy``."""
+    pooled = [s for rows in samples.values() for s in rows]
+    rows = []
+    for quantile in quantiles:
+        u, p = fit_knots(pooled, quantile=quantile, bins=bins)
+        rows.append({'quantile': quantile, **score_map(u, p, proxy)})
+    return rows
 
 
 def fit_calibration(samples: Dict[SyntheticDomain, List[PixelSample]], *,
@@ -122,7 +198,8 @@ def fit_calibration(samples: Dict[SyntheticDomain, List[PixelSample]], *,
         ece[domain.value] = (expected_calibration_error(raw, bad),
                              expected_calibration_error(np.interp(raw, u, p), bad))
     fitted_on = {
-        'method': f'isotonic, q{quantile:g} pair bootstrap',
+        'method': ('isotonic, pooled' if quantile == 0.5 else
+                   f'isotonic, q{quantile:g} pair bootstrap'),
         'data': 'synthetic only: ' + ', '.join(
             f'{d.value} seed {CALIBRATION_SEEDS[d]} x{len(rows)} '
             f'({domain_config(d).height}x{domain_config(d).width})'
@@ -147,25 +224,14 @@ def leave_one_domain_out(samples: Dict[SyntheticDomain, List[PixelSample]], *,
     the per-frame error-rate gate at ``target`` over left-out domains) and
     ``per_domain`` (left-out domain -> (ECE, achieved, kept)).
     """
-    from ..inference.gating import error_rate_gate
-
     rows = []
     for quantile in quantiles:
         per_domain = {}
         for held_out, test in samples.items():
             fit = [s for d, rows_ in samples.items() if d != held_out for s in rows_]
             u, p = fit_knots(fit, quantile=quantile, bins=bins)
-            kept = bad = total = 0
-            for sample in test:
-                mask = error_rate_gate(np.interp(sample.uncertainty, u, p), target)
-                kept += int(mask.sum())
-                bad += int(sample.bad[mask].sum())
-                total += mask.size
-            raw = np.concatenate([r.uncertainty for r in test])
-            is_bad = np.concatenate([r.bad for r in test])
-            per_domain[held_out.value] = (
-                expected_calibration_error(np.interp(raw, u, p), is_bad),
-                bad / kept if kept else 0.0, kept / max(total, 1))
+            score = score_map(u, p, test, (target,))
+            per_domain[held_out.value] = (score['ece'],) + score['gate'][0][1:]
         rows.append({'quantile': quantile,
                      'ece': float(np.mean([v[0] for v in per_domain.values()])),
                      'overshoot': max(v[1] for v in per_domain.values()) / target,
@@ -198,13 +264,29 @@ def run(args: argparse.Namespace, progress: Callable[[str], None] = print
     started = time.perf_counter()
     estimator = StereoEstimator(args.checkpoint, device=args.device,
                                 precision=args.precision, calibrate=False)
-    domains = {d: max(1, int(round(n * args.pairs_scale)))
-               for d, n in CALIBRATION_PAIRS.items()}
+    domains = {d: max(1, int(round(CALIBRATION_PAIRS[d] * args.pairs_scale)))
+               for d in args.fit_domains}
     samples = collect_samples(estimator, domains, progress=progress)
     source = (f'{Path(args.checkpoint).name}, {estimator.device} {estimator.precision}, '
               f'{estimator.iterations} GRU updates')
     calibration, report = fit_calibration(samples, quantile=args.quantile, bins=args.bins,
                                           source=source)
+    if not args.no_proxy:
+        proxy = collect_samples(
+            estimator, {PROXY_DOMAIN: max(1, int(round(PROXY_PAIRS * args.pairs_scale)))},
+            held_out=True, progress=progress)[PROXY_DOMAIN]
+        report['proxy'] = score_map(calibration.u, calibration.p, proxy)
+        scored = {
+            'data': f'{PROXY_DOMAIN.value} seed {HELD_OUT_SEEDS[PROXY_DOMAIN]} x{len(proxy)}',
+            'ece': round(report['proxy']['ece'], 4),
+            'gate': [[t, round(a, 4), round(k, 4)] for t, a, k in report['proxy']['gate']]}
+        calibration = dataclasses.replace(
+            calibration, fitted_on={**calibration.fitted_on, 'proxy': scored})
+        if args.compare_quantiles:
+            report['compare_quantiles'] = compare_quantiles(samples, proxy, bins=args.bins)
+    elif args.compare_quantiles:
+        msg = '--compare-quantiles needs the proxy (drop --no-proxy)'
+        raise ValueError(msg)
     if args.leave_one_domain_out:
         report['leave_one_domain_out'] = leave_one_domain_out(samples, bins=args.bins)
     report['seconds'] = time.perf_counter() - started
@@ -232,6 +314,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     if args.json:
         print(json.dumps({'calibration': calibration.to_dict(),
+                          'proxy': report.get('proxy'),
+                          'compare_quantiles': report.get('compare_quantiles'),
                           'leave_one_domain_out': report.get('leave_one_domain_out'),
                           'seconds': report['seconds'], 'written': report['written']},
                          indent=2))
@@ -241,7 +325,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                           for d, (e, a, k) in row['per_domain'].items())
         print(f"leave one domain out, q{row['quantile']:g}: mean ECE {row['ece']:.3f}, "
               f"{LODO_TARGET:.0%} gate overshoot x{row['overshoot']:.2f} ({cells})")
+    for row in report.get('compare_quantiles') or ():
+        print(f"proxy, fit at q{row['quantile']:g}: {_score_line(row)}")
     print(f'map: {calibration.describe()}')
+    if report.get('proxy'):
+        print(f"  on the proxy ({calibration.fitted_on['proxy']['data']}): "
+              f"{_score_line(report['proxy'])}")
     for domain, (raw, calibrated) in report['ece'].items():
         print(f'  {domain}: ECE on the fit pairs {raw:.3f} raw -> {calibrated:.3f}')
     print('  U -> P: ' + ', '.join(f'{u:.2f}->{p:.3f}' for u, p in
@@ -249,6 +338,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     written = report['written'] or 'nothing (--dry-run)'
     print(f"wrote {written} in {report['seconds']:.0f} s")
     return 0
+
+
+def _score_line(score: Dict[str, Any]) -> str:
+    """One line of a :func:`score_map` result: ECE, then achieved/kept per target."""
+    gates = ', '.join(f'{t:.0%} gate {a:.1%}/{k:.0%} kept' for t, a, k in score['gate'])
+    return f"ECE {score['ece']:.3f}, {gates}"
 
 
 if __name__ == '__main__':
