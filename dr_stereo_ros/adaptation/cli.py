@@ -126,7 +126,7 @@ def _run(args: argparse.Namespace, config: AdaptConfig, output: Path, started: f
     from .inputs import load_frames  # lazy: keeps --help fast (torch, rosbags)
     from .output import adapted_metadata, write_checkpoint
     from .run import run_adaptation
-    from ..inference.estimator import BUNDLED_WEIGHTS
+    from ..inference import BUNDLED_WEIGHTS
 
     init = Path(args.init) if args.init else BUNDLED_WEIGHTS
     frames, sources = load_frames(args.inputs, topic_choice(args), max_frames=args.max_frames)

@@ -16,6 +16,7 @@ import numpy as np
 
 from .errors import AdaptInputError
 from .frames import StereoFrame
+from ..data.formats import read_image
 from ..inference.export import file_sha256
 from ..processing.errors import InputError
 from ..processing.image_codec import decode_image
@@ -24,7 +25,6 @@ from ..replay.bag import (bag_storage, deserialize, jazzy_typestore, open_reader
                           read_messages, topic_types)
 from ..replay.errors import ReplayError
 from ..replay.topics import find_stereo_topics, TopicChoice
-from ..data.formats import read_image
 
 PathLike = Union[str, Path]
 #: Image files a pair folder may hold.

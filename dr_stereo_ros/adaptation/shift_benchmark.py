@@ -28,12 +28,12 @@ from .loop import AdaptConfig
 from .losses import LossWeights, Photometric
 from .parameters import AdaptedParameters
 from .run import run_adaptation
+from ..data.synthetic import SyntheticSample
+from ..data.synthetic.domain_shift import DomainShift, render_shifted, TextureFamily
 from ..evaluation.metrics import disparity_metrics, uncertainty_metrics
-from ..inference.estimator import BUNDLED_WEIGHTS
+from ..inference import BUNDLED_WEIGHTS
 from ..model.checkpoint import load_checkpoint
 from ..model.dr_stereo import DRStereo
-from ..data.synthetic.domain_shift import DomainShift, render_shifted, TextureFamily
-from ..data.synthetic import SyntheticSample
 
 
 def shifted_recording(shift: DomainShift, seed: int, count: int, height: int,

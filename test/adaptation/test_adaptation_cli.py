@@ -8,13 +8,14 @@ from dr_stereo_ros.adaptation.cli import main
 from dr_stereo_ros.adaptation.errors import ExitCode
 from dr_stereo_ros.adaptation.guard import GuardVerdict
 from dr_stereo_ros.adaptation.inputs import load_frames, tree_sha256
+from dr_stereo_ros.data.synthetic.domain_shift import (DomainShift, render_shifted,
+                                                       write_shifted_folder)
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.calibration import METADATA_KEY
 from dr_stereo_ros.model.checkpoint import load_checkpoint, read_checkpoint
 from dr_stereo_ros.processing import MessageClasses, StereoCalibration
 from dr_stereo_ros.processing.messages import header_message, HeaderData, image_message
 from dr_stereo_ros.replay.bag import BagWriter, jazzy_typestore
-from dr_stereo_ros.data.synthetic.domain_shift import DomainShift, render_shifted, write_shifted_folder
 import numpy as np
 import pytest
 

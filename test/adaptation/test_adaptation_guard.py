@@ -5,9 +5,9 @@ from dr_stereo_ros.adaptation.guard import GuardTolerance, score_frames
 from dr_stereo_ros.adaptation.loop import guard_check
 from dr_stereo_ros.adaptation.reference import frame_tensors
 from dr_stereo_ros.adaptation.run import split_frames
-from dr_stereo_ros.inference.estimator import BUNDLED_WEIGHTS
-from dr_stereo_ros.model.checkpoint import load_checkpoint
 from dr_stereo_ros.data.synthetic.domain_shift import DomainShift, render_shifted
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS
+from dr_stereo_ros.model.checkpoint import load_checkpoint
 import pytest
 import torch
 

@@ -1,10 +1,10 @@
 """Tests of the synthetic domain-shift generator."""
 
-from dr_stereo_ros.data.synthetic.domain_shift import (apply_camera, DomainShift, render_shifted,
-                                                 shift_sample, TextureFamily,
-                                                 write_shifted_folder)
 from dr_stereo_ros.data.formats import read_image, read_pfm
 from dr_stereo_ros.data.synthetic import render_pair, SyntheticConfig
+from dr_stereo_ros.data.synthetic.domain_shift import (apply_camera, DomainShift,
+                                                       render_shifted, shift_sample,
+                                                       TextureFamily, write_shifted_folder)
 import numpy as np
 import pytest
 

@@ -22,9 +22,9 @@ from typing import List, Tuple, Union
 import cv2
 import numpy as np
 
-from ..formats import write_pfm
 from .config import SyntheticConfig
 from .render import render_pair, SyntheticSample
+from ..formats import write_pfm
 
 PathLike = Union[str, Path]
 RGB = Tuple[float, float, float]
