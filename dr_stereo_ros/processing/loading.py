@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from .settings import ModelSettings, ProcessingSettings
-from ..inference import BUNDLED_WEIGHTS, StereoEstimator
+from ..inference import StereoEstimator, Weights
 from ..model import DRStereoConfig
 
 RANDOM_WEIGHTS_WARNING = (
@@ -45,5 +45,5 @@ def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettin
     try:
         return StereoEstimator.from_pretrained(**kwargs)
     except FileNotFoundError:
-        warn(RANDOM_WEIGHTS_WARNING.format(path=BUNDLED_WEIGHTS))
+        warn(RANDOM_WEIGHTS_WARNING.format(path=Weights.DEFAULT.info.path))
         return StereoEstimator(None, DRStereoConfig.lite(), **kwargs)

@@ -10,7 +10,7 @@ from dr_stereo_ros.data.synthetic import SyntheticConfig
 from dr_stereo_ros.evaluation import cli, metrics
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs, METRIC_KEYS
 from dr_stereo_ros.evaluation.sgbm import SGBMBaseline, SGBMConfig
-from dr_stereo_ros.inference import estimator as estimator_module
+from dr_stereo_ros.inference import weights as weights_module
 import numpy as np
 import pytest
 import torch
@@ -140,10 +140,10 @@ def test_table_output_and_option_errors(capsys, monkeypatch, tmp_path, one_threa
     assert result['pairs'][0]['sgbm']['num_disparities'] == 64
     assert cli.main(['--dataset', 'kitti2015', '--random-init']) == 2
     assert '--root' in capsys.readouterr().err
-    monkeypatch.setattr(estimator_module, 'BUNDLED_WEIGHTS', tmp_path / 'missing.pt')
+    monkeypatch.setattr(weights_module, 'WEIGHTS_DIR', tmp_path)
     assert cli.main(['--dataset', 'synthetic', '--limit', '1', '--synthetic-size', '32x48']) == 2
     err = capsys.readouterr().err
-    assert '--checkpoint' in err and 'missing.pt' in err
+    assert '--checkpoint' in err and str(tmp_path) in err
     assert cli.to_json({'a': float('nan'), 'b': [1.0, float('inf')]}) == \
         '{\n  "a": null,\n  "b": [\n    1.0,\n    null\n  ]\n}'
 

@@ -2,7 +2,8 @@
 
 from pathlib import Path
 
-from dr_stereo_ros.inference import estimator as estimator_module, StereoEstimator
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
+from dr_stereo_ros.inference import weights as weights_module
 from dr_stereo_ros.processing import loading
 from dr_stereo_ros.processing.settings import ModelSettings, ProcessingSettings
 import pytest
@@ -13,7 +14,7 @@ def test_empty_checkpoint_loads_the_bundled_weights_with_the_settings():
     estimator = loading.create_estimator(
         ModelSettings(device='cpu', precision='fp32'),
         ProcessingSettings(iterations=2, downscale=0.5), warn=warnings.append)
-    assert estimator.checkpoint == estimator_module.BUNDLED_WEIGHTS
+    assert estimator.checkpoint == BUNDLED_WEIGHTS
     assert (estimator.iterations, estimator.downscale, estimator.precision) == (2, 0.5, 'fp32')
     assert warnings == []
 
@@ -21,8 +22,7 @@ def test_empty_checkpoint_loads_the_bundled_weights_with_the_settings():
 def test_missing_bundled_weights_fall_back_to_a_random_lite_network_loudly(monkeypatch,
                                                                            tmp_path):
     missing = tmp_path / 'dr_stereo_lite.pt'
-    monkeypatch.setattr(estimator_module, 'BUNDLED_WEIGHTS', missing)
-    monkeypatch.setattr(loading, 'BUNDLED_WEIGHTS', missing)
+    monkeypatch.setattr(weights_module, 'WEIGHTS_DIR', tmp_path)
     warnings = []
     estimator = loading.create_estimator(ModelSettings(device='cpu', precision='fp32'),
                                          warn=warnings.append)
@@ -30,7 +30,7 @@ def test_missing_bundled_weights_fall_back_to_a_random_lite_network_loudly(monke
     assert estimator.config.hidden_dims == (64, 64, 64)  # the lite architecture
     assert len(warnings) == 1
     assert 'RANDOMLY INITIALISED' in warnings[0] and str(missing) in warnings[0]
-    with pytest.raises(FileNotFoundError, match='bundled weights .* are missing'):
+    with pytest.raises(FileNotFoundError, match='shipped weights .* are missing'):
         StereoEstimator.from_pretrained()
 
 
