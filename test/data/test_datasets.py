@@ -3,22 +3,11 @@
 from pathlib import Path
 
 import cv2
+from dataset_files import MIDDLEBURY_CALIB
 from dr_stereo_ros.data import datasets, formats
 import numpy as np
 import pytest
 import torch
-
-CALIB = """cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]
-cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]
-doffs=124.343
-baseline=193.001
-width=2964
-height=1988
-ndisp=270
-isint=0
-vmin=23
-vmax=245
-"""
 
 
 def _image(path: Path, shape=(6, 8), value: int = 0, gray: bool = False) -> Path:
@@ -86,7 +75,7 @@ def test_middlebury_and_eth3d_discovery(tmp_path):
     _image(scene / 'im0.png')
     _image(scene / 'im1.png')
     _pfm(scene / 'disp0.pfm', gt)
-    (scene / 'calib.txt').write_text(CALIB.replace('2964', '8').replace('1988', '6'))
+    (scene / 'calib.txt').write_text(MIDDLEBURY_CALIB.replace('2964', '8').replace('1988', '6'))
     pair = datasets.MiddleburyDataset(tmp_path / 'mb').read(0)
     assert pair.name == 'Motorcycle-perfect'
     assert pair.valid.sum() == 5 * 8 and np.all(np.isnan(pair.disparity[0]))

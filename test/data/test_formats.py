@@ -1,21 +1,10 @@
 """Tests of the dataset file formats on tiny files written into tmp_path."""
 
 import cv2
+from dataset_files import MIDDLEBURY_CALIB
 from dr_stereo_ros.data import formats
 import numpy as np
 import pytest
-
-CALIB = """cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]
-cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]
-doffs=124.343
-baseline=193.001
-width=2964
-height=1988
-ndisp=270
-isint=0
-vmin=23
-vmax=245
-"""
 
 
 def test_pfm_round_trip_both_byte_orders_and_row_order(tmp_path):
@@ -50,7 +39,7 @@ def test_kitti_png_scaling_and_zero_is_invalid(tmp_path):
 
 
 def test_middlebury_calibration_parsing(tmp_path):
-    (tmp_path / 'calib.txt').write_text(CALIB)
+    (tmp_path / 'calib.txt').write_text(MIDDLEBURY_CALIB)
     calib = formats.read_middlebury_calibration(tmp_path / 'calib.txt')
     assert calib.cam0[0, 0] == pytest.approx(3979.911)
     assert calib.cam1[0, 2] == pytest.approx(1369.115)
@@ -69,13 +58,13 @@ def test_middlebury_calibration_parsing(tmp_path):
 
 def test_middlebury_doffs_gives_the_depth_middlebury_defines(tmp_path):
     """Z = baseline * f / (d + doffs) (Middlebury 2014), doffs taken from the file."""
-    (tmp_path / 'calib.txt').write_text(CALIB)
+    (tmp_path / 'calib.txt').write_text(MIDDLEBURY_CALIB)
     stereo = formats.read_middlebury_calibration(tmp_path / 'calib.txt').stereo_calibration()
     d = np.array([100.0, 250.0])
     expected = 0.193001 * 3979.911 / (d + 124.343)
     np.testing.assert_allclose(stereo.depth_from_disparity(d), expected, rtol=1e-6)
     # A file whose cam1 cx disagrees with doffs: depth still follows doffs.
-    (tmp_path / 'odd.txt').write_text(CALIB.replace('1369.115', '1244.772'))
+    (tmp_path / 'odd.txt').write_text(MIDDLEBURY_CALIB.replace('1369.115', '1244.772'))
     odd = formats.read_middlebury_calibration(tmp_path / 'odd.txt').stereo_calibration()
     assert odd.doffs == pytest.approx(124.343)
     np.testing.assert_allclose(odd.depth_from_disparity(d), expected, rtol=1e-6)
