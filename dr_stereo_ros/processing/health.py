@@ -8,10 +8,12 @@ from typing import List, Sequence, Tuple
 
 from ..transport import DOCS_SECTION as TRANSPORT_DOCS
 
-#: Fewer images than this fraction of a camera's CameraInfos means images are lost.
-MIN_IMAGE_FRACTION = 0.5
-#: CameraInfos a camera needs in the window before its image count is judged.
-MIN_INFOS = 3
+#: Fewer images than this fraction of a camera's CameraInfos means images are lost
+#: (a healthy link delivers about as many of each).
+MIN_IMAGE_FRACTION = 0.75
+#: How many more CameraInfos than images a camera must deliver in the window before
+#: its images count as lost: one image may still be in flight at the window's edge.
+MIN_MISSING_IMAGES = 2
 
 
 class Level(enum.IntEnum):
@@ -41,11 +43,15 @@ class CameraTraffic:
         """
         Return True when CameraInfos arrive but few of the same camera's images do.
 
-        A driver publishes one CameraInfo per image; when at least :data:`MIN_INFOS`
-        infos came and fewer than :data:`MIN_IMAGE_FRACTION` as many images, the
-        large messages are being lost on the way (the small ones get through).
+        A driver publishes one CameraInfo per image; when at least
+        :data:`MIN_MISSING_IMAGES` more infos than images came, and fewer images than
+        :data:`MIN_IMAGE_FRACTION` of the infos, the large messages are being lost on
+        the way (the small ones get through). A few infos are enough to judge: the
+        lost large samples crowd out some small ones too, and on a loaded host as few
+        as two of a 2 Hz camera's ten infos may arrive in 5 s.
         """
-        return self.infos >= MIN_INFOS and self.images < MIN_IMAGE_FRACTION * self.infos
+        return (self.infos - self.images >= MIN_MISSING_IMAGES
+                and self.images < MIN_IMAGE_FRACTION * self.infos)
 
 
 @dataclass(frozen=True)

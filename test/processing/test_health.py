@@ -61,15 +61,19 @@ def test_one_starved_camera_and_other_silent_topics_are_both_reported():
 
 @pytest.mark.parametrize('images, infos, lost', [
     (10, 10, False),  # all there
-    (5, 10, False),  # half: the limit, not lost
-    (4, 10, True),  # below half
-    (0, 2, False),  # too few infos to judge (start-up, a slow camera)
-    (0, 3, True),
+    (8, 10, False),  # 80 %: above the limit
+    (7, 10, True),  # 70 %: below three quarters
+    (2, 3, False),  # one image in flight at the window's edge
+    (1, 3, True),
+    (0, 1, False),  # too few infos to judge (start-up, a slow camera)
+    (0, 2, True),
+    (112, 150, True),  # a 30 Hz camera losing a quarter of its images
+    (113, 150, False),
     (0, 0, False),  # nothing at all: the silent-input check's business
     (12, 5, False),  # more images than infos (infos dropped): not this problem
 ])
 def test_images_count_as_lost_below_half_the_info_count(images, infos, lost):
-    """The threshold: at least 3 infos and fewer than half as many images."""
+    """The threshold: two infos more than images, and fewer than three quarters as many."""
     camera = CameraTraffic(LEFT, images, infos)
     assert camera.images_lost is lost
     level, problems = assess(HealthSnapshot(processed=1, subscribed=True, cameras=(camera,)))

@@ -130,7 +130,11 @@ class Observer:
     def statuses(self, after):
         """Return the statuses received after ``after``."""
         with self.cond:
-            return [s for t, s in self.diagnostics if t > after]
+            return self.statuses_unlocked(after)
+
+    def statuses_unlocked(self, after):
+        """Return the statuses received after ``after`` (the caller holds the lock)."""
+        return [s for t, s in self.diagnostics if t > after]
 
 
 def values(status):
@@ -231,7 +235,11 @@ def test_b_an_unconfigured_driver_makes_diagnostics_name_the_transport(ros):
     def warned():
         return [s for t, s in observer.diagnostics
                 if t > started and LOST_IN_TRANSPORT in s.message] or None
-    status = observer.wait(warned, 'the transport warning', timeout=10.0)[0]
+    with observer.cond:
+        observer.cond.wait_for(warned, 10.0)
+        found, seen = warned(), [s.message for s in observer.statuses_unlocked(started)]
+    assert found, f'no transport warning in the diagnostics since the sender started: {seen}'
+    status = found[0]
     assert status.level == DiagnosticStatus.WARN
     assert TRANSPORT_DOCS in status.message
     # A camera whose images are lost is not called silent (no hunt for a wiring mistake).
