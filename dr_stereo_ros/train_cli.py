@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='UDR fine-tuning magnitude s (1/4-resolution px; default: the '
                    "preset's); with --export: the s the exported weights use at "
                    "inference (default: the run's)")
+    p.add_argument('--encoder-lr-scale', type=float, default=TrainConfig.encoder_lr_scale,
+                   help="lite-imagenet: the ImageNet encoder's learning rate as a fraction "
+                   'of --lr (its BatchNorms stay frozen); 0 (default) keeps it frozen')
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -124,6 +127,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         checkpoint_minutes=args.checkpoint_minutes,
         validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
         num_workers=args.workers, max_disparity=args.max_disparity,
+        encoder_lr_scale=args.encoder_lr_scale,
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 

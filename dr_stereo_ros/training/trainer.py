@@ -23,6 +23,7 @@ from torch.utils.data import DataLoader, Dataset, default_collate, Sampler
 
 from .batch_norm_statistics import recompute_batch_norm_statistics
 from .loss import dr_loss, DRLossConfig
+from .parameter_groups import parameter_groups
 from ..inference.devices import cpu_has_fast_bf16, cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
@@ -68,6 +69,9 @@ class TrainConfig:
     :ivar num_workers: data-loading worker processes.
     :ivar grad_clip: gradient-norm clip.
     :ivar max_disparity: maximum disparity of the network and the loss mask.
+    :ivar encoder_lr_scale: learning rate of a pretrained (ImageNet) encoder's
+        convolutions as a fraction of ``lr``; 0 keeps the encoder frozen. Its
+        BatchNorms stay frozen either way, as IGEV-Stereo's backbone's do.
     """
 
     preset: str = 'lite'
@@ -89,6 +93,7 @@ class TrainConfig:
     num_workers: int = 1
     grad_clip: float = 1.0
     max_disparity: int = 192
+    encoder_lr_scale: float = 0.0
 
     def __post_init__(self) -> None:
         """Reject settings no run can use."""
@@ -101,6 +106,15 @@ class TrainConfig:
             raise ValueError(msg)
         if self.bn_batches < 0:
             msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
+            raise ValueError(msg)
+        if not 0.0 <= self.encoder_lr_scale <= 1.0:
+            msg = ('encoder_lr_scale must be in [0, 1] (0 keeps a pretrained encoder '
+                   f'frozen), got {self.encoder_lr_scale}')
+            raise ValueError(msg)
+        if (self.encoder_lr_scale
+                and self.model_config().feature_encoder is not FeatureEncoder.EFFICIENTNET_LITE0):
+            msg = (f'encoder_lr_scale applies to a pretrained encoder; preset '
+                   f'{self.preset!r} has none (its encoder trains at lr)')
             raise ValueError(msg)
         if self.precision not in TRAIN_PRECISIONS:
             msg = f'precision must be one of {TRAIN_PRECISIONS}, got {self.precision!r}'
@@ -202,10 +216,11 @@ class Trainer:
         if self.channels_last:
             to_channels_last(self.model)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
-        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr,
+        groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale)
+        self.optimizer = torch.optim.AdamW(groups, lr=config.lr,
                                            weight_decay=config.weight_decay, eps=1e-8)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
-            self.optimizer, config.lr, total_steps=config.steps + 100,
+            self.optimizer, [g['lr'] for g in groups], total_steps=config.steps + 100,
             pct_start=config.pct_start, cycle_momentum=False, anneal_strategy='linear')
         self.state = TrainState()
 
@@ -266,7 +281,9 @@ class Trainer:
         """
         if self.model.config.feature_encoder is FeatureEncoder.EFFICIENTNET_LITE0:
             self.model.feature.load_imagenet_encoder()
-            self._log('feature encoder: frozen ImageNet EfficientNet-Lite0')
+            scale = self.config.encoder_lr_scale
+            how = f'fine-tuned at {scale:g} x lr' if scale else 'frozen'
+            self._log(f'feature encoder: ImageNet EfficientNet-Lite0, {how}')
 
     def _fit_adapters(self, source: DRStereo, batches: int):
         from .encoder_transfer import fit_encoder_adapters
@@ -292,7 +309,9 @@ class Trainer:
         if not training:
             msg = f'{self.last_path} has no training state; cannot resume'
             raise ValueError(msg)
-        stored, current = training['config'], _config_dict(self.config)
+        # A setting added since the run was written takes its default there.
+        stored = {**_config_dict(TrainConfig()), **training['config']}
+        current = _config_dict(self.config)
         differ = sorted(key for key in set(stored) | set(current)
                         if key not in _RESUMABLE_CHANGES and stored.get(key) != current.get(key))
         if differ:

@@ -1,0 +1,64 @@
+"""Parameter groups: a pretrained encoder frozen, or fine-tuned slower with frozen BatchNorms."""
+
+from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model.layers import FrozenBatchNorm2d
+from dr_stereo_ros.training.parameter_groups import parameter_groups, pretrained_encoder_weights
+from dr_stereo_ros.training.trainer import TrainConfig
+import pytest
+import torch
+
+
+def _model(preset):
+    torch.manual_seed(0)
+    return DRStereo(DRStereoConfig.preset(preset).with_overrides(train_iters=1))
+
+
+def _encoder_batch_norms(model):
+    return [p for m in model.feature.encoder.modules() if isinstance(m, FrozenBatchNorm2d)
+            for p in [*m.parameters(recurse=False), *m.buffers(recurse=False)]]
+
+
+def test_a_frozen_encoder_is_left_out_of_the_optimiser():
+    model = _model('lite-imagenet')
+    groups = parameter_groups(model, 1e-4, 0.0)
+    assert len(groups) == 1 and groups[0]['lr'] == 1e-4
+    encoder = {id(p) for p in model.feature.encoder.parameters()}
+    assert not encoder & {id(p) for p in groups[0]['params']}
+    assert not any(p.requires_grad for p in model.feature.encoder.parameters())
+    # Every other parameter trains.
+    trained = {id(p) for p in groups[0]['params']}
+    assert trained == {id(p) for p in model.parameters() if id(p) not in encoder}
+
+
+def test_a_fine_tuned_encoder_trains_its_convolutions_slower_and_keeps_its_batch_norms():
+    model = _model('lite-imagenet')
+    groups = parameter_groups(model, 1e-4, 0.1)
+    assert [g['lr'] for g in groups] == [1e-4, pytest.approx(1e-5)]
+    encoder = pretrained_encoder_weights(model)
+    assert {id(p) for p in groups[1]['params']} == {id(p) for p in encoder}
+    # The stem, every block's three convolutions (the expansion is absent in stage 0).
+    blocks = len(model.feature.encoder.blocks)
+    assert len(encoder) == 1 + 3 * blocks - 1
+    assert all(p.requires_grad and p.dim() == 4 for p in encoder)
+    frozen = _encoder_batch_norms(model)
+    before = [t.clone() for t in frozen]
+    weights = [p.clone() for p in encoder]
+    optimizer = torch.optim.AdamW(groups)
+    model.train()
+    left = torch.rand(1, 3, 64, 96) * 255
+    out = model(left, torch.roll(left, -4, dims=3))
+    out.disparity.abs().mean().backward()
+    optimizer.step()
+    assert all(not torch.equal(a, p) for a, p in zip(weights, encoder))
+    assert all(torch.equal(a, t) for a, t in zip(before, frozen))
+    assert not any(t.requires_grad for t in frozen)
+
+
+def test_the_scale_needs_a_pretrained_encoder():
+    with pytest.raises(ValueError, match='needs a pretrained encoder'):
+        parameter_groups(_model('lite'), 1e-4, 0.1)
+    assert len(parameter_groups(_model('lite'), 1e-4, 0.0)) == 1
+    with pytest.raises(ValueError, match="preset 'lite' has none"):
+        TrainConfig(preset='lite', encoder_lr_scale=0.1)
+    with pytest.raises(ValueError, match=r'must be in \[0, 1\]'):
+        TrainConfig(preset='lite-imagenet', encoder_lr_scale=2.0)
