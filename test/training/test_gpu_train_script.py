@@ -41,3 +41,5 @@ def test_gpu_script_trains_and_exports_like_the_shipped_weights(tmp_path):
         valid_iters=1, udr_step=1.5, train_iters=4)
     assert metadata['steps'] == 1
     assert 0.0 < metadata['motorcycle']['bad2'] < 1.0
+    # The ImageNet encoder is fine-tuned at a fifth of the rate, as the shipped recipe.
+    assert metadata['train_config']['encoder_lr_scale'] == 0.2
