@@ -3,8 +3,9 @@ Multi-scale matching features: an encoder with a U-Net decoder.
 
 The default encoder reproduces the layout of timm's ``mobilenetv2_100`` (the names of
 its modules are IGEV-Stereo's ``feature.*`` checkpoint keys) without depending on
-timm, which would also pull in torchvision and a hub client. The other is a frozen
-ImageNet EfficientNet-Lite0 (:mod:`.efficientnet_lite`). Weights are never
+timm, which would also pull in torchvision and a hub client. The other is an
+ImageNet EfficientNet-Lite0 (:mod:`.efficientnet_lite`), built frozen; training may
+fine-tune its convolutions (``TrainConfig.encoder_lr_scale``). Weights are never
 downloaded: the network starts from random initialisation, a checkpoint, or (for
 training only) the ImageNet file of a pinned package.
 """
@@ -136,7 +137,7 @@ class FeatureNetwork(nn.Module):
                                padding=1)
 
     def train(self, mode: bool = True) -> 'FeatureNetwork':
-        """Set the mode; a pretrained (frozen) encoder always stays in eval mode."""
+        """Set the mode; a pretrained encoder stays in eval mode (frozen BatchNorms)."""
         super().train(mode)
         if self.encoder_kind is FeatureEncoder.EFFICIENTNET_LITE0:
             self.encoder.eval()

@@ -13,8 +13,9 @@ class FeatureEncoder(str, Enum):
 
     :cvar MOBILENETV2: timm's ``mobilenetv2_100`` layout (IGEV-Stereo's), trained
         with the rest of the network.
-    :cvar EFFICIENTNET_LITE0: EfficientNet-Lite0 with its ImageNet weights, frozen
-        (parameters and BatchNorm statistics), followed by trained 1x1 adapters to
+    :cvar EFFICIENTNET_LITE0: EfficientNet-Lite0 started from its ImageNet weights,
+        its BatchNorms frozen and its convolutions frozen or fine-tuned slowly
+        (training's ``encoder_lr_scale``), followed by trained 1x1 adapters to
         MobileNetV2's channel counts (:mod:`.efficientnet_lite`, :mod:`.backbone`).
     """
 
@@ -149,10 +150,10 @@ class DRStereoConfig:
     @classmethod
     def lite_imagenet(cls) -> 'DRStereoConfig':
         """
-        :meth:`lite` with frozen ImageNet EfficientNet-Lite0 matching features.
+        :meth:`lite` with ImageNet EfficientNet-Lite0 matching features.
 
         Everything but the feature encoder keeps :meth:`lite`'s shapes, so a ``lite``
-        checkpoint warm-starts it (docs/network.md says why the encoder is frozen).
+        checkpoint warm-starts it (docs/network.md says how the encoder is trained).
         """
         return cls.lite().with_overrides(feature_encoder=FeatureEncoder.EFFICIENTNET_LITE0)
 
