@@ -11,7 +11,7 @@ loads strictly: every one of its 296 tensors is used, or loading fails.
 The reference network pads like TensorFlow's ``SAME``: stride-2 convolutions pad
 one pixel more at the bottom and right than at the top and left. Input sizes here
 are multiples of 32, so every stride-2 layer sees an even size and that padding is
-a fixed :class:`torch.nn.ZeroPad2d`, which exports to ONNX as a plain ``Pad``.
+fixed (:class:`SamePaddedConv2d`); it exports to ONNX as plain convolutions.
 
 The pretrained weights are a training-time dependency only: a DR-Stereo checkpoint
 carries the whole network, and inference never imports the package.
@@ -25,6 +25,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import torch
 from torch import nn
+import torch.nn.functional as F
 
 from .layers import FrozenBatchNorm2d
 
@@ -70,12 +71,39 @@ LITE0_HEAD_CHANNELS = 1280
 IMAGENET_CLASSES = 1000
 
 
-def same_padding(kernel: int, stride: int) -> nn.ZeroPad2d:
-    """Return TensorFlow ``SAME`` padding for an even input size (multiples of 32)."""
+def same_padding(kernel: int, stride: int) -> Tuple[int, int]:
+    """Return TensorFlow ``SAME`` padding (before, after) for an even input size."""
     total = max(kernel - stride, 0)
-    before = total // 2
-    after = total - before
-    return nn.ZeroPad2d((before, after, before, after))
+    return total // 2, total - total // 2
+
+
+class SamePaddedConv2d(nn.Conv2d):
+    """
+    A bias-free convolution padded as TensorFlow's ``SAME`` for even input sizes.
+
+    Even padding (stride 1) is the convolution's own. Stride 2 pads one more pixel at
+    the bottom and right than at the top and left, which ``nn.Conv2d`` cannot express.
+    Instead of padding a copy of the input (for a depthwise layer, the expanded tensor,
+    the largest of the block: a pad layer cost several times the convolution), the
+    kernel grows by one zero row and column at its top and left, and the convolution
+    pads ``after`` on every side. Each output then sees exactly the input window of
+    ``SAME``. The state dict keeps the k x k kernel of a plain ``nn.Conv2d``.
+    """
+
+    def __init__(self, in_ch: int, out_ch: int, kernel: int, stride: int = 1,
+                 groups: int = 1) -> None:
+        """Create the convolution."""
+        before, after = same_padding(kernel, stride)
+        super().__init__(in_ch, out_ch, kernel, stride=stride, padding=after, groups=groups,
+                         bias=False)
+        self.uneven = after != before
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Convolve ``x`` (even height and width when the padding is uneven)."""
+        if not self.uneven:
+            return super().forward(x)
+        weight = F.pad(self.weight, (1, 0, 1, 0))
+        return F.conv2d(x, weight, self.bias, self.stride, self.padding, 1, self.groups)
 
 
 class MBConv(nn.Module):
@@ -90,9 +118,7 @@ class MBConv(nn.Module):
         if self.has_expansion:
             self.expand_conv = nn.Conv2d(in_ch, mid, 1, bias=False)
             self.bn0 = FrozenBatchNorm2d(mid, eps=_BN_EPS)
-        self.pad = same_padding(kernel, stride)
-        self.depthwise_conv = nn.Conv2d(mid, mid, kernel, stride=stride, groups=mid,
-                                        bias=False)
+        self.depthwise_conv = SamePaddedConv2d(mid, mid, kernel, stride=stride, groups=mid)
         self.bn1 = FrozenBatchNorm2d(mid, eps=_BN_EPS)
         self.project_conv = nn.Conv2d(mid, out_ch, 1, bias=False)
         self.bn2 = FrozenBatchNorm2d(out_ch, eps=_BN_EPS)
@@ -103,7 +129,7 @@ class MBConv(nn.Module):
         y = x
         if self.has_expansion:
             y = torch.clamp(self.bn0(self.expand_conv(y)), 0.0, 6.0)
-        y = torch.clamp(self.bn1(self.depthwise_conv(self.pad(y))), 0.0, 6.0)
+        y = torch.clamp(self.bn1(self.depthwise_conv(y)), 0.0, 6.0)
         y = self.bn2(self.project_conv(y))
         return x + y if self.has_skip else y
 
@@ -120,7 +146,8 @@ class EfficientNetLite0(nn.Module):
     def __init__(self) -> None:
         """Create the network with random weights (nothing is downloaded)."""
         super().__init__()
-        self.stem_pad = same_padding(3, 2)
+        # The stem's input has 3 channels, so an explicit pad is cheaper than a wider kernel.
+        self.stem_pad = nn.ZeroPad2d((0, 1, 0, 1))
         self.conv_stem = nn.Conv2d(3, LITE0_STEM_CHANNELS, 3, stride=2, bias=False)
         self.bn0 = FrozenBatchNorm2d(LITE0_STEM_CHANNELS, eps=_BN_EPS)
         blocks: List[MBConv] = []

@@ -3,7 +3,8 @@
 from dr_stereo_ros.model.efficientnet_lite import (EfficientNetLite0, EfficientNetLite0Trunk,
                                                    IMAGENET_MEAN, IMAGENET_STD,
                                                    imagenet_weights_path,
-                                                   load_imagenet_weights, same_padding)
+                                                   load_imagenet_weights, same_padding,
+                                                   SamePaddedConv2d)
 import pytest
 import skimage.data
 import torch
@@ -62,10 +63,28 @@ def test_a_missing_an_unused_or_a_misshapen_tensor_is_refused(imagenet_state):
 
 
 def test_same_padding_is_tensorflow_style_for_even_sizes():
-    assert same_padding(3, 2).padding == (0, 1, 0, 1)
-    assert same_padding(5, 2).padding == (1, 2, 1, 2)
-    assert same_padding(5, 1).padding == (2, 2, 2, 2)
-    assert same_padding(3, 1).padding == (1, 1, 1, 1)
+    assert same_padding(3, 2) == (0, 1)
+    assert same_padding(5, 2) == (1, 2)
+    assert same_padding(5, 1) == (2, 2)
+    assert same_padding(3, 1) == (1, 1)
+
+
+@pytest.mark.parametrize('kernel,stride', [(3, 1), (5, 1), (3, 2), (5, 2)])
+@pytest.mark.parametrize('size', [(32, 64), (2, 4), (6, 2)])
+def test_convolutions_pad_as_tensorflow_same(kernel, stride, size):
+    """SamePaddedConv2d equals an explicit SAME pad and a plain convolution, edges included."""
+    torch.manual_seed(kernel + stride)
+    conv = SamePaddedConv2d(8, 8, kernel, stride=stride, groups=8)
+    x = torch.randn(1, 8, *size)
+    before, after = same_padding(kernel, stride)
+    expected = F.conv2d(F.pad(x, (before, after, before, after)), conv.weight,
+                        stride=stride, groups=8)
+    with torch.no_grad():
+        for memory_format in (torch.contiguous_format, torch.channels_last):
+            actual = conv(x.contiguous(memory_format=memory_format))
+            assert actual.shape == expected.shape == (1, 8, size[0] // stride,
+                                                      size[1] // stride)
+            assert torch.allclose(actual, expected, atol=1e-5)
 
 
 def test_the_trunk_reuses_the_classifiers_blocks_and_returns_five_scales(classifier):
