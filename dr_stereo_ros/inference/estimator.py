@@ -26,6 +26,7 @@ from .weights import Weights
 from .. import ranges
 from ..model import DRStereo, DRStereoConfig
 from ..model.checkpoint import CheckpointError, load_checkpoint
+from ..model.efficientnet_lite import inline_same_padding
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,8 @@ class StereoEstimator:
         # Inference-only network: its BatchNorms become part of the convolutions
         # before them (same values to rounding; one pass less over the activations).
         fold_batch_norms(self.model)
+        # A fixed kernel per convolution (ONNX export needs it; no per-call kernel pad).
+        inline_same_padding(self.model)
         if self._precision == 'bf16' and self.device.type == 'cpu':
             # Cast once, so that the whole network runs in bf16 rather than autocast
             # re-casting the weights on every call. Softmaxes, upsampling, the

@@ -24,6 +24,7 @@ from torch import nn
 
 from ..model import DRStereo
 from ..model.checkpoint import preset_name
+from ..model.efficientnet_lite import inline_same_padding
 
 #: Bump when the exported graph changes for the same weights and settings (the
 #: cache key includes it, so old cached files are not reused).
@@ -125,7 +126,8 @@ def export_onnx(model: DRStereo, path: Union[str, Path], spec: ExportSpec,
 
     ``model`` must be an fp32, contiguous-format network on the CPU (a
     :class:`~.estimator.StereoEstimator`'s with ``precision='fp32'`` is, after its
-    BatchNorm folding; channels-last or fused graphs are not: trace a plain one).
+    BatchNorm folding; channels-last or fused graphs are not: trace a plain one). Its
+    SAME-padded convolutions are made plain in place (:func:`inline_same_padding`).
     The file is written next to ``path`` and renamed into place, so a reader never
     sees half a file.
     """
@@ -133,6 +135,7 @@ def export_onnx(model: DRStereo, path: Union[str, Path], spec: ExportSpec,
 
     path = Path(path)
     _check_exportable(model)
+    inline_same_padding(model)  # fixed kernel shapes (a no-op for an estimator's network)
     wrapped = _Exported(model, spec.iterations).eval()
     example = torch.full((1, 3, spec.height, spec.width), 128.0)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -77,28 +77,30 @@ class WeightsInfo:
 class Weights(enum.Enum):
     """The shipped weights; ``DEFAULT`` is an alias of the one loaded by default."""
 
-    LITE_SYNTHETIC = WeightsInfo(
+    LITE_IMAGENET = WeightsInfo(
         file_name='dr_stereo_lite.pt',
-        preset='lite',
-        title='DR-Stereo `lite`, bundled',
-        training_data='procedural synthetic scenes only (no real images)',
+        preset='lite-imagenet',
+        title='DR-Stereo `lite-imagenet`, bundled',
+        training_data='procedural synthetic scenes only (no real images); '
+                      'encoder initialised from ImageNet',
         recipe=(
-            'dr-stereo-train --run-dir RUN9 --preset lite --steps 3000 --lr 3e-5 '
-            '--train-iters 4 --udr-step 1.5 --seed 7 --validate-every 500 '
-            '--val-samples 48 --init-weights RUN8/best.pt',
-            'dr-stereo-train --run-dir RUN9 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
+            'dr-stereo-train --run-dir RUN5 --preset lite-imagenet --steps 1000 --lr 6e-5 '
+            '--encoder-lr-scale 0.2 --train-iters 4 --udr-step 1.5 --seed 25 '
+            '--validate-every 250 --val-samples 48 --threads 2 '
+            '--init-weights LITE_RUN9.pt',
+            'dr-stereo-train --run-dir RUN5 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
             '--valid-iters 1 --bn-batches 50 --udr-step 1.5',
             'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_lite.pt',
         ),
         metrics=WeightsMetrics(
-            synthetic_bad2=0.2219, synthetic_epe=3.13,
-            motorcycle_bad2=0.1253, motorcycle_epe=1.80, motorcycle_density=1.0,
-            motorcycle_auc=0.036, motorcycle_oracle_auc=0.012, motorcycle_random_auc=0.125,
+            synthetic_bad2=0.2202, synthetic_epe=3.34,
+            motorcycle_bad2=0.1162, motorcycle_epe=1.67, motorcycle_density=1.0,
+            motorcycle_auc=0.037, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.116,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
-        timing=WeightsTiming(cpu='2-core Intel Xeon with AMX', precision='bf16',
-                             milliseconds=305, sgbm_milliseconds=34),
+        timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
+                             milliseconds=1351, sgbm_milliseconds=39),
     )
-    DEFAULT = LITE_SYNTHETIC
+    DEFAULT = LITE_IMAGENET
 
     @property
     def info(self) -> WeightsInfo:

@@ -102,8 +102,44 @@ class SamePaddedConv2d(nn.Conv2d):
         """Convolve ``x`` (even height and width when the padding is uneven)."""
         if not self.uneven:
             return super().forward(x)
-        weight = F.pad(self.weight, (1, 0, 1, 0))
-        return F.conv2d(x, weight, self.bias, self.stride, self.padding, 1, self.groups)
+        return F.conv2d(x, self._wide_weight(), self.bias, self.stride, self.padding, 1,
+                        self.groups)
+
+    def _wide_weight(self) -> torch.Tensor:
+        return F.pad(self.weight, (1, 0, 1, 0))
+
+    def to_conv2d(self) -> nn.Conv2d:
+        """
+        Return the plain ``nn.Conv2d`` that computes the same (for inference and export).
+
+        An exporter sees a fixed kernel then, not one padded on every call (ONNX cannot
+        export a convolution whose kernel shape it does not know).
+        """
+        weight = self._wide_weight() if self.uneven else self.weight
+        conv = nn.Conv2d(self.in_channels, self.out_channels, weight.shape[-1],
+                         stride=self.stride, padding=self.padding, groups=self.groups,
+                         bias=self.bias is not None)
+        with torch.no_grad():
+            conv.weight.copy_(weight)
+            if self.bias is not None:
+                conv.bias.copy_(self.bias)
+        return conv.to(self.weight.device, self.weight.dtype)
+
+
+def inline_same_padding(model: nn.Module) -> int:
+    """
+    Replace every :class:`SamePaddedConv2d` in ``model`` by its plain convolution.
+
+    For a network kept for inference (after any BatchNorm folding): its state dict no
+    longer matches a checkpoint. Returns the number replaced.
+    """
+    replaced = 0
+    for module in list(model.modules()):
+        for name, child in list(module.named_children()):
+            if isinstance(child, SamePaddedConv2d):
+                setattr(module, name, child.to_conv2d())
+                replaced += 1
+    return replaced
 
 
 class MBConv(nn.Module):

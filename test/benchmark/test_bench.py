@@ -12,7 +12,8 @@ from dr_stereo_ros.benchmark.bench_report import (format_flops_by_module, format
                                                   format_table, verdict)
 from dr_stereo_ros.benchmark.bench_stats import gemm_gflops, latency_stats, median, \
     percentile
-from dr_stereo_ros.benchmark.bench_variants import (build_estimator, ModelSource,
+from dr_stereo_ros.benchmark.bench_variants import (build_estimator, checkpoint_preset,
+                                                    ModelSource,
                                                     parse_variant, parse_variants, Variant)
 from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
@@ -333,8 +334,8 @@ def test_node_settings_map_to_parameters():
 @pytest.mark.skipif(not BUNDLED_WEIGHTS.is_file(), reason='bundled weights not installed')
 def test_bundled_weights_get_an_accuracy():
     """With weights, every model row on a pair with GT carries bad-2, EPE and density."""
-    settings = BenchSettings(plans=(ModelPlan(ModelSource('lite', bundled=True),
-                                              (parse_variant('it1'),)),),
+    bundled = ModelSource(checkpoint_preset(BUNDLED_WEIGHTS), bundled=True)
+    settings = BenchSettings(plans=(ModelPlan(bundled, (parse_variant('it1'),)),),
                              sizes=(TINY,), repeats=1, warmup=0, gemm_size=64,
                              count_flops=False)
     rows = run_benchmark(settings)['rows']

@@ -3,7 +3,7 @@
 import json
 
 from dr_stereo_ros.benchmark import export as export_cli
-from dr_stereo_ros.inference import BUNDLED_WEIGHTS
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS, Weights
 from dr_stereo_ros.inference.export import ExportSpec, file_sha256
 import onnx
 import pytest
@@ -24,7 +24,7 @@ def test_export_writes_a_named_described_and_checked_file(tmp_path, capsys):
     meta = {p.key: p.value for p in model.metadata_props}
     assert meta == report['metadata']
     assert (meta['preset'], meta['height'], meta['width'], meta['iterations'],
-            meta['udr_step']) == ('lite', '64', '96', '2', '1.0')
+            meta['udr_step']) == (Weights.DEFAULT.info.preset, '64', '96', '2', '1.0')
     assert meta['weights_sha256'] == file_sha256(BUNDLED_WEIGHTS)
     assert 'RGB, 0..255, float32, NCHW' in meta['input_convention']
     check = report['check']

@@ -10,7 +10,7 @@ an error), in fp32 (the reference path) and in bf16 (the default on AMX CPUs).
 
 from dr_stereo_ros.data.motorcycle import load_motorcycle
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs
-from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator, Weights
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import architecture_of
 import pytest
@@ -45,8 +45,9 @@ def test_bundled_uncertainty_ranks_the_errors_on_the_motorcycle_pair(motorcycle)
 
 def test_bundled_weights_record_their_motorcycle_numbers(motorcycle):
     precision, estimator, summary = motorcycle
-    # The lite architecture; the update count and UDR step are the export's choice.
-    assert architecture_of(estimator.config) == architecture_of(DRStereoConfig.lite())
+    # The registry's preset; the update count and UDR step are the export's choice.
+    preset = DRStereoConfig.preset(Weights.DEFAULT.info.preset)
+    assert architecture_of(estimator.config) == architecture_of(preset)
     # The shipped run settings (docs/training.md).
     assert (estimator.config.valid_iters, estimator.config.udr_step) == (1, 1.5)
     record = estimator.metadata.get('motorcycle')

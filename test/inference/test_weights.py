@@ -43,8 +43,8 @@ def test_default_is_an_alias_and_what_from_pretrained_loads():
 def test_parse_names_the_choices():
     """Names parse case-insensitively; a wrong one lists the valid names."""
     assert Weights.parse('default') is Weights.DEFAULT
-    assert Weights.parse('lite-synthetic') is Weights.LITE_SYNTHETIC
-    with pytest.raises(ValueError, match='lite_synthetic'):
+    assert Weights.parse('lite-imagenet') is Weights.LITE_IMAGENET
+    with pytest.raises(ValueError, match='lite_imagenet'):
         Weights.parse('nope')
 
 

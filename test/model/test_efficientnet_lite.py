@@ -3,7 +3,8 @@
 from dr_stereo_ros.model.efficientnet_lite import (EfficientNetLite0, EfficientNetLite0Trunk,
                                                    IMAGENET_MEAN, IMAGENET_STD,
                                                    imagenet_weights_path,
-                                                   load_imagenet_weights, same_padding,
+                                                   inline_same_padding, load_imagenet_weights,
+                                                   same_padding,
                                                    SamePaddedConv2d)
 import pytest
 import skimage.data
@@ -107,3 +108,19 @@ def test_the_trunk_refuses_impossible_depths():
         EfficientNetLite0Trunk(depths=(1, 2, 2, 3, 3))
     with pytest.raises(ValueError, match='depths'):
         EfficientNetLite0Trunk(depths=(1, 3, 2, 3, 3, 4))
+
+
+def test_inline_same_padding_gives_plain_convolutions_with_the_same_output():
+    """The inference copy has fixed kernels (exportable) and computes the same values."""
+    torch.manual_seed(3)
+    trunk = EfficientNetLite0Trunk().eval()
+    x = torch.randn(1, 3, 64, 96)
+    with torch.no_grad():
+        expected = trunk(x)
+        replaced = inline_same_padding(trunk)
+        actual = trunk(x)
+    assert replaced == len(trunk.blocks)  # one depthwise convolution per block
+    assert not any(isinstance(m, SamePaddedConv2d) for m in trunk.modules())
+    assert trunk.blocks[1].depthwise_conv.kernel_size == (4, 4)  # stride 2, k 3
+    for a, b in zip(actual, expected):
+        assert torch.allclose(a, b, atol=1e-5)
