@@ -183,7 +183,8 @@ class EfficientNetLite0(nn.Module):
         """Create the network with random weights (nothing is downloaded)."""
         super().__init__()
         # The stem's input has 3 channels, so an explicit pad is cheaper than a wider kernel.
-        self.stem_pad = nn.ZeroPad2d((0, 1, 0, 1))
+        before, after = same_padding(3, 2)
+        self.stem_pad = nn.ZeroPad2d((before, after, before, after))
         self.conv_stem = nn.Conv2d(3, LITE0_STEM_CHANNELS, 3, stride=2, bias=False)
         self.bn0 = FrozenBatchNorm2d(LITE0_STEM_CHANNELS, eps=_BN_EPS)
         blocks: List[MBConv] = []
