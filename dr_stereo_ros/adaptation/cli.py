@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     method.add_argument('--seed', type=int, default=_DEFAULTS.seed)
     method.add_argument('--refresh-batch-norm', action='store_true',
                         help='first recompute the BatchNorm statistics on the frames (AdaBN)')
+    method.add_argument('--no-tone-correction', action='store_true',
+                        help='do not fit a right-to-left tone correction first')
     add_topic_options(parser)
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -81,7 +83,8 @@ def _config(args: argparse.Namespace) -> AdaptConfig:
                        lr=args.lr, parameters=AdaptedParameters(args.parameters),
                        photometric=Photometric(args.photometric),
                        check_every=args.check_every, seed=args.seed,
-                       refresh_batch_norm=args.refresh_batch_norm)
+                       refresh_batch_norm=args.refresh_batch_norm,
+                       tone_correction=not args.no_tone_correction)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -163,8 +166,23 @@ def _report(run: Any, frames: Sequence[Any], sources: Sequence[Any],
         'initial': result.initial.to_dict() if result.initial else None,
         'kept': result.best.verdict.adapted.to_dict() if result.best else None,
         'last_check': last.to_dict() if last else None,
-        'calibration_dropped': 'uncertainty_calibration' in run.metadata,
+        'calibration_dropped': ('uncertainty_calibration' in run.metadata
+                                and not (result.best and result.best.step == 0)),
+        'tone_fit': _tone_report(run),
+        'tone_kept': bool(result.best and result.best.tone is not None),
     }
+
+
+def _tone_report(run: Any) -> Optional[Dict[str, Any]]:
+    fit = run.tone_fit
+    if fit is None:
+        return None
+    first = run.result.checks[0] if run.result.checks else None
+    verdict = first[1] if first and first[0] == 0 else None
+    return {'rounds': fit.rounds, 'correspondences': fit.pixels,
+            'largest_change': fit.correction.largest_change(),
+            'accepted': bool(verdict and verdict.accepted),
+            'guard': verdict.to_dict() if verdict else None}
 
 
 def _text(report: Dict[str, Any]) -> str:
@@ -174,13 +192,23 @@ def _text(report: Dict[str, Any]) -> str:
              f"{report['steps']} steps ({report['stop']}), {report['seconds_per_step']} s/step,"
              f" {report['seconds']} s in all"]
     initial = report['initial']
+    tone = report['tone_fit']
+    if tone:
+        verdict = 'accepted' if tone['accepted'] else 'refused'
+        lines.append(f"tone correction: largest change {tone['largest_change']} levels, "
+                     f"{tone['correspondences']} correspondences; guard {verdict}")
     for label, score in (('start', initial), ('kept', report['kept'])):
         if score:
             lines.append(f"  {label:5s} photometric {score['photometric']:.4f}, left-right "
                          f"inconsistent {100 * score['inconsistent']:.2f} %, U ranking "
                          f"{score['uncertainty_ranking']:.3f} of random")
     if report['output']:
-        lines.append(f"wrote {report['output']} (state of step {report['step_kept']})")
+        if report['step_kept'] == 0:
+            kept = 'the initial weights with the tone correction'
+        else:
+            kept = f"state of step {report['step_kept']}"
+            kept += ', tone correction included' if report['tone_kept'] else ''
+        lines.append(f"wrote {report['output']} ({kept})")
         if report['calibration_dropped']:
             lines.append('note: the initial uncertainty calibration was not kept (U changed);'
                          ' refit it with dr-stereo-calibrate')

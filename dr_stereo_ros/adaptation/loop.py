@@ -23,6 +23,7 @@ from .guard import GuardScore, GuardTolerance, GuardVerdict, judge, score_frames
 from .losses import adaptation_loss, LossWeights, mirrored, Photometric, Reference
 from .parameters import AdaptedParameters, select_parameters
 from .reference import FrameTensors, run_both_views
+from ..inference.tone_correction import ToneCorrection
 from ..model import DRStereo
 from ..training.batch_norm_statistics import recompute_batch_norm_statistics
 
@@ -51,6 +52,9 @@ class AdaptConfig:
     :ivar seed: seed of the crops.
     :ivar refresh_batch_norm: first recompute every BatchNorm's running statistics
         on the training frames (AdaBN: the input statistics of the new cameras).
+    :ivar tone_correction: first fit a right-to-left tone correction
+        (:mod:`.tone`); the guard judges it before any step, and the steps train on
+        the corrected pairs only when it was accepted.
     """
 
     steps: int = 150
@@ -65,6 +69,7 @@ class AdaptConfig:
     grad_clip: float = 1.0
     seed: int = 0
     refresh_batch_norm: bool = False
+    tone_correction: bool = True
 
     def __post_init__(self) -> None:
         """Refuse settings that cannot run."""
@@ -85,16 +90,26 @@ class AdaptConfig:
                 'photometric': self.photometric.value,
                 'weights': dict(self.weights.__dict__), 'check_every': self.check_every,
                 'tolerance': dict(self.tolerance.__dict__), 'grad_clip': self.grad_clip,
-                'seed': self.seed, 'refresh_batch_norm': self.refresh_batch_norm}
+                'seed': self.seed, 'refresh_batch_norm': self.refresh_batch_norm,
+                'tone_correction': self.tone_correction}
 
 
 @dataclass
 class Snapshot:
-    """An accepted state of the adapted parameters and its guard verdict."""
+    """
+    An accepted state: the network's weights, its guard verdict and its tone correction.
+
+    :ivar step: optimiser steps taken (0: the initial weights, with a new tone
+        correction).
+    :ivar state: the network's state dict.
+    :ivar verdict: the guard's verdict.
+    :ivar tone: the right-image tone correction the state was scored with (None: none).
+    """
 
     step: int
     state: Dict[str, torch.Tensor]
     verdict: GuardVerdict
+    tone: Optional[ToneCorrection] = None
 
 
 @dataclass
@@ -146,15 +161,16 @@ def refresh_right_views(model: DRStereo, frames: List[FrameTensors]) -> None:
         right = mirrored(out.disparity[..., :height, :width]).float()
         ref = frame.reference
         frames[i] = FrameTensors(frame.left, frame.right,
-                                 Reference(ref.disparity, ref.uncertainty, right))
+                                 Reference(ref.disparity, ref.uncertainty, right),
+                                 frame.guard_right)
 
 
 def guard_check(model: DRStereo, held_back: Sequence[FrameTensors],
                 initial: GuardScore, tolerance: GuardTolerance) -> GuardVerdict:
     """Run ``model`` on the held-back frames and judge it against ``initial``."""
     model.eval()
-    scored = [FrameTensors(f.left, f.right, run_both_views(model, f.left, f.right))
-              for f in held_back]
+    scored = [FrameTensors(f.left, f.right, run_both_views(model, f.left, f.right),
+                           f.guard_right) for f in held_back]
     return judge(initial, score_frames(scored), tolerance)
 
 
@@ -163,7 +179,10 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
           on_step: Optional[Callable[[int, Dict[str, float]], None]] = None,
           on_check: Optional[Callable[[int, GuardVerdict], None]] = None,
           clock: Callable[[], float] = time.monotonic,
-          started: Optional[float] = None) -> AdaptResult:
+          started: Optional[float] = None, tone: Optional[ToneCorrection] = None,
+          initial: Optional[GuardScore] = None,
+          prior: Sequence[Tuple[int, GuardVerdict]] = (),
+          best: Optional[Snapshot] = None) -> AdaptResult:
     """
     Adapt ``model`` in place to ``frames`` and return the best accepted snapshot.
 
@@ -175,6 +194,12 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     :param on_check: called after each guard check.
     :param clock: seconds (monotonic); tests pass a fake one.
     :param started: when the budget started (default: now).
+    :param tone: the tone correction the frames' right images went through (it is
+        recorded in the snapshots).
+    :param initial: the starting network's guard score, when the held-back frames'
+        references are not its outputs (default: scored from them).
+    :param prior: guard checks made before the loop (reported first).
+    :param best: a snapshot accepted before the loop (the tone correction alone).
     :raises BudgetError: when the budget left cannot fit one step and the final
         check (measured on the first step and on the reference pass).
     :raises ValueError: for empty frame lists.
@@ -190,7 +215,8 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     params = select_parameters(model, config.parameters)
     optimizer = torch.optim.Adam(params, lr=config.lr)
     rng = np.random.default_rng(config.seed)
-    result = AdaptResult(initial=score_frames(held_back))
+    result = AdaptResult(initial=initial if initial is not None else score_frames(held_back),
+                         best=best, checks=list(prior))
     sums: Dict[str, float] = {}
     check_seconds: Optional[float] = None
     step_seconds: List[float] = []
@@ -238,7 +264,8 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
             if last or out_of_time or result.steps % config.check_every == 0:
                 t_check = clock()
                 final = last or out_of_time
-                _check(model, frames, held_back, config, result, on_check, refresh=not final)
+                _check(model, frames, held_back, config, result, on_check, refresh=not final,
+                       tone=tone)
                 check_seconds = max(check_seconds, clock() - t_check)
             if out_of_time and not last:
                 result.stop = 'time'
@@ -262,8 +289,8 @@ def _estimate_check(held_back: Sequence[FrameTensors], frames: Sequence[FrameTen
 
 def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[FrameTensors],
            config: AdaptConfig, result: AdaptResult,
-           on_check: Optional[Callable[[int, GuardVerdict], None]], *, refresh: bool = True
-           ) -> None:
+           on_check: Optional[Callable[[int, GuardVerdict], None]], *, refresh: bool = True,
+           tone: Optional[ToneCorrection] = None) -> None:
     verdict = guard_check(model, held_back, result.initial, config.tolerance)
     if refresh:  # not after the last step: nothing trains on them any more
         refresh_right_views(model, frames)
@@ -273,4 +300,4 @@ def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[Fram
     best = result.best
     if verdict.accepted and (best is None or verdict.adapted.photometric
                              < best.verdict.adapted.photometric):
-        result.best = Snapshot(result.steps, _trainable_state(model), verdict)
+        result.best = Snapshot(result.steps, _trainable_state(model), verdict, tone)

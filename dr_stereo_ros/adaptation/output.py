@@ -5,11 +5,16 @@ The file is written under a temporary name next to the output and moved over it
 with ``os.replace`` only when complete, so an interrupted write leaves the old file
 (or none) and never a truncated one.
 
+The kept state's right-image tone correction, if any, is stored under
+:data:`~dr_stereo_ros.inference.tone_correction.METADATA_KEY`, where every
+estimator finds it.
+
 The initial checkpoint's uncertainty calibration (a map from raw U to
-P(error > 2 px), fitted on the initial network) is *not* carried over: adaptation
-changes what U means, so the map would be stale. The metadata says so
-(``uncertainty_calibration_dropped``); refit it with ``dr-stereo-calibrate`` on
-data of the new domain.
+P(error > 2 px), fitted on the initial network) is *not* carried over when the
+weights changed: adaptation changes what U means, so the map would be stale. The
+metadata says so (``uncertainty_calibration_dropped``); refit it with
+``dr-stereo-calibrate`` on data of the new domain. When the kept state is the tone
+correction alone (step 0: the initial weights), the map is kept.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from .loop import AdaptConfig
 from .run import AdaptRun
 from ..inference.calibration import METADATA_KEY
 from ..inference.export import file_sha256
+from ..inference.tone_correction import METADATA_KEY as TONE_KEY
 from ..model import DRStereo
 from ..model.checkpoint import save_checkpoint
 
@@ -56,7 +62,17 @@ def adapted_metadata(run: AdaptRun, init: PathLike, sources: Sequence[InputSourc
         'guard': best.verdict.to_dict() if best else None,
         'checks': [{'step': s, **v.to_dict()} for s, v in result.checks],
     }
-    if METADATA_KEY in run.metadata:
+    if best is not None and best.tone is not None:
+        metadata[TONE_KEY] = best.tone.to_metadata()
+    if run.tone_fit is not None:
+        metadata['adaptation']['tone_fit'] = {
+            'rounds': run.tone_fit.rounds, 'correspondences': run.tone_fit.pixels,
+            'largest_change': run.tone_fit.correction.largest_change(),
+            'accepted': bool(result.checks and result.checks[0][0] == 0
+                             and result.checks[0][1].accepted)}
+    if METADATA_KEY in run.metadata and best is not None and best.step == 0:
+        metadata[METADATA_KEY] = run.metadata[METADATA_KEY]
+    elif METADATA_KEY in run.metadata:
         metadata['uncertainty_calibration_dropped'] = (
             'the initial checkpoint carried an uncertainty calibration fitted on the '
             'initial network; adaptation changes U, so it was not kept: refit it with '

@@ -6,11 +6,14 @@ from dataclasses import dataclass
 from pathlib import Path
 import sys
 import time
-from typing import List, Sequence, Tuple, Union
+from typing import List, Optional, Sequence, Tuple, Union
 
 from .frames import StereoFrame
-from .loop import adapt, AdaptConfig, AdaptResult
+from .guard import judge, score_frames
+from .loop import adapt, AdaptConfig, AdaptResult, Snapshot
 from .reference import frame_tensors
+from .tone import fit_tone_correction, ToneFit
+from ..inference.tone_correction import ToneCorrection
 from ..model import DRStereo
 from ..model.checkpoint import load_checkpoint
 
@@ -28,7 +31,12 @@ class AdaptRun:
     :ivar result: the loop's result.
     :ivar trained: names of the frames trained on.
     :ivar held_back: names of the frames the guard scored.
-    :ivar reference_seconds: time of the initial network's pass over all frames.
+    :ivar reference_seconds: time of the initial network's passes over the frames
+        (the tone fit included).
+    :ivar tone_fit: the fitted tone correction, when one was fitted (whether or not
+        the guard accepted it: see ``result.checks`` at step 0).
+    :ivar tone: the tone correction the steps trained with (the fitted one when the
+        guard accepted it, else the initial checkpoint's, else None).
     """
 
     model: DRStereo
@@ -37,6 +45,8 @@ class AdaptRun:
     trained: List[str]
     held_back: List[str]
     reference_seconds: float
+    tone_fit: Optional[ToneFit] = None
+    tone: Optional[ToneCorrection] = None
 
 
 def split_frames(count: int) -> Tuple[List[int], List[int]]:
@@ -61,7 +71,14 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
                    config: AdaptConfig = AdaptConfig(), *, progress: bool = False,
                    started: float = None) -> AdaptRun:
     """
-    Load ``init``, compute its outputs on every frame, and adapt it.
+    Load ``init``, fit a tone correction, compute the outputs on every frame, and adapt.
+
+    The guard scores the start (the initial checkpoint as it runs, with its own tone
+    correction if it has one) on the held-back frames. When
+    ``config.tone_correction`` is on, a right-to-left tone correction is fitted on the
+    training frames and judged first, with the initial weights (step 0). If accepted,
+    it is the first snapshot, and the steps train on corrected pairs; if not, they
+    train on the pairs as the start sees them.
 
     :param init: the checkpoint to start from.
     :param frames: the input pairs (one size).
@@ -74,7 +91,26 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
     model, metadata = load_checkpoint(init)
     trained, held = split_frames(len(frames))
     t0 = time.monotonic()
-    tensors = [frame_tensors(model, f) for f in frames]
+    # The start as it runs in deployment: with the initial checkpoint's own tone
+    # correction, if it carries one.
+    tone = ToneCorrection.from_metadata(metadata)
+    prior, best, fit = [], None, None
+    guard_tone = tone
+    if config.tone_correction:
+        fit = fit_tone_correction(model, [frames[i] for i in trained])
+        guard_tone = fit.correction
+    # Every state is scored on the same right images: through the fitted correction.
+    start_held = [frame_tensors(model, frames[i], tone, guard_tone) for i in held]
+    initial = score_frames(start_held)
+    if fit is not None:
+        candidate = [frame_tensors(model, frames[i], fit.correction) for i in held]
+        verdict = judge(initial, score_frames(candidate), config.tolerance)
+        prior.append((0, verdict))
+        if verdict.accepted:
+            tone, start_held = fit.correction, candidate
+            best = Snapshot(0, {k: v.detach().clone() for k, v in model.state_dict().items()},
+                            verdict, tone)
+    tensors = [frame_tensors(model, frames[i], tone) for i in trained]
     reference_seconds = time.monotonic() - t0
     bar = tqdm(total=config.steps, disable=not progress, unit='step', desc='adapt',
                dynamic_ncols=True)
@@ -86,15 +122,19 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
 
     def on_check(step: int, verdict) -> None:
         state = 'kept' if verdict.accepted else 'refused'
-        bar.write(f'step {step}: guard {state}: photometric '
+        what = 'tone correction alone' if step == 0 else f'step {step}'
+        bar.write(f'{what}: guard {state}: photometric '
                   f'{verdict.adapted.photometric:.4f} (start {verdict.initial.photometric:.4f}),'
                   f' left-right inconsistent {100 * verdict.adapted.inconsistent:.2f} % '
                   f'(start {100 * verdict.initial.inconsistent:.2f} %)', file=sys.stderr)
 
+    for step, verdict in prior:
+        on_check(step, verdict)
     try:
-        result = adapt(model, [tensors[i] for i in trained], [tensors[i] for i in held],
-                       config, on_step=on_step, on_check=on_check, started=started)
+        result = adapt(model, tensors, start_held, config, on_step=on_step,
+                       on_check=on_check, started=started, tone=tone, initial=initial,
+                       prior=prior, best=best)
     finally:
         bar.close()
     return AdaptRun(model, metadata, result, [frames[i].name for i in trained],
-                    [frames[i].name for i in held], reference_seconds)
+                    [frames[i].name for i in held], reference_seconds, fit, tone)

@@ -31,7 +31,7 @@ from .run import run_adaptation
 from ..data.synthetic import SyntheticSample
 from ..data.synthetic.domain_shift import DomainShift, render_shifted, TextureFamily
 from ..evaluation.metrics import disparity_metrics, uncertainty_metrics
-from ..inference import BUNDLED_WEIGHTS
+from ..inference import BUNDLED_WEIGHTS, ToneCorrection
 from ..model.checkpoint import load_checkpoint
 from ..model.dr_stereo import DRStereo
 
@@ -43,15 +43,21 @@ def shifted_recording(shift: DomainShift, seed: int, count: int, height: int,
 
 
 @torch.no_grad()
-def score_with_ground_truth(model: DRStereo, samples: Sequence[SyntheticSample]
-                            ) -> Dict[str, float]:
-    """Return the mean bad-2 / EPE / uncertainty AUC of ``model`` over ``samples``."""
+def score_with_ground_truth(model: DRStereo, samples: Sequence[SyntheticSample],
+                            tone: Optional[ToneCorrection] = None) -> Dict[str, float]:
+    """
+    Return the mean bad-2 / EPE / uncertainty AUC of ``model`` over ``samples``.
+
+    :param tone: the tone correction the right images go through first, as the
+        estimator applies a checkpoint's.
+    """
     from .frames import padded, to_tensor
 
     model.eval()
     rows = []
     for s in samples:
-        left, right = to_tensor(s.left), to_tensor(s.right)
+        right = s.right if tone is None else tone.apply(s.right)
+        left, right = to_tensor(s.left), to_tensor(right)
         out = model(padded(left), padded(right))
         h, w = s.disparity.shape
         disp = out.disparity[0, 0, :h, :w].numpy()
@@ -93,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='JSON of DomainShift fields to override (textures by value)')
     parser.add_argument('--refresh-batch-norm', action='store_true',
                         help='recompute the BatchNorm statistics on the frames first (AdaBN)')
+    parser.add_argument('--no-tone-correction', action='store_true',
+                        help='do not fit a right-to-left tone correction first')
     parser.add_argument('--init', default=str(BUNDLED_WEIGHTS), help='initial weights')
     return parser
 
@@ -116,9 +124,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                          photometric=Photometric(args.photometric),
                          weights=LossWeights(**json.loads(args.loss)),
                          check_every=args.check_every,
-                         refresh_batch_norm=args.refresh_batch_norm)
-    initial, _ = load_checkpoint(args.init)
-    before = score_with_ground_truth(initial, scored)
+                         refresh_batch_norm=args.refresh_batch_norm,
+                         tone_correction=not args.no_tone_correction)
+    initial, metadata = load_checkpoint(args.init)
+    start_tone = ToneCorrection.from_metadata(metadata)
+    before = score_with_ground_truth(initial, scored, start_tone)
     frames = [StereoFrame(s.left, s.right, 'synthetic', f'{i:04d}')
               for i, s in enumerate(adapt_on)]
     started = time.monotonic()
@@ -132,10 +142,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         'checks': [(step, v.to_dict()) for step, v in run.result.checks],
         'accepted_step': run.result.best.step if run.result.best else None,
     }
-    report['after_last'] = score_with_ground_truth(run.model, scored)
+    if run.tone_fit is not None:
+        report['tone_correction_alone'] = score_with_ground_truth(
+            initial, scored, run.tone_fit.correction)
+        report['tone_largest_change'] = run.tone_fit.correction.largest_change()
+    report['after_last'] = score_with_ground_truth(run.model, scored, run.tone)
     if run.result.best is not None:
         run.model.load_state_dict(run.result.best.state)
-        report['after'] = score_with_ground_truth(run.model, scored)
+        report['after'] = score_with_ground_truth(run.model, scored, run.result.best.tone)
     else:
         report['after'] = before
     print(json.dumps(report, indent=1))

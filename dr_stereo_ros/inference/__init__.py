@@ -3,8 +3,9 @@
 from .calibration import CalibrationError, UncertaintyCalibration
 from .estimator import StereoEstimator, StereoResult
 from .gating import error_rate_gate, error_rate_threshold
+from .tone_correction import ToneCorrection, ToneCorrectionError
 from .weights import BUNDLED_WEIGHTS, Weights, WeightsInfo, WeightsMetrics
 
 __all__ = ['BUNDLED_WEIGHTS', 'CalibrationError', 'StereoEstimator', 'StereoResult',
-           'UncertaintyCalibration', 'Weights', 'WeightsInfo', 'WeightsMetrics',
-           'error_rate_gate', 'error_rate_threshold']
+           'ToneCorrection', 'ToneCorrectionError', 'UncertaintyCalibration', 'Weights',
+           'WeightsInfo', 'WeightsMetrics', 'error_rate_gate', 'error_rate_threshold']

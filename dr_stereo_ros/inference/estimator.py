@@ -22,6 +22,7 @@ from .export import cached_export, ExportSpec, file_sha256, state_sha256
 from .graph_fusion import fuse_graphs, resolve_graph_fusion
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
+from .tone_correction import ToneCorrection
 from .weights import Weights
 from .. import ranges
 from ..model import DRStereo, DRStereoConfig
@@ -77,6 +78,9 @@ class StereoEstimator:
         same to bf16 rounding.
     :param calibrate: apply the checkpoint's uncertainty calibration (the default);
         False publishes the UEC's raw output (what ``dr-stereo-calibrate`` fits on).
+    :param correct_tone: apply the checkpoint's right-image tone correction (the
+        default; ``dr-stereo-adapt`` fits one, see :mod:`.tone_correction`). False
+        feeds the right image as it comes.
     :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
         the next estimate rather than fault in fresh pages for every large tensor
         (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
@@ -101,7 +105,7 @@ class StereoEstimator:
                  reuse_freed_memory: Optional[bool] = None,
                  backend: Union[Backend, str] = Backend.TORCH,
                  cache_dir: Optional[Union[str, Path]] = None,
-                 calibrate: bool = True) -> None:
+                 calibrate: bool = True, correct_tone: bool = True) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
         self._backend = Backend.parse(backend)
@@ -121,11 +125,14 @@ class StereoEstimator:
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
         try:
             stored = UncertaintyCalibration.from_metadata(self.metadata)
+            tone = ToneCorrection.from_metadata(self.metadata)
         except ValueError as exc:
             msg = f'{checkpoint}: {exc}'
             raise CheckpointError(msg) from exc
         #: The map from the UEC's output to P(|e| > 2 px); None publishes it raw.
         self.calibration: Optional[UncertaintyCalibration] = stored if calibrate else None
+        #: The map applied to every right image first; None feeds it unchanged.
+        self.tone_correction: Optional[ToneCorrection] = tone if correct_tone else None
         self._precision = (backend_precision(self._backend, precision) if exported
                            else resolve_precision(precision, self.device))
         self.model = model.to(self.device).eval()
@@ -237,6 +244,8 @@ class StereoEstimator:
         """
         t0 = time.perf_counter()
         validate_pair(left, right)
+        if self.tone_correction is not None:
+            right = self.tone_correction.apply(right)
         height, width = left.shape[:2]
         run_size = _scaled_size(height, width, self.downscale)
         l_t = to_network_tensor(left, run_size, self.device)
@@ -305,9 +314,11 @@ class StereoEstimator:
                  else f'{self._backend.value} (cpu)')
         calibration = (self.calibration.describe() if self.calibration is not None
                        else 'raw (uncalibrated) UEC uncertainty')
+        tone = (f', {self.tone_correction.describe()}' if self.tone_correction is not None
+                else '')
         return (f'DR-Stereo ({weights}) on {where} {self.precision}{layout}, '
                 f"{self.iterations} GRU update{'s' if self.iterations != 1 else ''}, "
-                f'downscale {self.downscale:g}, {calibration}')
+                f'downscale {self.downscale:g}, {calibration}{tone}')
 
 
 def _scaled_size(height: int, width: int, factor: float) -> Tuple[int, int]:

@@ -3,15 +3,16 @@
 import json
 from pathlib import Path
 
-from dr_stereo_ros.adaptation import loop, output
+from dr_stereo_ros.adaptation import loop, output, run
 from dr_stereo_ros.adaptation.cli import main
 from dr_stereo_ros.adaptation.errors import ExitCode
 from dr_stereo_ros.adaptation.guard import GuardVerdict
 from dr_stereo_ros.adaptation.inputs import load_frames, tree_sha256
 from dr_stereo_ros.data.synthetic.domain_shift import (DomainShift, render_shifted,
                                                        write_shifted_folder)
-from dr_stereo_ros.inference import StereoEstimator
+from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator, ToneCorrection
 from dr_stereo_ros.inference.calibration import METADATA_KEY
+from dr_stereo_ros.inference.tone_correction import METADATA_KEY as TONE_KEY
 from dr_stereo_ros.model.checkpoint import load_checkpoint, read_checkpoint
 from dr_stereo_ros.processing import MessageClasses, StereoCalibration
 from dr_stereo_ros.processing.messages import header_message, HeaderData, image_message
@@ -21,7 +22,7 @@ import pytest
 
 H, W = 32, 64
 FAST = ['--steps', '2', '--crop', '32', '64', '--check-every', '1', '--no-progress',
-        '--json', '--minutes', '5']
+        '--json', '--minutes', '5', '--no-tone-correction']
 
 
 @pytest.fixture(scope='module')
@@ -101,6 +102,52 @@ def test_folder_adapts_into_a_normal_checkpoint_with_provenance(folder, tmp_path
     model, _ = load_checkpoint(out)
     assert model.config.valid_iters == 1
     assert not list(tmp_path.glob('*.tmp'))
+
+
+def verdicts(monkeypatch, *, tone_alone, steps):
+    """Make the guard accept (or refuse) the tone correction alone and the steps."""
+    def fixed(accepted):
+        return lambda initial, adapted, tolerance: GuardVerdict(
+            accepted, initial, adapted, () if accepted else ('refused by the test',))
+
+    monkeypatch.setattr(run, 'judge', fixed(tone_alone))
+    monkeypatch.setattr(loop, 'judge', fixed(steps))
+
+
+def test_an_accepted_tone_correction_alone_ships_with_the_initial_weights(folder, tmp_path,
+                                                                          monkeypatch, capsys):
+    verdicts(monkeypatch, tone_alone=True, steps=False)
+    out = tmp_path / 'toned.pt'
+    options = [o for o in FAST if o != '--no-tone-correction']
+    assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
+    report = json.loads(capsys.readouterr().out)
+    assert report['step_kept'] == 0 and report['tone_kept'] is True
+    assert report['tone_fit']['accepted'] is True and report['calibration_dropped'] is False
+    meta = read_checkpoint(out)['metadata']
+    tone = ToneCorrection.from_metadata(meta)
+    assert tone is not None and not tone.is_identity
+    assert meta['adaptation']['tone_fit']['accepted'] is True
+    # The weights are the initial ones, so their uncertainty calibration still holds.
+    assert METADATA_KEY in meta and 'uncertainty_calibration_dropped' not in meta
+    adapted = StereoEstimator(out, device='cpu', precision='fp32')
+    start = StereoEstimator(BUNDLED_WEIGHTS, device='cpu', precision='fp32')
+    assert adapted.tone_correction == tone and start.tone_correction is None
+    left, right = shifted_pairs(1)[0]
+    assert np.array_equal(adapted.estimate(left, right).disparity,
+                          start.estimate(left, tone.apply(right)).disparity)
+
+
+def test_a_refused_tone_correction_is_not_written(folder, tmp_path, monkeypatch, capsys):
+    verdicts(monkeypatch, tone_alone=False, steps=True)
+    out = tmp_path / 'steps.pt'
+    options = [o for o in FAST if o != '--no-tone-correction']
+    assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
+    report = json.loads(capsys.readouterr().out)
+    assert report['tone_fit']['accepted'] is False and report['tone_kept'] is False
+    assert report['step_kept'] in (1, 2)
+    meta = read_checkpoint(out)['metadata']
+    assert TONE_KEY not in meta and meta['adaptation']['tone_fit']['accepted'] is False
+    assert 'uncertainty_calibration_dropped' in meta
 
 
 def test_bag_input_uses_the_replay_topic_discovery(tmp_path):

@@ -1,0 +1,207 @@
+"""
+Fit the right camera's tone to the left's from a recording, without ground truth.
+
+Two steps, both per colour channel:
+
+1. **Histogram matching, pooled over the training frames.** Both cameras see
+   mostly the same scene, so the right image's value distribution mapped onto the
+   left's is a first estimate that needs no correspondence. It is what lets the
+   network match at all when the two cameras differ a lot.
+2. **Correspondence rounds.** The network runs on the corrected pairs; where it is
+   confident (U <= ``tau``) and the match lands inside the right view, the left
+   value and the raw right value at ``x - d`` are a correspondence. The median
+   left value of every right level, made non-decreasing (weighted pool-adjacent-
+   violators), is the next table. Occlusions and view-dependent content bias the
+   histograms; the correspondences do not have that bias.
+
+The result is a :class:`~dr_stereo_ros.inference.ToneCorrection`, which the
+adapted checkpoint carries and every estimate applies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+import torch
+
+from .frames import padded, StereoFrame, to_tensor
+from .losses import in_view, warp_from_right
+from ..inference.tone_correction import LEVELS, ToneCorrection
+from ..model import DRStereo
+
+#: Right levels seen fewer times than this get no median of their own (interpolated).
+MIN_LEVEL_COUNT = 20
+#: The network's raw U at or below which a pixel's match counts as a correspondence.
+CONFIDENT_U = 0.1
+
+
+@dataclass(frozen=True)
+class ToneFit:
+    """
+    A fitted correction and how it was found.
+
+    :ivar correction: the tables.
+    :ivar rounds: correspondence rounds run after the histogram match.
+    :ivar pixels: correspondences used by the last round (per channel).
+    """
+
+    correction: ToneCorrection
+    rounds: int
+    pixels: int
+
+
+def histogram_tables(pairs: Sequence[Tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """
+    Return (3, 256) tables mapping the right images' value distribution onto the left's.
+
+    Each right level goes to the left quantile at the middle of that level's share
+    of the pooled cumulative histogram.
+
+    :param pairs: (left, right) (H, W, 3) uint8 images.
+    """
+    tables = np.zeros((3, LEVELS))
+    for channel in range(3):
+        right = np.concatenate([r[..., channel].ravel() for _, r in pairs])
+        left = np.concatenate([lf[..., channel].ravel() for lf, _ in pairs])
+        counts = np.bincount(right, minlength=LEVELS).astype(np.float64)
+        middle = (np.cumsum(counts) - counts / 2.0) / right.size
+        tables[channel] = np.quantile(left, np.clip(middle, 0.0, 1.0))
+    return tables
+
+
+def pool_adjacent_violators(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Return the weighted least-squares non-decreasing fit of ``values``."""
+    means: List[float] = []
+    sums: List[float] = []
+    sizes: List[int] = []
+    for value, weight in zip(values.astype(np.float64), weights.astype(np.float64)):
+        means.append(value)
+        sums.append(weight)
+        sizes.append(1)
+        while len(means) > 1 and means[-2] > means[-1]:
+            w = sums[-2] + sums[-1]
+            m = (means[-2] * sums[-2] + means[-1] * sums[-1]) / w
+            n = sizes[-2] + sizes[-1]
+            del means[-2:], sums[-2:], sizes[-2:]
+            means.append(m)
+            sums.append(w)
+            sizes.append(n)
+    return np.repeat(means, sizes)
+
+
+def monotone_table(right: np.ndarray, left: np.ndarray,
+                   min_count: int = MIN_LEVEL_COUNT) -> Optional[np.ndarray]:
+    """
+    Return the 256-entry non-decreasing table that maps ``right`` values onto ``left`` ones.
+
+    :param right: right-image values (floats, e.g. bilinearly sampled) of the
+        correspondences.
+    :param left: the left-image values there.
+    :return: the table, or None when fewer than two levels have ``min_count`` samples.
+    """
+    level = np.clip(np.rint(right), 0, LEVELS - 1).astype(np.int64)
+    counts = np.bincount(level, minlength=LEVELS)
+    seen = np.flatnonzero(counts >= min_count)
+    if seen.size < 2:
+        return None
+    order = np.argsort(level, kind='stable')
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    sorted_left = left[order]
+    medians = np.array([np.median(sorted_left[starts[v]:starts[v + 1]]) for v in seen])
+    fitted = pool_adjacent_violators(medians, counts[seen])
+    table = np.interp(np.arange(LEVELS), seen, fitted)
+    return _extend_by_power_law(table, seen, fitted, counts[seen])
+
+
+def _extend_by_power_law(table: np.ndarray, seen: np.ndarray, fitted: np.ndarray,
+                         weights: np.ndarray) -> np.ndarray:
+    """
+    Continue ``table`` below and above the levels seen with a fitted ``a * x ** g``.
+
+    Few correspondences reach the darkest and brightest levels; a flat end would map
+    every brighter value to the brightest one seen. A gain and a gamma, fitted to the
+    whole table by weighted least squares in log-log, carry the curve on from each end.
+    """
+    usable = (seen > 0) & (fitted > 0)
+    if usable.sum() < 2:
+        return table
+    x = np.log(seen[usable] / (LEVELS - 1.0))
+    y = np.log(fitted[usable] / (LEVELS - 1.0))
+    gamma, log_gain = np.polyfit(x, y, 1, w=np.sqrt(weights[usable]))
+    if not gamma > 0:
+        return table
+
+    def power(v: np.ndarray) -> np.ndarray:
+        return (LEVELS - 1.0) * np.exp(log_gain) * (v / (LEVELS - 1.0)) ** gamma
+
+    levels = np.arange(LEVELS, dtype=np.float64)
+    low, high = int(seen[0]), int(seen[-1])
+    out = table.copy()
+    out[:low] = fitted[0] + power(levels[:low]) - power(np.float64(low))
+    out[high + 1:] = fitted[-1] + power(levels[high + 1:]) - power(np.float64(high))
+    return np.maximum.accumulate(np.clip(out, 0.0, LEVELS - 1.0))
+
+
+@torch.no_grad()
+def correspondences(model: DRStereo, frames: Sequence[StereoFrame],
+                    correction: ToneCorrection, tau: float = CONFIDENT_U
+                    ) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return (raw right, left) values (N, 3) at the confident matches of the corrected pairs.
+
+    :param frames: the raw pairs (their right images are corrected for the network).
+    """
+    model.eval()
+    rights, lefts = [], []
+    for frame in frames:
+        left = to_tensor(frame.left)
+        raw_right = to_tensor(frame.right)
+        height, width = frame.size
+        out = model(padded(left), padded(to_tensor(correction.apply(frame.right))))
+        disparity = out.disparity[..., :height, :width].float()
+        uncertainty = out.uncertainty[..., :height, :width].float()
+        warped = warp_from_right(raw_right, disparity)
+        keep = (uncertainty <= tau) & in_view(disparity)
+        keep &= torch.isfinite(disparity)
+        mask = keep[0, 0]
+        rights.append(warped[0][:, mask].T.numpy())
+        lefts.append(left[0][:, mask].T.numpy())
+    return np.concatenate(rights), np.concatenate(lefts)
+
+
+def fit_tone_correction(model: DRStereo, frames: Sequence[StereoFrame], *, rounds: int = 2,
+                        tau: float = CONFIDENT_U) -> ToneFit:
+    """
+    Fit the right-to-left tone correction of ``frames`` (histogram match, then rounds).
+
+    A round that finds too few correspondences keeps the tables it started from.
+
+    :param model: the network whose confident matches give the correspondences.
+    :param frames: the training frames (raw, as recorded).
+    :param rounds: correspondence rounds after the histogram match (0: histogram only).
+    :raises ValueError: for no frames or a negative ``rounds``.
+    """
+    if not frames:
+        msg = 'a tone fit needs at least one frame'
+        raise ValueError(msg)
+    if rounds < 0:
+        msg = f'rounds must be >= 0, got {rounds}'
+        raise ValueError(msg)
+    info = {'method': 'histogram match, then confident-correspondence medians',
+            'frames': [f.name for f in frames], 'confident_u': tau}
+    correction = ToneCorrection.from_tables(
+        histogram_tables([(f.left, f.right) for f in frames]), {**info, 'rounds': 0})
+    pixels = 0
+    done = 0
+    for _ in range(rounds):
+        right, left = correspondences(model, frames, correction, tau)
+        tables = [monotone_table(right[:, c], left[:, c]) for c in range(3)]
+        if any(t is None for t in tables):
+            break
+        done += 1
+        pixels = int(right.shape[0])
+        correction = ToneCorrection.from_tables(
+            tables, {**info, 'rounds': done, 'correspondences': pixels})
+    return ToneFit(correction, done, pixels)

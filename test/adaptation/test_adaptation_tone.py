@@ -1,0 +1,112 @@
+"""Fitting the right camera's tone to the left's: histograms, monotone medians, the fit."""
+
+from types import SimpleNamespace
+
+from dr_stereo_ros.adaptation.frames import MULTIPLE, StereoFrame
+from dr_stereo_ros.adaptation.tone import (fit_tone_correction, histogram_tables,
+                                           monotone_table, pool_adjacent_violators)
+from dr_stereo_ros.data.synthetic.domain_shift import DomainShift, render_shifted
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+LEVELS = np.arange(256, dtype=np.float64)
+#: The right camera of these tests: gain (1.2, 1.1, 1.0), gamma 0.8; the left one is linear.
+RIGHT_GAIN, RIGHT_GAMMA = (1.2, 1.1, 1.0), 0.8
+SHIFT = DomainShift(blur_sigma=0.0, noise_sigma=0.0, left_gain=(1.0, 1.0, 1.0),
+                    right_gain=RIGHT_GAIN, left_gamma=1.0, right_gamma=RIGHT_GAMMA)
+
+
+def true_tables():
+    """Return the right-to-left tables of SHIFT: the inverse of the right camera."""
+    return [255.0 * (np.minimum(LEVELS / (255.0 * g), 1.0)) ** (1.0 / RIGHT_GAMMA)
+            for g in RIGHT_GAIN]
+
+
+def right_levels(channel):
+    """Return the right values the right camera can record in ``channel`` (unclipped)."""
+    return np.rint(255.0 * RIGHT_GAIN[channel] * (LEVELS / 255.0) ** RIGHT_GAMMA)
+
+
+def test_pool_adjacent_violators_is_the_monotone_least_squares_fit():
+    assert pool_adjacent_violators(np.array([1.0, 3.0, 2.0, 4.0]),
+                                   np.ones(4)).tolist() == [1.0, 2.5, 2.5, 4.0]
+    assert pool_adjacent_violators(np.array([1.0, 3.0, 2.0]),
+                                   np.array([1.0, 1.0, 3.0])).tolist() == [1.0, 2.25, 2.25]
+
+
+def test_monotone_table_recovers_a_curve_from_noisy_correspondences():
+    rng = np.random.default_rng(0)
+    left = rng.uniform(0, 255, 200_000)
+    right = 255.0 * 1.2 * (left / 255.0) ** 0.8
+    keep = right <= 255.0
+    noisy_left = left[keep] + rng.normal(0, 3.0, keep.sum())
+    table = monotone_table(right[keep], noisy_left)
+    expected = true_tables()[0]
+    assert np.all(np.diff(table) >= 0)
+    assert np.abs(table - expected)[20:250].max() <= 1.5
+    assert monotone_table(np.array([10.0, 11.0]), np.array([1.0, 2.0])) is None
+
+
+def test_monotone_table_continues_past_the_levels_seen_instead_of_going_flat():
+    left = np.repeat(np.linspace(0, 200, 201), 30)  # nothing brighter than 200 seen
+    right = 255.0 * (left / 255.0) ** 0.8
+    table = monotone_table(right, left)
+    expected = 255.0 * (LEVELS / 255.0) ** 1.25
+    assert np.abs(table - expected)[230:].max() <= 3.0
+    assert table[-1] > table[int(right.max()) + 1] + 20
+
+
+def test_histogram_matching_inverts_a_pixelwise_camera_change():
+    rng = np.random.default_rng(1)
+    left = rng.integers(0, 256, (64, 64, 3)).astype(np.uint8)
+    right = np.stack([np.clip(right_levels(c)[left[..., c]], 0, 255) for c in range(3)],
+                     axis=-1).astype(np.uint8)
+    tables = histogram_tables([(left, right)])
+    for c, expected in enumerate(true_tables()):
+        seen = np.unique(right[..., c])
+        seen = seen[seen < 250]  # the clipped top holds many left levels
+        assert np.abs(tables[c][seen] - expected[seen]).max() <= 2.5
+
+
+class TrueDisparity:
+    """A stand-in network that answers every pair with its ground truth (U = 0)."""
+
+    def __init__(self, disparities):
+        self.disparities = list(disparities)
+        self.calls = 0
+
+    def eval(self):  # noqa: A003 (the nn.Module method it stands in for)
+        return self
+
+    def __call__(self, left, right):
+        truth = torch.from_numpy(self.disparities[self.calls % len(self.disparities)])
+        self.calls += 1
+        height, width = left.shape[-2:]
+        d = F.pad(truth[None, None], (0, width - truth.shape[1], 0, height - truth.shape[0]))
+        return SimpleNamespace(disparity=d, uncertainty=torch.zeros_like(d))
+
+
+def test_fit_finds_the_camera_difference_from_confident_matches():
+    samples = [render_shifted(SHIFT, 11, i, height=2 * MULTIPLE, width=3 * MULTIPLE,
+                              max_disparity=16.0) for i in range(3)]
+    frames = [StereoFrame(s.left, s.right, 'test', str(i)) for i, s in enumerate(samples)]
+    model = TrueDisparity([np.nan_to_num(s.disparity) for s in samples])
+    fit = fit_tone_correction(model, frames, rounds=1)
+    assert fit.rounds == 1 and fit.pixels > 0.5 * 3 * 64 * 96
+    assert model.calls == 3
+    table = fit.correction.table.astype(np.float64)
+    for c, expected in enumerate(true_tables()):
+        values = np.concatenate([s.right[..., c].ravel() for s in samples])
+        common = np.flatnonzero(np.bincount(values, minlength=256) >= 200)
+        common = common[common < 250]
+        assert np.abs(table[c][common] - expected[common]).max() <= 4.0
+    assert fit.correction.fitted_on['rounds'] == 1
+    histogram_only = fit_tone_correction(model, frames, rounds=0)
+    assert histogram_only.rounds == 0 and histogram_only.pixels == 0
+
+
+def test_fit_refuses_nothing_to_fit_on():
+    with pytest.raises(ValueError, match='at least one frame'):
+        fit_tone_correction(TrueDisparity([]), [])
