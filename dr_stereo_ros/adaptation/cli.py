@@ -70,8 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     method.add_argument('--seed', type=int, default=_DEFAULTS.seed)
     method.add_argument('--refresh-batch-norm', action='store_true',
                         help='first recompute the BatchNorm statistics on the frames (AdaBN)')
-    method.add_argument('--no-tone-correction', action='store_true',
-                        help='do not fit a right-to-left tone correction first')
+    method.add_argument('--tone-correction', action='store_true',
+                        help='first fit a tone correction that gives both cameras one '
+                             'tone (for rigs whose exposure or white balance differ)')
     add_topic_options(parser)
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -84,7 +85,7 @@ def _config(args: argparse.Namespace) -> AdaptConfig:
                        photometric=Photometric(args.photometric),
                        check_every=args.check_every, seed=args.seed,
                        refresh_batch_norm=args.refresh_batch_norm,
-                       tone_correction=not args.no_tone_correction)
+                       tone_correction=args.tone_correction)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -6,10 +6,10 @@ can be measured without ground truth:
 
 - the photometric (census) error of the left view rebuilt from the right one
   through the predicted disparity, over the pixels that reproject into the view.
-  Every state of a run is scored on the same right image (``guard_right``): the
-  one through the run's fitted tone correction when there is one, whatever
-  correction the state's own network input went through, since the census of
-  tone-matched views tells disparities apart better;
+  Every state of a run is scored on the same images (``guard_pair``): the pair
+  through the run's fitted tone correction when there is one, whatever correction
+  the state's own network input went through, since the census of tone-matched
+  views tells disparities apart better;
 - the left-right inconsistency: the share of those pixels whose disparity
   disagrees with the right view's (the network on the mirrored pair) by more
   than 2 px;
@@ -113,8 +113,9 @@ def score_frames(frames: Sequence[FrameTensors]) -> GuardScore:
         ref = frame.reference
         with torch.no_grad():
             inside = in_view(ref.disparity)
-            rebuilt = warp_from_right(frame.scored_right, ref.disparity)
-            photo = census_distance(frame.left, rebuilt)
+            scored_left, scored_right = frame.scored_pair
+            rebuilt = warp_from_right(scored_right, ref.disparity)
+            photo = census_distance(scored_left, rebuilt)
             lr = left_right_difference(ref.disparity, ref.disparity_right)
         photo_sum += float(photo[inside].sum())
         photo_count += float(inside.sum())

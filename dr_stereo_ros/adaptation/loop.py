@@ -52,9 +52,11 @@ class AdaptConfig:
     :ivar seed: seed of the crops.
     :ivar refresh_batch_norm: first recompute every BatchNorm's running statistics
         on the training frames (AdaBN: the input statistics of the new cameras).
-    :ivar tone_correction: first fit a right-to-left tone correction
-        (:mod:`.tone`); the guard judges it before any step, and the steps train on
-        the corrected pairs only when it was accepted.
+    :ivar tone_correction: first fit a tone correction of both views (:mod:`.tone`);
+        the guard judges it before any step, and the steps train on the corrected
+        pairs only when it was accepted. Off by default: on shifted synthetic
+        recordings its effect went both ways, and the guard did not tell which
+        (docs/adaptation.md).
     """
 
     steps: int = 150
@@ -69,7 +71,7 @@ class AdaptConfig:
     grad_clip: float = 1.0
     seed: int = 0
     refresh_batch_norm: bool = False
-    tone_correction: bool = True
+    tone_correction: bool = False
 
     def __post_init__(self) -> None:
         """Refuse settings that cannot run."""
@@ -162,7 +164,7 @@ def refresh_right_views(model: DRStereo, frames: List[FrameTensors]) -> None:
         ref = frame.reference
         frames[i] = FrameTensors(frame.left, frame.right,
                                  Reference(ref.disparity, ref.uncertainty, right),
-                                 frame.guard_right)
+                                 frame.guard_pair)
 
 
 def guard_check(model: DRStereo, held_back: Sequence[FrameTensors],
@@ -170,7 +172,7 @@ def guard_check(model: DRStereo, held_back: Sequence[FrameTensors],
     """Run ``model`` on the held-back frames and judge it against ``initial``."""
     model.eval()
     scored = [FrameTensors(f.left, f.right, run_both_views(model, f.left, f.right),
-                           f.guard_right) for f in held_back]
+                           f.guard_pair) for f in held_back]
     return judge(initial, score_frames(scored), tolerance)
 
 

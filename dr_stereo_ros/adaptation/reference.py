@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 import torch
 
@@ -18,24 +18,25 @@ class FrameTensors:
     """
     A frame as (1, 3, H, W) float tensors with the network's outputs on it.
 
-    :ivar left: left image.
-    :ivar right: right image as the network sees it (tone-corrected when a
-        correction is in effect).
+    :ivar left: left image as the network sees it (tone-corrected when a correction
+        is in effect).
+    :ivar right: right image, the same way.
     :ivar reference: disparity and U of the left view and the right view's disparity.
-    :ivar guard_right: the right image the guard rebuilds the left view from, when
-        it is not ``right``: every state of a run is scored on the same pixels,
-        whatever tone correction its network input went through (None: ``right``).
+    :ivar guard_pair: the (left, right) images the guard's photometric error
+        compares, when they are not ``left`` and ``right``: every state of a run is
+        scored on the same pixels, whatever tone correction its network input went
+        through (None: ``left`` and ``right``).
     """
 
     left: torch.Tensor
     right: torch.Tensor
     reference: Reference
-    guard_right: Optional[torch.Tensor] = None
+    guard_pair: Optional[Tuple[torch.Tensor, torch.Tensor]] = None
 
     @property
-    def scored_right(self) -> torch.Tensor:
-        """Return the right image the guard's photometric error compares with."""
-        return self.right if self.guard_right is None else self.guard_right
+    def scored_pair(self) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Return the (left, right) images the guard's photometric error compares."""
+        return (self.left, self.right) if self.guard_pair is None else self.guard_pair
 
     def crop(self, y: int, x: int, height: int, width: int) -> 'FrameTensors':
         """Return the window of ``height`` x ``width`` at (y, x) of every map."""
@@ -43,7 +44,8 @@ class FrameTensors:
             return t[..., y:y + height, x:x + width]
 
         ref = self.reference
-        scored = None if self.guard_right is None else cut(self.guard_right)
+        scored = (None if self.guard_pair is None
+                  else (cut(self.guard_pair[0]), cut(self.guard_pair[1])))
         return FrameTensors(cut(self.left), cut(self.right),
                             Reference(cut(ref.disparity), cut(ref.uncertainty),
                                       cut(ref.disparity_right)), scored)
@@ -71,9 +73,12 @@ def run_both_views(model: DRStereo, left: torch.Tensor, right: torch.Tensor) -> 
                      disparity_right.float())
 
 
-def corrected_right(frame: StereoFrame, tone: Optional[ToneCorrection]) -> torch.Tensor:
-    """Return the frame's right image through ``tone`` (as recorded when None), as a tensor."""
-    return to_tensor(frame.right if tone is None else tone.apply(frame.right))
+def corrected_pair(frame: StereoFrame, tone: Optional[ToneCorrection]
+                   ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """Return the frame's (left, right) through ``tone`` (as recorded when None) as tensors."""
+    left, right = (frame.left, frame.right) if tone is None else tone.apply(frame.left,
+                                                                            frame.right)
+    return to_tensor(left), to_tensor(right)
 
 
 def frame_tensors(model: DRStereo, frame: StereoFrame,
@@ -82,13 +87,12 @@ def frame_tensors(model: DRStereo, frame: StereoFrame,
     """
     Return ``frame`` as tensors with ``model``'s outputs for both views.
 
-    :param tone: the correction the network's right input goes through.
-    :param guard_tone: the correction of the right image the guard scores with,
-        when it is not ``tone``.
+    :param tone: the correction the network's input goes through.
+    :param guard_tone: the correction of the images the guard scores with, when it
+        is not ``tone``.
     """
-    left = to_tensor(frame.left)
-    right = corrected_right(frame, tone)
-    scored = None if guard_tone is tone else corrected_right(frame, guard_tone)
+    left, right = corrected_pair(frame, tone)
+    scored = None if guard_tone is tone else corrected_pair(frame, guard_tone)
     was_training = model.training
     model.eval()
     try:

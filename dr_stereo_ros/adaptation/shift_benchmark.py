@@ -48,16 +48,16 @@ def score_with_ground_truth(model: DRStereo, samples: Sequence[SyntheticSample],
     """
     Return the mean bad-2 / EPE / uncertainty AUC of ``model`` over ``samples``.
 
-    :param tone: the tone correction the right images go through first, as the
-        estimator applies a checkpoint's.
+    :param tone: the tone correction the pairs go through first, as the estimator
+        applies a checkpoint's.
     """
     from .frames import padded, to_tensor
 
     model.eval()
     rows = []
     for s in samples:
-        right = s.right if tone is None else tone.apply(s.right)
-        left, right = to_tensor(s.left), to_tensor(right)
+        left, right = (s.left, s.right) if tone is None else tone.apply(s.left, s.right)
+        left, right = to_tensor(left), to_tensor(right)
         out = model(padded(left), padded(right))
         h, w = s.disparity.shape
         disp = out.disparity[0, 0, :h, :w].numpy()
@@ -99,8 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='JSON of DomainShift fields to override (textures by value)')
     parser.add_argument('--refresh-batch-norm', action='store_true',
                         help='recompute the BatchNorm statistics on the frames first (AdaBN)')
-    parser.add_argument('--no-tone-correction', action='store_true',
-                        help='do not fit a right-to-left tone correction first')
+    parser.add_argument('--tone-correction', action='store_true',
+                        help='first fit a tone correction of both views')
     parser.add_argument('--init', default=str(BUNDLED_WEIGHTS), help='initial weights')
     return parser
 
@@ -125,7 +125,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                          weights=LossWeights(**json.loads(args.loss)),
                          check_every=args.check_every,
                          refresh_batch_norm=args.refresh_batch_norm,
-                         tone_correction=not args.no_tone_correction)
+                         tone_correction=args.tone_correction)
     initial, metadata = load_checkpoint(args.init)
     start_tone = ToneCorrection.from_metadata(metadata)
     before = score_with_ground_truth(initial, scored, start_tone)

@@ -1,21 +1,27 @@
 """
-Fit the right camera's tone to the left's from a recording, without ground truth.
+Fit the two cameras' tone difference from a recording, without ground truth.
 
-Two steps, both per colour channel:
+What is fitted is ``T``, the left camera's value of a surface the right camera
+records as each level; the correction then takes both views half-way along it
+(:meth:`~dr_stereo_ros.inference.ToneCorrection.meeting_halfway`). Two steps, both
+per colour channel:
 
 1. **Histogram matching, pooled over the training frames.** Both cameras see
    mostly the same scene, so the right image's value distribution mapped onto the
    left's is a first estimate that needs no correspondence. It is what lets the
    network match at all when the two cameras differ a lot.
 2. **Correspondence rounds.** The network runs on the corrected pairs; where it is
-   confident (U <= ``tau``) and the match lands inside the right view, the left
-   value and the raw right value at ``x - d`` are a correspondence. The median
+   confident (U <= ``tau``) and the match lands inside the right view, the recorded
+   left value and the recorded right value at ``x - d`` are a correspondence. The median
    left value of every right level, made non-decreasing (weighted pool-adjacent-
    violators), is the next table. Occlusions and view-dependent content bias the
    histograms; the correspondences do not have that bias.
 
 The result is a :class:`~dr_stereo_ros.inference.ToneCorrection`, which the
-adapted checkpoint carries and every estimate applies.
+adapted checkpoint carries and every estimate applies. Moving the right view all the
+way to the left camera's tone was tried first; on five shifted synthetic recordings
+it lowered held-back bad-2 by 0.7 points on average, against 2.2 for meeting
+half-way, and harmed more recordings (docs/adaptation.md).
 """
 
 from __future__ import annotations
@@ -42,12 +48,14 @@ class ToneFit:
     """
     A fitted correction and how it was found.
 
-    :ivar correction: the tables.
+    :ivar correction: the tables of both views.
+    :ivar right_to_left: the fitted (3, 256) map ``T`` from right to left values.
     :ivar rounds: correspondence rounds run after the histogram match.
     :ivar pixels: correspondences used by the last round (per channel).
     """
 
     correction: ToneCorrection
+    right_to_left: np.ndarray
     rounds: int
     pixels: int
 
@@ -149,9 +157,9 @@ def correspondences(model: DRStereo, frames: Sequence[StereoFrame],
                     correction: ToneCorrection, tau: float = CONFIDENT_U
                     ) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Return (raw right, left) values (N, 3) at the confident matches of the corrected pairs.
+    Return (right, left) recorded values (N, 3) at the confident matches of the corrected pairs.
 
-    :param frames: the raw pairs (their right images are corrected for the network).
+    :param frames: the pairs as recorded (the network sees them corrected).
     """
     model.eval()
     rights, lefts = [], []
@@ -159,7 +167,8 @@ def correspondences(model: DRStereo, frames: Sequence[StereoFrame],
         left = to_tensor(frame.left)
         raw_right = to_tensor(frame.right)
         height, width = frame.size
-        out = model(padded(left), padded(to_tensor(correction.apply(frame.right))))
+        seen_left, seen_right = correction.apply(frame.left, frame.right)
+        out = model(padded(to_tensor(seen_left)), padded(to_tensor(seen_right)))
         disparity = out.disparity[..., :height, :width].float()
         uncertainty = out.uncertainty[..., :height, :width].float()
         warped = warp_from_right(raw_right, disparity)
@@ -174,7 +183,7 @@ def correspondences(model: DRStereo, frames: Sequence[StereoFrame],
 def fit_tone_correction(model: DRStereo, frames: Sequence[StereoFrame], *, rounds: int = 2,
                         tau: float = CONFIDENT_U) -> ToneFit:
     """
-    Fit the right-to-left tone correction of ``frames`` (histogram match, then rounds).
+    Fit the tone correction of ``frames`` (histogram match, then correspondence rounds).
 
     A round that finds too few correspondences keeps the tables it started from.
 
@@ -191,8 +200,8 @@ def fit_tone_correction(model: DRStereo, frames: Sequence[StereoFrame], *, round
         raise ValueError(msg)
     info = {'method': 'histogram match, then confident-correspondence medians',
             'frames': [f.name for f in frames], 'confident_u': tau}
-    correction = ToneCorrection.from_tables(
-        histogram_tables([(f.left, f.right) for f in frames]), {**info, 'rounds': 0})
+    forward = histogram_tables([(f.left, f.right) for f in frames])
+    correction = ToneCorrection.meeting_halfway(forward, {**info, 'rounds': 0})
     pixels = 0
     done = 0
     for _ in range(rounds):
@@ -202,6 +211,7 @@ def fit_tone_correction(model: DRStereo, frames: Sequence[StereoFrame], *, round
             break
         done += 1
         pixels = int(right.shape[0])
-        correction = ToneCorrection.from_tables(
-            tables, {**info, 'rounds': done, 'correspondences': pixels})
-    return ToneFit(correction, done, pixels)
+        forward = np.stack(tables)
+        correction = ToneCorrection.meeting_halfway(
+            forward, {**info, 'rounds': done, 'correspondences': pixels})
+    return ToneFit(correction, forward, done, pixels)

@@ -78,9 +78,9 @@ class StereoEstimator:
         same to bf16 rounding.
     :param calibrate: apply the checkpoint's uncertainty calibration (the default);
         False publishes the UEC's raw output (what ``dr-stereo-calibrate`` fits on).
-    :param correct_tone: apply the checkpoint's right-image tone correction (the
+    :param correct_tone: apply the checkpoint's tone correction to both views (the
         default; ``dr-stereo-adapt`` fits one, see :mod:`.tone_correction`). False
-        feeds the right image as it comes.
+        feeds the images as they come.
     :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
         the next estimate rather than fault in fresh pages for every large tensor
         (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
@@ -131,7 +131,7 @@ class StereoEstimator:
             raise CheckpointError(msg) from exc
         #: The map from the UEC's output to P(|e| > 2 px); None publishes it raw.
         self.calibration: Optional[UncertaintyCalibration] = stored if calibrate else None
-        #: The map applied to every right image first; None feeds it unchanged.
+        #: The maps applied to every pair first; None feeds the images unchanged.
         self.tone_correction: Optional[ToneCorrection] = tone if correct_tone else None
         self._precision = (backend_precision(self._backend, precision) if exported
                            else resolve_precision(precision, self.device))
@@ -245,7 +245,7 @@ class StereoEstimator:
         t0 = time.perf_counter()
         validate_pair(left, right)
         if self.tone_correction is not None:
-            right = self.tone_correction.apply(right)
+            left, right = self.tone_correction.apply(left, right)
         height, width = left.shape[:2]
         run_size = _scaled_size(height, width, self.downscale)
         l_t = to_network_tensor(left, run_size, self.device)

@@ -1,21 +1,25 @@
 """
-``ToneCorrection``: a per-channel intensity map that makes the right camera look like the left.
+``ToneCorrection``: per-channel intensity maps that give both cameras of a rig one tone.
 
 Two cameras of a stereo rig rarely record the same surface with the same values:
 their exposure, gain, white balance and tone curve differ unless they are matched
 in hardware. The network was trained on pairs whose views differ only a little, so
-a large difference costs accuracy everywhere. ``dr-stereo-adapt`` fits this map
-from a recording (no ground truth), and a checkpoint carries it in its metadata
-under :data:`METADATA_KEY` as a small versioned dict::
+a large difference costs accuracy everywhere. ``dr-stereo-adapt`` fits, from a
+recording and without ground truth, the map ``T`` from the right camera's values to
+the left camera's. Rather than moving the right view all the way to the left
+camera's tone, both views meet half-way: a right value ``v`` becomes
+``(v + T(v)) / 2`` and a left value ``u`` becomes ``(u + T^-1(u)) / 2``, so one
+surface gets one value in both, and neither view is pushed as far from what the
+network was trained on. A checkpoint carries the two sets of tables in its
+metadata under :data:`METADATA_KEY` as a small versioned dict::
 
-    {'format': 'dr_stereo_ros/right_tone_correction', 'version': 1,
-     'lut': [[256 ints: R], [256 ints: G], [256 ints: B]],
-     'fitted_on': {...}}   # free-form: frames, rounds, pixels used
+    {'format': 'dr_stereo_ros/tone_correction', 'version': 1,
+     'left': [[256 ints: R], [G], [B]], 'right': [[R], [G], [B]],
+     'fitted_on': {...}}   # free-form: frames, rounds, correspondences
 
-Each lookup table maps a right-image value (0-255) of its channel to the value the
-left camera would have recorded, never decreases, and stays in 0-255.
-:class:`~dr_stereo_ros.inference.StereoEstimator` applies it to every right image
-before the network, so the node, replay and batch all see corrected pairs.
+Every table maps a value (0-255) of its channel to a value in 0-255 and never
+decreases. :class:`~dr_stereo_ros.inference.StereoEstimator` applies them to every
+pair before the network, so the node, replay and batch all see corrected pairs.
 """
 
 from __future__ import annotations
@@ -25,109 +29,145 @@ from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-METADATA_KEY = 'right_tone_correction'
-TONE_FORMAT = 'dr_stereo_ros/right_tone_correction'
+METADATA_KEY = 'tone_correction'
+TONE_FORMAT = 'dr_stereo_ros/tone_correction'
 TONE_VERSION = 1
 LEVELS = 256
+Tables = Tuple[Tuple[int, ...], Tuple[int, ...], Tuple[int, ...]]
+_SIDES = ('left', 'right')
 
 
 class ToneCorrectionError(ValueError):
     """A stored tone correction is malformed (says which field and why)."""
 
 
+def _check_tables(name: str, tables: Any) -> None:
+    try:
+        table = np.asarray(tables)
+    except ValueError:  # ragged rows
+        table = np.zeros(0)
+    if table.shape != (3, LEVELS):
+        msg = (f'the {name} tone correction needs 3 lookup tables of {LEVELS} values '
+               f'(R, G, B), got shape {table.shape}')
+        raise ToneCorrectionError(msg)
+    if not np.issubdtype(table.dtype, np.integer) or table.min() < 0 or \
+            table.max() > LEVELS - 1:
+        msg = f'{name} tone lookup values must be integers in 0-{LEVELS - 1}'
+        raise ToneCorrectionError(msg)
+    falls = np.any(np.diff(table, axis=1) < 0, axis=1)
+    if falls.any():
+        msg = (f'{name} tone lookup table {"RGB"[int(np.argmax(falls))]} decreases '
+               'somewhere; a tone correction must keep the order of intensities')
+        raise ToneCorrectionError(msg)
+
+
+def _as_tables(values: Any) -> Tables:
+    table = np.clip(np.rint(np.asarray(values, np.float64)), 0, LEVELS - 1).astype(int)
+    return tuple(tuple(int(v) for v in row) for row in table)  # type: ignore[return-value]
+
+
+def _lookup(table: np.ndarray, image: np.ndarray) -> np.ndarray:
+    if image.dtype != np.uint8:
+        msg = f'the tone correction takes uint8 images, got {image.dtype}'
+        raise ValueError(msg)
+    if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
+        mono = np.rint(table.astype(np.float64).mean(axis=0)).astype(np.uint8)
+        return mono[image]
+    if image.ndim == 3 and image.shape[2] == 3:
+        out = np.empty_like(image)
+        for channel in range(3):
+            out[..., channel] = table[channel][image[..., channel]]
+        return out
+    msg = f'the tone correction takes (H, W[, 1 or 3]) images, got shape {image.shape}'
+    raise ValueError(msg)
+
+
 @dataclass(frozen=True)
 class ToneCorrection:
     """
-    Monotone lookup tables (R, G, B) from the right camera's values to the left's.
+    Monotone lookup tables (R, G, B) for each view that give both cameras one tone.
 
-    :ivar lut: three tuples of 256 non-decreasing ints in 0-255, one per channel.
+    :ivar left: three tuples of 256 non-decreasing ints in 0-255 for the left image.
+    :ivar right: the same for the right image.
     :ivar fitted_on: how it was fitted (for ``describe()`` and people, not for the map).
     """
 
-    lut: Tuple[Tuple[int, ...], Tuple[int, ...], Tuple[int, ...]]
+    left: Tables
+    right: Tables
     fitted_on: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         """Check the tables; raise :class:`ToneCorrectionError` saying what is wrong."""
-        try:
-            table = np.asarray(self.lut)
-        except ValueError:  # ragged rows
-            table = np.zeros(0)
-        if table.shape != (3, LEVELS):
-            msg = (f'a tone correction needs 3 lookup tables of {LEVELS} values (R, G, B), '
-                   f'got shape {table.shape}')
-            raise ToneCorrectionError(msg)
-        if not np.issubdtype(table.dtype, np.integer) or table.min() < 0 or \
-                table.max() > LEVELS - 1:
-            msg = f'tone lookup values must be integers in 0-{LEVELS - 1}'
-            raise ToneCorrectionError(msg)
-        if np.any(np.diff(table, axis=1) < 0):
-            channel = int(np.argmax(np.any(np.diff(table, axis=1) < 0, axis=1)))
-            msg = (f'tone lookup table {"RGB"[channel]} decreases somewhere; a tone '
-                   'correction must keep the order of intensities')
-            raise ToneCorrectionError(msg)
+        _check_tables('left', self.left)
+        _check_tables('right', self.right)
 
     @classmethod
-    def from_tables(cls, tables: Sequence[Sequence[float]],
+    def from_tables(cls, left: Sequence[Sequence[float]], right: Sequence[Sequence[float]],
                     fitted_on: Optional[Mapping[str, Any]] = None) -> 'ToneCorrection':
-        """Return a correction from three tables of 256 values (rounded, clipped)."""
-        table = np.clip(np.rint(np.asarray(tables, np.float64)), 0, LEVELS - 1).astype(int)
-        return cls(tuple(tuple(int(v) for v in row) for row in table),  # type: ignore[arg-type]
-                   dict(fitted_on or {}))
+        """Return a correction from two sets of three 256-value tables (rounded, clipped)."""
+        return cls(_as_tables(left), _as_tables(right), dict(fitted_on or {}))
+
+    @classmethod
+    def meeting_halfway(cls, right_to_left: np.ndarray,
+                        fitted_on: Optional[Mapping[str, Any]] = None) -> 'ToneCorrection':
+        """
+        Return the correction that takes both views half-way along ``right_to_left``.
+
+        :param right_to_left: (3, 256) non-decreasing tables: the left camera's value of
+            a surface the right camera records as each level.
+        """
+        forward = np.asarray(right_to_left, np.float64)
+        if forward.shape != (3, LEVELS):
+            msg = f'right_to_left must be (3, {LEVELS}) tables, got {forward.shape}'
+            raise ToneCorrectionError(msg)
+        levels = np.arange(LEVELS, dtype=np.float64)
+        forward = np.maximum.accumulate(forward, axis=1)
+        # Inverse of each table; the tiny ramp breaks ties where a table is flat.
+        inverse = np.stack([np.interp(levels, row + 1e-6 * levels, levels) for row in forward])
+        return cls.from_tables((levels + inverse) / 2.0, (levels + forward) / 2.0, fitted_on)
 
     @classmethod
     def identity(cls) -> 'ToneCorrection':
         """Return the correction that changes nothing."""
-        return cls.from_tables([np.arange(LEVELS)] * 3, {'method': 'identity'})
+        levels = [np.arange(LEVELS)] * 3
+        return cls.from_tables(levels, levels, {'method': 'identity'})
 
-    @property
-    def table(self) -> np.ndarray:
-        """Return the tables as a (3, 256) uint8 array."""
-        return np.asarray(self.lut, np.uint8)
+    def table(self, side: str) -> np.ndarray:
+        """Return the ``'left'`` or ``'right'`` tables as a (3, 256) uint8 array."""
+        if side not in _SIDES:
+            msg = f"side must be 'left' or 'right', got {side!r}"
+            raise ValueError(msg)
+        return np.asarray(getattr(self, side), np.uint8)
 
     @property
     def is_identity(self) -> bool:
         """Whether the correction changes no value."""
-        return bool(np.all(self.table == np.arange(LEVELS, dtype=np.uint8)[None]))
+        return self.largest_change() == 0
 
-    def apply(self, image: np.ndarray) -> np.ndarray:
+    def apply(self, left: np.ndarray, right: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """
-        Return the right image as the left camera would have recorded it.
+        Return the pair with both views in the common tone.
 
-        :param image: (H, W, 3) uint8 RGB, or (H, W) / (H, W, 1) uint8 mono. A mono
+        :param left: (H, W, 3) uint8 RGB, or (H, W) / (H, W, 1) uint8 mono. A mono
             image takes the mean of the three tables (they agree when the correction
             was fitted on mono frames).
+        :param right: the same for the right view.
         :raises ValueError: for other shapes or dtypes.
         """
-        if image.dtype != np.uint8:
-            msg = f'the tone correction takes uint8 images, got {image.dtype}'
-            raise ValueError(msg)
-        table = self.table
-        if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
-            mono = np.rint(table.astype(np.float64).mean(axis=0)).astype(np.uint8)
-            return mono[image]
-        if image.ndim == 3 and image.shape[2] == 3:
-            out = np.empty_like(image)
-            for channel in range(3):
-                out[..., channel] = table[channel][image[..., channel]]
-            return out
-        msg = f'the tone correction takes (H, W[, 1 or 3]) images, got shape {image.shape}'
-        raise ValueError(msg)
-
-    def then(self, other: 'ToneCorrection') -> 'ToneCorrection':
-        """Return the correction that applies ``self`` and then ``other``."""
-        first, second = self.table, other.table
-        tables = [second[c][first[c]] for c in range(3)]
-        return ToneCorrection.from_tables(tables, dict(other.fitted_on))
+        return _lookup(self.table('left'), left), _lookup(self.table('right'), right)
 
     def largest_change(self) -> int:
-        """Return the largest change of any value (0 for the identity)."""
-        return int(np.abs(self.table.astype(int) - np.arange(LEVELS)[None]).max())
+        """Return the largest change of any value in either view (0 for the identity)."""
+        levels = np.arange(LEVELS)[None]
+        return int(max(np.abs(self.table(side).astype(int) - levels).max()
+                       for side in _SIDES))
 
     def to_metadata(self) -> Dict[str, Any]:
         """Return the versioned dict stored in checkpoint metadata."""
         return {'format': TONE_FORMAT, 'version': TONE_VERSION,
-                'lut': [list(row) for row in self.lut], 'fitted_on': dict(self.fitted_on)}
+                'left': [list(row) for row in self.left],
+                'right': [list(row) for row in self.right],
+                'fitted_on': dict(self.fitted_on)}
 
     @classmethod
     def from_metadata(cls, metadata: Mapping[str, Any]) -> Optional['ToneCorrection']:
@@ -148,13 +188,14 @@ class ToneCorrection:
                    f'dr_stereo_ros reads version {TONE_VERSION}')
             raise ToneCorrectionError(msg)
         try:
-            lut = tuple(tuple(int(v) for v in row) for row in entry['lut'])
+            sides = [tuple(tuple(int(v) for v in row) for row in entry[side])
+                     for side in _SIDES]
         except (KeyError, TypeError, ValueError) as exc:
-            msg = f"metadata[{METADATA_KEY!r}]['lut'] must be three lists of ints"
+            msg = (f"metadata[{METADATA_KEY!r}]['left'] and ['right'] must each be three "
+                   'lists of ints')
             raise ToneCorrectionError(msg) from exc
-        return cls(lut, dict(entry.get('fitted_on') or {}))  # type: ignore[arg-type]
+        return cls(sides[0], sides[1], dict(entry.get('fitted_on') or {}))  # type: ignore
 
     def describe(self) -> str:
         """Return a one-line summary (for logs)."""
-        return (f'right-image tone correction (largest change {self.largest_change()} '
-                'levels)')
+        return f'tone correction of both views (largest change {self.largest_change()} levels)'

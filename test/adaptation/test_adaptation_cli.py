@@ -22,7 +22,7 @@ import pytest
 
 H, W = 32, 64
 FAST = ['--steps', '2', '--crop', '32', '64', '--check-every', '1', '--no-progress',
-        '--json', '--minutes', '5', '--no-tone-correction']
+        '--json', '--minutes', '5']
 
 
 @pytest.fixture(scope='module')
@@ -84,6 +84,7 @@ def test_folder_adapts_into_a_normal_checkpoint_with_provenance(folder, tmp_path
     report = json.loads(capsys.readouterr().out)
     assert report['output'] == str(out) and report['steps'] == 2
     assert report['step_kept'] in (1, 2) and report['calibration_dropped'] is True
+    assert report['tone_fit'] is None and report['tone_kept'] is False  # opt-in
     meta = read_checkpoint(out)['metadata']
     record = meta['adaptation']
     assert record['inputs'] == [{'path': str(folder), 'kind': 'folder',
@@ -118,7 +119,7 @@ def test_an_accepted_tone_correction_alone_ships_with_the_initial_weights(folder
                                                                           monkeypatch, capsys):
     verdicts(monkeypatch, tone_alone=True, steps=False)
     out = tmp_path / 'toned.pt'
-    options = [o for o in FAST if o != '--no-tone-correction']
+    options = FAST + ['--tone-correction']
     assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
     report = json.loads(capsys.readouterr().out)
     assert report['step_kept'] == 0 and report['tone_kept'] is True
@@ -134,13 +135,13 @@ def test_an_accepted_tone_correction_alone_ships_with_the_initial_weights(folder
     assert adapted.tone_correction == tone and start.tone_correction is None
     left, right = shifted_pairs(1)[0]
     assert np.array_equal(adapted.estimate(left, right).disparity,
-                          start.estimate(left, tone.apply(right)).disparity)
+                          start.estimate(*tone.apply(left, right)).disparity)
 
 
 def test_a_refused_tone_correction_is_not_written(folder, tmp_path, monkeypatch, capsys):
     verdicts(monkeypatch, tone_alone=False, steps=True)
     out = tmp_path / 'steps.pt'
-    options = [o for o in FAST if o != '--no-tone-correction']
+    options = FAST + ['--tone-correction']
     assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
     report = json.loads(capsys.readouterr().out)
     assert report['tone_fit']['accepted'] is False and report['tone_kept'] is False
