@@ -167,8 +167,7 @@ def _report(run: Any, frames: Sequence[Any], sources: Sequence[Any],
         'initial': result.initial.to_dict() if result.initial else None,
         'kept': result.best.verdict.adapted.to_dict() if result.best else None,
         'last_check': last.to_dict() if last else None,
-        'calibration_dropped': ('uncertainty_calibration' in run.metadata
-                                and not (result.best and result.best.step == 0)),
+        'calibration_dropped': 'uncertainty_calibration' in run.metadata,
         'tone_fit': _tone_report(run),
         'tone_kept': bool(result.best and result.best.tone is not None),
     }

@@ -105,7 +105,8 @@ class Snapshot:
         correction).
     :ivar state: the network's state dict.
     :ivar verdict: the guard's verdict.
-    :ivar tone: the right-image tone correction the state was scored with (None: none).
+    :ivar tone: the tone correction the state's network input goes through (None:
+        none); the checkpoint written from the state carries it.
     """
 
     step: int
@@ -196,8 +197,8 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     :param on_check: called after each guard check.
     :param clock: seconds (monotonic); tests pass a fake one.
     :param started: when the budget started (default: now).
-    :param tone: the tone correction the frames' right images went through (it is
-        recorded in the snapshots).
+    :param tone: the tone correction the frames' pairs went through (it is recorded
+        in the snapshots).
     :param initial: the starting network's guard score, when the held-back frames'
         references are not its outputs (default: scored from them).
     :param prior: guard checks made before the loop (reported first).

@@ -5,16 +5,16 @@ The file is written under a temporary name next to the output and moved over it
 with ``os.replace`` only when complete, so an interrupted write leaves the old file
 (or none) and never a truncated one.
 
-The kept state's right-image tone correction, if any, is stored under
+The kept state's tone correction, if any, is stored under
 :data:`~dr_stereo_ros.inference.tone_correction.METADATA_KEY`, where every
 estimator finds it.
 
 The initial checkpoint's uncertainty calibration (a map from raw U to
-P(error > 2 px), fitted on the initial network) is *not* carried over when the
-weights changed: adaptation changes what U means, so the map would be stale. The
-metadata says so (``uncertainty_calibration_dropped``); refit it with
-``dr-stereo-calibrate`` on data of the new domain. When the kept state is the tone
-correction alone (step 0: the initial weights), the map is kept.
+P(error > 2 px), fitted on the initial network and its inputs) is *not* carried
+over: adaptation changes what U means, through the weights or through the corrected
+input, so the map would be stale. The metadata says so
+(``uncertainty_calibration_dropped``); refit it with ``dr-stereo-calibrate`` on data
+of the new domain.
 """
 
 from __future__ import annotations
@@ -70,9 +70,7 @@ def adapted_metadata(run: AdaptRun, init: PathLike, sources: Sequence[InputSourc
             'largest_change': run.tone_fit.correction.largest_change(),
             'accepted': bool(result.checks and result.checks[0][0] == 0
                              and result.checks[0][1].accepted)}
-    if METADATA_KEY in run.metadata and best is not None and best.step == 0:
-        metadata[METADATA_KEY] = run.metadata[METADATA_KEY]
-    elif METADATA_KEY in run.metadata:
+    if METADATA_KEY in run.metadata:
         metadata['uncertainty_calibration_dropped'] = (
             'the initial checkpoint carried an uncertainty calibration fitted on the '
             'initial network; adaptation changes U, so it was not kept: refit it with '

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+import enum
+from typing import Optional, Tuple, Union
 
 import torch
 
@@ -73,6 +74,12 @@ def run_both_views(model: DRStereo, left: torch.Tensor, right: torch.Tensor) -> 
                      disparity_right.float())
 
 
+class Scoring(enum.Enum):
+    """Which images the guard scores a frame on, when not named by a correction."""
+
+    AS_INPUT = 'as input'  #: the network's own input pair
+
+
 def corrected_pair(frame: StereoFrame, tone: Optional[ToneCorrection]
                    ) -> Tuple[torch.Tensor, torch.Tensor]:
     """Return the frame's (left, right) through ``tone`` (as recorded when None) as tensors."""
@@ -83,16 +90,18 @@ def corrected_pair(frame: StereoFrame, tone: Optional[ToneCorrection]
 
 def frame_tensors(model: DRStereo, frame: StereoFrame,
                   tone: Optional[ToneCorrection] = None,
-                  guard_tone: Optional[ToneCorrection] = None) -> FrameTensors:
+                  guard_tone: Union[ToneCorrection, None, Scoring] = Scoring.AS_INPUT
+                  ) -> FrameTensors:
     """
     Return ``frame`` as tensors with ``model``'s outputs for both views.
 
-    :param tone: the correction the network's input goes through.
-    :param guard_tone: the correction of the images the guard scores with, when it
-        is not ``tone``.
+    :param tone: the correction the network's input goes through (None: none).
+    :param guard_tone: the correction of the images the guard scores the frame on
+        (None: the recorded pair); by default the network's input pair.
     """
     left, right = corrected_pair(frame, tone)
-    scored = None if guard_tone is tone else corrected_pair(frame, guard_tone)
+    same = guard_tone is Scoring.AS_INPUT or guard_tone is tone
+    scored = None if same else corrected_pair(frame, guard_tone)  # type: ignore[arg-type]
     was_training = model.training
     model.eval()
     try:

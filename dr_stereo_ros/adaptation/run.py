@@ -9,8 +9,8 @@ import time
 from typing import List, Optional, Sequence, Tuple, Union
 
 from .frames import StereoFrame
-from .guard import judge, score_frames
-from .loop import adapt, AdaptConfig, AdaptResult, Snapshot
+from .guard import GuardScore, GuardVerdict, judge, score_frames
+from .loop import adapt, AdaptConfig, AdaptResult, BudgetError, Snapshot
 from .reference import frame_tensors
 from .tone import fit_tone_correction, ToneFit
 from ..inference.tone_correction import ToneCorrection
@@ -74,8 +74,10 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
     Load ``init``, fit a tone correction, compute the outputs on every frame, and adapt.
 
     The guard scores the start (the initial checkpoint as it runs, with its own tone
-    correction if it has one) on the held-back frames. When
-    ``config.tone_correction`` is on, a right-to-left tone correction is fitted on the
+    correction if it has one) on the held-back frames. Ctrl-C before the loop, or a
+    budget that leaves no room for a step, ends the run with what was accepted so far
+    (the tone correction alone, or nothing). When
+    ``config.tone_correction`` is on, a tone correction of both views is fitted on the
     training frames and judged first, with the initial weights (step 0). If accepted,
     it is the first snapshot, and the steps train on corrected pairs; if not, they
     train on the pairs as the start sees them.
@@ -94,23 +96,38 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
     # The start as it runs in deployment: with the initial checkpoint's own tone
     # correction, if it carries one.
     tone = ToneCorrection.from_metadata(metadata)
-    prior, best, fit = [], None, None
-    guard_tone = tone
-    if config.tone_correction:
-        fit = fit_tone_correction(model, [frames[i] for i in trained])
-        guard_tone = fit.correction
-    # Every state is scored on the same right images: through the fitted correction.
-    start_held = [frame_tensors(model, frames[i], tone, guard_tone) for i in held]
-    initial = score_frames(start_held)
-    if fit is not None:
-        candidate = [frame_tensors(model, frames[i], fit.correction) for i in held]
-        verdict = judge(initial, score_frames(candidate), config.tolerance)
-        prior.append((0, verdict))
-        if verdict.accepted:
-            tone, start_held = fit.correction, candidate
-            best = Snapshot(0, {k: v.detach().clone() for k, v in model.state_dict().items()},
-                            verdict, tone)
-    tensors = [frame_tensors(model, frames[i], tone) for i in trained]
+    prior: List[Tuple[int, GuardVerdict]] = []
+    best: Optional[Snapshot] = None
+    fit: Optional[ToneFit] = None
+    initial: Optional[GuardScore] = None
+    names = ([frames[i].name for i in trained], [frames[i].name for i in held])
+
+    def stopped(stop: str) -> AdaptRun:
+        """Return the run as it stands before the loop: the tone alone, or nothing."""
+        result = AdaptResult(best=best, initial=initial, checks=list(prior), stop=stop)
+        return AdaptRun(model, metadata, result, *names, time.monotonic() - t0, fit, tone)
+
+    try:
+        guard_tone = tone
+        if config.tone_correction:
+            fit = fit_tone_correction(model, [frames[i] for i in trained])
+            guard_tone = fit.correction
+        # Every state is scored on the same images: the pairs through the fitted
+        # correction.
+        start_held = [frame_tensors(model, frames[i], tone, guard_tone) for i in held]
+        initial = score_frames(start_held)
+        if fit is not None:
+            candidate = [frame_tensors(model, frames[i], fit.correction, fit.correction)
+                         for i in held]
+            verdict = judge(initial, score_frames(candidate), config.tolerance)
+            prior.append((0, verdict))
+            if verdict.accepted:
+                tone, start_held = fit.correction, candidate
+                best = Snapshot(0, {k: v.detach().clone()
+                                    for k, v in model.state_dict().items()}, verdict, tone)
+        tensors = [frame_tensors(model, frames[i], tone) for i in trained]
+    except KeyboardInterrupt:
+        return stopped('interrupted')
     reference_seconds = time.monotonic() - t0
     bar = tqdm(total=config.steps, disable=not progress, unit='step', desc='adapt',
                dynamic_ncols=True)
@@ -134,7 +151,11 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
         result = adapt(model, tensors, start_held, config, on_step=on_step,
                        on_check=on_check, started=started, tone=tone, initial=initial,
                        prior=prior, best=best)
+    except BudgetError:
+        if best is None:
+            raise
+        # No step fits what the tone fit left of the budget; the accepted tone stands.
+        return stopped('time')
     finally:
         bar.close()
-    return AdaptRun(model, metadata, result, [frames[i].name for i in trained],
-                    [frames[i].name for i in held], reference_seconds, fit, tone)
+    return AdaptRun(model, metadata, result, *names, reference_seconds, fit, tone)

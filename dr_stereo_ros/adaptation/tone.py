@@ -130,7 +130,7 @@ def _extend_by_power_law(table: np.ndarray, seen: np.ndarray, fitted: np.ndarray
 
     Few correspondences reach the darkest and brightest levels; a flat end would map
     every brighter value to the brightest one seen. A gain and a gamma, fitted to the
-    whole table by weighted least squares in log-log, carry the curve on from each end.
+    levels seen by weighted least squares in log-log, carry the curve on from each end.
     """
     usable = (seen > 0) & (fitted > 0)
     if usable.sum() < 2:

@@ -66,6 +66,14 @@ def _as_tables(values: Any) -> Tables:
     return tuple(tuple(int(v) for v in row) for row in table)  # type: ignore[return-value]
 
 
+def _level(value: Any) -> int:
+    """Return ``value`` if it is an int (not a bool); raise TypeError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        msg = f'not an int: {value!r}'
+        raise TypeError(msg)
+    return int(value)
+
+
 def _lookup(table: np.ndarray, image: np.ndarray) -> np.ndarray:
     if image.dtype != np.uint8:
         msg = f'the tone correction takes uint8 images, got {image.dtype}'
@@ -188,13 +196,17 @@ class ToneCorrection:
                    f'dr_stereo_ros reads version {TONE_VERSION}')
             raise ToneCorrectionError(msg)
         try:
-            sides = [tuple(tuple(int(v) for v in row) for row in entry[side])
+            sides = [tuple(tuple(_level(v) for v in row) for row in entry[side])
                      for side in _SIDES]
         except (KeyError, TypeError, ValueError) as exc:
             msg = (f"metadata[{METADATA_KEY!r}]['left'] and ['right'] must each be three "
                    'lists of ints')
             raise ToneCorrectionError(msg) from exc
-        return cls(sides[0], sides[1], dict(entry.get('fitted_on') or {}))  # type: ignore
+        fitted_on = entry.get('fitted_on') or {}
+        if not isinstance(fitted_on, Mapping):
+            msg = f"metadata[{METADATA_KEY!r}]['fitted_on'] must be a dict"
+            raise ToneCorrectionError(msg)
+        return cls(sides[0], sides[1], dict(fitted_on))  # type: ignore[arg-type]
 
     def describe(self) -> str:
         """Return a one-line summary (for logs)."""

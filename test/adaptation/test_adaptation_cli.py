@@ -123,15 +123,15 @@ def test_an_accepted_tone_correction_alone_ships_with_the_initial_weights(folder
     assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
     report = json.loads(capsys.readouterr().out)
     assert report['step_kept'] == 0 and report['tone_kept'] is True
-    assert report['tone_fit']['accepted'] is True and report['calibration_dropped'] is False
+    assert report['tone_fit']['accepted'] is True and report['calibration_dropped'] is True
     meta = read_checkpoint(out)['metadata']
     tone = ToneCorrection.from_metadata(meta)
     assert tone is not None and not tone.is_identity
     assert meta['adaptation']['tone_fit']['accepted'] is True
-    # The weights are the initial ones, so their uncertainty calibration still holds.
-    assert METADATA_KEY in meta and 'uncertainty_calibration_dropped' not in meta
+    # The weights are the initial ones, but their inputs changed: the map is stale.
+    assert METADATA_KEY not in meta and 'uncertainty_calibration_dropped' in meta
     adapted = StereoEstimator(out, device='cpu', precision='fp32')
-    start = StereoEstimator(BUNDLED_WEIGHTS, device='cpu', precision='fp32')
+    start = StereoEstimator(BUNDLED_WEIGHTS, device='cpu', precision='fp32', calibrate=False)
     assert adapted.tone_correction == tone and start.tone_correction is None
     left, right = shifted_pairs(1)[0]
     assert np.array_equal(adapted.estimate(left, right).disparity,
@@ -149,6 +149,28 @@ def test_a_refused_tone_correction_is_not_written(folder, tmp_path, monkeypatch,
     meta = read_checkpoint(out)['metadata']
     assert TONE_KEY not in meta and meta['adaptation']['tone_fit']['accepted'] is False
     assert 'uncertainty_calibration_dropped' in meta
+
+
+def test_an_accepted_tone_correction_is_written_when_no_step_fits_the_budget(
+        folder, tmp_path, monkeypatch, capsys):
+    verdicts(monkeypatch, tone_alone=True, steps=True)
+    out = tmp_path / 'toned.pt'
+    options = FAST + ['--tone-correction', '--minutes', '0.0001']
+    assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
+    report = json.loads(capsys.readouterr().out)
+    assert report['steps'] == 0 and report['stop'] == 'time' and report['step_kept'] == 0
+    assert ToneCorrection.from_metadata(read_checkpoint(out)['metadata']) is not None
+
+
+def test_ctrl_c_during_the_tone_fit_writes_nothing(folder, tmp_path, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run, 'fit_tone_correction', interrupted)
+    out = tmp_path / 'out.pt'
+    options = FAST + ['--tone-correction']
+    assert main([str(folder), '--output', str(out)] + options) == ExitCode.INTERRUPTED
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_bag_input_uses_the_replay_topic_discovery(tmp_path):

@@ -136,3 +136,39 @@ def test_the_fitted_correction_lowers_bad2_on_held_back_frames_of_mismatched_cam
     # Measured: 20.4 -> 19.3 % over the 16 held-back frames; no recording got worse.
     assert np.mean(after) < np.mean(before) - 0.005
     assert max(a - b for a, b in zip(after, before)) < 0.002
+
+
+class Constant(TrueDisparity):
+    """A stand-in network with the module interface ``frame_tensors`` needs."""
+
+    training = False
+
+    def train(self, mode=True):
+        self.training = mode
+        return self
+
+
+def test_frame_tensors_score_the_network_input_unless_told_otherwise():
+    from dr_stereo_ros.adaptation.reference import frame_tensors
+    from dr_stereo_ros.inference import ToneCorrection
+
+    sample = render_shifted(SHIFT, 12, 0, height=MULTIPLE, width=2 * MULTIPLE,
+                            max_disparity=8.0)
+    frame = StereoFrame(sample.left, sample.right, 'test', '0')
+    tone = ToneCorrection.meeting_halfway(np.stack(true_tables()))
+    model = Constant([np.zeros((MULTIPLE, 2 * MULTIPLE), np.float32)])
+    corrected = [torch.from_numpy(v).permute(2, 0, 1)[None].float()
+                 for v in tone.apply(sample.left, sample.right)]
+    recorded = [torch.from_numpy(v).permute(2, 0, 1)[None].float()
+                for v in (sample.left, sample.right)]
+
+    def same(pair, expected):
+        return all(torch.equal(a, b) for a, b in zip(pair, expected))
+
+    as_input = frame_tensors(model, frame, tone)  # the default: what the network saw
+    assert same((as_input.left, as_input.right), corrected)
+    assert same(as_input.scored_pair, corrected) and as_input.guard_pair is None
+    start = frame_tensors(model, frame, None, tone)  # the start, scored like the fit
+    assert same((start.left, start.right), recorded) and same(start.scored_pair, corrected)
+    raw = frame_tensors(model, frame, tone, None)
+    assert same(raw.scored_pair, recorded)

@@ -123,3 +123,14 @@ def test_a_malformed_stored_correction_is_a_checkpoint_error(tmp_path):
                            metadata={METADATA_KEY: {'format': 'something else'}})
     with pytest.raises(CheckpointError, match='bad.pt'):
         StereoEstimator(path, device='cpu', precision='fp32')
+
+
+@pytest.mark.parametrize('field, value, message', [
+    ('right', [[0.5] * 256] * 3, 'three lists of ints'),
+    ('right', [['1'] * 256] * 3, 'three lists of ints'),
+    ('fitted_on', [1, 2], "'fitted_on'"),
+])
+def test_stored_values_must_be_ints_and_fitted_on_a_dict(field, value, message):
+    entry = some_correction().to_metadata()
+    with pytest.raises(ToneCorrectionError, match=message):
+        ToneCorrection.from_metadata({METADATA_KEY: {**entry, field: value}})
