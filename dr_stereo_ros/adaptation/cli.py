@@ -177,8 +177,7 @@ def _tone_report(run: Any) -> Optional[Dict[str, Any]]:
     fit = run.tone_fit
     if fit is None:
         return None
-    first = run.result.checks[0] if run.result.checks else None
-    verdict = first[1] if first and first[0] == 0 else None
+    verdict = run.tone_verdict
     return {'rounds': fit.rounds, 'correspondences': fit.pixels,
             'largest_change': fit.correction.largest_change(),
             'accepted': bool(verdict and verdict.accepted),

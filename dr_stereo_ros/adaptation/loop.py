@@ -145,7 +145,8 @@ class AdaptResult:
         return self.stop == 'interrupted'
 
 
-def _trainable_state(model: DRStereo) -> Dict[str, torch.Tensor]:
+def state_copy(model: DRStereo) -> Dict[str, torch.Tensor]:
+    """Return a detached copy of ``model``'s state dict (a snapshot's weights)."""
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
 
@@ -303,4 +304,4 @@ def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[Fram
     best = result.best
     if verdict.accepted and (best is None or verdict.adapted.photometric
                              < best.verdict.adapted.photometric):
-        result.best = Snapshot(result.steps, _trainable_state(model), verdict, tone)
+        result.best = Snapshot(result.steps, state_copy(model), verdict, tone)

@@ -68,8 +68,7 @@ def adapted_metadata(run: AdaptRun, init: PathLike, sources: Sequence[InputSourc
         metadata['adaptation']['tone_fit'] = {
             'rounds': run.tone_fit.rounds, 'correspondences': run.tone_fit.pixels,
             'largest_change': run.tone_fit.correction.largest_change(),
-            'accepted': bool(result.checks and result.checks[0][0] == 0
-                             and result.checks[0][1].accepted)}
+            'accepted': bool(run.tone_verdict and run.tone_verdict.accepted)}
     if METADATA_KEY in run.metadata:
         metadata['uncertainty_calibration_dropped'] = (
             'the initial checkpoint carried an uncertainty calibration fitted on the '

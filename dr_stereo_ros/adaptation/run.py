@@ -10,7 +10,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 
 from .frames import StereoFrame
 from .guard import GuardScore, GuardVerdict, judge, score_frames
-from .loop import adapt, AdaptConfig, AdaptResult, BudgetError, Snapshot
+from .loop import adapt, AdaptConfig, AdaptResult, BudgetError, Snapshot, state_copy
 from .reference import frame_tensors
 from .tone import fit_tone_correction, ToneFit
 from ..inference.tone_correction import ToneCorrection
@@ -47,6 +47,13 @@ class AdaptRun:
     reference_seconds: float
     tone_fit: Optional[ToneFit] = None
     tone: Optional[ToneCorrection] = None
+
+    @property
+    def tone_verdict(self) -> Optional[GuardVerdict]:
+        """Return the guard's verdict on the fitted tone correction (step 0), or None."""
+        checks = self.result.checks
+        return checks[0][1] if self.tone_fit is not None and checks and checks[0][0] == 0 \
+            else None
 
 
 def split_frames(count: int) -> Tuple[List[int], List[int]]:
@@ -123,8 +130,7 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
             prior.append((0, verdict))
             if verdict.accepted:
                 tone, start_held = fit.correction, candidate
-                best = Snapshot(0, {k: v.detach().clone()
-                                    for k, v in model.state_dict().items()}, verdict, tone)
+                best = Snapshot(0, state_copy(model), verdict, tone)
         tensors = [frame_tensors(model, frames[i], tone) for i in trained]
     except KeyboardInterrupt:
         return stopped('interrupted')

@@ -14,8 +14,9 @@ per colour channel:
    confident (U <= ``tau``) and the match lands inside the right view, the recorded
    left value and the recorded right value at ``x - d`` are a correspondence. The median
    left value of every right level, made non-decreasing (weighted pool-adjacent-
-   violators), is the next table. Occlusions and view-dependent content bias the
-   histograms; the correspondences do not have that bias.
+   violators: :func:`~dr_stereo_ros.evaluation.calibration_fit.isotonic`), is the
+   next table. Occlusions and view-dependent content bias the histograms; the
+   correspondences do not have that bias.
 
 The result is a :class:`~dr_stereo_ros.inference.ToneCorrection`, which the
 adapted checkpoint carries and every estimate applies. Moving the right view all the
@@ -27,13 +28,14 @@ half-way, and harmed more recordings (docs/adaptation.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 import torch
 
 from .frames import padded, StereoFrame, to_tensor
 from .losses import in_view, warp_from_right
+from ..evaluation.calibration_fit import isotonic
 from ..inference.tone_correction import LEVELS, ToneCorrection
 from ..model import DRStereo
 
@@ -79,26 +81,6 @@ def histogram_tables(pairs: Sequence[Tuple[np.ndarray, np.ndarray]]) -> np.ndarr
     return tables
 
 
-def pool_adjacent_violators(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Return the weighted least-squares non-decreasing fit of ``values``."""
-    means: List[float] = []
-    sums: List[float] = []
-    sizes: List[int] = []
-    for value, weight in zip(values.astype(np.float64), weights.astype(np.float64)):
-        means.append(value)
-        sums.append(weight)
-        sizes.append(1)
-        while len(means) > 1 and means[-2] > means[-1]:
-            w = sums[-2] + sums[-1]
-            m = (means[-2] * sums[-2] + means[-1] * sums[-1]) / w
-            n = sizes[-2] + sizes[-1]
-            del means[-2:], sums[-2:], sizes[-2:]
-            means.append(m)
-            sums.append(w)
-            sizes.append(n)
-    return np.repeat(means, sizes)
-
-
 def monotone_table(right: np.ndarray, left: np.ndarray,
                    min_count: int = MIN_LEVEL_COUNT) -> Optional[np.ndarray]:
     """
@@ -118,7 +100,7 @@ def monotone_table(right: np.ndarray, left: np.ndarray,
     starts = np.concatenate([[0], np.cumsum(counts)])
     sorted_left = left[order]
     medians = np.array([np.median(sorted_left[starts[v]:starts[v + 1]]) for v in seen])
-    fitted = pool_adjacent_violators(medians, counts[seen])
+    fitted = isotonic(medians, counts[seen])
     table = np.interp(np.arange(LEVELS), seen, fitted)
     return _extend_by_power_law(table, seen, fitted, counts[seen])
 

@@ -4,8 +4,9 @@ from types import SimpleNamespace
 
 from dr_stereo_ros.adaptation.frames import MULTIPLE, StereoFrame
 from dr_stereo_ros.adaptation.tone import (fit_tone_correction, histogram_tables,
-                                           monotone_table, pool_adjacent_violators)
+                                           monotone_table)
 from dr_stereo_ros.data.synthetic.domain_shift import DomainShift, render_shifted
+from dr_stereo_ros.evaluation.calibration_fit import isotonic
 import numpy as np
 import pytest
 import torch
@@ -29,11 +30,11 @@ def right_levels(channel):
     return np.rint(255.0 * RIGHT_GAIN[channel] * (LEVELS / 255.0) ** RIGHT_GAMMA)
 
 
-def test_pool_adjacent_violators_is_the_monotone_least_squares_fit():
-    assert pool_adjacent_violators(np.array([1.0, 3.0, 2.0, 4.0]),
-                                   np.ones(4)).tolist() == [1.0, 2.5, 2.5, 4.0]
-    assert pool_adjacent_violators(np.array([1.0, 3.0, 2.0]),
-                                   np.array([1.0, 1.0, 3.0])).tolist() == [1.0, 2.25, 2.25]
+def test_isotonic_is_the_monotone_least_squares_fit_the_tables_use():
+    assert isotonic(np.array([1.0, 3.0, 2.0, 4.0]),
+                    np.ones(4)).tolist() == [1.0, 2.5, 2.5, 4.0]
+    assert isotonic(np.array([1.0, 3.0, 2.0]),
+                    np.array([1.0, 1.0, 3.0])).tolist() == [1.0, 2.25, 2.25]
 
 
 def test_monotone_table_recovers_a_curve_from_noisy_correspondences():
