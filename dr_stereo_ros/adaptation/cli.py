@@ -70,9 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     method.add_argument('--seed', type=int, default=_DEFAULTS.seed)
     method.add_argument('--refresh-batch-norm', action='store_true',
                         help='first recompute the BatchNorm statistics on the frames (AdaBN)')
-    method.add_argument('--tone-correction', action='store_true',
+    method.add_argument('--tone-correction', action=argparse.BooleanOptionalAction,
+                        default=_DEFAULTS.tone_correction,
                         help='first fit a tone correction that gives both cameras one '
-                             'tone (for rigs whose exposure or white balance differ)')
+                             'tone, kept only when the guard accepts it (default: on)')
     add_topic_options(parser)
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')

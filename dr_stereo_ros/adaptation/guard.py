@@ -6,10 +6,10 @@ can be measured without ground truth:
 
 - the photometric (census) error of the left view rebuilt from the right one
   through the predicted disparity, over the pixels that reproject into the view.
-  Every state of a run is scored on the same images (``guard_pair``): the pair
-  through the run's fitted tone correction when there is one, whatever correction
-  the state's own network input went through, since the census of tone-matched
-  views tells disparities apart better;
+  Every state of a run is scored on the same images (``guard_pair``): when a
+  fitted tone correction is judged or was accepted, the pair through it, whatever
+  correction the state's own network input went through, since the census of
+  tone-matched views tells disparities apart better;
 - the left-right inconsistency: the share of those pixels whose disparity
   disagrees with the right view's (the network on the mirrored pair) by more
   than 2 px;

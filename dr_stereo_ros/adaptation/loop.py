@@ -53,10 +53,9 @@ class AdaptConfig:
     :ivar refresh_batch_norm: first recompute every BatchNorm's running statistics
         on the training frames (AdaBN: the input statistics of the new cameras).
     :ivar tone_correction: first fit a tone correction of both views (:mod:`.tone`);
-        the guard judges it before any step, and the steps train on the corrected
-        pairs only when it was accepted. Off by default: on shifted synthetic
-        recordings its effect went both ways, and the guard did not tell which
-        (docs/adaptation.md).
+        the guard judges it on every frame before any step, and the steps train on
+        the corrected pairs only when it was accepted (else the run is the run
+        without it).
     """
 
     steps: int = 150
@@ -71,7 +70,7 @@ class AdaptConfig:
     grad_clip: float = 1.0
     seed: int = 0
     refresh_batch_norm: bool = False
-    tone_correction: bool = False
+    tone_correction: bool = True
 
     def __post_init__(self) -> None:
         """Refuse settings that cannot run."""
@@ -107,12 +106,21 @@ class Snapshot:
     :ivar verdict: the guard's verdict.
     :ivar tone: the tone correction the state's network input goes through (None:
         none); the checkpoint written from the state carries it.
+    :ivar held_back_score: the state's score on the held-back frames, by which
+        snapshots are ranked, when the verdict was not made on them (None:
+        ``verdict.adapted``; the tone correction is judged on every frame).
     """
 
     step: int
     state: Dict[str, torch.Tensor]
     verdict: GuardVerdict
     tone: Optional[ToneCorrection] = None
+    held_back_score: Optional[GuardScore] = None
+
+    @property
+    def ranking_score(self) -> GuardScore:
+        """Return the state's score on the held-back frames (what a later state must beat)."""
+        return self.verdict.adapted if self.held_back_score is None else self.held_back_score
 
 
 @dataclass
@@ -303,5 +311,5 @@ def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[Fram
         on_check(result.steps, verdict)
     best = result.best
     if verdict.accepted and (best is None or verdict.adapted.photometric
-                             < best.verdict.adapted.photometric):
+                             < best.ranking_score.photometric):
         result.best = Snapshot(result.steps, state_copy(model), verdict, tone)

@@ -88,6 +88,11 @@ def corrected_pair(frame: StereoFrame, tone: Optional[ToneCorrection]
     return to_tensor(left), to_tensor(right)
 
 
+def as_scored_by_input(frame: FrameTensors) -> FrameTensors:
+    """Return ``frame`` scored on its network input pair (no separate guard pair)."""
+    return FrameTensors(frame.left, frame.right, frame.reference)
+
+
 def frame_tensors(model: DRStereo, frame: StereoFrame,
                   tone: Optional[ToneCorrection] = None,
                   guard_tone: Union[ToneCorrection, None, Scoring] = Scoring.AS_INPUT

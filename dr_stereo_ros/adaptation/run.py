@@ -11,7 +11,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 from .frames import StereoFrame
 from .guard import GuardScore, GuardVerdict, judge, score_frames
 from .loop import adapt, AdaptConfig, AdaptResult, BudgetError, Snapshot, state_copy
-from .reference import frame_tensors
+from .reference import as_scored_by_input, frame_tensors
 from .tone import fit_tone_correction, ToneFit
 from ..inference.tone_correction import ToneCorrection
 from ..model import DRStereo
@@ -85,9 +85,10 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
     budget that leaves no room for a step, ends the run with what was accepted so far
     (the tone correction alone, or nothing). When
     ``config.tone_correction`` is on, a tone correction of both views is fitted on the
-    training frames and judged first, with the initial weights (step 0). If accepted,
-    it is the first snapshot, and the steps train on corrected pairs; if not, they
-    train on the pairs as the start sees them.
+    training frames and judged first (step 0): the initial weights with it against the
+    start, on the corrected pairs of every frame. If accepted, it is the first
+    snapshot, and the steps train on corrected pairs and are scored on them; if not,
+    the rest of the run is the run without the option.
 
     :param init: the checkpoint to start from.
     :param frames: the input pairs (one size).
@@ -121,17 +122,27 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
             guard_tone = fit.correction
         # Every state is scored on the same images: the pairs through the fitted
         # correction.
-        start_held = [frame_tensors(model, frames[i], tone, guard_tone) for i in held]
-        initial = score_frames(start_held)
+        start = [frame_tensors(model, f, tone, guard_tone) for f in frames]
+        initial = score_frames([start[i] for i in held])
         if fit is not None:
-            candidate = [frame_tensors(model, frames[i], fit.correction, fit.correction)
-                         for i in held]
-            verdict = judge(initial, score_frames(candidate), config.tolerance)
+            # The correction is judged on every frame, the ones it was fitted on
+            # included: 768 monotone levels cannot fit a frame's geometry, and a
+            # frame where the start fails is where it matters (docs/adaptation.md).
+            candidate = [frame_tensors(model, f, fit.correction, fit.correction)
+                         for f in frames]
+            verdict = judge(score_frames(start), score_frames(candidate), config.tolerance)
             prior.append((0, verdict))
             if verdict.accepted:
-                tone, start_held = fit.correction, candidate
-                best = Snapshot(0, state_copy(model), verdict, tone)
-        tensors = [frame_tensors(model, frames[i], tone) for i in trained]
+                tone, start = fit.correction, candidate
+                best = Snapshot(0, state_copy(model), verdict, tone,
+                                held_back_score=score_frames([start[i] for i in held]))
+            else:
+                # Refused: the rest of the run is the run without the option, its
+                # states scored on the pairs as the start sees them.
+                start = [as_scored_by_input(t) for t in start]
+                initial = score_frames([start[i] for i in held])
+        start_held = [start[i] for i in held]
+        tensors = [start[i] for i in trained]
     except KeyboardInterrupt:
         return stopped('interrupted')
     reference_seconds = time.monotonic() - t0
@@ -145,7 +156,7 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
 
     def on_check(step: int, verdict) -> None:
         state = 'kept' if verdict.accepted else 'refused'
-        what = 'tone correction alone' if step == 0 else f'step {step}'
+        what = 'tone correction alone, every frame' if step == 0 else f'step {step}'
         bar.write(f'{what}: guard {state}: photometric '
                   f'{verdict.adapted.photometric:.4f} (start {verdict.initial.photometric:.4f}),'
                   f' left-right inconsistent {100 * verdict.adapted.inconsistent:.2f} % '

@@ -99,8 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='JSON of DomainShift fields to override (textures by value)')
     parser.add_argument('--refresh-batch-norm', action='store_true',
                         help='recompute the BatchNorm statistics on the frames first (AdaBN)')
-    parser.add_argument('--tone-correction', action='store_true',
-                        help='first fit a tone correction of both views')
+    parser.add_argument('--tone-correction', action=argparse.BooleanOptionalAction,
+                        default=defaults.tone_correction,
+                        help='first fit a tone correction of both views (default: on)')
     parser.add_argument('--init', default=str(BUNDLED_WEIGHTS), help='initial weights')
     return parser
 

@@ -78,13 +78,14 @@ def accept_everything(monkeypatch):
 
 def test_folder_adapts_into_a_normal_checkpoint_with_provenance(folder, tmp_path,
                                                                 monkeypatch, capsys):
-    accept_everything(monkeypatch)
+    verdicts(monkeypatch, tone_alone=False, steps=True)
     out = tmp_path / 'adapted.pt'
     assert main([str(folder), '--output', str(out)] + FAST) == ExitCode.WRITTEN
     report = json.loads(capsys.readouterr().out)
     assert report['output'] == str(out) and report['steps'] == 2
     assert report['step_kept'] in (1, 2) and report['calibration_dropped'] is True
-    assert report['tone_fit'] is None and report['tone_kept'] is False  # opt-in
+    # The tone correction is fitted by default, and not kept when refused.
+    assert report['tone_fit']['accepted'] is False and report['tone_kept'] is False
     meta = read_checkpoint(out)['metadata']
     record = meta['adaptation']
     assert record['inputs'] == [{'path': str(folder), 'kind': 'folder',
@@ -138,11 +139,21 @@ def test_an_accepted_tone_correction_alone_ships_with_the_initial_weights(folder
                           start.estimate(*tone.apply(left, right)).disparity)
 
 
+def test_no_tone_correction_skips_the_fit(folder, tmp_path, monkeypatch, capsys):
+    verdicts(monkeypatch, tone_alone=True, steps=True)
+    out = tmp_path / 'steps.pt'
+    options = FAST + ['--no-tone-correction']
+    assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
+    report = json.loads(capsys.readouterr().out)
+    assert report['tone_fit'] is None and report['tone_kept'] is False
+    meta = read_checkpoint(out)['metadata']
+    assert TONE_KEY not in meta and meta['adaptation']['settings']['tone_correction'] is False
+
+
 def test_a_refused_tone_correction_is_not_written(folder, tmp_path, monkeypatch, capsys):
     verdicts(monkeypatch, tone_alone=False, steps=True)
     out = tmp_path / 'steps.pt'
-    options = FAST + ['--tone-correction']
-    assert main([str(folder), '--output', str(out)] + options) == ExitCode.WRITTEN
+    assert main([str(folder), '--output', str(out)] + FAST) == ExitCode.WRITTEN
     report = json.loads(capsys.readouterr().out)
     assert report['tone_fit']['accepted'] is False and report['tone_kept'] is False
     assert report['step_kept'] in (1, 2)
