@@ -166,7 +166,9 @@ def _report(run: Any, frames: Sequence[Any], sources: Sequence[Any],
         'seconds': round(seconds, 1), 'seconds_per_step': round(result.seconds_per_step, 2),
         'reference_seconds': round(run.reference_seconds, 1),
         'initial': result.initial.to_dict() if result.initial else None,
-        'kept': result.best.verdict.adapted.to_dict() if result.best else None,
+        # On the held-back frames, like 'initial' (a kept tone correction alone was
+        # judged on every frame: see 'tone_fit').
+        'kept': result.best.ranking_score.to_dict() if result.best else None,
         'last_check': last.to_dict() if last else None,
         'calibration_dropped': 'uncertainty_calibration' in run.metadata,
         'tone_fit': _tone_report(run),

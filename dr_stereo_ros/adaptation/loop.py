@@ -309,7 +309,20 @@ def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[Fram
     result.checks.append((result.steps, verdict))
     if on_check is not None:
         on_check(result.steps, verdict)
-    best = result.best
-    if verdict.accepted and (best is None or verdict.adapted.photometric
-                             < best.ranking_score.photometric):
+    if verdict.accepted and _replaces(result.best, verdict.adapted, config.tolerance):
         result.best = Snapshot(result.steps, state_copy(model), verdict, tone)
+
+
+def _replaces(best: Optional[Snapshot], adapted: GuardScore,
+              tolerance: GuardTolerance) -> bool:
+    """
+    Whether an accepted state scoring ``adapted`` on the held-back frames replaces ``best``.
+
+    It must beat an earlier step's photometric error, and be clearly better (the
+    guard's rule) than a tone correction alone, whose verdict was on every frame.
+    """
+    if best is None:
+        return True
+    if best.held_back_score is not None:
+        return judge(best.held_back_score, adapted, tolerance).accepted
+    return adapted.photometric < best.verdict.adapted.photometric

@@ -60,7 +60,9 @@ def adapted_metadata(run: AdaptRun, init: PathLike, sources: Sequence[InputSourc
         'seconds_per_step': round(result.seconds_per_step, 3),
         'losses': {k: round(v, 5) for k, v in result.losses.items()},
         'guard': best.verdict.to_dict() if best else None,
-        'checks': [{'step': s, **v.to_dict()} for s, v in result.checks],
+        'kept_held_back': best.ranking_score.to_dict() if best else None,
+        'checks': [{'step': s, 'frames': 'every' if s == 0 else 'held back', **v.to_dict()}
+                   for s, v in result.checks],
     }
     if best is not None and best.tone is not None:
         metadata[TONE_KEY] = best.tone.to_metadata()

@@ -133,14 +133,15 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
             verdict = judge(score_frames(start), score_frames(candidate), config.tolerance)
             prior.append((0, verdict))
             if verdict.accepted:
-                tone, start = fit.correction, candidate
-                best = Snapshot(0, state_copy(model), verdict, tone,
-                                held_back_score=score_frames([start[i] for i in held]))
+                snapshot = Snapshot(0, state_copy(model), verdict, fit.correction,
+                                    held_back_score=score_frames([candidate[i]
+                                                                  for i in held]))
+                best, tone, start = snapshot, fit.correction, candidate
             else:
                 # Refused: the rest of the run is the run without the option, its
                 # states scored on the pairs as the start sees them.
-                start = [as_scored_by_input(t) for t in start]
-                initial = score_frames([start[i] for i in held])
+                as_input = [as_scored_by_input(t) for t in start]
+                initial, start = score_frames([as_input[i] for i in held]), as_input
         start_held = [start[i] for i in held]
         tensors = [start[i] for i in trained]
     except KeyboardInterrupt:

@@ -70,10 +70,13 @@ def shifted_pairs(count, height=H, width=W):
 
 
 def accept_everything(monkeypatch):
-    """Make the guard accept every state (plumbing tests: the weights barely move)."""
-    monkeypatch.setattr(loop, 'judge',
-                        lambda initial, adapted, tolerance: GuardVerdict(True, initial,
-                                                                         adapted, ()))
+    """
+    Make the guard accept every step (plumbing tests: the weights barely move).
+
+    The tone correction, fitted by default, is refused, so that these tests do not
+    hang on the real verdict about two tiny pairs.
+    """
+    verdicts(monkeypatch, tone_alone=False, steps=True)
 
 
 def test_folder_adapts_into_a_normal_checkpoint_with_provenance(folder, tmp_path,
@@ -216,7 +219,9 @@ def test_unusable_input_is_a_clear_error_with_exit_code_1(tmp_path, folder, caps
 
 
 @pytest.mark.parametrize('options', [['--minutes', '0.0001'], ['--steps', '0']])
-def test_a_budget_too_small_for_one_step_is_exit_code_3(folder, tmp_path, capsys, options):
+def test_a_budget_too_small_for_one_step_is_exit_code_3(folder, tmp_path, capsys, monkeypatch,
+                                                        options):
+    verdicts(monkeypatch, tone_alone=False, steps=True)  # nothing accepted before the loop
     out = tmp_path / 'out.pt'
     assert main([str(folder), '--output', str(out)] + FAST + options) == ExitCode.BUDGET
     err = capsys.readouterr().err
