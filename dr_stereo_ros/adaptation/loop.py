@@ -325,4 +325,4 @@ def _replaces(best: Optional[Snapshot], adapted: GuardScore,
         return True
     if best.held_back_score is not None:
         return judge(best.held_back_score, adapted, tolerance).accepted
-    return adapted.photometric < best.verdict.adapted.photometric
+    return adapted.photometric < best.ranking_score.photometric

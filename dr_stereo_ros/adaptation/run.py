@@ -120,8 +120,8 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
         if config.tone_correction:
             fit = fit_tone_correction(model, [frames[i] for i in trained])
             guard_tone = fit.correction
-        # Every state is scored on the same images: the pairs through the fitted
-        # correction.
+        # The start and the candidate are scored on the same images: the pairs
+        # through the fitted correction.
         start = [frame_tensors(model, f, tone, guard_tone) for f in frames]
         initial = score_frames([start[i] for i in held])
         if fit is not None:
