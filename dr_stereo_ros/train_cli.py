@@ -6,6 +6,8 @@ Examples::
     dr-stereo-train --run-dir runs/lite --preset lite --steps 20000
     dr-stereo-train --run-dir runs/lite --minutes 90          # resume, stop after 90 min
     dr-stereo-train --run-dir runs/lite --export dr_stereo_ros/weights/dr_stereo_lite.pt
+    dr-stereo-train --run-dir runs/uec --preset lite-imagenet --trained-part uncertainty \
+        --init-weights dr_stereo_ros/weights/dr_stereo_lite.pt --steps 600 --lr 1e-4
 
 The command sits above the training and evaluation packages (neither imports the
 other): it trains with :mod:`dr_stereo_ros.training` and records the exported
@@ -26,6 +28,7 @@ from .evaluation.record import motorcycle_record
 from .help_text import doc_description
 from .model.checkpoint import load_checkpoint, save_checkpoint
 from .model.config import PRESETS
+from .training.parameter_groups import TrainedPart
 from .training.trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
 
 
@@ -74,8 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='with --export: take last.pt (the end of the schedule) instead of '
                    'best.pt')
     p.add_argument('--valid-iters', type=int, default=None,
-                   help='with --export: GRU updates the exported weights run by default at '
-                   "inference (default: the run's)")
+                   help="GRU updates at validation (default: the preset's); with --export: "
+                   "the updates the exported weights run by default at inference (default: "
+                   "the run's)")
     p.add_argument('--udr-step', type=float, default=None,
                    help='UDR fine-tuning magnitude s (1/4-resolution px; default: the '
                    "preset's); with --export: the s the exported weights use at "
@@ -83,6 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--encoder-lr-scale', type=float, default=TrainConfig.encoder_lr_scale,
                    help="lite-imagenet: the ImageNet encoder's learning rate as a fraction "
                    'of --lr (its BatchNorms stay frozen); 0 (default) keeps it frozen')
+    p.add_argument('--trained-part', choices=[part.value for part in TrainedPart],
+                   default=TrainConfig.trained_part.value,
+                   help="'uncertainty' trains only the UEC head, the rest frozen and run as "
+                   "at inference, and keeps best.pt by the validation's uncertainty AUC "
+                   "(default: 'whole')")
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -91,8 +100,6 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run the command line; return the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.valid_iters is not None and args.export is None:
-        parser.error('--valid-iters only applies with --export')
     if args.export is not None:
         return _export(args.run_dir, args.export, last=args.export_last,
                        valid_iters=args.valid_iters, bn_batches=args.bn_batches,
@@ -122,12 +129,13 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(
         preset=args.preset, steps=args.steps, batch_size=args.batch_size,
         crop=tuple(args.crop), lr=args.lr, train_iters=args.train_iters,
+        valid_iters=args.valid_iters,
         udr_step=args.udr_step,
         precision=args.precision, channels_last=args.channels_last,
         checkpoint_minutes=args.checkpoint_minutes,
         validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
         num_workers=args.workers, max_disparity=args.max_disparity,
-        encoder_lr_scale=args.encoder_lr_scale,
+        encoder_lr_scale=args.encoder_lr_scale, trained_part=TrainedPart(args.trained_part),
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 

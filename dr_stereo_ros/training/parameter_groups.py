@@ -1,7 +1,14 @@
-"""The optimiser's parameter groups: a pretrained encoder may learn slower, or not at all."""
+"""
+What a run trains: the whole network or its uncertainty head, and at which rates.
+
+The optimiser's parameter groups (a pretrained encoder may learn slower, or not at
+all), the modules that stay frozen, and the training mode that keeps a frozen
+module's BatchNorm on its running statistics.
+"""
 
 from __future__ import annotations
 
+from enum import Enum
 from typing import Any, Dict, List
 
 from torch import nn
@@ -9,6 +16,43 @@ from torch import nn
 from ..model import DRStereo
 from ..model.config import FeatureEncoder
 from ..model.layers import FrozenBatchNorm2d
+
+
+class TrainedPart(Enum):
+    """
+    The part of the network a run trains.
+
+    :cvar WHOLE: every trainable parameter (a pretrained encoder as
+        ``encoder_lr_scale`` says).
+    :cvar UNCERTAINTY: only the UEC head (:attr:`DRStereo.uec`). Everything else is
+        frozen and runs as at inference (BatchNorm on its running statistics), so
+        the head learns the features, disparities and GRU updates it will be shown.
+        The disparity still moves with the head, through UDR and UDC.
+    """
+
+    WHOLE = 'whole'
+    UNCERTAINTY = 'uncertainty'
+
+
+def trained_modules(model: DRStereo, part: TrainedPart) -> nn.Module:
+    """Return the module ``part`` trains (the network itself for the whole)."""
+    return model.uec if part is TrainedPart.UNCERTAINTY else model
+
+
+def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
+    """
+    Put ``model`` in training mode with only ``part`` training.
+
+    The network's own flag is set (its forward returns the training outputs the
+    loss needs); for :attr:`TrainedPart.UNCERTAINTY` every submodule but the head is
+    then set back to evaluation mode, so its BatchNorms neither use batch
+    statistics nor update their running ones.
+    """
+    model.train()
+    trained = trained_modules(model, part)
+    if trained is not model:
+        for child in model.children():
+            child.train(child is trained)
 
 
 def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:
@@ -25,17 +69,31 @@ def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:
             for p in m.parameters(recurse=False)]
 
 
-def parameter_groups(model: DRStereo, lr: float,
-                     encoder_lr_scale: float = 0.0) -> List[Dict[str, Any]]:
+def parameter_groups(model: DRStereo, lr: float, encoder_lr_scale: float = 0.0,
+                     part: TrainedPart = TrainedPart.WHOLE) -> List[Dict[str, Any]]:
     """
     Return AdamW parameter groups: every trainable parameter at ``lr``.
 
     With ``encoder_lr_scale`` > 0, a pretrained encoder's convolutions are made
     trainable and form a second group at ``encoder_lr_scale * lr``; at 0 they stay
-    frozen (``requires_grad`` False, as the network is built).
+    frozen (``requires_grad`` False, as the network is built). For
+    :attr:`TrainedPart.UNCERTAINTY` only the UEC head's parameters train; every other
+    one is frozen.
 
-    :raises ValueError: for a scale > 0 on a network without a pretrained encoder.
+    :raises ValueError: for a scale > 0 on a network without a pretrained encoder,
+        or with a part other than the whole network.
     """
+    if part is not TrainedPart.WHOLE:
+        if encoder_lr_scale:
+            msg = (f'encoder_lr_scale {encoder_lr_scale} trains the encoder, but the run '
+                   f'trains only the {part.value} part; leave it at 0')
+            raise ValueError(msg)
+        head = trained_modules(model, part)
+        for p in model.parameters():
+            p.requires_grad_(False)
+        for p in head.parameters():
+            p.requires_grad_(True)
+        return [{'params': list(head.parameters()), 'lr': lr}]
     encoder = pretrained_encoder_weights(model)
     if encoder_lr_scale and not encoder:
         msg = (f'encoder_lr_scale {encoder_lr_scale} needs a pretrained encoder; the '

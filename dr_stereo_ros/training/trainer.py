@@ -23,7 +23,8 @@ from torch.utils.data import DataLoader, Dataset, default_collate, Sampler
 
 from .batch_norm_statistics import recompute_batch_norm_statistics
 from .loss import dr_loss, DRLossConfig
-from .parameter_groups import parameter_groups
+from .parameter_groups import (parameter_groups, set_training_mode, trained_modules,
+                               TrainedPart)
 from ..inference.devices import cpu_has_fast_bf16, cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
@@ -31,6 +32,7 @@ from ..model.checkpoint import (architecture_of, load_checkpoint, load_igev_chec
                                 load_weights_strict, read_checkpoint, save_checkpoint,
                                 warm_start_state_dict)
 from ..model.config import FeatureEncoder
+from ..sparsification import sparsification_auc
 
 
 #: Precisions a run may ask for (see :func:`training_uses_bf16`).
@@ -50,6 +52,8 @@ class TrainConfig:
     :ivar weight_decay: AdamW weight decay.
     :ivar pct_start: fraction of steps spent warming up.
     :ivar train_iters: GRU updates per forward pass (None: the preset's).
+    :ivar valid_iters: GRU updates at validation, and of the weights the run saves
+        (None: the preset's).
     :ivar udr_step: UDR fine-tuning magnitude s in 1/4-resolution pixels (None: the
         preset's).
     :ivar precision: 'bf16' (autocast), 'fp32' or 'auto': bf16 on CUDA devices with
@@ -72,6 +76,10 @@ class TrainConfig:
     :ivar encoder_lr_scale: learning rate of a pretrained (ImageNet) encoder's
         convolutions as a fraction of ``lr``; 0 keeps the encoder frozen. Its
         BatchNorms stay frozen either way, as IGEV-Stereo's backbone's do.
+    :ivar trained_part: the whole network, or only its uncertainty head
+        (:class:`~.parameter_groups.TrainedPart`; a name is accepted). A head-only run
+        keeps ``best.pt`` by the validation's uncertainty AUC instead of its bad-2
+        rate, and recomputes only the head's BatchNorm statistics.
     """
 
     preset: str = 'lite'
@@ -82,6 +90,7 @@ class TrainConfig:
     weight_decay: float = 1e-5
     pct_start: float = 0.03
     train_iters: Optional[int] = None
+    valid_iters: Optional[int] = None
     udr_step: Optional[float] = None
     precision: str = 'auto'
     channels_last: Optional[bool] = None
@@ -94,13 +103,28 @@ class TrainConfig:
     grad_clip: float = 1.0
     max_disparity: int = 192
     encoder_lr_scale: float = 0.0
+    trained_part: TrainedPart = TrainedPart.WHOLE
 
     def __post_init__(self) -> None:
-        """Reject settings no run can use."""
+        """Reject settings no run can use; read a part given by name."""
+        try:
+            object.__setattr__(self, 'trained_part', TrainedPart(self.trained_part))
+        except ValueError:
+            names = ', '.join(p.value for p in TrainedPart)
+            msg = f'trained_part must be one of {names}, got {self.trained_part!r}'
+            raise ValueError(msg) from None
+        if self.encoder_lr_scale and self.trained_part is not TrainedPart.WHOLE:
+            msg = (f'encoder_lr_scale {self.encoder_lr_scale} trains the encoder; a '
+                   f'{self.trained_part.value}-only run must leave it at 0')
+            raise ValueError(msg)
         if self.val_samples < 1:
             msg = (f'val_samples must be >= 1 (validate_every=0 turns validation off), '
                    f'got {self.val_samples}')
             raise ValueError(msg)
+        for name in ('train_iters', 'valid_iters'):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                msg = f"{name} must be >= 1 (None: the preset's), got {getattr(self, name)}"
+                raise ValueError(msg)
         if self.udr_step is not None and self.udr_step < 0:
             msg = f'udr_step must be >= 0 (0 turns UDR off), got {self.udr_step}'
             raise ValueError(msg)
@@ -125,6 +149,8 @@ class TrainConfig:
         cfg = DRStereoConfig.preset(self.preset).with_overrides(max_disp=self.max_disparity)
         if self.train_iters is not None:
             cfg = cfg.with_overrides(train_iters=self.train_iters)
+        if self.valid_iters is not None:
+            cfg = cfg.with_overrides(valid_iters=self.valid_iters)
         if self.udr_step is not None:
             cfg = cfg.with_overrides(udr_step=self.udr_step)
         return cfg
@@ -136,7 +162,7 @@ class TrainConfig:
 #: statistics it is evaluated and saved with, which training-mode steps never read).
 _RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
                                 'val_samples', 'channels_last', 'bn_batches',
-                                'precision'})
+                                'precision', 'valid_iters'})
 
 
 def training_uses_bf16(precision: str, device: torch.device) -> bool:
@@ -216,7 +242,8 @@ class Trainer:
         if self.channels_last:
             to_channels_last(self.model)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
-        groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale)
+        groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale,
+                                  config.trained_part)
         self.optimizer = torch.optim.AdamW(groups, lr=config.lr,
                                            weight_decay=config.weight_decay, eps=1e-8)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
@@ -391,7 +418,7 @@ class Trainer:
             pin_memory=self.device.type == 'cuda')
         bar = _progress(self.state.step, target, progress)
         started = last_ckpt = time.monotonic()
-        self.model.train()
+        set_training_mode(self.model, cfg.trained_part)
         for batch in loader:
             metrics = self._step(batch)
             self.state.step += 1
@@ -439,7 +466,17 @@ class Trainer:
             return 0
         items = (default_collate([self.train_set[k * size + j] for j in range(size)])
                  for k in range(count))
-        return recompute_batch_norm_statistics(self.model, items, self._forward)
+        was_training = self.model.training
+        part = self.config.trained_part
+        set_training_mode(self.model, part)  # a frozen part keeps its statistics
+        try:
+            return recompute_batch_norm_statistics(trained_modules(self.model, part), items,
+                                                   self._forward)
+        finally:
+            if was_training:
+                set_training_mode(self.model, part)
+            else:
+                self.model.eval()
 
     def _step(self, batch: Dict[str, torch.Tensor]) -> Dict[str, float]:
         cfg = self.config
@@ -456,15 +493,26 @@ class Trainer:
         out['lr'] = float(self.scheduler.get_last_lr()[0])
         return out
 
+    @property
+    def selection_metric(self) -> str:
+        """
+        Return the validation score ``best.pt`` is kept by (lower is better).
+
+        'val_bad2' for a whole-network run, 'val_auc' (the mean per-pair
+        sparsification AUC of the bad-2 rate by the uncertainty) for a head-only one.
+        """
+        return 'val_auc' if self.config.trained_part is TrainedPart.UNCERTAINTY else 'val_bad2'
+
     @torch.no_grad()
     def validate(self) -> Dict[str, float]:
-        """Evaluate on the validation set; keep ``best.pt`` by its bad-2 rate."""
+        """Evaluate on the validation set; keep ``best.pt`` by :attr:`selection_metric`."""
         if self.val_set is None:
             return {}
         if self.config.bn_batches:
             self.recompute_batch_norm()
         self.model.eval()
         errors, bad2, count = 0.0, 0.0, 0.0
+        aucs: List[float] = []
         for i in range(min(self.config.val_samples, len(self.val_set))):
             item = {key: value.to(self.device) for key, value in self.val_set[i].items()
                     if isinstance(value, torch.Tensor)}
@@ -475,15 +523,21 @@ class Trainer:
             errors += float(err.sum())
             bad2 += float((err > 2.0).sum())
             count += float(mask.sum())
-        self.model.train()
-        result = {'val_epe': errors / max(count, 1.0), 'val_bad2': bad2 / max(count, 1.0)}
+            if err.numel():
+                aucs.append(sparsification_auc((err > 2.0).cpu().numpy(),
+                                               out.uncertainty[mask].float().cpu().numpy()))
+        set_training_mode(self.model, self.config.trained_part)
+        result = {'val_epe': errors / max(count, 1.0), 'val_bad2': bad2 / max(count, 1.0),
+                  'val_auc': float(np.mean(aucs)) if aucs else math.nan}
         self._record(result)
-        if result['val_bad2'] < self.state.best_val:
-            self.state.best_val = result['val_bad2']
+        score = result[self.selection_metric]
+        if score < self.state.best_val:
+            self.state.best_val = score
             save_checkpoint(self.run_dir / 'best.pt', self.model,
                             metadata=self._metadata(result))
         self._log(f'step {self.state.step}: val EPE {result["val_epe"]:.3f} '
-                  f'bad-2 {100 * result["val_bad2"]:.2f}%')
+                  f'bad-2 {100 * result["val_bad2"]:.2f}% uncertainty AUC '
+                  f'{result["val_auc"]:.4f}')
         return result
 
     # ---------------------------------------------------------------------- logging
@@ -539,6 +593,7 @@ def _progress(start: int, total: int, enabled: bool):
 def _config_dict(config: TrainConfig) -> Dict[str, Any]:
     data = asdict(config)
     data['crop'] = list(config.crop)
+    data['trained_part'] = config.trained_part.value  # checkpoints hold plain types
     return data
 
 

@@ -59,23 +59,6 @@ def test_disparity_metrics_dict_matches_the_single_functions():
     assert out['density'] == pytest.approx(1 - 3 / 72)
 
 
-def test_sparsification_curve_by_hand():
-    is_error = np.array([True, False, True, False])
-    good_order = np.array([0.9, 0.1, 0.8, 0.2])
-    fractions, rates = metrics.sparsification_curve(is_error, good_order, steps=2)
-    np.testing.assert_allclose(fractions, [0.0, 0.5])
-    np.testing.assert_allclose(rates, [0.5, 0.0])
-    assert metrics.sparsification_auc(is_error, good_order, steps=2) == pytest.approx(0.25)
-    assert metrics.sparsification_auc(is_error, -good_order, steps=2) == pytest.approx(0.75)
-    # Ties are removed in random order in expectation: a constant score is flat.
-    assert metrics.sparsification_auc(is_error, np.zeros(4), steps=2) == pytest.approx(0.5)
-    # Four steps: remove 0, 1, 2, 3 pixels; one tie group {0.9, 0.9} holds an error
-    # and a non-error, so removing one of them removes half an error.
-    score = np.array([0.9, 0.9, 0.5, 0.1])
-    _, rates = metrics.sparsification_curve(is_error, score, steps=4)
-    np.testing.assert_allclose(rates, [0.5, 1.5 / 3, 0.5, 0.0])
-
-
 def test_uncertainty_metrics_oracle_random_and_pue():
     pred = np.array([[0.0, 0.0, 0.0, np.nan]])
     gt = np.array([[0.0, 5.0, 1.0, 2.0]])  # errors 0, 5, 1, hole
@@ -121,15 +104,6 @@ def test_ground_truth_uncertainty_is_one_half_at_two_pixels():
     np.testing.assert_allclose(u, [0.5, 1 / (1 + math.exp(3.0)), 1.0])
 
 
-def test_random_uncertainty_auc_is_close_to_the_error_rate():
-    rng = np.random.default_rng(1)
-    is_error = rng.random(20000) < 0.3
-    auc = metrics.sparsification_auc(is_error, rng.random(20000), steps=20)
-    assert auc == pytest.approx(is_error.mean(), abs=0.01)
-    oracle = metrics.sparsification_auc(is_error, is_error.astype(float), steps=20)
-    assert oracle < 0.5 * auc
-
-
 def test_nan_uncertainty_ranks_first_and_counts_as_the_worst_pue():
     # NaN is removed first: with it on the error pixel, the curve drops to 0 at once.
     _, rates = metrics.sparsification_curve([True, False], [np.nan, 0.9], 2)
@@ -142,15 +116,6 @@ def test_nan_uncertainty_ranks_first_and_counts_as_the_worst_pue():
     u_gt_exact = 1.0 / (1.0 + math.exp(3.0))  # error 0: sigmoid(-3)
     assert scores['pue'] == pytest.approx((u_gt_exact + 1.0) / 2)
     assert scores['auc'] == pytest.approx(0.25)  # [0.5, 0.0]: the NaN pixel is the error
-
-
-def test_sparsification_curve_refuses_bad_input():
-    with pytest.raises(ValueError, match='non-empty'):
-        metrics.sparsification_curve([], [], 2)
-    with pytest.raises(ValueError, match='non-empty'):
-        metrics.sparsification_curve([True, False], [0.1], 2)
-    with pytest.raises(ValueError, match='steps must be >= 1'):
-        metrics.sparsification_curve([True], [0.1], 0)
 
 
 def test_reliability_bins_and_ece_on_a_hand_made_case():

@@ -24,12 +24,13 @@ _OFFLINE = frozenset({'training', 'evaluation', 'data', 'model', 'inference', 'g
                       'help_text', 'visualization'})
 
 #: Leaf modules that import nothing of the package and that every part may use.
-EVERYWHERE = frozenset({'ranges'})  # the one table of value ranges
+EVERYWHERE = frozenset({'ranges', 'sparsification'})
 
 #: part -> the parts it may import (besides EVERYWHERE). Lower layers first.
 ALLOWED: Dict[str, FrozenSet[str]] = {
     # Leaves: import nothing from the package.
     'ranges': _BASE,
+    'sparsification': _BASE,
     'geometry': _BASE,
     'help_text': _BASE,
     'visualization': _BASE,
@@ -60,7 +61,9 @@ ALLOWED: Dict[str, FrozenSet[str]] = {
 
 
 def _allowed(part: str) -> FrozenSet[str]:
-    return ALLOWED.get(part, frozenset()) | (EVERYWHERE - {part})
+    if part in EVERYWHERE:  # a leaf imports nothing of the package, other leaves included
+        return ALLOWED.get(part, frozenset())
+    return ALLOWED.get(part, frozenset()) | EVERYWHERE
 
 
 def _parts() -> List[str]:

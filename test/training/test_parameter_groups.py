@@ -1,8 +1,11 @@
-"""Parameter groups: a pretrained encoder frozen, or fine-tuned slower with frozen BatchNorms."""
+"""Parameter groups: a pretrained encoder frozen or fine-tuned slower; a head-only run."""
 
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.layers import FrozenBatchNorm2d
-from dr_stereo_ros.training.parameter_groups import parameter_groups, pretrained_encoder_weights
+from dr_stereo_ros.training.parameter_groups import (parameter_groups,
+                                                     pretrained_encoder_weights,
+                                                     set_training_mode, trained_modules,
+                                                     TrainedPart)
 from dr_stereo_ros.training.trainer import TrainConfig
 import pytest
 import torch
@@ -62,3 +65,37 @@ def test_the_scale_needs_a_pretrained_encoder():
         TrainConfig(preset='lite', encoder_lr_scale=0.1)
     with pytest.raises(ValueError, match=r'must be in \[0, 1\]'):
         TrainConfig(preset='lite-imagenet', encoder_lr_scale=2.0)
+
+
+def test_an_uncertainty_run_trains_only_the_head_and_runs_the_rest_as_at_inference():
+    model = _model('lite')
+    groups = parameter_groups(model, 1e-4, 0.0, TrainedPart.UNCERTAINTY)
+    assert len(groups) == 1 and groups[0]['lr'] == 1e-4
+    head = {id(p) for p in model.uec.parameters()}
+    assert {id(p) for p in groups[0]['params']} == head
+    assert all(p.requires_grad == (id(p) in head) for p in model.parameters())
+    set_training_mode(model, TrainedPart.UNCERTAINTY)
+    assert model.training and model.uec.training
+    others = [m for name, m in model.named_modules() if name and not name.startswith('uec')]
+    assert others and not any(m.training for m in others)
+    body = {k: v.clone() for k, v in model.state_dict().items() if not k.startswith('uec.')}
+    head_stats = model.uec.res1.norm1.running_mean.clone()
+    optimizer = torch.optim.AdamW(groups)
+    left = torch.rand(1, 3, 64, 96) * 255
+    out = model(left, torch.roll(left, -4, dims=3))
+    assert out.disparity_init is not None  # the network's flag says training
+    (out.disparity.abs().mean() + out.uncertainty.mean()).backward()
+    optimizer.step()
+    # The body's weights and BatchNorm statistics stay; the head's statistics move.
+    for key, value in model.state_dict().items():
+        if key in body:
+            assert torch.equal(value, body[key]), key
+    assert not torch.equal(model.uec.res1.norm1.running_mean, head_stats)
+    assert trained_modules(model, TrainedPart.WHOLE) is model
+    set_training_mode(model, TrainedPart.WHOLE)
+    assert all(m.training for m in model.modules())
+
+
+def test_an_uncertainty_run_does_not_train_the_encoder():
+    with pytest.raises(ValueError, match='trains only the uncertainty part'):
+        parameter_groups(_model('lite-imagenet'), 1e-4, 0.2, TrainedPart.UNCERTAINTY)

@@ -1,4 +1,4 @@
-"""``dr-stereo-train --export``: the shipped-weights file and its recorded numbers."""
+"""``dr-stereo-train``: the export of the shipped-weights file, and the training options."""
 
 from dr_stereo_ros import train_cli as cli
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
@@ -90,3 +90,43 @@ def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, c
     save_checkpoint(run / 'best.pt', model, metadata={'steps': 1})
     assert cli.main(['--run-dir', str(run), '--export', str(target), '--bn-batches', '2']) == 2
     assert 'records no train_config' in capsys.readouterr().err
+
+
+def test_an_uncertainty_runs_export_recomputes_only_the_heads_statistics(tmp_path):
+    torch.manual_seed(0)
+    run = tmp_path / 'run'
+    run.mkdir()
+    model = DRStereo(DRStereoConfig.lite())
+    train_config = {'preset': 'lite', 'crop': [64, 96], 'batch_size': 1, 'seed': 3,
+                    'steps': 10, 'train_iters': 1, 'precision': 'fp32',
+                    'trained_part': 'uncertainty', 'bn_batches': 2}
+    save_checkpoint(run / 'best.pt', model, metadata={'train_config': train_config,
+                                                      'validation': {'val_auc': 0.1}})
+    target = tmp_path / 'weights.pt'
+    assert cli.main(['--run-dir', str(run), '--export', str(target), '--bn-batches', '2']) == 0
+    payload = read_checkpoint(target)
+    own = model.state_dict()
+    moved = {key.split('.')[0] for key, value in payload['state_dict'].items()
+             if 'running' in key and not torch.allclose(value.float(), own[key], atol=1e-3)}
+    assert moved == {'uec'}
+    assert payload['metadata']['validation']['val_auc'] == 0.1  # scored with these
+
+
+def test_training_takes_the_trained_part_and_the_validation_updates(tmp_path, monkeypatch):
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(config, *args, **kwargs):
+        seen['config'] = config
+        raise Stop
+
+    monkeypatch.setattr(cli, 'Trainer', capture)
+    with pytest.raises(Stop):
+        cli.main(['--run-dir', str(tmp_path), '--trained-part', 'uncertainty',
+                  '--valid-iters', '1', '--steps', '5'])
+    assert seen['config'].trained_part.value == 'uncertainty'
+    assert seen['config'].valid_iters == 1
+    with pytest.raises(SystemExit):
+        cli.main(['--run-dir', str(tmp_path), '--trained-part', 'head'])

@@ -5,6 +5,7 @@ import json
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import load_checkpoint
 from dr_stereo_ros.training import trainer as trainer_module
+from dr_stereo_ros.training.parameter_groups import TrainedPart
 from dr_stereo_ros.training.trainer import TrainConfig, Trainer, training_uses_bf16
 import pytest
 import torch
@@ -244,3 +245,41 @@ def test_a_lite_imagenet_run_warm_starts_from_lite_weights(tmp_path):
     trainer.train(progress=False)
     after = trainer.model.feature.encoder.state_dict()
     assert all(torch.equal(imagenet[k], after[k]) for k in imagenet)
+
+
+def test_an_uncertainty_run_changes_only_the_head_and_keeps_best_by_the_auc(tmp_path):
+    torch.set_num_threads(2)
+    data = ShiftedTextures(length=16)
+    whole = Trainer(_config(), tmp_path / 'whole', data)
+    whole.save()
+    run = _config(trained_part='uncertainty', validate_every=2, val_samples=2, bn_batches=2,
+                  valid_iters=1)
+    assert run.trained_part is TrainedPart.UNCERTAINTY and run.model_config().valid_iters == 1
+    trainer = Trainer(run, tmp_path / 'head', data, val_set=data)
+    trainer.model.load_state_dict(whole.model.state_dict())
+    start = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    trainer.train(max_steps=4, progress=False)
+    state = trainer.model.state_dict()
+    changed = {key.split('.')[0] for key in start if not torch.equal(start[key], state[key])}
+    assert changed == {'uec'}  # weights and BatchNorm statistics of the body are kept
+    rows = [r for r in trainer.state.history if 'val_auc' in r]
+    assert len(rows) == 2 and all(0.0 <= r['val_auc'] <= 1.0 for r in rows)
+    assert trainer.selection_metric == 'val_auc'
+    assert trainer.state.best_val == min(r['val_auc'] for r in rows)
+    assert whole.selection_metric == 'val_bad2'
+    best, meta = load_checkpoint(tmp_path / 'head' / 'best.pt')
+    assert meta['train_config']['trained_part'] == 'uncertainty'
+    assert meta['validation']['val_auc'] == trainer.state.best_val
+    # A run of the other part cannot resume it.
+    with pytest.raises(ValueError, match="trained_part 'uncertainty' -> 'whole'"):
+        Trainer(_config(validate_every=2, val_samples=2, valid_iters=1),
+                tmp_path / 'head', data).resume()
+
+
+def test_the_trained_part_and_iterations_are_checked():
+    with pytest.raises(ValueError, match='trained_part must be one of whole, uncertainty'):
+        _config(trained_part='head')
+    with pytest.raises(ValueError, match='must leave it at 0'):
+        _config(preset='lite-imagenet', trained_part='uncertainty', encoder_lr_scale=0.2)
+    with pytest.raises(ValueError, match='valid_iters must be >= 1'):
+        _config(valid_iters=0)
