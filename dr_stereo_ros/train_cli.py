@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
                    'best.pt')
     p.add_argument('--valid-iters', type=int, default=None,
                    help="GRU updates at validation (default: the preset's); with --export: "
-                   "the updates the exported weights run by default at inference (default: "
+                   'the updates the exported weights run by default at inference (default: '
                    "the run's)")
     p.add_argument('--udr-step', type=float, default=None,
                    help='UDR fine-tuning magnitude s (1/4-resolution px; default: the '

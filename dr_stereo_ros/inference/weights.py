@@ -88,14 +88,21 @@ class Weights(enum.Enum):
             '--encoder-lr-scale 0.2 --train-iters 4 --udr-step 1.5 --seed 25 '
             '--validate-every 250 --val-samples 48 --threads 2 '
             '--init-weights LITE_RUN9.pt',
-            'dr-stereo-train --run-dir RUN5 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
+            'dr-stereo-train --run-dir RUN5 --export LITE_IMAGENET_RUN5.pt '
             '--valid-iters 1 --bn-batches 50 --udr-step 1.5',
-            'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_lite.pt',
+            'dr-stereo-train --run-dir UEC1 --preset lite-imagenet --trained-part uncertainty '
+            '--steps 600 --lr 1e-4 --train-iters 1 --valid-iters 1 --udr-step 1.5 --seed 28 '
+            '--validate-every 150 --val-samples 48 --threads 2 '
+            '--init-weights LITE_IMAGENET_RUN5.pt',
+            'dr-stereo-train --run-dir UEC1 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
+            '--valid-iters 1 --bn-batches 50 --udr-step 1.5',
+            'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_lite.pt '
+            '--precision fp32',
         ),
         metrics=WeightsMetrics(
-            synthetic_bad2=0.2202, synthetic_epe=3.34,
-            motorcycle_bad2=0.1162, motorcycle_epe=1.67, motorcycle_density=1.0,
-            motorcycle_auc=0.037, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.116,
+            synthetic_bad2=0.2110, synthetic_epe=3.22,
+            motorcycle_bad2=0.1142, motorcycle_epe=1.56, motorcycle_density=1.0,
+            motorcycle_auc=0.0375, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.114,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
                              milliseconds=1351, sgbm_milliseconds=39),

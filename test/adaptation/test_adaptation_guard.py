@@ -22,9 +22,11 @@ def test_guard_refuses_a_damaged_network_and_passes_the_unchanged_one():
     assert initial.inconsistent < 0.2
     equal = GuardTolerance(photometric=0.0, inconsistent=0.0)
     assert guard_check(model, held, initial, equal).accepted
-    with torch.no_grad():  # damage the refinement: the disparity drifts
+    # Damage the refinement until the disparity drifts (noise of twice the weights' mean
+    # size; at half of it the bundled weights drift too little for every seed).
+    with torch.no_grad():
         for param in model.update_block.parameters():
-            param.add_(0.5 * torch.randn_like(param) * param.abs().mean())
+            param.add_(2.0 * torch.randn_like(param) * param.abs().mean())
     verdict = guard_check(model, held, initial, equal)
     assert not verdict.accepted
     assert any('left-right inconsistent' in reason for reason in verdict.reasons)
