@@ -5,12 +5,14 @@ Motorcycle (Middlebury 2014, from scikit-image) is the held-out real test pair: 
 never used to train or to choose weights, only checked here and by
 ``dr-stereo-eval --pair motorcycle``. The network and OpenCV SGBM run side by side
 through the same evaluation code as the CLI (every valid-GT pixel counts; a hole is
-an error), in fp32 (the reference path) and in bf16 (the default on AMX CPUs).
+an error), in fp32 (the reference path) and, on CPUs with bf16 units, in bf16 (the
+default there).
 """
 
 from dr_stereo_ros.data.motorcycle import load_motorcycle
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator, Weights
+from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import architecture_of
 import pytest
@@ -19,7 +21,16 @@ pytestmark = pytest.mark.skipif(not BUNDLED_WEIGHTS.is_file(),
                                 reason=f'no bundled weights at {BUNDLED_WEIGHTS}')
 
 
-@pytest.fixture(scope='module', params=['fp32', 'bf16'])
+#: bf16 is the default only where the CPU has bf16 units (precision 'auto'). Elsewhere it
+#: is emulated: the full-size Motorcycle run took 269 s on a 2-core Zen 2 EPYC, more than a
+#: quarter of the suite. bf16 numerics are still checked there at small sizes
+#: (test_memory_format, test_batch_norm_folding).
+BF16 = pytest.param('bf16', marks=pytest.mark.skipif(
+    not cpu_has_fast_bf16(), reason='bf16 is emulated on this CPU (no AMX or AVX512-BF16), '
+    'so precision auto never picks it here and a full-size run takes minutes'))
+
+
+@pytest.fixture(scope='module', params=['fp32', BF16])
 def motorcycle(request):
     estimator = StereoEstimator.from_pretrained(device='cpu', precision=request.param)
     summary = evaluate_pairs(estimator, [load_motorcycle()], warmup=False)
