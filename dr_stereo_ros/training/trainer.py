@@ -159,7 +159,8 @@ class TrainConfig:
 #: Settings that do not change what the run computes (beyond rounding, for the memory
 #: layout and the precision): they may differ on resume. The validation settings only
 #: change which step ``best.pt`` keeps (and, for ``bn_batches``, the BatchNorm
-#: statistics it is evaluated and saved with, which training-mode steps never read).
+#: statistics it is evaluated and saved with, which training-mode steps never read;
+#: for ``valid_iters``, the update count saved with it).
 _RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
                                 'val_samples', 'channels_last', 'bn_batches',
                                 'precision', 'valid_iters'})
@@ -363,13 +364,16 @@ class Trainer:
                       'by the interrupted run (this run logs those steps again)')
         stored_samples = stored.get('val_samples', self.config.val_samples)
         stored_bn = stored.get('bn_batches', 0)  # runs before it kept moving averages
-        if stored_samples != self.config.val_samples or stored_bn != self.config.bn_batches:
-            # Scores on another validation set, or with other BatchNorm statistics, do
-            # not compare: best.pt restarts.
+        stored_iters = stored.get('valid_iters')
+        if (stored_samples != self.config.val_samples or stored_bn != self.config.bn_batches
+                or stored_iters != self.config.valid_iters):
+            # Scores on another validation set, with other BatchNorm statistics or
+            # another update count do not compare: best.pt restarts.
             self.state.best_val = math.inf
             self._log(f'validation changed ({stored_samples} -> {self.config.val_samples} '
                       f'pairs, BatchNorm statistics over {stored_bn} -> '
-                      f'{self.config.bn_batches} batches): the best score restarts')
+                      f'{self.config.bn_batches} batches, {stored_iters} -> '
+                      f'{self.config.valid_iters} updates): the best score restarts')
         return True
 
     def save(self) -> Path:

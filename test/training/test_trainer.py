@@ -115,6 +115,10 @@ def test_best_score_restarts_when_the_validation_set_changes(tmp_path):
                        data, val_set=data)
     assert other_bn.resume() and other_bn.state.best_val == float('inf')
     assert 'BatchNorm statistics over 2 -> 0 batches' in (tmp_path / 'train.log').read_text()
+    other_iters = Trainer(_config(validate_every=1, val_samples=2, valid_iters=1), tmp_path,
+                          data, val_set=data)
+    assert other_iters.resume() and other_iters.state.best_val == float('inf')
+    assert 'None -> 1 updates' in (tmp_path / 'train.log').read_text()
     with pytest.raises(ValueError, match='val_samples must be >= 1'):
         _config(val_samples=0)
 
