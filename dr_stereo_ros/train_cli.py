@@ -24,6 +24,7 @@ from typing import List, Optional
 
 import torch
 
+from .data.synthetic.domains import SyntheticDomain, TRAINABLE_DOMAINS
 from .evaluation.record import motorcycle_record
 from .help_text import doc_description
 from .model.checkpoint import load_checkpoint, save_checkpoint
@@ -92,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="'uncertainty' trains only the UEC head, the rest frozen and run as "
                    "at inference, and keeps best.pt by the validation's uncertainty AUC "
                    "(default: 'whole')")
+    p.add_argument('--train-domains', default=SyntheticDomain.STANDARD.value,
+                   help='synthetic domains the training pairs come from, in turn, as a '
+                        'comma list of ' + ', '.join(d.value for d in TRAINABLE_DOMAINS)
+                        + " (default: 'standard'). Validation always uses the standard pairs")
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -136,18 +141,21 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
         num_workers=args.workers, max_disparity=args.max_disparity,
         encoder_lr_scale=args.encoder_lr_scale, trained_part=TrainedPart(args.trained_part),
+        train_domains=args.train_domains,
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 
 def _synthetic_data(config: TrainConfig):
-    from .data.synthetic import SyntheticConfig, SyntheticStereo
+    from .data.synthetic import DomainMixture, SyntheticConfig, SyntheticStereo
     height, width = config.crop
     synth = SyntheticConfig(height=height, width=width)
-    train = SyntheticStereo(synth, length=config.steps * config.batch_size + 1000,
-                            seed=config.seed)
+    train = DomainMixture(config.train_domains, synth,
+                          length=config.steps * config.batch_size + 1000, seed=config.seed)
     val = SyntheticStereo(synth, length=1000, seed=12345)
+    domains = ', '.join(d.value for d in config.train_domains)
     meta = {'training_data': 'dr_stereo_ros.data.synthetic procedural scenes '
-                             f'({height}x{width}, seed {config.seed}); no real data',
+                             f'({height}x{width}, seed {config.seed}, domains {domains}); '
+                             'no real data',
             'synthetic_config': repr(synth)}
     return train, val, meta
 

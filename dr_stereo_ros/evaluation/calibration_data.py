@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-import enum
 from typing import Dict, Iterator, Tuple
 
 import cv2
@@ -38,15 +37,7 @@ from ..data.pair import StereoPair
 from ..data.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
 from ..data.synthetic import render_pair, SyntheticConfig, SyntheticSample
 from ..data.synthetic.domain_shift import apply_camera, DomainShift, TextureFamily
-
-
-class SyntheticDomain(str, enum.Enum):
-    """A family of synthetic scenes (see the module docstring)."""
-
-    STANDARD = 'standard'
-    PHOTOMETRIC = 'photometric'
-    CAMERA = 'camera'
-    SHIFTED = 'shifted'
+from ..data.synthetic.domains import domain_config, SyntheticDomain
 
 
 #: Seeds of the pairs the map is fitted on.
@@ -68,38 +59,12 @@ FIT_DOMAINS: Tuple[SyntheticDomain, ...] = (
 #: The real-scene proxy: this domain's held-out pairs (scored, never fitted on).
 PROXY_DOMAIN = SyntheticDomain.SHIFTED
 PROXY_PAIRS = 40
-#: Largest disparity of the shifted domain's scenes (a real rig's range).
-SHIFTED_MAX_DISPARITY = 64.0
 #: Severity range of the shifted domain: calibration pairs, held-out (proxy) pairs.
 SHIFT_SEVERITY: Dict[bool, Tuple[float, float]] = {False: (0.0, 0.7), True: (0.3, 1.0)}
 #: Texture families of the shifted domain: calibration pairs, held-out (proxy) pairs.
 SHIFT_TEXTURES: Dict[bool, Tuple[TextureFamily, ...]] = {
     False: (TextureFamily.DEFAULT, TextureFamily.NOISE, TextureFamily.REPETITIVE),
     True: tuple(TextureFamily)}
-
-
-def domain_config(domain: SyntheticDomain,
-                  base: SyntheticConfig = SyntheticConfig()) -> SyntheticConfig:
-    """
-    Return the generator settings of ``domain``.
-
-    :param domain: the domain.
-    :param base: settings the standard and photometric domains start from (their
-        image size included); the camera domain fixes its own size and disparities.
-    """
-    domain = SyntheticDomain(domain)
-    if domain is SyntheticDomain.SHIFTED:
-        return dataclasses.replace(base, max_disparity=SHIFTED_MAX_DISPARITY,
-                                   typical_max_disparity=0.75 * SHIFTED_MAX_DISPARITY,
-                                   large_disparity_prob=0.0, augment=False)
-    if domain is SyntheticDomain.PHOTOMETRIC:
-        return dataclasses.replace(base, blur_prob=0.8, max_blur_sigma=2.0,
-                                   max_noise_std=10.0, asymmetry=2.5, textureless_prob=0.2,
-                                   repetitive_prob=0.15, photo_texture_prob=0.5)
-    if domain is SyntheticDomain.CAMERA:
-        return dataclasses.replace(base, height=384, width=512, max_disparity=96.0,
-                                   typical_max_disparity=64.0, large_disparity_prob=0.1)
-    return base
 
 
 def domain_pairs(domain: SyntheticDomain, count: int, *, held_out: bool,

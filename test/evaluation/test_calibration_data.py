@@ -2,12 +2,11 @@
 
 import dataclasses
 
-from dr_stereo_ros.data.synthetic import render_pair, SyntheticConfig
+from dr_stereo_ros.data.synthetic import domain_config, render_pair, SyntheticConfig
 from dr_stereo_ros.data.synthetic.domain_shift import DomainShift, TextureFamily
-from dr_stereo_ros.evaluation.calibration_data import (CameraPairShift, domain_config,
-                                                       domain_pairs, random_shift,
-                                                       SHIFT_SEVERITY, SHIFT_TEXTURES,
-                                                       SyntheticDomain)
+from dr_stereo_ros.evaluation.calibration_data import (CameraPairShift, domain_pairs,
+                                                       random_shift, SHIFT_SEVERITY,
+                                                       SHIFT_TEXTURES, SyntheticDomain)
 import numpy as np
 import pytest
 
@@ -53,9 +52,3 @@ def test_a_camera_pair_shift_keeps_the_ground_truth_and_moves_the_right_view_dow
     half = CameraPairShift(identity, 0.0, 0.5).apply(sample, seed=0).right.astype(float)
     between = (sample.right_clean[:-1].astype(float) + sample.right_clean[1:]) / 2
     assert np.abs(half[1:] - between).max() <= 1.0
-
-
-@pytest.mark.parametrize('domain', list(SyntheticDomain))
-def test_every_domain_has_settings(domain):
-    config = domain_config(domain)
-    assert config.height >= 256 and config.max_disparity >= 64

@@ -128,5 +128,28 @@ def test_training_takes_the_trained_part_and_the_validation_updates(tmp_path, mo
                   '--valid-iters', '1', '--steps', '5'])
     assert seen['config'].trained_part.value == 'uncertainty'
     assert seen['config'].valid_iters == 1
+    assert [d.value for d in seen['config'].train_domains] == ['standard']
     with pytest.raises(SystemExit):
         cli.main(['--run-dir', str(tmp_path), '--trained-part', 'head'])
+
+
+def test_training_draws_its_pairs_from_the_named_domains(tmp_path, monkeypatch):
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(config, run_dir, train_set, val_set, metadata, **kwargs):
+        seen.update(config=config, train_set=train_set, val_set=val_set, metadata=metadata)
+        raise Stop
+
+    monkeypatch.setattr(cli, 'Trainer', capture)
+    with pytest.raises(Stop):
+        cli.main(['--run-dir', str(tmp_path), '--steps', '5',
+                  '--train-domains', 'standard,photometric'])
+    assert [d.value for d in seen['train_set'].domains] == ['standard', 'photometric']
+    assert seen['train_set'].configs[1].max_noise_std > seen['train_set'].configs[0].max_noise_std
+    assert seen['val_set'].seed == 12345 and not hasattr(seen['val_set'], 'domains')
+    assert 'domains standard, photometric' in seen['metadata']['training_data']
+    with pytest.raises(SystemExit):
+        cli.main(['--run-dir', str(tmp_path), '--train-domains', 'shifted'])

@@ -2,6 +2,7 @@
 
 import json
 
+from dr_stereo_ros.data.synthetic import SyntheticDomain
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.checkpoint import load_checkpoint
 from dr_stereo_ros.training import trainer as trainer_module
@@ -287,3 +288,17 @@ def test_the_trained_part_and_iterations_are_checked():
         _config(preset='lite-imagenet', trained_part='uncertainty', encoder_lr_scale=0.2)
     with pytest.raises(ValueError, match='valid_iters must be >= 1'):
         _config(valid_iters=0)
+
+
+def test_the_training_domains_are_read_checked_and_stored_as_names():
+    assert _config().train_domains == (SyntheticDomain.STANDARD,)
+    config = _config(train_domains='standard, camera')
+    assert config.train_domains == (SyntheticDomain.STANDARD, SyntheticDomain.CAMERA)
+    assert _config(train_domains=['photometric']).train_domains == (SyntheticDomain.PHOTOMETRIC,)
+    assert trainer_module._config_dict(config)['train_domains'] == ['standard', 'camera']
+    with pytest.raises(ValueError, match='held-out proxy'):
+        _config(train_domains='standard,shifted')
+    with pytest.raises(ValueError, match='among standard, photometric, camera'):
+        _config(train_domains='indoor')
+    with pytest.raises(ValueError, match='each once'):
+        _config(train_domains='camera,camera')

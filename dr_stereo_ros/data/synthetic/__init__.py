@@ -24,15 +24,17 @@ so the ground truth stays exact and the pair stays rectified.
 
 Modules: ``config`` (:class:`SyntheticConfig`), ``scene`` (planes and shapes),
 ``texture``, ``render`` (both views, ground truth and occlusion, :func:`render_pair`),
-``photometric`` (the augmentation) and ``dataset`` (:class:`SyntheticStereo`). The
+``photometric`` (the augmentation), ``domains`` (named families of settings,
+:class:`SyntheticDomain`) and ``dataset`` (:class:`SyntheticStereo`, :class:`DomainMixture`). The
 output is a deterministic function of the seed: the committed sample bags, their
 references and the validation numbers depend on it bit for bit.
 """
 
 from .config import SyntheticConfig
-from .dataset import SyntheticStereo
+from .dataset import DomainMixture, SyntheticStereo
+from .domains import domain_config, SyntheticDomain
 from .render import render_pair, SyntheticSample
 from .texture import PHOTO_TEXTURES
 
-__all__ = ['PHOTO_TEXTURES', 'render_pair', 'SyntheticConfig', 'SyntheticSample',
-           'SyntheticStereo']
+__all__ = ['domain_config', 'DomainMixture', 'PHOTO_TEXTURES', 'render_pair', 'SyntheticConfig',
+           'SyntheticDomain', 'SyntheticSample', 'SyntheticStereo']

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Dict
+from typing import Dict, Sequence
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
 from .config import SyntheticConfig
+from .domains import domain_config, SyntheticDomain, TRAINABLE_DOMAINS
 from .render import render_pair, SyntheticSample
 
 
@@ -68,3 +69,46 @@ class SyntheticStereo(Dataset):
             'valid': torch.isfinite(disparity),
             'occluded': torch.from_numpy(s.occluded)[None],
         }
+
+
+class DomainMixture(SyntheticStereo):
+    """
+    Procedural pairs whose item ``i`` is drawn from domain ``i % len(domains)``.
+
+    Every item keeps the scene seed of :class:`SyntheticStereo` (``[seed, i]``) and
+    the image size of ``config``; only the domain's generator settings differ. A
+    mixture of the standard domain alone is exactly ``SyntheticStereo(config)``.
+
+    :param domains: the domains, in turn; ``shifted`` is refused (it is the held-out
+        proxy for real scenes).
+    :param config: settings every domain starts from (see
+        :func:`~.domains.domain_config`).
+    :param length: number of items.
+    :param seed: dataset seed.
+    :raises ValueError: for no domains or the shifted domain.
+    """
+
+    def __init__(self, domains: Sequence[SyntheticDomain],
+                 config: SyntheticConfig = SyntheticConfig(), *,
+                 length: int = 100_000, seed: int = 0) -> None:
+        """Resolve each domain's settings at ``config``'s image size."""
+        super().__init__(config, length=length, seed=seed)
+        self.domains = tuple(SyntheticDomain(d) for d in domains)
+        if not self.domains:
+            msg = 'a domain mixture needs at least one domain'
+            raise ValueError(msg)
+        if SyntheticDomain.SHIFTED in self.domains:
+            msg = ("the 'shifted' domain is the held-out proxy for real scenes and is "
+                   'never trained on; choose among '
+                   + ', '.join(d.value for d in TRAINABLE_DOMAINS))
+            raise ValueError(msg)
+        self.configs = tuple(domain_config(d, config, keep_size=True) for d in self.domains)
+
+    def sample(self, index: int) -> SyntheticSample:
+        """Render item ``index`` with its domain's settings (see the class docstring)."""
+        index = int(index)
+        if not 0 <= index < self.length:
+            msg = f'index {index} out of range for a dataset of length {self.length}'
+            raise IndexError(msg)
+        rng = np.random.default_rng([self.seed, index])
+        return render_pair(rng, self.configs[index % len(self.configs)])
