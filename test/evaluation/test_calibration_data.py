@@ -8,7 +8,6 @@ from dr_stereo_ros.evaluation.calibration_data import (CameraPairShift, domain_p
                                                        random_shift, SHIFT_SEVERITY,
                                                        SHIFT_TEXTURES, SyntheticDomain)
 import numpy as np
-import pytest
 
 TINY = SyntheticConfig(height=40, width=64, min_objects=1, max_objects=3)
 
