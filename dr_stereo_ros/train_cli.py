@@ -97,6 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='synthetic domains the training pairs come from, in turn, as a '
                         'comma list of ' + ', '.join(d.value for d in TRAINABLE_DOMAINS)
                         + " (default: 'standard'). Validation always uses the standard pairs")
+    p.add_argument('--uncertainty-loss-weight', type=float,
+                   default=TrainConfig.uncertainty_loss_weight,
+                   help="weight of the DR loss's uncertainty (UEC) term (default: 1, the "
+                        "paper's sum)")
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -142,6 +146,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         num_workers=args.workers, max_disparity=args.max_disparity,
         encoder_lr_scale=args.encoder_lr_scale, trained_part=TrainedPart(args.trained_part),
         train_domains=args.train_domains,
+        uncertainty_loss_weight=args.uncertainty_loss_weight,
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 

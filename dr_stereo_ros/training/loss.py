@@ -29,6 +29,8 @@ class DRLossConfig:
         rescales the base to ``0.9 ** (15 / (T - 1))``.
     :ivar uncertainty_slope: a of U_gt = sigmoid(a |d_gt - d| - thr) (1.5).
     :ivar uncertainty_threshold: thr of U_gt (3.0).
+    :ivar uncertainty_weight: weight of the UEC term in the total (1, the paper's
+        sum). The reported ``'uec'`` stays unweighted.
     :ivar max_disparity: GT disparities at or above this are ignored.
     """
 
@@ -37,6 +39,7 @@ class DRLossConfig:
     gamma: float = 0.9
     uncertainty_slope: float = 1.5
     uncertainty_threshold: float = 3.0
+    uncertainty_weight: float = 1.0
     max_disparity: float = 192.0
 
 
@@ -95,7 +98,7 @@ def dr_loss(output: DRStereoOutput, gt: torch.Tensor, valid: torch.Tensor,
                                     config.uncertainty_threshold)
         per_pixel = F.smooth_l1_loss(u, target, reduction='none')
         loss_uec = loss_uec + _masked_mean(per_pixel, mask)
-    total = loss_init + loss_udr + loss_udc + loss_uec
+    total = loss_init + loss_udr + loss_udc + config.uncertainty_weight * loss_uec
     with torch.no_grad():
         epe = _masked_mean((output.disparity - gt).abs(), mask)
     return {'total': total, 'init': loss_init, 'udr': loss_udr, 'udc': loss_udc,

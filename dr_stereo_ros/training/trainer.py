@@ -106,6 +106,7 @@ class TrainConfig:
     encoder_lr_scale: float = 0.0
     trained_part: TrainedPart = TrainedPart.WHOLE
     train_domains: tuple = (SyntheticDomain.STANDARD,)
+    uncertainty_loss_weight: float = 1.0
 
     def __post_init__(self) -> None:
         """Reject settings no run can use; read a part given by name."""
@@ -130,6 +131,11 @@ class TrainConfig:
                 raise ValueError(msg)
         if self.udr_step is not None and self.udr_step < 0:
             msg = f'udr_step must be >= 0 (0 turns UDR off), got {self.udr_step}'
+            raise ValueError(msg)
+        if not (math.isfinite(self.uncertainty_loss_weight)
+                and self.uncertainty_loss_weight > 0):
+            msg = ("uncertainty_loss_weight must be a positive number (1: the paper's "
+                   f'loss), got {self.uncertainty_loss_weight}')
             raise ValueError(msg)
         if self.bn_batches < 0:
             msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
@@ -245,7 +251,8 @@ class Trainer:
         self.channels_last = resolve_channels_last(config.channels_last, self.device)
         if self.channels_last:
             to_channels_last(self.model)
-        self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity))
+        self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity),
+                                        uncertainty_weight=config.uncertainty_loss_weight)
         groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale,
                                   config.trained_part)
         self.optimizer = torch.optim.AdamW(groups, lr=config.lr,

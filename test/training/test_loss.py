@@ -71,6 +71,9 @@ def test_dr_loss_matches_hand_computation():
     assert float(parts['uec']) == pytest.approx(uec, rel=1e-5)
     assert float(parts['total']) == pytest.approx(init + udr + udc + uec, rel=1e-5)
     assert float(parts['epe']) == pytest.approx(0.5)
+    weighted = dr_loss(out, gt, valid, DRLossConfig(uncertainty_weight=10.0))
+    assert float(weighted['uec']) == pytest.approx(uec, rel=1e-5)  # reported unweighted
+    assert float(weighted['total']) == pytest.approx(init + udr + udc + 10 * uec, rel=1e-5)
 
 
 def test_dr_loss_masks_disparities_beyond_the_maximum():

@@ -302,3 +302,11 @@ def test_the_training_domains_are_read_checked_and_stored_as_names():
         _config(train_domains='indoor')
     with pytest.raises(ValueError, match='each once'):
         _config(train_domains='camera,camera')
+
+
+def test_the_uncertainty_loss_weight_reaches_the_loss_and_must_be_positive(tmp_path):
+    trainer = Trainer(_config(uncertainty_loss_weight=4.0), tmp_path, ShiftedTextures(length=4))
+    assert trainer.loss_config.uncertainty_weight == 4.0
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(ValueError, match='uncertainty_loss_weight must be a positive'):
+            _config(uncertainty_loss_weight=bad)
