@@ -4,7 +4,9 @@ The synthetic domains the uncertainty calibration is fitted on and checked again
 Real cameras differ from the training scenes in ways nobody can enumerate, so the
 map is fitted on several synthetic domains at once (:data:`FIT_DOMAINS`), its
 conservatism chosen by leaving one domain out, and it is scored on a proxy for
-real scenes (see docs/uncertainty.md):
+real scenes (see docs/uncertainty.md). The domains' generator settings are
+:mod:`dr_stereo_ros.data.synthetic.domains`; this module adds their seeds and pair
+counts and the shifted domain's cameras:
 
 - ``standard``: the training generator's settings;
 - ``photometric``: stronger blur, noise and left/right gain/gamma differences, more
