@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 import random
 import time
-from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple
+from typing import Any, Callable, Dict, Iterator, List, Optional
 
 import numpy as np
 import torch
@@ -25,7 +25,7 @@ from .batch_norm_statistics import recompute_batch_norm_statistics
 from .loss import dr_loss, DRLossConfig
 from .parameter_groups import (parameter_groups, set_training_mode, trained_modules,
                                TrainedPart)
-from ..data.synthetic.domains import SyntheticDomain, TRAINABLE_DOMAINS
+from ..data.synthetic.domains import SyntheticDomain, trainable_domains
 from ..inference.devices import cpu_has_fast_bf16, cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
 from ..model import DRStereo, DRStereoConfig
@@ -116,7 +116,7 @@ class TrainConfig:
             names = ', '.join(p.value for p in TrainedPart)
             msg = f'trained_part must be one of {names}, got {self.trained_part!r}'
             raise ValueError(msg) from None
-        object.__setattr__(self, 'train_domains', _domains(self.train_domains))
+        object.__setattr__(self, 'train_domains', trainable_domains(self.train_domains))
         if self.encoder_lr_scale and self.trained_part is not TrainedPart.WHOLE:
             msg = (f'encoder_lr_scale {self.encoder_lr_scale} trains the encoder; a '
                    f'{self.trained_part.value}-only run must leave it at 0')
@@ -610,25 +610,6 @@ def _config_dict(config: TrainConfig) -> Dict[str, Any]:
     data['trained_part'] = config.trained_part.value  # checkpoints hold plain types
     data['train_domains'] = [domain.value for domain in config.train_domains]
     return data
-
-
-def _domains(value: Any) -> Tuple[SyntheticDomain, ...]:
-    """Read ``train_domains``: domains or their names, as a list or a comma list."""
-    names = value.split(',') if isinstance(value, str) else list(value)
-    try:
-        domains = tuple(SyntheticDomain(str(getattr(n, 'value', n)).strip()) for n in names)
-    except ValueError:
-        known = ', '.join(d.value for d in TRAINABLE_DOMAINS)
-        msg = f'train_domains must name domains among {known}, got {value!r}'
-        raise ValueError(msg) from None
-    if not domains or len(set(domains)) != len(domains):
-        msg = f'train_domains must name at least one domain, each once, got {value!r}'
-        raise ValueError(msg)
-    if SyntheticDomain.SHIFTED in domains:
-        msg = ("train_domains: the 'shifted' domain is the held-out proxy for real scenes "
-               'and is never trained on')
-        raise ValueError(msg)
-    return domains
 
 
 def _seed_everything(seed: int) -> None:

@@ -9,7 +9,7 @@ import torch
 from torch.utils.data import Dataset
 
 from .config import SyntheticConfig
-from .domains import domain_config, SyntheticDomain, TRAINABLE_DOMAINS
+from .domains import domain_config, SyntheticDomain, trainable_domains
 from .render import render_pair, SyntheticSample
 
 
@@ -56,7 +56,11 @@ class SyntheticStereo(Dataset):
             msg = f'index {index} out of range for a dataset of length {self.length}'
             raise IndexError(msg)
         rng = np.random.default_rng([self.seed, index])
-        return render_pair(rng, self.config)
+        return render_pair(rng, self._config_of(index))
+
+    def _config_of(self, index: int) -> SyntheticConfig:
+        """Return the generator settings item ``index`` is rendered with."""
+        return self.config
 
     def __getitem__(self, index: int) -> Dict[str, torch.Tensor]:
         """Render item ``index`` as a dict of tensors (see the class docstring)."""
@@ -85,7 +89,7 @@ class DomainMixture(SyntheticStereo):
         :func:`~.domains.domain_config`).
     :param length: number of items.
     :param seed: dataset seed.
-    :raises ValueError: for no domains or the shifted domain.
+    :raises ValueError: as :func:`~.domains.trainable_domains` does.
     """
 
     def __init__(self, domains: Sequence[SyntheticDomain],
@@ -93,22 +97,9 @@ class DomainMixture(SyntheticStereo):
                  length: int = 100_000, seed: int = 0) -> None:
         """Resolve each domain's settings at ``config``'s image size."""
         super().__init__(config, length=length, seed=seed)
-        self.domains = tuple(SyntheticDomain(d) for d in domains)
-        if not self.domains:
-            msg = 'a domain mixture needs at least one domain'
-            raise ValueError(msg)
-        if SyntheticDomain.SHIFTED in self.domains:
-            msg = ("the 'shifted' domain is the held-out proxy for real scenes and is "
-                   'never trained on; choose among '
-                   + ', '.join(d.value for d in TRAINABLE_DOMAINS))
-            raise ValueError(msg)
+        self.domains = trainable_domains(domains)
         self.configs = tuple(domain_config(d, config, keep_size=True) for d in self.domains)
 
-    def sample(self, index: int) -> SyntheticSample:
-        """Render item ``index`` with its domain's settings (see the class docstring)."""
-        index = int(index)
-        if not 0 <= index < self.length:
-            msg = f'index {index} out of range for a dataset of length {self.length}'
-            raise IndexError(msg)
-        rng = np.random.default_rng([self.seed, index])
-        return render_pair(rng, self.configs[index % len(self.configs)])
+    def _config_of(self, index: int) -> SyntheticConfig:
+        """Return the settings of item ``index``'s domain."""
+        return self.configs[index % len(self.configs)]

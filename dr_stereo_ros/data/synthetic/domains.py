@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+from typing import Iterable, Tuple, Union
 
 from .config import SyntheticConfig
 
@@ -69,3 +70,29 @@ def domain_config(domain: SyntheticDomain, base: SyntheticConfig = SyntheticConf
 
 #: The domains a training run may draw pairs from (all but the held-out proxy).
 TRAINABLE_DOMAINS = tuple(d for d in SyntheticDomain if d is not SyntheticDomain.SHIFTED)
+
+
+def trainable_domains(value: Union[str, Iterable[Union[str, SyntheticDomain]]]
+                      ) -> Tuple[SyntheticDomain, ...]:
+    """
+    Read the domains a training run draws from: domains or names, or a comma list.
+
+    :param value: e.g. ``'standard,camera'`` or ``[SyntheticDomain.STANDARD]``.
+    :raises ValueError: for an unknown name, no domain, a domain named twice, or the
+        shifted domain (the held-out proxy for real scenes).
+    """
+    names = value.split(',') if isinstance(value, str) else list(value)
+    try:
+        domains = tuple(SyntheticDomain(getattr(n, 'value', n).strip()) for n in names)
+    except ValueError:
+        known = ', '.join(d.value for d in TRAINABLE_DOMAINS)
+        msg = f'training domains must be among {known}, got {value!r}'
+        raise ValueError(msg) from None
+    if not domains or len(set(domains)) != len(domains):
+        msg = f'training needs at least one domain, each once, got {value!r}'
+        raise ValueError(msg)
+    if SyntheticDomain.SHIFTED in domains:
+        msg = ("the 'shifted' domain is the held-out proxy for real scenes and is never "
+               'trained on; choose among ' + ', '.join(d.value for d in TRAINABLE_DOMAINS))
+        raise ValueError(msg)
+    return domains
