@@ -101,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
                    default=TrainConfig.uncertainty_loss_weight,
                    help="weight of the DR loss's uncertainty (UEC) term (default: 1, the "
                         "paper's sum)")
+    p.add_argument('--uec-image-channels', type=int, default=None,
+                   help="hidden channels of UEC's image cue, which lets the uncertainty "
+                        "head see the left view (default: the preset's; 0: none). A "
+                        'warm start from weights without it starts the cue at zero')
     p.add_argument('--no-progress', action='store_true')
     return p
 
@@ -147,6 +151,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         encoder_lr_scale=args.encoder_lr_scale, trained_part=TrainedPart(args.trained_part),
         train_domains=args.train_domains,
         uncertainty_loss_weight=args.uncertainty_loss_weight,
+        uec_image_channels=args.uec_image_channels,
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 

@@ -33,11 +33,11 @@ from torch import nn
 
 #: Sub-networks of :class:`~dr_stereo_ros.model.DRStereo` that run as fused graphs:
 #: the feature network and stems, the matching-feature head, the context encoder,
-#: the UEC head and the GRU's upsampling-mask head. All are stacks of 2-D
-#: convolutions fed bf16 activations (or the fp32 images, which their first
-#: convolution casts).
+#: the UEC head and its image cue, and the GRU's upsampling-mask head. All are
+#: stacks of 2-D convolutions fed bf16 activations (or the fp32 images, which their
+#: first convolution casts).
 FUSED_SUBNETWORKS = ('feature', 'stem_2', 'stem_4', 'conv', 'desc', 'cnet', 'uec',
-                     'spx_2_gru', 'spx_gru')
+                     'uec_image', 'spx_2_gru', 'spx_gru')
 
 #: Sub-networks fused with their inputs' dtypes kept: the GRU update, whose hidden
 #: states stay fp32 (see :mod:`dr_stereo_ros.model.update`) and which casts what

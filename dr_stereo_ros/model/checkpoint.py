@@ -192,7 +192,7 @@ def _preview(keys: List[str], limit: int = 5) -> str:
 
 def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> LoadReport:
     """
-    Load IGEV-Stereo weights into ``model``; only ``uec.*`` may be missing.
+    Load IGEV-Stereo weights into ``model``; only UEC's (``uec*``) may be missing.
 
     Strips a DataParallel ``module.`` prefix. Raises :class:`CheckpointError` when any
     non-UEC key is missing, unexpected or of another shape.
@@ -204,7 +204,7 @@ def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> 
     unexpected = tuple(sorted(set(state) - set(own)))
     shapes = sorted(k for k in set(own) & set(state)
                     if tuple(own[k].shape) != tuple(state[k].shape))
-    bad_missing = [k for k in missing if not k.startswith('uec.')]
+    bad_missing = [k for k in missing if not k.startswith(('uec.', 'uec_image.'))]
     if bad_missing or unexpected or shapes:
         msg = ('IGEV-Stereo weights do not fit this network (use DRStereoConfig.paper()): '
                f'missing {_preview(bad_missing)}; unexpected {_preview(list(unexpected))}; '

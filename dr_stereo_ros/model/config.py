@@ -49,6 +49,10 @@ class DRStereoConfig:
         of its output (IGEV: 64, 64, 128).
     :ivar disp_head_dim: hidden channels of the disparity head (IGEV: 256).
     :ivar uec_dims: channels of UEC's two residual blocks (paper: 64, 32).
+    :ivar uec_image_channels: hidden channels of UEC's image cue, a term computed
+        once per pair from the left view's 1/4-resolution features and added to the
+        first block of every UEC evaluation (:class:`~.uncertainty.ImageCue`); 0
+        (the paper's head) gives UEC the cost-volume features G_f(d) alone.
     :ivar udr_step: UDR fine-tuning magnitude s, in 1/4-resolution pixels.
     :ivar udc_modulation: UDC modulation factor m (1/4-resolution pixels); see
         :func:`dr_stereo_ros.model.uncertainty.udc_update`.
@@ -69,6 +73,7 @@ class DRStereoConfig:
     motion_dims: Tuple[int, int, int] = (64, 64, 128)
     disp_head_dim: int = 256
     uec_dims: Tuple[int, int] = (64, 32)
+    uec_image_channels: int = 0
     udr_step: float = 2.0
     udc_modulation: float = 2.0
     train_iters: int = 22
@@ -101,6 +106,10 @@ class DRStereoConfig:
             raise ValueError(msg)
         if self.gwc_groups < 1 or 96 % self.gwc_groups != 0:
             msg = f'gwc_groups must divide the 96 matching channels, got {self.gwc_groups}'
+            raise ValueError(msg)
+        if self.uec_image_channels < 0:
+            msg = ('uec_image_channels must be >= 0 (0: no image cue), got '
+                   f'{self.uec_image_channels}')
             raise ValueError(msg)
         if self.udr_step < 0 or self.udc_modulation <= 0:
             msg = 'udr_step must be >= 0 and udc_modulation > 0'

@@ -16,7 +16,7 @@ from .cost_volume import (CostAggregation, disparity_regression, GeometryLookup,
                           groupwise_correlation_volume)
 from .layers import (compute_dtype, ConvBnAct, ConvInAct, FeatureAttention,
                      InstanceNorm2d, UpConcat)
-from .uncertainty import udc_update, udr_update, UncertaintyEstimator
+from .uncertainty import ImageCue, udc_update, udr_update, UncertaintyEstimator
 from .update import MultiLevelUpdate
 from .upsample import convex_upsample
 
@@ -61,7 +61,8 @@ class DRStereo(nn.Module):
     Module names of the IGEV-Stereo part equal IGEV-Stereo's checkpoint keys
     (``feature``, ``stem_2``, ``stem_4``, ``conv``, ``desc``, ``corr_stem``,
     ``corr_feature_att``, ``cost_agg``, ``classifier``, ``cnet``,
-    ``context_zqr_convs``, ``update_block``, ``spx*``); ``uec`` is DR-Stereo's head.
+    ``context_zqr_convs``, ``update_block``, ``spx*``); ``uec`` is DR-Stereo's head,
+    and ``uec_image`` its image cue where the config has one (else None).
     """
 
     def __init__(self, config: Optional[DRStereoConfig] = None) -> None:
@@ -93,6 +94,10 @@ class DRStereo(nn.Module):
             geo_channels=geo_ch, hidden_dims=hidden, levels=levels,
             motion_dims=cfg.motion_dims, head_dim=cfg.disp_head_dim)
         self.uec = UncertaintyEstimator(geo_ch, cfg.uec_dims)
+        # The cue reads the matching features' input at 1/4: feature[0] and stem_4.
+        self.uec_image: Optional[ImageCue] = (
+            ImageCue(FeatureNetwork.out_channels[0] + 48, cfg.uec_image_channels,
+                     cfg.uec_dims[0]) if cfg.uec_image_channels else None)
 
         self.spx = nn.Sequential(nn.ConvTranspose2d(64, 9, kernel_size=4, stride=2,
                                                     padding=1))
@@ -143,10 +148,19 @@ class DRStereo(nn.Module):
                              levels=cfg.corr_levels, radius=cfg.corr_radius,
                              bf16_stores=not self.training)
 
+        # The image cue does not depend on d: once per pair, for every UEC call.
+        image_term = (None if self.uec_image is None
+                      else self.uec_image(features_left[0]))
+
+        def uec(geo_feat: torch.Tensor) -> torch.Tensor:
+            if image_term is None:
+                return self.uec(geo_feat).float()
+            return self.uec(geo_feat, image_term).float()
+
         def uncertainty_of(d: torch.Tensor) -> torch.Tensor:
             # ``d`` may stack several probes of the batch along dim 0.
             feats = [geo.lookup(chunk) for chunk in d.split(left.shape[0])]
-            return self.uec(torch.cat(feats, 0)).float()
+            return uec(torch.cat(feats, 0))
 
         out = DRStereoOutput(disparity=disp, uncertainty=disp)
         if self.training:
@@ -165,7 +179,7 @@ class DRStereo(nn.Module):
             # Cast once for its two readers (the UEC and the motion encoder), whose
             # first layers are convolutions that autocast would feed the same values.
             geo_feat = geo_feat.to(compute_dtype(geo_feat))
-            unc = self.uec(geo_feat).float()
+            unc = uec(geo_feat)
             if pending_mask is not None:  # U(d_k) of the previous iteration's d_k
                 # The upsampling weights are the disparity's: the uncertainty loss
                 # must not shape them.

@@ -186,9 +186,15 @@ class ResidualBlock(nn.Module):
             self.downsample = nn.Sequential(
                 nn.Conv2d(in_ch, out_ch, kernel_size=1, stride=stride), self.norm3)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Apply the block."""
-        y = F.relu(self.norm1(self.conv1(x)))
+    def forward(self, x: torch.Tensor, inner: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """
+        Apply the block.
+
+        :param inner: a term (out_ch channels, the output's size) added to the first
+            normalised convolution before its activation; None adds nothing.
+        """
+        y = self.norm1(self.conv1(x))
+        y = F.relu(y if inner is None else y + inner)
         y = F.relu(self.norm2(self.conv2(y)))
         if self.downsample is not None:
             x = self.downsample(x)

@@ -4,14 +4,18 @@ Cost-volume uncertainty (UEC) and the two uncertainty-driven disparity updates.
 Paper §3.1-3.2: ``U(d) = sigmoid(conv1x1(Res(Res(G_f(d)))))`` (UEC),
 ``d + s * (U(d - s) - U(d + s))`` (UDR) and
 ``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))`` (UDC).
+
+Our addition, off in the paper's preset: an image cue (:class:`ImageCue`) lets
+UEC see the left view as well as G_f(d).
 """
 
 from __future__ import annotations
 
-from typing import Callable, Tuple
+from typing import Callable, Optional, Tuple
 
 import torch
 from torch import nn
+import torch.nn.functional as F
 
 from .layers import ResidualBlock
 
@@ -31,9 +35,45 @@ class UncertaintyEstimator(nn.Module):
         self.res2 = ResidualBlock(dims[0], dims[1], norm='batch')
         self.head = nn.Conv2d(dims[1], 1, 1)
 
-    def forward(self, geo: torch.Tensor) -> torch.Tensor:
-        """Return U in [0, 1], shape (B, 1, H, W), for G_f features (B, C, H, W)."""
-        return torch.sigmoid(self.head(self.res2(self.res1(geo))))
+    def forward(self, geo: torch.Tensor,
+                image_term: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """
+        Return U in [0, 1], shape (B, 1, H, W), for G_f features (B, C, H, W).
+
+        :param image_term: :class:`ImageCue`'s output for the pair, (b, dims[0], H, W),
+            added to the first block's normalised first convolution. ``geo`` may
+            stack several disparity probes of the same ``b`` pairs along dim 0 (B a
+            multiple of b, probe-major, as UDR does); the term is repeated to match.
+        """
+        if image_term is not None:
+            image_term = image_term.repeat(geo.shape[0] // image_term.shape[0], 1, 1, 1)
+        return torch.sigmoid(self.head(self.res2(self.res1(geo, image_term))))
+
+
+class ImageCue(nn.Module):
+    """
+    UEC's view of the left image: where matching is hard, whatever the disparity.
+
+    G_f(d) says how well the views match at ``d``; it cannot say that a pixel lies
+    on a texture-less wall or next to a depth edge, where a good-looking match is
+    still often wrong. This cue maps the left view's 1/4-resolution features to a
+    per-pixel term of UEC's first block (``1x1 conv -> ReLU -> 1x1 conv``). It does
+    not depend on ``d``, so it is computed once per pair and reused by every UEC
+    evaluation (the UDR probes and each update). Its last convolution starts at
+    zero, so a head warm-started from one without the cue computes what it did.
+    """
+
+    def __init__(self, feature_channels: int, hidden: int, out_channels: int) -> None:
+        """Map ``feature_channels`` to ``out_channels`` through ``hidden`` channels."""
+        super().__init__()
+        self.reduce = nn.Conv2d(feature_channels, hidden, 1)
+        self.expand = nn.Conv2d(hidden, out_channels, 1)
+        nn.init.zeros_(self.expand.weight)
+        nn.init.zeros_(self.expand.bias)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """Return the term (B, out_channels, H, W) for features (B, C, H, W)."""
+        return self.expand(F.relu(self.reduce(features)))
 
 
 def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],

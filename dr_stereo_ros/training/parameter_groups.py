@@ -24,7 +24,8 @@ class TrainedPart(Enum):
 
     :cvar WHOLE: every trainable parameter (a pretrained encoder as
         ``encoder_lr_scale`` says).
-    :cvar UNCERTAINTY: only the UEC head (:attr:`DRStereo.uec`). Everything else is
+    :cvar UNCERTAINTY: only the UEC head (:attr:`DRStereo.uec`, with its image cue
+        :attr:`DRStereo.uec_image` where the network has one). Everything else is
         frozen and runs as at inference (BatchNorm on its running statistics), so
         the head learns the features, disparities and GRU updates it will be shown.
         The disparity still moves with the head, through UDR and UDC.
@@ -35,8 +36,15 @@ class TrainedPart(Enum):
 
 
 def trained_modules(model: DRStereo, part: TrainedPart) -> nn.Module:
-    """Return the module ``part`` trains (the network itself for the whole)."""
-    return model.uec if part is TrainedPart.UNCERTAINTY else model
+    """
+    Return the modules ``part`` trains, as one module.
+
+    The network itself for the whole; for the uncertainty head a
+    :class:`~torch.nn.ModuleList` of the network's own ``uec`` (and ``uec_image``).
+    """
+    if part is not TrainedPart.UNCERTAINTY:
+        return model
+    return nn.ModuleList(m for m in (model.uec, model.uec_image) if m is not None)
 
 
 def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
@@ -51,8 +59,9 @@ def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
     model.train()
     trained = trained_modules(model, part)
     if trained is not model:
+        heads = [id(m) for m in trained.children()]
         for child in model.children():
-            child.train(child is trained)
+            child.train(id(child) in heads)
 
 
 def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:

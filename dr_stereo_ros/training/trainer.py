@@ -81,6 +81,11 @@ class TrainConfig:
         (:class:`~.parameter_groups.TrainedPart`; a name is accepted). A head-only run
         keeps ``best.pt`` by the validation's uncertainty AUC instead of its bad-2
         rate, and recomputes only the head's BatchNorm statistics.
+    :ivar train_domains: synthetic domains the training pairs come from, in turn
+        (:class:`~..data.synthetic.domains.SyntheticDomain`; names are accepted).
+    :ivar uncertainty_loss_weight: weight of the DR loss's UEC term (1: the paper's).
+    :ivar uec_image_channels: hidden channels of UEC's image cue (None: the
+        preset's; 0: none), see :class:`~..model.uncertainty.ImageCue`.
     """
 
     preset: str = 'lite'
@@ -107,6 +112,7 @@ class TrainConfig:
     trained_part: TrainedPart = TrainedPart.WHOLE
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
+    uec_image_channels: Optional[int] = None
 
     def __post_init__(self) -> None:
         """Reject settings no run can use; read a part given by name."""
@@ -137,6 +143,10 @@ class TrainConfig:
             msg = ("uncertainty_loss_weight must be a positive number (1: the paper's "
                    f'loss), got {self.uncertainty_loss_weight}')
             raise ValueError(msg)
+        if self.uec_image_channels is not None and self.uec_image_channels < 0:
+            msg = ('uec_image_channels must be >= 0 (0: no image cue; None: the '
+                   f"preset's), got {self.uec_image_channels}")
+            raise ValueError(msg)
         if self.bn_batches < 0:
             msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
             raise ValueError(msg)
@@ -162,6 +172,8 @@ class TrainConfig:
             cfg = cfg.with_overrides(valid_iters=self.valid_iters)
         if self.udr_step is not None:
             cfg = cfg.with_overrides(udr_step=self.udr_step)
+        if self.uec_image_channels is not None:
+            cfg = cfg.with_overrides(uec_image_channels=self.uec_image_channels)
         return cfg
 
 

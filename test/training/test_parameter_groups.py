@@ -99,3 +99,16 @@ def test_an_uncertainty_run_trains_only_the_head_and_runs_the_rest_as_at_inferen
 def test_an_uncertainty_run_does_not_train_the_encoder():
     with pytest.raises(ValueError, match='trains only the uncertainty part'):
         parameter_groups(_model('lite-imagenet'), 1e-4, 0.2, TrainedPart.UNCERTAINTY)
+
+
+def test_an_uncertainty_run_trains_the_image_cue_with_the_head():
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite().with_overrides(train_iters=1, uec_image_channels=8))
+    groups = parameter_groups(model, 1e-4, 0.0, TrainedPart.UNCERTAINTY)
+    head = {id(p) for m in (model.uec, model.uec_image) for p in m.parameters()}
+    assert {id(p) for p in groups[0]['params']} == head
+    set_training_mode(model, TrainedPart.UNCERTAINTY)
+    assert model.uec.training and model.uec_image.training
+    assert not model.update_block.training and not model.feature.training
+    assert [id(m) for m in trained_modules(model, TrainedPart.UNCERTAINTY).children()] == [
+        id(model.uec), id(model.uec_image)]

@@ -129,6 +129,10 @@ def test_training_takes_the_trained_part_and_the_validation_updates(tmp_path, mo
     assert seen['config'].trained_part.value == 'uncertainty'
     assert seen['config'].valid_iters == 1
     assert [d.value for d in seen['config'].train_domains] == ['standard']
+    assert seen['config'].model_config().uec_image_channels == 0  # the preset's
+    with pytest.raises(Stop):
+        cli.main(['--run-dir', str(tmp_path), '--uec-image-channels', '16'])
+    assert seen['config'].model_config().uec_image_channels == 16
     with pytest.raises(SystemExit):
         cli.main(['--run-dir', str(tmp_path), '--trained-part', 'head'])
 

@@ -310,3 +310,10 @@ def test_the_uncertainty_loss_weight_reaches_the_loss_and_must_be_positive(tmp_p
     for bad in (0.0, -1.0, float('nan')):
         with pytest.raises(ValueError, match='uncertainty_loss_weight must be a positive'):
             _config(uncertainty_loss_weight=bad)
+
+
+def test_the_image_cue_setting_reaches_the_network_and_must_not_be_negative():
+    assert _config().model_config().uec_image_channels == 0
+    assert _config(uec_image_channels=8).model_config().uec_image_channels == 8
+    with pytest.raises(ValueError, match='uec_image_channels must be >= 0'):
+        _config(uec_image_channels=-2)

@@ -37,6 +37,11 @@ HERE = Path(__file__).resolve().parents[1]  # the shared helpers
 NAMESPACE = '/large'
 COUNT, RATE = 20, 2.0
 HEIGHT, WIDTH = 500, 741  # the Motorcycle pair's size: 1.1 MB rgb8, 1.5 MB 32FC1
+#: The unconfigured sender's size (a 1.5 MP camera, 4.4 MB rgb8). At the Motorcycle's
+#: size Fast DDS's defaults lose most images, but now and then enough of them get
+#: through that the node rightly sees no loss. A sample four times as large has four
+#: times the fragments that must all fit the default 208 KiB socket buffer.
+LOSSY_HEIGHT, LOSSY_WIDTH = 2 * HEIGHT, 2 * WIDTH
 TIMEOUT = 120.0
 #: What a user could have set; removed so that each process starts unconfigured.
 USER_TRANSPORT = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
@@ -228,8 +233,8 @@ def test_b_an_unconfigured_driver_makes_diagnostics_name_the_transport(ros):
     before, started = observer.latest(), time.monotonic()
     output = run([sys.executable, str(HERE / 'stereo_sender.py'), '--namespace', NAMESPACE,
                   '--count', str(COUNT), '--rate', str(RATE), '--first-stamp',
-                  str(1_000_000_100), '--width', str(WIDTH), '--height', str(HEIGHT)],
-                 environment())
+                  str(1_000_000_100), '--width', str(LOSSY_WIDTH), '--height',
+                  str(LOSSY_HEIGHT)], environment())
     assert f'sent {COUNT}' in output, output
 
     def warned():
