@@ -87,14 +87,42 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
         assert broken(torch.ones(1, 1, 2, 2))['count'] == 1  # no second warning
 
 
-def test_fuse_graphs_wraps_the_named_subnetworks_once():
-    model = DRStereo(DRStereoConfig.lite()).eval()
+def _fused_count(model: nn.Module) -> int:
+    """Return how many of the fusable sub-networks ``model`` has (the cue is optional)."""
     names = FUSED_SUBNETWORKS + FUSED_KEEPING_DTYPES
-    assert fuse_graphs(model) == len(names)
-    assert all(isinstance(getattr(model, name), FusedGraph) for name in names)
+    return sum(getattr(model, name, None) is not None for name in names)
+
+
+def test_fuse_graphs_wraps_the_named_subnetworks_once():
+    names = FUSED_SUBNETWORKS + FUSED_KEEPING_DTYPES
+    model = DRStereo(DRStereoConfig.lite()).eval()
+    assert model.uec_image is None and fuse_graphs(model) == len(names) - 1
+    assert all(isinstance(getattr(model, name), FusedGraph) for name in names
+               if name != 'uec_image')
     assert fuse_graphs(model) == 0
     assert not isinstance(model.cost_agg, FusedGraph)
     assert model.cnet.cast_inputs and not model.update_block.cast_inputs
+    with_cue = DRStereo(DRStereoConfig.lite().with_overrides(uec_image_channels=8)).eval()
+    assert fuse_graphs(with_cue) == len(names) == _fused_count(with_cue)
+    assert isinstance(with_cue.uec_image, FusedGraph)
+
+
+def test_the_uncertainty_head_fuses_with_its_image_term():
+    """UEC's two inputs (G_f features and the cue's term) trace as one graph."""
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite().with_overrides(uec_image_channels=8)).eval()
+    head = model.uec.to(torch.bfloat16).to(memory_format=torch.channels_last)
+    fused = FusedGraph(head, 'uec')
+    geo = torch.randn(2, model.config.geo_channels, 12, 16)
+    term = torch.randn(1, model.config.uec_dims[0], 12, 16)
+    with torch.inference_mode():
+        got = fused(geo, term)
+        with torch.autocast('cpu', dtype=torch.bfloat16):
+            want = head(geo, term)
+            plain = head(geo)
+    assert fused.graphs and not fused.failed
+    assert float((got.float() - want.float()).abs().max()) <= 0.02
+    assert float((want.float() - plain.float()).abs().max()) > 0.05  # the term counts
 
 
 def test_fused_estimator_gives_the_eager_estimate():
@@ -117,8 +145,7 @@ def test_fused_estimator_gives_the_eager_estimate():
         for _ in range(2):
             runs[fusion] = estimator.estimate(left, right)
         wrappers = [m for m in estimator.model.modules() if isinstance(m, FusedGraph)]
-        fused_count = len(FUSED_SUBNETWORKS) + len(FUSED_KEEPING_DTYPES)
-        assert len(wrappers) == (fused_count if fusion is None else 0)
+        assert len(wrappers) == (_fused_count(estimator.model) if fusion is None else 0)
         assert all(w.graphs and not w.failed for w in wrappers)  # every stack fused
     eager, fused = runs[False], runs[None]
     assert abs(float(np.median(eager.disparity[:, 8:-8])) - 4.0) < 0.5

@@ -7,6 +7,22 @@ import pytest
 import torch
 
 
+@pytest.fixture
+def quick_record(monkeypatch):
+    """
+    Replace the export's Motorcycle record by the staged file's settings.
+
+    The record is a full-size evaluation (with SGBM) that the first test checks; the
+    tests of the other export options only need to know which file it was run on.
+    """
+    def record(staged):
+        config = read_checkpoint(staged)['config']
+        values = dict.fromkeys(('bad2', 'sgbm_bad2', 'epe', 'sgbm_epe', 'auc',
+                                'oracle_auc', 'random_auc'), 0.5)
+        return dict(values, settings=f"cpu fp32, {config['valid_iters']} updates")
+    monkeypatch.setattr(cli, 'motorcycle_record', record)
+
+
 def test_export_writes_half_precision_weights_with_motorcycle_record(tmp_path, capsys):
     torch.manual_seed(0)
     run = tmp_path / 'run'
@@ -34,7 +50,7 @@ def test_export_without_checkpoint_fails_with_message(tmp_path, capsys):
     assert 'no checkpoint' in capsys.readouterr().err
 
 
-def test_export_can_set_the_inference_updates(tmp_path):
+def test_export_can_set_the_inference_updates(tmp_path, quick_record):
     run = tmp_path / 'run'
     run.mkdir()
     save_checkpoint(run / 'last.pt', DRStereo(DRStereoConfig.lite()), metadata={'steps': 3})
@@ -47,7 +63,7 @@ def test_export_can_set_the_inference_updates(tmp_path):
     assert '6 updates' in payload['metadata']['motorcycle']['settings']
 
 
-def test_export_can_set_the_udr_step(tmp_path, capsys):
+def test_export_can_set_the_udr_step(tmp_path, quick_record, capsys):
     run = tmp_path / 'run'
     run.mkdir()
     save_checkpoint(run / 'last.pt', DRStereo(DRStereoConfig.lite()), metadata={'steps': 3})
@@ -68,7 +84,7 @@ def test_export_rejects_zero_updates(tmp_path, capsys):
     assert '--valid-iters must be >= 1' in capsys.readouterr().err
 
 
-def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, capsys):
+def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, quick_record, capsys):
     torch.manual_seed(0)
     run = tmp_path / 'run'
     run.mkdir()
@@ -92,7 +108,7 @@ def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, c
     assert 'records no train_config' in capsys.readouterr().err
 
 
-def test_an_uncertainty_runs_export_recomputes_only_the_heads_statistics(tmp_path):
+def test_an_uncertainty_runs_export_recomputes_only_the_heads_statistics(tmp_path, quick_record):
     torch.manual_seed(0)
     run = tmp_path / 'run'
     run.mkdir()
