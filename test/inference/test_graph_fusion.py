@@ -108,7 +108,7 @@ def test_fuse_graphs_wraps_the_named_subnetworks_once():
 
 
 def test_the_uncertainty_head_fuses_with_its_image_term():
-    """UEC's two inputs (G_f features and the cue's term) trace as one graph."""
+    """The UEC's two inputs (G_f features and the cue's term) trace as one graph."""
     torch.manual_seed(0)
     model = DRStereo(DRStereoConfig.lite().with_overrides(uec_image_channels=8)).eval()
     head = model.uec.to(torch.bfloat16).to(memory_format=torch.channels_last)

@@ -84,7 +84,8 @@ def test_export_rejects_zero_updates(tmp_path, capsys):
     assert '--valid-iters must be >= 1' in capsys.readouterr().err
 
 
-def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, quick_record, capsys):
+def test_export_can_recompute_batch_norm_statistics_on_the_runs_data(tmp_path, quick_record,
+                                                                     capsys):
     torch.manual_seed(0)
     run = tmp_path / 'run'
     run.mkdir()
