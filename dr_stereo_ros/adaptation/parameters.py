@@ -10,8 +10,9 @@ from torch import nn
 from ..model import DRStereo
 
 #: Modules of the iterative refinement: the GRUs, their context biases, the
-#: upsampling weights and the UEC head.
-_REFINEMENT = ('update_block', 'context_zqr_convs', 'uec', 'spx_2_gru', 'spx_gru')
+#: upsampling weights and the UEC head (with its image cue, where the network has one).
+_REFINEMENT = ('update_block', 'context_zqr_convs', 'uec', 'uec_image', 'spx_2_gru',
+               'spx_gru')
 
 
 class AdaptedParameters(enum.Enum):
@@ -46,7 +47,9 @@ def select_parameters(model: DRStereo, which: AdaptedParameters) -> List[nn.Para
             chosen.extend(batch_norm_parameters(model))
         if which in (AdaptedParameters.REFINEMENT, AdaptedParameters.NORM_REFINEMENT):
             for name in _REFINEMENT:
-                chosen.extend(getattr(model, name).parameters())
+                module = getattr(model, name)
+                if module is not None:
+                    chosen.extend(module.parameters())
     ids = {id(p) for p in chosen}
     unique = []
     for param in model.parameters():

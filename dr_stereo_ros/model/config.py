@@ -176,9 +176,16 @@ class DRStereoConfig:
         return presets[name]()
 
     def to_dict(self) -> Dict[str, Any]:
-        """Plain-dict form for checkpoints and JSON (enums by their value)."""
+        """
+        Plain-dict form for checkpoints and JSON (enums by their value).
+
+        ``uec_image_channels`` is left out when 0, so that a network without the
+        image cue writes the checkpoints that releases before it read.
+        """
         data = asdict(self)
         data['feature_encoder'] = self.feature_encoder.value
+        if not self.uec_image_channels:
+            del data['uec_image_channels']
         return data
 
     @classmethod

@@ -46,6 +46,10 @@ class UncertaintyEstimator(nn.Module):
             multiple of b, probe-major, as UDR does); the term is repeated to match.
         """
         if image_term is not None:
+            if geo.shape[0] % image_term.shape[0]:
+                msg = (f'{geo.shape[0]} G_f maps are not whole probes of the '
+                       f'{image_term.shape[0]} pairs the image term is for')
+                raise ValueError(msg)
             image_term = image_term.repeat(geo.shape[0] // image_term.shape[0], 1, 1, 1)
         return torch.sigmoid(self.head(self.res2(self.res1(geo, image_term))))
 
@@ -60,7 +64,8 @@ class ImageCue(nn.Module):
     per-pixel term of UEC's first block (``1x1 conv -> ReLU -> 1x1 conv``). It does
     not depend on ``d``, so it is computed once per pair and reused by every UEC
     evaluation (the UDR probes and each update). Its last convolution starts at
-    zero, so a head warm-started from one without the cue computes what it did.
+    zero, so a head warm-started from one without the cue computes what it did; the
+    first one receives gradients once the last has moved from zero.
     """
 
     def __init__(self, feature_channels: int, hidden: int, out_channels: int) -> None:

@@ -69,9 +69,11 @@ def test_the_image_term_enters_the_first_block_and_is_repeated_for_every_probe()
     assert torch.allclose(stacked, per_probe, atol=1e-6)
     assert torch.allclose(stacked[:2], by_hand, atol=1e-6)
     assert float((stacked - plain).abs().max()) > 1e-3
+    with pytest.raises(ValueError, match='not whole probes'):
+        head(geo[:3], term)
 
 
-def test_the_image_cue_starts_at_zero_and_learns_from_the_features():
+def test_the_image_cue_starts_at_zero_with_a_gradient_on_its_last_layer():
     torch.manual_seed(0)
     cue = ImageCue(6, 4, 8)
     features = torch.randn(2, 6, 5, 7)
@@ -102,5 +104,11 @@ def test_a_network_with_the_cue_warm_started_without_it_computes_the_same():
 
 def test_the_cue_is_configured_and_absent_by_default():
     assert DRStereo(DRStereoConfig.lite()).uec_image is None
+    # Without the cue the config is written as before it existed (older releases read it).
+    assert 'uec_image_channels' not in DRStereoConfig.lite().to_dict()
+    with_cue = DRStereoConfig.lite().with_overrides(uec_image_channels=8)
+    assert with_cue.to_dict()['uec_image_channels'] == 8
+    assert DRStereoConfig.from_dict(with_cue.to_dict()) == with_cue
+    assert DRStereoConfig.from_dict(DRStereoConfig.lite().to_dict()) == DRStereoConfig.lite()
     with pytest.raises(ValueError, match='uec_image_channels must be >= 0'):
         DRStereoConfig.lite().with_overrides(uec_image_channels=-1)

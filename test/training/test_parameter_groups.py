@@ -112,3 +112,13 @@ def test_an_uncertainty_run_trains_the_image_cue_with_the_head():
     assert not model.update_block.training and not model.feature.training
     assert [id(m) for m in trained_modules(model, TrainedPart.UNCERTAINTY).children()] == [
         id(model.uec), id(model.uec_image)]
+    torch.nn.init.normal_(model.uec_image.expand.weight, std=0.1)  # as after some steps
+    body = {k: v.clone() for k, v in model.state_dict().items() if not k.startswith('uec')}
+    cue = {k: v.clone() for k, v in model.uec_image.state_dict().items()}
+    optimizer = torch.optim.AdamW(groups)
+    left = torch.rand(1, 3, 64, 96) * 255
+    out = model(left, torch.roll(left, -4, dims=3))
+    (out.disparity.abs().mean() + out.uncertainty.mean()).backward()
+    optimizer.step()
+    assert all(torch.equal(v, body[k]) for k, v in model.state_dict().items() if k in body)
+    assert all(not torch.equal(v, cue[k]) for k, v in model.uec_image.state_dict().items())
