@@ -11,10 +11,11 @@ import torch
 from torch import nn
 
 
-def _network_with_trained_statistics(seed: int = 0, preset: str = 'lite') -> DRStereo:
+def _network_with_trained_statistics(seed: int = 0, preset: str = 'lite',
+                                     **overrides) -> DRStereo:
     """Return a network whose BatchNorms are far from the identity."""
     torch.manual_seed(seed)
-    model = DRStereo(DRStereoConfig.preset(preset))
+    model = DRStereo(DRStereoConfig.preset(preset).with_overrides(**overrides))
     gen = torch.Generator().manual_seed(seed + 1)
     for module in model.modules():
         if isinstance(module, nn.modules.batchnorm._BatchNorm):
@@ -64,6 +65,23 @@ def test_folding_removes_every_applied_batch_norm_and_keeps_the_output(preset):
     # The BatchNorm IGEV owns but never applies stays, untouched and unused.
     assert isinstance(model.cost_agg.conv1_up.bn, nn.BatchNorm3d)
     assert fold_batch_norms(model) == 0  # nothing left to fold
+
+
+def test_folding_keeps_the_image_cues_term_after_the_folded_batch_norm():
+    """The cue's term enters UEC's first block after its BatchNorm, so folding keeps it."""
+    model = _network_with_trained_statistics(uec_image_channels=8)
+    nn.init.normal_(model.uec_image.expand.weight, std=0.5)
+    left, right = _pair()
+    with torch.no_grad():
+        before = model(left, right, iters=1)
+        fold_batch_norms(model)
+        after = model(left, right, iters=1)
+        model.uec_image.expand.weight.zero_()
+        without = model(left, right, iters=1)
+    assert isinstance(model.uec.res1.norm1, nn.Identity)
+    assert torch.allclose(after.uncertainty, before.uncertainty, atol=1e-4)
+    assert torch.allclose(after.disparity, before.disparity, atol=1e-3)
+    assert float((without.uncertainty - after.uncertainty).abs().max()) > 1e-2
 
 
 def test_folding_the_shared_downsample_norm_replaces_both_names():
