@@ -8,10 +8,11 @@ from typing import List
 from torch import nn
 
 from ..model import DRStereo
+from ..model.dr_stereo import UNCERTAINTY_HEAD
 
 #: Modules of the iterative refinement: the GRUs, their context biases, the
 #: upsampling weights and the UEC head (with its image cue, where the network has one).
-_REFINEMENT = ('update_block', 'context_zqr_convs', 'uec', 'uec_image', 'spx_2_gru',
+_REFINEMENT = ('update_block', 'context_zqr_convs', *UNCERTAINTY_HEAD, 'spx_2_gru',
                'spx_gru')
 
 

@@ -20,7 +20,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 import torch
 
 from .config import DRStereoConfig, PRESETS
-from .dr_stereo import DRStereo
+from .dr_stereo import DRStereo, UNCERTAINTY_HEAD
 
 CHECKPOINT_FORMAT = 'dr_stereo_ros/checkpoint'
 CHECKPOINT_VERSION = 1
@@ -204,7 +204,8 @@ def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> 
     unexpected = tuple(sorted(set(state) - set(own)))
     shapes = sorted(k for k in set(own) & set(state)
                     if tuple(own[k].shape) != tuple(state[k].shape))
-    bad_missing = [k for k in missing if not k.startswith(('uec.', 'uec_image.'))]
+    head = tuple(f'{name}.' for name in UNCERTAINTY_HEAD)
+    bad_missing = [k for k in missing if not k.startswith(head)]
     if bad_missing or unexpected or shapes:
         msg = ('IGEV-Stereo weights do not fit this network (use DRStereoConfig.paper()): '
                f'missing {_preview(bad_missing)}; unexpected {_preview(list(unexpected))}; '

@@ -21,6 +21,11 @@ from .update import MultiLevelUpdate
 from .upsample import convex_upsample
 
 
+#: The modules of the uncertainty head: UEC and, where the config has one, its
+#: image cue (:attr:`DRStereo.uec_image` is None otherwise).
+UNCERTAINTY_HEAD = ('uec', 'uec_image')
+
+
 @dataclass
 class DRStereoOutput:
     """

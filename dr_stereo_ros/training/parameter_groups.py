@@ -15,6 +15,7 @@ from torch import nn
 
 from ..model import DRStereo
 from ..model.config import FeatureEncoder
+from ..model.dr_stereo import UNCERTAINTY_HEAD
 from ..model.layers import FrozenBatchNorm2d
 
 
@@ -44,7 +45,8 @@ def trained_modules(model: DRStereo, part: TrainedPart) -> nn.Module:
     """
     if part is not TrainedPart.UNCERTAINTY:
         return model
-    return nn.ModuleList(m for m in (model.uec, model.uec_image) if m is not None)
+    heads = (getattr(model, name) for name in UNCERTAINTY_HEAD)
+    return nn.ModuleList(m for m in heads if m is not None)
 
 
 def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
