@@ -94,15 +94,21 @@ class Weights(enum.Enum):
             '--steps 600 --lr 1e-4 --train-iters 1 --valid-iters 1 --udr-step 1.5 --seed 28 '
             '--validate-every 150 --val-samples 48 --threads 2 '
             '--init-weights LITE_IMAGENET_RUN5.pt',
-            'dr-stereo-train --run-dir UEC1 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
+            'dr-stereo-train --run-dir UEC1 --export LITE_IMAGENET_UEC1.pt '
+            '--valid-iters 1 --bn-batches 50 --udr-step 1.5',
+            'dr-stereo-train --run-dir WHOLE1 --preset lite-imagenet --steps 150 --lr 3e-5 '
+            '--encoder-lr-scale 0.2 --train-iters 1 --valid-iters 1 --udr-step 1.5 --seed 33 '
+            '--validate-every 150 --val-samples 48 --threads 2 --workers 0 '
+            '--init-weights LITE_IMAGENET_UEC1.pt',
+            'dr-stereo-train --run-dir WHOLE1 --export dr_stereo_ros/weights/dr_stereo_lite.pt '
             '--valid-iters 1 --bn-batches 50 --udr-step 1.5',
             'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_lite.pt '
             '--precision fp32',
         ),
         metrics=WeightsMetrics(
-            synthetic_bad2=0.2110, synthetic_epe=3.22,
-            motorcycle_bad2=0.1142, motorcycle_epe=1.56, motorcycle_density=1.0,
-            motorcycle_auc=0.0375, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.114,
+            synthetic_bad2=0.2088, synthetic_epe=3.04,
+            motorcycle_bad2=0.1140, motorcycle_epe=1.59, motorcycle_density=1.0,
+            motorcycle_auc=0.0385, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.114,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
                              milliseconds=1351, sgbm_milliseconds=39),
