@@ -11,7 +11,9 @@ lets oneDNN run them as fused kernels (convolution plus its elementwise tail).
 first call for each input signature (shapes, strides, dtypes), run until it is
 fused (about two seconds in all on Motorcycle), and reused after that, so that
 equal inputs give equal outputs from the first call on. A sub-network that cannot
-be traced runs eagerly, with one warning. Only sub-networks whose floating-point
+be traced runs eagerly, with one warning, and so does one whose new graph computes
+differently from the same sub-network run eagerly (checked once per graph; oneDNN
+has been seen to miscompute a fusion on one CPU kind). Only sub-networks whose floating-point
 inputs autocast would cast to bf16 anyway are fused with their inputs cast
 (:data:`FUSED_SUBNETWORKS`), so that the graph computes what eager bf16 does, to
 rounding. The GRU update keeps
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from contextlib import contextmanager
+import math
 import threading
 from typing import Any, Iterator, Optional, Tuple
 import warnings
@@ -47,6 +50,13 @@ FUSED_KEEPING_DTYPES = ('update_block',)
 #: Runs after which TorchScript's profiling executor has fused a traced graph (it
 #: profiles one run by default; more are harmless). They happen in the first call.
 PROFILING_RUNS = 2
+
+#: Largest difference a new graph's output may have from the same module run eagerly
+#: on the same inputs, as a fraction of the eager output's largest magnitude. Rounding
+#: stays under about 0.012 (the GRU update, on a 2-core AMD EPYC with AVX512-BF16);
+#: that CPU's oneDNN miscomputed the fused context encoder by 0.34 to 0.64 of its
+#: outputs' scale, which this check catches.
+FUSION_TOLERANCE = 0.05
 
 #: Traced graphs kept per sub-network, least recently used dropped first: one per
 #: input signature, which is one per image size except for the UEC (two: the UDR
@@ -88,8 +98,10 @@ class FusedGraph(nn.Module):
     False, and the graph runs with autocast off. One graph is traced per
     input signature, at its first call, with the weights the module has then. A
     module that fails to trace (or whose graph fails in its profiling runs) runs
-    eagerly from then on, for every signature, after one warning; an error in a
-    later run of a working graph is raised. Arguments other than tensors and
+    eagerly from then on, for every signature, after one warning; so does one
+    whose new graph's output differs from the module run eagerly on the same inputs
+    by more than :data:`FUSION_TOLERANCE` (a fusion the CPU's oneDNN gets wrong).
+    An error in a later run of a working graph is raised. Arguments other than tensors and
     (non-empty) lists and tuples of them run eagerly, without a warning, and so do
     calls with gradients enabled or on a module in training mode. Tracing and the
     cache are serialised by a lock; graphs themselves run concurrently.
@@ -142,15 +154,47 @@ class FusedGraph(nn.Module):
                 # those now, so that every result comes from the same fused graph.
                 for _ in range(PROFILING_RUNS):
                     graph(*inputs)
+                mismatch = _mismatch(graph(*inputs), self.module(*inputs))
             except Exception as error:  # noqa: B902 (any tracing failure: run eagerly)
                 self.failed = True
                 warnings.warn(f'graph fusion of {self.name!r} failed, running it eagerly: '
                               f'{type(error).__name__}: {error}', RuntimeWarning)
                 return None
+            if mismatch > FUSION_TOLERANCE:
+                self.failed = True
+                warnings.warn(f'graph fusion of {self.name!r} computes differently from '
+                              f'eager on this CPU (off by {mismatch:.2f} of the output '
+                              f'scale, allowed {FUSION_TOLERANCE}), running it eagerly',
+                              RuntimeWarning)
+                return None
             self.graphs[key] = graph
             if len(self.graphs) > MAX_GRAPHS:
                 self.graphs.popitem(last=False)
             return graph
+
+
+def _mismatch(got: Any, want: Any) -> float:
+    """
+    Return the largest difference of two equal nests of outputs, relative to ``want``.
+
+    Each floating-point tensor's largest absolute difference is divided by the
+    largest magnitude in its ``want`` (at least 1e-6); the result is the largest
+    ratio. A nest of another structure or shape counts as infinitely different.
+    """
+    got_tensors, want_tensors = list(_tensors(got)), list(_tensors(want))
+    if len(got_tensors) != len(want_tensors):
+        return math.inf
+    worst = 0.0
+    for g, w in zip(got_tensors, want_tensors):
+        if g.shape != w.shape:
+            return math.inf
+        if not w.is_floating_point():
+            worst = max(worst, 0.0 if torch.equal(g, w) else math.inf)
+            continue
+        scale = max(float(w.float().abs().max()) if w.numel() else 0.0, 1e-6)
+        difference = float((g.float() - w.float()).abs().max()) if w.numel() else 0.0
+        worst = max(worst, difference / scale)
+    return worst
 
 
 def _traceable(value: Any) -> bool:

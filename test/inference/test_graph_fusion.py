@@ -1,5 +1,7 @@
 """oneDNN graph fusion: when it is used, that it computes the same, and its fallback."""
 
+import warnings
+
 import cv2
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, graph_fusion
 from dr_stereo_ros.inference import StereoEstimator
@@ -87,6 +89,46 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
         assert broken(torch.ones(1, 1, 2, 2))['count'] == 1  # no second warning
 
 
+def test_a_graph_that_computes_differently_runs_eagerly(monkeypatch):
+    """A miscompiled fusion (outputs off by more than the tolerance) warns and falls back."""
+    stack = _conv_stack()
+    x = torch.randn(1, 3, 8, 8) * 50
+    bf16 = torch.autocast('cpu', dtype=torch.bfloat16)  # as the estimator calls it
+    with torch.inference_mode(), bf16:
+        want = stack(x)
+    real_trace = graph_fusion._trace
+
+    def off_by(factor):
+        def trace(module, inputs):
+            graph = real_trace(module, inputs)
+            return lambda *args: graph(*args) * factor
+        return trace
+
+    monkeypatch.setattr(graph_fusion, '_trace', off_by(1.01))  # rounding: kept
+    close = FusedGraph(stack, 'close')
+    with torch.inference_mode(), bf16:
+        assert float((close(x).float() - want.float()).abs().max()) > 0
+    assert close.graphs and not close.failed
+    monkeypatch.setattr(graph_fusion, '_trace', off_by(1.2))
+    wrong = FusedGraph(stack, 'wrong')
+    with torch.inference_mode(), bf16:
+        with pytest.warns(RuntimeWarning, match="fusion of 'wrong' computes differently"):
+            got = wrong(x)
+        assert torch.equal(got, want) and wrong.failed and not wrong.graphs
+        assert torch.equal(wrong(x), want)  # eager from then on, no second warning
+
+
+def test_mismatch_is_relative_to_the_eager_scale_and_checks_the_structure():
+    want = (torch.tensor([10.0, -20.0]), torch.tensor([1, 2]))
+    assert graph_fusion._mismatch((torch.tensor([10.0, -19.0]), torch.tensor([1, 2])),
+                                  want) == pytest.approx(0.05)
+    assert graph_fusion._mismatch((torch.tensor([10.0, -20.0]), torch.tensor([1, 3])),
+                                  want) == float('inf')
+    assert graph_fusion._mismatch((torch.tensor([10.0, -20.0]),), want) == float('inf')
+    assert graph_fusion._mismatch((torch.zeros(3), torch.tensor([1, 2])),
+                                  want) == float('inf')
+
+
 def _fused_count(model: nn.Module) -> int:
     """Return how many of the fusable sub-networks ``model`` has (the cue is optional)."""
     names = FUSED_SUBNETWORKS + FUSED_KEEPING_DTYPES
@@ -142,11 +184,20 @@ def test_fused_estimator_gives_the_eager_estimate():
                                     iterations=2, graph_fusion=fusion)
         assert estimator.graph_fusion is (fusion is None)
         assert ('fused graphs' in estimator.describe()) is (fusion is None)
-        for _ in range(2):
-            runs[fusion] = estimator.estimate(left, right)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always', RuntimeWarning)
+            for _ in range(2):
+                runs[fusion] = estimator.estimate(left, right)
         wrappers = [m for m in estimator.model.modules() if isinstance(m, FusedGraph)]
         assert len(wrappers) == (_fused_count(estimator.model) if fusion is None else 0)
-        assert all(w.graphs and not w.failed for w in wrappers)  # every stack fused
+        # Every stack traces and fuses; one that this CPU's oneDNN computes differently
+        # from eager (seen: the context encoder on AVX512-BF16) runs eagerly, as warned.
+        differs = [str(w.message) for w in caught if 'computes differently' in str(w.message)]
+        assert not [w for w in caught if 'failed, running it eagerly' in str(w.message)]
+        for wrapper in wrappers:
+            assert wrapper.failed is any(f"'{wrapper.name}'" in m for m in differs)
+            assert bool(wrapper.graphs) is not wrapper.failed
+        assert len(differs) <= len(wrappers) // 2, differs  # most of them fuse
     eager, fused = runs[False], runs[None]
     assert abs(float(np.median(eager.disparity[:, 8:-8])) - 4.0) < 0.5
     difference = np.abs(fused.disparity - eager.disparity)
