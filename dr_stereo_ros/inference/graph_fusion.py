@@ -9,17 +9,16 @@ lets oneDNN run them as fused kernels (convolution plus its elementwise tail).
 
 :class:`FusedGraph` wraps one sub-network; its graph is traced and frozen on the
 first call for each input signature (shapes, strides, dtypes), run until it is
-fused (about two seconds in all on Motorcycle), and reused after that, so that
-equal inputs give equal outputs from the first call on. A sub-network that cannot
-be traced runs eagerly, with one warning, and so does one whose new graph computes
-differently from the same sub-network run eagerly (checked once per graph; oneDNN
-has been seen to miscompute a fusion on one CPU kind). Only sub-networks whose floating-point
-inputs autocast would cast to bf16 anyway are fused with their inputs cast
-(:data:`FUSED_SUBNETWORKS`), so that the graph computes what eager bf16 does, to
-rounding. The GRU update keeps
-its fp32 hidden states and casts what its convolutions read itself
-(:data:`FUSED_KEEPING_DTYPES`). The 3-D cost aggregation (slower fused) and the
-geometry lookups stay eager.
+fused and once more eagerly to check it (about two seconds in all on Motorcycle),
+and reused after that, so that equal inputs give equal outputs from the first call
+on. A sub-network that cannot be traced runs eagerly, with one warning, and so does
+one whose new graph computes differently from the sub-network run eagerly (oneDNN
+has been seen to miscompute a fusion on one CPU kind). Only sub-networks whose
+floating-point inputs autocast would cast to bf16 anyway are fused with their inputs
+cast (:data:`FUSED_SUBNETWORKS`), so that the graph computes what eager bf16 does,
+to rounding. The GRU update keeps its fp32 hidden states and casts what its
+convolutions read itself (:data:`FUSED_KEEPING_DTYPES`). The 3-D cost aggregation
+(slower fused) and the geometry lookups stay eager.
 """
 
 from __future__ import annotations
@@ -51,11 +50,12 @@ FUSED_KEEPING_DTYPES = ('update_block',)
 #: profiles one run by default; more are harmless). They happen in the first call.
 PROFILING_RUNS = 2
 
-#: Largest difference a new graph's output may have from the same module run eagerly
-#: on the same inputs, as a fraction of the eager output's largest magnitude. Rounding
-#: stays under about 0.012 (the GRU update, on a 2-core AMD EPYC with AVX512-BF16);
-#: that CPU's oneDNN miscomputed the fused context encoder by 0.34 to 0.64 of its
-#: outputs' scale, which this check catches.
+#: Largest difference a new graph's outputs may have from the same module run
+#: eagerly on the same inputs, as a fraction of each output tensor's largest eager
+#: magnitude. Rounding stays under about 0.012 (the GRU update, on a 2-core AMD EPYC
+#: with AVX512-BF16); that CPU's oneDNN miscomputed the fused context encoder by 0.34
+#: to 0.64 of its outputs' scale, which this check catches. It sees a graph's first
+#: inputs only, and an error small against its tensor's largest value passes.
 FUSION_TOLERANCE = 0.05
 
 #: Traced graphs kept per sub-network, least recently used dropped first: one per
@@ -99,10 +99,11 @@ class FusedGraph(nn.Module):
     input signature, at its first call, with the weights the module has then. A
     module that fails to trace (or whose graph fails in its profiling runs) runs
     eagerly from then on, for every signature, after one warning; so does one
-    whose new graph's output differs from the module run eagerly on the same inputs
-    by more than :data:`FUSION_TOLERANCE` (a fusion the CPU's oneDNN gets wrong).
-    An error in a later run of a working graph is raised. Arguments other than tensors and
-    (non-empty) lists and tuples of them run eagerly, without a warning, and so do
+    whose new graph's output differs from the module run eagerly on the same
+    inputs by more than :data:`FUSION_TOLERANCE` (a fusion the CPU's oneDNN gets
+    wrong). An error in a later run of a working graph is raised. Arguments other
+    than tensors and (non-empty) lists and tuples of them run eagerly, without a
+    warning, and so do
     calls with gradients enabled or on a module in training mode. Tracing and the
     cache are serialised by a lock; graphs themselves run concurrently.
 
@@ -157,11 +158,13 @@ class FusedGraph(nn.Module):
                 mismatch = _mismatch(graph(*inputs), self.module(*inputs))
             except Exception as error:  # noqa: B902 (any tracing failure: run eagerly)
                 self.failed = True
+                self.graphs.clear()
                 warnings.warn(f'graph fusion of {self.name!r} failed, running it eagerly: '
                               f'{type(error).__name__}: {error}', RuntimeWarning)
                 return None
-            if mismatch > FUSION_TOLERANCE:
+            if not mismatch <= FUSION_TOLERANCE:  # NaN counts as a mismatch
                 self.failed = True
+                self.graphs.clear()  # other signatures' graphs are not used again
                 warnings.warn(f'graph fusion of {self.name!r} computes differently from '
                               f'eager on this CPU (off by {mismatch:.2f} of the output '
                               f'scale, allowed {FUSION_TOLERANCE}), running it eagerly',
@@ -177,23 +180,34 @@ def _mismatch(got: Any, want: Any) -> float:
     """
     Return the largest difference of two equal nests of outputs, relative to ``want``.
 
-    Each floating-point tensor's largest absolute difference is divided by the
-    largest magnitude in its ``want`` (at least 1e-6); the result is the largest
-    ratio. A nest of another structure or shape counts as infinitely different.
+    The nests are compared as their tensors, depth first. Each floating-point
+    tensor's largest absolute difference is divided by the largest magnitude in its
+    ``want`` (at least 1e-6); the result is the largest ratio. Other tensors must be
+    equal. Another number of tensors, another shape or dtype, or a NaN (or infinity)
+    that ``want`` does not have in the same place counts as infinitely different.
     """
     got_tensors, want_tensors = list(_tensors(got)), list(_tensors(want))
     if len(got_tensors) != len(want_tensors):
         return math.inf
     worst = 0.0
     for g, w in zip(got_tensors, want_tensors):
-        if g.shape != w.shape:
+        if g.shape != w.shape or g.dtype != w.dtype:
             return math.inf
         if not w.is_floating_point():
-            worst = max(worst, 0.0 if torch.equal(g, w) else math.inf)
+            if not torch.equal(g, w):
+                return math.inf
             continue
-        scale = max(float(w.float().abs().max()) if w.numel() else 0.0, 1e-6)
-        difference = float((g.float() - w.float()).abs().max()) if w.numel() else 0.0
-        worst = max(worst, difference / scale)
+        if not w.numel():
+            continue
+        g, w = g.float(), w.float()
+        same_non_finite = (g.isnan() & w.isnan()) | (g.isinf() & (g == w))
+        if not bool(((g.isfinite() == w.isfinite()) | same_non_finite).all()):
+            return math.inf
+        finite = w.isfinite()
+        if not bool(finite.any()):
+            continue
+        scale = max(float(w[finite].abs().max()), 1e-6)
+        worst = max(worst, float((g[finite] - w[finite]).abs().max()) / scale)
     return worst
 
 

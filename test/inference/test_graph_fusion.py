@@ -127,6 +127,12 @@ def test_mismatch_is_relative_to_the_eager_scale_and_checks_the_structure():
     assert graph_fusion._mismatch((torch.tensor([10.0, -20.0]),), want) == float('inf')
     assert graph_fusion._mismatch((torch.zeros(3), torch.tensor([1, 2])),
                                   want) == float('inf')
+    assert graph_fusion._mismatch((torch.tensor([10.0, -20.0], dtype=torch.bfloat16),
+                                   torch.tensor([1, 2])), want) == float('inf')
+    nan = float('nan')
+    assert graph_fusion._mismatch((torch.tensor([nan, -20.0]), torch.tensor([1, 2])),
+                                  want) == float('inf')
+    assert graph_fusion._mismatch(torch.tensor([nan, 1.0]), torch.tensor([nan, 1.0])) == 0
 
 
 def _fused_count(model: nn.Module) -> int:
@@ -197,7 +203,7 @@ def test_fused_estimator_gives_the_eager_estimate():
         for wrapper in wrappers:
             assert wrapper.failed is any(f"'{wrapper.name}'" in m for m in differs)
             assert bool(wrapper.graphs) is not wrapper.failed
-        assert len(differs) <= len(wrappers) // 2, differs  # most of them fuse
+        assert {wrapper.name for wrapper in wrappers if wrapper.failed} <= {'cnet'}, differs
     eager, fused = runs[False], runs[None]
     assert abs(float(np.median(eager.disparity[:, 8:-8])) - 4.0) < 0.5
     difference = np.abs(fused.disparity - eager.disparity)
