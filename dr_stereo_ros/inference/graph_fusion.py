@@ -103,9 +103,9 @@ class FusedGraph(nn.Module):
     inputs by more than :data:`FUSION_TOLERANCE` (a fusion the CPU's oneDNN gets
     wrong). An error in a later run of a working graph is raised. Arguments other
     than tensors and (non-empty) lists and tuples of them run eagerly, without a
-    warning, and so do
-    calls with gradients enabled or on a module in training mode. Tracing and the
-    cache are serialised by a lock; graphs themselves run concurrently.
+    warning, and so do calls with gradients enabled or on a module in training
+    mode. Tracing and the cache are serialised by a lock; graphs themselves run
+    concurrently.
 
     :param module: an inference-mode (eval) sub-network with bf16 weights.
     :param name: its name, for the warning.
@@ -157,23 +157,25 @@ class FusedGraph(nn.Module):
                     graph(*inputs)
                 mismatch = _mismatch(graph(*inputs), self.module(*inputs))
             except Exception as error:  # noqa: B902 (any tracing failure: run eagerly)
-                self.failed = True
-                self.graphs.clear()
-                warnings.warn(f'graph fusion of {self.name!r} failed, running it eagerly: '
-                              f'{type(error).__name__}: {error}', RuntimeWarning)
+                self._run_eagerly(f'graph fusion of {self.name!r} failed, running it '
+                                  f'eagerly: {type(error).__name__}: {error}')
                 return None
             if not mismatch <= FUSION_TOLERANCE:  # NaN counts as a mismatch
-                self.failed = True
-                self.graphs.clear()  # other signatures' graphs are not used again
-                warnings.warn(f'graph fusion of {self.name!r} computes differently from '
-                              f'eager on this CPU (off by {mismatch:.2f} of the output '
-                              f'scale, allowed {FUSION_TOLERANCE}), running it eagerly',
-                              RuntimeWarning)
+                self._run_eagerly(f'graph fusion of {self.name!r} computes differently '
+                                  f'from eager on this CPU (off by {mismatch:.2f} of the '
+                                  f'output scale, allowed {FUSION_TOLERANCE}), running it '
+                                  'eagerly')
                 return None
             self.graphs[key] = graph
             if len(self.graphs) > MAX_GRAPHS:
                 self.graphs.popitem(last=False)
             return graph
+
+    def _run_eagerly(self, reason: str) -> None:
+        """Run the module eagerly from now on, for every signature, after one warning."""
+        self.failed = True
+        self.graphs.clear()  # other signatures' graphs are not used again
+        warnings.warn(reason, RuntimeWarning)
 
 
 def _mismatch(got: Any, want: Any) -> float:
