@@ -24,6 +24,13 @@ setup(
     # Dependencies are pinned in requirements.txt (pip) and declared in package.xml
     # (rosdep); colcon builds must not pull wheels, so nothing is listed here.
     install_requires=['setuptools'],
+    # Optional parts for a pip install (requirements.txt, which the tests use, pins all):
+    # many bags on Ray, and the ONNX / OpenVINO export and runtimes.
+    extras_require={
+        'batch': ['ray==2.60.0'],
+        'deploy': ['onnx==1.23.2', 'onnxruntime==1.31.1', 'openvino==2026.4.1',
+                   'nncf==3.4.0'],
+    },
     zip_safe=False,
     maintainer='dr_stereo_ros developers',
     maintainer_email='dr-stereo-ros@example.com',

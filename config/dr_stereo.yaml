@@ -12,6 +12,7 @@
     # --- processing (live: `ros2 param set` applies from the next pair) ---
     iterations: 0           # GRU updates per pair; 0 = the network's default
     downscale: 1.0          # network input scale in (0, 1]; outputs stay full size
+    max_memory_mb: 0        # MiB per inference; larger pairs run downscaled; 0 = auto
     max_disparity: 0.0      # px; larger disparities are invalid; 0 = network range
     gate_mode: error_rate   # depth_filtered: error_rate (per-frame risk control) | threshold
     max_error_rate: 0.03    # error_rate: expected bad-2 fraction of the kept pixels

@@ -114,6 +114,7 @@ MAX_DEPTH = Range('max_depth', 0.0, 1e6, note='0 = no limit')
 SYNC_TOLERANCE = Range('approximate_sync_tolerance_seconds', 0.0, 10.0,
                        note='0 = no bound')
 QUEUE_SIZE = Range('queue_size', 1, 100)
+MAX_MEMORY_MB = Range('max_memory_mb', 0, 1 << 20, note='0 = automatic')
 
 # --- the estimator and its benchmark variants ---------------------------------
 GRU_UPDATES = Range('iterations', 1)

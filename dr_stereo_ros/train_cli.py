@@ -91,8 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--trained-part', choices=[part.value for part in TrainedPart],
                    default=TrainConfig.trained_part.value,
                    help="'uncertainty' trains only the UEC head, the rest frozen and run as "
-                   "at inference, and keeps best.pt by the validation's uncertainty AUC "
+                   "at inference, and keeps best.pt by the validation's uncertainty AUC; "
+                   "'refinement' trains UEC, the context encoder and the GRU updates, "
+                   'the encoder and cost volume frozen, and keeps best.pt by bad-1 '
                    "(default: 'whole')")
+    p.add_argument('--val-small-samples', type=int, default=TrainConfig.val_small_samples,
+                   help='small-disparity validation pairs (domain small, held-out seed) '
+                        'scored with the standard ones (default: 0)')
+    p.add_argument('--probe-loss-weight', type=float, default=TrainConfig.probe_loss_weight,
+                   help='weight of the UEC loss at the two UDR probes d0 -/+ s '
+                        "(default: 0, the paper's loss)")
     p.add_argument('--train-domains', default=SyntheticDomain.STANDARD.value,
                    help='synthetic domains the training pairs come from, in turn, as a '
                         'comma list of ' + ', '.join(d.value for d in TRAINABLE_DOMAINS)
@@ -125,7 +133,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         parser.error(str(exc))
     train_set, val_set, data_meta = _synthetic_data(config)
     trainer = Trainer(config, args.run_dir, train_set, val_set, metadata=data_meta,
-                      device=args.device)
+                      device=args.device, small_val_set=_small_validation(config))
     if not trainer.resume():
         if args.init_from is not None:
             trainer.init_from_igev(args.init_from)
@@ -152,6 +160,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         train_domains=args.train_domains,
         uncertainty_loss_weight=args.uncertainty_loss_weight,
         uec_image_channels=args.uec_image_channels,
+        val_small_samples=args.val_small_samples, probe_loss_weight=args.probe_loss_weight,
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
 
 
@@ -168,6 +177,18 @@ def _synthetic_data(config: TrainConfig):
                              'no real data',
             'synthetic_config': repr(synth)}
     return train, val, meta
+
+
+def _small_validation(config: TrainConfig):
+    from .data.synthetic import SyntheticConfig, SyntheticStereo
+    from .data.synthetic.domains import domain_config
+    from .evaluation.calibration_data import HELD_OUT_SEEDS
+    if not config.val_small_samples:
+        return None
+    height, width = config.crop
+    synth = domain_config(SyntheticDomain.SMALL, SyntheticConfig(height=height, width=width))
+    return SyntheticStereo(synth, length=config.val_small_samples,
+                           seed=HELD_OUT_SEEDS[SyntheticDomain.SMALL])
 
 
 def _export(run_dir: Path, target: Path, last: bool = False,

@@ -91,9 +91,9 @@ def synthetic_replay(tmp_path_factory):
     """
     Return a ``dr-stereo-replay`` output of the first 2 sets of bags/synthetic.
 
-    Real weights at the bag's parameters and the default ``--threads`` (1), run
-    from a process at 2 threads: replay sets its count and restores the process's
-    (the batch tests compare their outputs with it, bit for bit).
+    Real weights at the bag's parameters and ``--threads 1`` (batch's default per
+    worker), run from a process at 2 threads: replay sets its count and restores the
+    process's (the batch tests compare their outputs with it, bit for bit).
     """
     from dr_stereo_ros.inference.threads import torch_threads
     from dr_stereo_ros.replay.cli import main
@@ -104,6 +104,6 @@ def synthetic_replay(tmp_path_factory):
     with torch_threads(2):
         assert main([str(bags / 'synthetic'), str(out), '--params-file',
                      str(bags / 'params' / 'synthetic.yaml'), '--limit', '2',
-                     '--no-progress']) == 0
+                     '--threads', '1', '--no-progress']) == 0
         assert torch.get_num_threads() == 2
     return out

@@ -83,8 +83,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .runner import BatchRun  # lazy: torch
     from .work import BatchSettings
-    from ..inference.threads import usable_cores
+    from ..inference.threads import DEFAULT_THREADS, usable_cores
 
+    args.threads = args.threads or DEFAULT_THREADS
     settings = BatchSettings(config=config_from_args(args), topics=topic_choice(args),
                              storage=args.storage, output_namespace=args.output_namespace,
                              limit=args.limit, threads=args.threads, preview=args.preview)

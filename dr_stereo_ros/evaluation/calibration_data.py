@@ -45,15 +45,18 @@ from ..data.synthetic.domains import domain_config, SyntheticDomain
 #: Seeds of the pairs the map is fitted on.
 CALIBRATION_SEEDS: Dict[SyntheticDomain, int] = {
     SyntheticDomain.STANDARD: 2400, SyntheticDomain.PHOTOMETRIC: 2401,
-    SyntheticDomain.CAMERA: 2404, SyntheticDomain.SHIFTED: 2406}
+    SyntheticDomain.CAMERA: 2404, SyntheticDomain.SHIFTED: 2406,
+    SyntheticDomain.SMALL: 2412}
 #: Seeds of the held-out pairs of each domain (never fitted on).
 HELD_OUT_SEEDS: Dict[SyntheticDomain, int] = {
     SyntheticDomain.STANDARD: SYNTHETIC_VALIDATION_SEED, SyntheticDomain.PHOTOMETRIC: 2402,
-    SyntheticDomain.CAMERA: 2405, SyntheticDomain.SHIFTED: 2410}
+    SyntheticDomain.CAMERA: 2405, SyntheticDomain.SHIFTED: 2410,
+    SyntheticDomain.SMALL: 2413}
 #: Calibration pairs per domain (the camera domain's are 2.4x larger).
 CALIBRATION_PAIRS: Dict[SyntheticDomain, int] = {
     SyntheticDomain.STANDARD: 48, SyntheticDomain.PHOTOMETRIC: 48,
-    SyntheticDomain.CAMERA: 32, SyntheticDomain.SHIFTED: 48}
+    SyntheticDomain.CAMERA: 32, SyntheticDomain.SHIFTED: 48,
+    SyntheticDomain.SMALL: 32}
 #: The domains the map is fitted on by default. The shifted domain is left out, so
 #: that the proxy is a family of cameras the fit never saw (docs/uncertainty.md).
 FIT_DOMAINS: Tuple[SyntheticDomain, ...] = (

@@ -7,11 +7,13 @@ Examples::
     dr-stereo-eval --checkpoint run/best.pt --dataset kitti2015 --root ~/kitti --json
     dr-stereo-eval --random-init --dataset synthetic --limit 5 --save previews/
     dr-stereo-eval --dataset synthetic --plots docs/   # reliability + risk-coverage PNGs
+    dr-stereo-eval --dataset synthetic --limit 48 --stages --iterations 8  # per stage
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -20,6 +22,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 from .calibration_data import domain_pairs, SyntheticDomain
 from .evaluate import evaluate_pairs
+from .metrics import valid_ground_truth
 from .plots import reliability_diagram, risk_coverage_plot
 from .sgbm import SGBMConfig
 from ..data.sources import (DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED,
@@ -93,6 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--baseline', metavar='CHECKPOINT', default=None,
                         help='a second checkpoint (e.g. the previous weights) evaluated on '
                         'the same pairs with the same options, reported side by side')
+    parser.add_argument('--stages', action='store_true',
+                        help='instead of the comparison: EPE, bad-1, bad-2 and the median '
+                        'signed error after each stage (init, UDR, each GRU update), over '
+                        'all the pairs (torch backend)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--save', metavar='DIR', help='write colourised PNGs here')
     parser.add_argument('--plots', metavar='DIR',
@@ -166,6 +173,8 @@ def run(args: argparse.Namespace) -> Dict[str, Any]:
                             base=_synthetic_config(args.synthetic_size)), count
 
     pairs, count = the_pairs()
+    if getattr(args, 'stages', False):
+        return stage_errors(make_estimator(args), pairs)
     sgbm = None if args.no_sgbm else _sgbm_option(args.sgbm_disparities)
     estimator = make_estimator(args)
     result = evaluate_pairs(estimator, pairs, sgbm=sgbm, auc_threshold=args.auc_threshold,
@@ -185,6 +194,25 @@ def run(args: argparse.Namespace) -> Dict[str, Any]:
     if getattr(args, 'plots', None):
         result['plots'] = write_plots(result, args.plots, data_name(args))
     return result
+
+
+def stage_errors(estimator: Any, pairs: Any) -> Dict[str, Any]:
+    """
+    Score every stage of the network over ``pairs`` (see ``--stages``).
+
+    :param estimator: a torch-backend StereoEstimator.
+    :param pairs: :class:`~dr_stereo_ros.data.pairs.StereoPair` with ground truth.
+    :return: {'stages': {name: {epe, bad1, bad2, median_error}}, 'count', 'settings'}.
+    """
+    from ..stage_errors import StageErrors
+    scores, names = StageErrors(), []
+    for pair in pairs:
+        mask = valid_ground_truth(pair.disparity, pair.valid)
+        scores.add(estimator.estimate_stages(pair.left, pair.right), pair.disparity, mask)
+        names.append(pair.name)
+    return {'stages': {k: dataclasses.asdict(v) for k, v in scores.scores().items()},
+            'count': len(names), 'pairs': names,
+            'settings': {'weights': estimator.describe(), 'iterations': estimator.iterations}}
 
 
 def data_name(args: argparse.Namespace) -> str:
@@ -316,8 +344,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (FileNotFoundError, ValueError) as err:
         print(f'dr-stereo-eval: error: {err}', file=sys.stderr)
         return 2
-    print(to_json(result) if args.json else format_table(result))
+    if args.json:
+        print(to_json(result))
+    elif 'stages' in result:
+        print(format_stage_result(result))
+    else:
+        print(format_table(result))
     return 0
+
+
+def format_stage_result(result: Dict[str, Any]) -> str:
+    """Return the per-stage table of a ``--stages`` result, with what it is of."""
+    from ..stage_errors import format_stage_table, StageScore
+    scores = {k: StageScore(**v) for k, v in result['stages'].items()}
+    names = ', '.join(result['pairs'][:5]) + (', ...' if result['count'] > 5 else '')
+    return (f"model: {result['settings']['weights']}\npairs ({result['count']}): {names}\n"
+            '(every valid-GT pixel of every pair pooled)\n\n' + format_stage_table(scores))
 
 
 def _cell(value: Optional[float], fmt: str) -> str:

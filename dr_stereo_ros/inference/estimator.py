@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 import time
@@ -12,14 +13,15 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-from . import allocator
+from . import allocator, memory
 from .backends import (Backend, backend_precision, onnxruntime_runner, openvino_runner,
                        Runner)
 from .batch_norm_folding import fold_batch_norms
 from .calibration import UncertaintyCalibration
 from .devices import resolve_device, resolve_precision
 from .export import cached_export, ExportSpec, file_sha256, state_sha256
-from .graph_fusion import fuse_graphs, resolve_graph_fusion
+from .graph_fusion import (eager_subnetworks, fuse_graphs, fusion_fallbacks,
+                           resolve_graph_fusion)
 from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
 from .tone_correction import ToneCorrection
@@ -42,11 +44,14 @@ class StereoResult:
         (:attr:`StereoEstimator.calibration`), else the UEC's raw output.
     :ivar timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
         'total'.
+    :ivar downscale: the factor the network ran at: the estimator's ``downscale``,
+        or less where the memory budget lowered it.
     """
 
     disparity: np.ndarray
     uncertainty: np.ndarray
     timings: Dict[str, float] = field(default_factory=dict)
+    downscale: float = 1.0
 
 
 class StereoEstimator:
@@ -95,6 +100,11 @@ class StereoEstimator:
         ``channels_last``/``graph_fusion`` do not apply.
     :param cache_dir: where exports are cached (default
         :func:`~.export.default_cache_dir`).
+    :param max_memory_mb: the memory one estimate may use beyond the loaded network,
+        in MiB (:mod:`.memory`); 0 (default) = automatic, from the memory available
+        at construction. A pair that would need more runs at the largest internal
+        downscale that fits (outputs stay at input size), and fused graphs are
+        skipped for sizes where only eager fits.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
@@ -105,7 +115,8 @@ class StereoEstimator:
                  reuse_freed_memory: Optional[bool] = None,
                  backend: Union[Backend, str] = Backend.TORCH,
                  cache_dir: Optional[Union[str, Path]] = None,
-                 calibrate: bool = True, correct_tone: bool = True) -> None:
+                 calibrate: bool = True, correct_tone: bool = True,
+                 max_memory_mb: int = 0) -> None:
         """Load the network and place it on the chosen device."""
         self.metadata: Dict[str, Any] = {}
         self._backend = Backend.parse(backend)
@@ -161,6 +172,7 @@ class StereoEstimator:
             fuse_graphs(self.model)  # last: graphs freeze the weights at first use
         self.iterations = iterations
         self.downscale = downscale
+        self.max_memory_mb = max_memory_mb
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self._weights_sha256: Optional[str] = None
         self._runner: Optional[Tuple[ExportSpec, Path, Runner]] = None
@@ -225,6 +237,57 @@ class StereoEstimator:
         self._iterations = ranges.GRU_UPDATES.check(value)
 
     @property
+    def max_memory_mb(self) -> int:
+        """Return the budget setting in MiB (0 = automatic); see :attr:`memory_budget`."""
+        return self._max_memory_mb
+
+    @max_memory_mb.setter
+    def max_memory_mb(self, value: int) -> None:
+        if getattr(self, '_max_memory_mb', None) == int(value):
+            return
+        self.memory_budget = memory.resolve_budget_bytes(int(value))
+        self._max_memory_mb = int(value)
+
+    def network_plan(self, height: int, width: int) -> Tuple[float, bool]:
+        """
+        Return (downscale, fused) an estimate of a ``height x width`` pair runs with.
+
+        :raises MemoryError: when the pair does not fit the budget at any downscale.
+        """
+        config = getattr(self.model, 'config', None)
+        bins = config.disparity_bins if config is not None else memory.DEFAULT_BINS
+        mode = {'disparity_bins': bins, 'precision': self.precision,
+                'backend': self._backend}
+        eager = memory.fitting_downscale(height, width, self.downscale, self.memory_budget,
+                                         fused=False, **mode)
+        if not self._graph_fusion:
+            return eager, False
+        try:
+            fused = memory.fitting_downscale(height, width, self.downscale,
+                                             self.memory_budget, fused=True, **mode)
+        except MemoryError:
+            return eager, False
+        return (fused, True) if fused >= eager else (eager, False)
+
+    def fusion_fallbacks(self) -> Dict[str, str]:
+        """Return ``{sub-network: reason}`` for fused graphs this CPU runs eagerly."""
+        return fusion_fallbacks(self.model)
+
+    def warm_up(self, height: int, width: int) -> StereoResult:
+        """
+        Run one estimate on a textured pair of this size, so the next one is not late.
+
+        Traces and checks the fused graphs for the size (and, on the ONNX backends,
+        exports it). Returns that estimate.
+        """
+        rng = np.random.default_rng(0)
+        small = rng.integers(0, 256, (height // 4 + 2, width // 4 + 3, 3), dtype=np.uint8)
+        image = np.repeat(np.repeat(small, 4, axis=0), 4, axis=1)
+        left = np.ascontiguousarray(image[:height, 4:width + 4])
+        right = np.ascontiguousarray(image[:height, :width])
+        return self.estimate(left, right)
+
+    @property
     def downscale(self) -> float:
         """Factor the images are resized by before the network."""
         return self._downscale
@@ -241,33 +304,72 @@ class StereoEstimator:
         :param right: same shape and dtype as ``left``.
 
         :raises ValueError: on empty, mismatched, non-uint8 or wrongly shaped arrays.
+        :raises MemoryError: when the pair does not fit :attr:`memory_budget` at any
+            downscale.
         """
         t0 = time.perf_counter()
-        validate_pair(left, right)
-        if self.tone_correction is not None:
-            left, right = self.tone_correction.apply(left, right)
-        height, width = left.shape[:2]
-        run_size = _scaled_size(height, width, self.downscale)
-        l_t = to_network_tensor(left, run_size, self.device)
-        r_t = to_network_tensor(right, run_size, self.device)
-        l_t, r_t, crop = _pad_to_multiple(l_t, r_t, 32)
+        factor, fused, (l_t, r_t), to_input = self._prepare(left, right)
         t1 = time.perf_counter()
-        disp, unc = self._network(l_t, r_t)
+        with nullcontext() if fused or not self._graph_fusion else eager_subnetworks(
+                self.model):
+            disp, unc = self._network(l_t, r_t)
         t2 = time.perf_counter()
-        disp = disp[..., :crop[0], :crop[1]].float()
-        unc = unc[..., :crop[0], :crop[1]].float()
-        if run_size != (height, width):
-            disp = F.interpolate(disp, (height, width), mode='bilinear',
-                                 align_corners=False) * (width / run_size[1])
-            unc = F.interpolate(unc, (height, width), mode='bilinear', align_corners=False)
-        disparity = disp[0, 0].cpu().numpy().astype(np.float32)
-        uncertainty = unc[0, 0].clamp(0.0, 1.0).cpu().numpy().astype(np.float32)
+        disparity = to_input(disp, True)
+        uncertainty = np.clip(to_input(unc, False), 0.0, 1.0)
         if self.calibration is not None:
             uncertainty = self.calibration(uncertainty)
         t3 = time.perf_counter()
         timings = {'preprocess': 1e3 * (t1 - t0), 'network': 1e3 * (t2 - t1),
                    'postprocess': 1e3 * (t3 - t2), 'total': 1e3 * (t3 - t0)}
-        return StereoResult(disparity, uncertainty, timings)
+        return StereoResult(disparity, uncertainty, timings, factor)
+
+    def estimate_stages(self, left: np.ndarray, right: np.ndarray) -> Dict[str, np.ndarray]:
+        """
+        Return the disparity after every stage of the network, at the input size.
+
+        Keys as :meth:`~dr_stereo_ros.model.DRStereoOutput.stages` (``'init'``,
+        ``'udr'``, ``'update 1'``...); the last is what :meth:`estimate` returns, to
+        rounding. Torch backend only; the images are as for :meth:`estimate`.
+
+        :raises ValueError: for bad images, or on another backend.
+        :raises MemoryError: as :meth:`estimate`.
+        """
+        if self._backend is not Backend.TORCH:
+            msg = f'per-stage output needs the torch backend, not {self._backend.value!r}'
+            raise ValueError(msg)
+        _, _, (l_t, r_t), to_input = self._prepare(left, right)
+        with torch.inference_mode(), self._autocast(), eager_subnetworks(self.model):
+            out = self.model(l_t, r_t, iters=self.iterations, stages=True)
+        return {name: to_input(d, True) for name, d in out.stages().items()}
+
+    def _prepare(self, left: np.ndarray, right: np.ndarray):
+        """
+        Check and convert a pair for the network.
+
+        Returns (downscale, fused, padded tensors, to_input), where
+        ``to_input(map, is_disparity)`` crops a network map and resizes it (a
+        disparity also rescaled) to a float32 (H, W) array at the input size.
+        """
+        validate_pair(left, right)
+        height, width = left.shape[:2]
+        factor, fused = self.network_plan(height, width)
+        if self.tone_correction is not None:
+            left, right = self.tone_correction.apply(left, right)
+        run_size = _scaled_size(height, width, factor)
+        l_t = to_network_tensor(left, run_size, self.device)
+        r_t = to_network_tensor(right, run_size, self.device)
+        l_t, r_t, crop = _pad_to_multiple(l_t, r_t, 32)
+
+        def to_input(values: torch.Tensor, is_disparity: bool) -> np.ndarray:
+            values = values[..., :crop[0], :crop[1]].float()
+            if run_size != (height, width):
+                values = F.interpolate(values, (height, width), mode='bilinear',
+                                       align_corners=False)
+                if is_disparity:
+                    values = values * (width / run_size[1])
+            return values[0, 0].cpu().numpy().astype(np.float32)
+
+        return factor, fused, (l_t, r_t), to_input
 
     def _network(self, left: torch.Tensor, right: torch.Tensor
                  ) -> Tuple[torch.Tensor, torch.Tensor]:

@@ -2,16 +2,15 @@
 oneDNN Graph fusion of the network's 2-D convolution stacks for bf16 CPU inference.
 
 In eager mode every activation, normalisation and addition after a convolution is
-one more pass over memory; on the 2-core CPUs here those passes took more time than
-the convolutions themselves. Tracing a stack of 2-D convolutions to a frozen
+one more pass over memory. Tracing a stack of 2-D convolutions to a frozen
 TorchScript graph with oneDNN Graph fusion (``torch.jit.enable_onednn_fusion``)
 lets oneDNN run them as fused kernels (convolution plus its elementwise tail).
 
 :class:`FusedGraph` wraps one sub-network; its graph is traced and frozen on the
 first call for each input signature (shapes, strides, dtypes), run until it is
-fused and once more eagerly to check it (about two seconds in all on Motorcycle),
-and reused after that, so that equal inputs give equal outputs from the first call
-on. A sub-network that cannot be traced runs eagerly, with one warning, and so does
+fused and once more eagerly to check it, and reused after that, so that equal
+inputs give equal outputs from the first call on. A sub-network that cannot be
+traced runs eagerly, with one INFO log line, and so does
 one whose new graph computes differently from the sub-network run eagerly (oneDNN
 has been seen to miscompute a fusion on one CPU kind). Only sub-networks whose
 floating-point inputs autocast would cast to bf16 anyway are fused with their inputs
@@ -25,13 +24,16 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from contextlib import contextmanager
+import logging
 import math
 import threading
-from typing import Any, Iterator, Optional, Tuple
+from typing import Any, Dict, Iterator, Optional, Tuple
 import warnings
 
 import torch
 from torch import nn
+
+LOGGER = logging.getLogger(__name__)
 
 #: Sub-networks of :class:`~dr_stereo_ros.model.DRStereo` that run as fused graphs:
 #: the feature network and stems, the matching-feature head, the context encoder,
@@ -98,17 +100,18 @@ class FusedGraph(nn.Module):
     False, and the graph runs with autocast off. One graph is traced per
     input signature, at its first call, with the weights the module has then. A
     module that fails to trace (or whose graph fails in its profiling runs) runs
-    eagerly from then on, for every signature, after one warning; so does one
+    eagerly from then on, for every signature, after one INFO log line
+    (:attr:`fallback_reason` keeps it); so does one
     whose new graph's output differs from the module run eagerly on the same
     inputs by more than :data:`FUSION_TOLERANCE` (a fusion the CPU's oneDNN gets
     wrong). An error in a later run of a working graph is raised. Arguments other
     than tensors and (non-empty) lists and tuples of them run eagerly, without a
-    warning, and so do calls with gradients enabled or on a module in training
+    log line, and so do calls with gradients enabled or on a module in training
     mode. Tracing and the cache are serialised by a lock; graphs themselves run
     concurrently.
 
     :param module: an inference-mode (eval) sub-network with bf16 weights.
-    :param name: its name, for the warning.
+    :param name: its name, for the log line.
     :param cast_inputs: cast floating-point inputs to bf16; False passes them as
         they are, for a module that casts what its convolutions read itself.
     """
@@ -121,6 +124,8 @@ class FusedGraph(nn.Module):
         self.cast_inputs = cast_inputs
         self.graphs: 'OrderedDict[Tuple[Any, ...], torch.jit.ScriptModule]' = OrderedDict()
         self.failed = False
+        #: Why the module runs eagerly (None while its graphs work).
+        self.fallback_reason: Optional[str] = None
         self.bypass = False  # set by eager_subnetworks()
         self._lock = threading.Lock()
 
@@ -172,10 +177,11 @@ class FusedGraph(nn.Module):
             return graph
 
     def _run_eagerly(self, reason: str) -> None:
-        """Run the module eagerly from now on, for every signature, after one warning."""
+        """Run the module eagerly from now on, for every signature; log why, once."""
         self.failed = True
+        self.fallback_reason = reason
         self.graphs.clear()  # other signatures' graphs are not used again
-        warnings.warn(reason, RuntimeWarning)
+        LOGGER.info(reason)
 
 
 def _mismatch(got: Any, want: Any) -> float:
@@ -257,7 +263,7 @@ def _trace(module: nn.Module, inputs: Tuple[Any, ...]) -> torch.jit.ScriptModule
         # Shape checks in the sub-networks become constants of the traced graph,
         # which is traced again for any other input signature. TorchScript is
         # deprecated upstream but works in the pinned torch (and if a later one
-        # drops it, FusedGraph runs eagerly, with a warning).
+        # drops it, FusedGraph runs eagerly, with a log line).
         warnings.simplefilter('ignore', torch.jit.TracerWarning)
         warnings.simplefilter('ignore', DeprecationWarning)
         traced = torch.jit.trace(module, inputs, check_trace=False)
@@ -289,6 +295,12 @@ def fuse_graphs(model: nn.Module) -> int:
                                         cast_inputs=name not in FUSED_KEEPING_DTYPES))
         wrapped += 1
     return wrapped
+
+
+def fusion_fallbacks(model: nn.Module) -> Dict[str, str]:
+    """Return ``{sub-network: reason}`` for every fused sub-network that runs eagerly."""
+    return {m.name: m.fallback_reason for m in model.modules()
+            if isinstance(m, FusedGraph) and m.fallback_reason is not None}
 
 
 @contextmanager

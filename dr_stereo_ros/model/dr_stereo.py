@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import torch
 from torch import nn
@@ -16,7 +16,7 @@ from .cost_volume import (CostAggregation, disparity_regression, GeometryLookup,
                           groupwise_correlation_volume)
 from .layers import (compute_dtype, ConvBnAct, ConvInAct, FeatureAttention,
                      InstanceNorm2d, UpConcat)
-from .uncertainty import ImageCue, udc_update, udr_update, UncertaintyEstimator
+from .uncertainty import ImageCue, udc_update, udr_probes, UncertaintyEstimator
 from .update import MultiLevelUpdate
 from .upsample import convex_upsample
 
@@ -41,6 +41,9 @@ class DRStereoOutput:
     :ivar disparity_iterations: d_UDC^i for i = 1..T in training; ``[disparity]`` at
         inference.
     :ivar uncertainty_iterations: U(d_UDC^i), aligned with ``disparity_iterations``.
+    :ivar uncertainty_probes: (U(d_0 - s), U(d_0 + s)), UEC at the two UDR probes
+        (training or ``stages`` only, and only with a UDR step; else None).
+    :ivar probe_offset: the probes' distance s from d_0, in full-resolution pixels.
     """
 
     disparity: torch.Tensor
@@ -49,6 +52,23 @@ class DRStereoOutput:
     disparity_udr: Optional[torch.Tensor] = None
     disparity_iterations: List[torch.Tensor] = field(default_factory=list)
     uncertainty_iterations: List[torch.Tensor] = field(default_factory=list)
+    uncertainty_probes: Optional[Tuple[torch.Tensor, torch.Tensor]] = None
+    probe_offset: float = 0.0
+
+    def stages(self) -> Dict[str, torch.Tensor]:
+        """
+        Return the disparity after each stage that was kept, in order.
+
+        Keys ``'init'``, ``'udr'`` and ``'update k'`` (k = 1..T); with every stage
+        kept (training, or ``stages=True``) that is all of them, else only
+        ``'final'``.
+        """
+        if self.disparity_init is None or self.disparity_udr is None:
+            return {'final': self.disparity}
+        out = {'init': self.disparity_init, 'udr': self.disparity_udr}
+        for k, disparity in enumerate(self.disparity_iterations, start=1):
+            out[f'update {k}'] = disparity
+        return out
 
 
 def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
@@ -113,13 +133,16 @@ class DRStereo(nn.Module):
                                                         padding=1))
 
     def forward(self, left: torch.Tensor, right: torch.Tensor,
-                iters: Optional[int] = None) -> DRStereoOutput:
+                iters: Optional[int] = None, *, stages: bool = False) -> DRStereoOutput:
         """
         Estimate disparity and uncertainty for a rectified pair.
 
         :param left: (B, 3, H, W) RGB in [0, 255], H and W multiples of 32.
         :param right: same shape as ``left``.
         :param iters: GRU updates; defaults to the config's train/valid iterations.
+        :param stages: also fill the intermediates at inference (``disparity_init``,
+            ``disparity_udr`` and every update's disparity), as training does.
+        :raises ValueError: for images of the wrong shape.
         """
         self._check_inputs(left, right)
         cfg = self.config
@@ -168,12 +191,19 @@ class DRStereo(nn.Module):
             return uec(torch.cat(feats, 0))
 
         out = DRStereoOutput(disparity=disp, uncertainty=disp)
-        if self.training:
+        every_stage = self.training or stages
+        if every_stage:
             spx = self.spx(self.spx_2(self.spx_4(features_left[0]), stem_2x))
             spx_weights = F.softmax(spx.float(), dim=1)
             out.disparity_init = convex_upsample(disp * 4.0, spx_weights)
-        disp = udr_update(disp, uncertainty_of, cfg.udr_step)
-        if self.training:
+        if cfg.udr_step:
+            below, above = udr_probes(disp, uncertainty_of, cfg.udr_step)
+            disp = disp + cfg.udr_step * (below - above)
+            if every_stage:
+                out.uncertainty_probes = (convex_upsample(below, spx_weights),
+                                          convex_upsample(above, spx_weights))
+                out.probe_offset = 4.0 * cfg.udr_step
+        if every_stage:
             out.disparity_udr = convex_upsample(disp * 4.0, spx_weights)
 
         hidden, context = self._context(left)
@@ -192,7 +222,7 @@ class DRStereo(nn.Module):
                     convex_upsample(unc, pending_mask.detach()))
             hidden, mask_feat, delta = self.update_block(hidden, context, geo_feat, disp)
             disp = udc_update(disp, delta.float(), unc, cfg.udc_modulation)
-            if self.training or k == iters - 1:
+            if every_stage or k == iters - 1:
                 pending_mask = self._upsample_weights(mask_feat, stem_2x)
                 out.disparity_iterations.append(convex_upsample(disp * 4.0, pending_mask))
         final_unc = uncertainty_of(disp.detach())

@@ -81,6 +81,22 @@ class ImageCue(nn.Module):
         return self.expand(F.relu(self.reduce(features)))
 
 
+def udr_probes(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],
+               step: float) -> Tuple[torch.Tensor, torch.Tensor]:
+    """
+    Return UEC's uncertainty at the two UDR probes, ``(U(d - s), U(d + s))``.
+
+    Both probes go through one UEC call (in training, one set of BatchNorm statistics
+    for both, as at inference).
+
+    :param disp: disparity (B, 1, H, W) in the units ``step`` is given in.
+    :param uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
+    :param step: the fine-tuning magnitude s (> 0).
+    """
+    below, above = uncertainty_of(torch.cat((disp - step, disp + step), 0)).chunk(2)
+    return below, above
+
+
 def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],
                step: float) -> torch.Tensor:
     """
@@ -91,13 +107,11 @@ def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torc
 
     :param disp: disparity (B, 1, H, W) in the units ``step`` is given in.
     :param uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
-    :param step: the fine-tuning magnitude s.
+    :param step: the fine-tuning magnitude s; 0 returns ``disp``.
     """
     if step == 0:
         return disp
-    # Both probes in one batch: one UEC call, and in training one set of BatchNorm
-    # statistics for both (as at inference, where running statistics are used).
-    below, above = uncertainty_of(torch.cat((disp - step, disp + step), 0)).chunk(2)
+    below, above = udr_probes(disp, uncertainty_of, step)
     return disp + step * (below - above)
 
 

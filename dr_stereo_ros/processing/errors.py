@@ -31,6 +31,8 @@ class Reason(str, enum.Enum):
     NOT_RECTIFIED = 'not_rectified'
     INFO_SIZE_MISMATCH = 'info_size_mismatch'
     TIME_JUMP_BACKWARDS = 'time_jump_backwards'
+    #: The pair needs more memory than ``max_memory_mb`` at any internal downscale.
+    TOO_LARGE_FOR_MEMORY = 'too_large_for_memory'
     #: The set's processing raised an unexpected exception (not an input problem).
     PROCESSING_ERROR = 'processing_error'
     #: An image that never found a partner (replay; the node counts

@@ -26,7 +26,8 @@ def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettin
     network is returned (check ``estimator.checkpoint is None``).
 
     :param model: checkpoint, device, precision and backend.
-    :param processing: initial iterations and downscale (default settings if None).
+    :param processing: initial iterations, downscale and memory budget (default
+        settings if None).
     :param warn: receives the warning about random weights.
     :raises FileNotFoundError: when a non-empty checkpoint does not exist.
     :raises ValueError: for an unusable device/precision or checkpoint.
@@ -35,7 +36,8 @@ def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettin
     kwargs = {'device': model.device, 'precision': model.precision,
               'backend': model.backend,
               'iterations': processing.iterations or None,
-              'downscale': processing.downscale}
+              'downscale': processing.downscale,
+              'max_memory_mb': processing.max_memory_mb}
     if model.checkpoint:
         if not Path(model.checkpoint).is_file():
             msg = (f'checkpoint {model.checkpoint!r} does not exist; give a dr_stereo_ros '

@@ -105,8 +105,11 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
                   "coarser); 0 = the network's default", limits=ranges.ITERATIONS),
     ParameterSpec('downscale', 1.0, 'run the network on images resized by this factor; '
                   'outputs stay at input resolution', limits=ranges.DOWNSCALE),
+    ParameterSpec('max_memory_mb', 0, 'MiB one inference may use (a larger pair runs at '
+                  'a lower internal resolution); 0 = 1/4 of the available, at most 3072',
+                  limits=ranges.MAX_MEMORY_MB),
     ParameterSpec('max_disparity', 0.0, 'disparities x_l - x_r (input pixels) above this '
-                  "are invalid; 0 = the network's range (max_disp / downscale)",
+                  "are invalid; 0 = the network's range, max_disp / the downscale it ran at",
                   limits=ranges.MAX_DISPARITY),
     ParameterSpec('gate_mode', GateMode.ERROR_RATE.value, 'how depth_filtered (and '
                   "points2) keep pixels: 'error_rate' keeps, per frame, the most certain "
@@ -182,7 +185,8 @@ def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
             max_disparity=v['max_disparity'], gate_mode=GateMode(v['gate_mode']),
             max_error_rate=v['max_error_rate'],
             uncertainty_threshold=v['uncertainty_threshold'], min_depth=v['min_depth'],
-            max_depth=v['max_depth'], publish_points=v['publish_points']),
+            max_depth=v['max_depth'], publish_points=v['publish_points'],
+            max_memory_mb=v['max_memory_mb']),
         sync=SyncSettings(approximate=v['approximate_sync'],
                           tolerance_seconds=v['approximate_sync_tolerance_seconds'],
                           queue_size=v['queue_size']),

@@ -103,6 +103,9 @@ class ProcessingResult:
     :ivar issues: non-fatal problems of this set (each one a diagnostics count).
     :ivar skipped: requested outputs that could not be produced, with why.
     :ivar timings: milliseconds: 'decode', 'network', 'depth', 'total'.
+    :ivar internal_downscale: the factor the network ran at (NaN when it did not
+        run); below ``requested_downscale`` where the memory budget lowered it.
+    :ivar requested_downscale: the settings' ``downscale``.
     """
 
     header: HeaderData
@@ -127,6 +130,13 @@ class ProcessingResult:
     issues: Tuple[Issue, ...] = ()
     skipped: Dict[Output, Reason] = field(default_factory=dict)
     timings: Dict[str, float] = field(default_factory=dict)
+    internal_downscale: float = float('nan')
+    requested_downscale: float = 1.0
+
+    @property
+    def downscaled_for_memory(self) -> bool:
+        """Return True when the memory budget lowered the network's resolution."""
+        return self.internal_downscale < self.requested_downscale
 
     @property
     def outputs(self) -> FrozenSet[Output]:
@@ -175,12 +185,38 @@ class StereoProcessor:
             raise TypeError(msg)
         self._settings = value
 
-    def max_disparity(self, settings: Optional[ProcessingSettings] = None) -> float:
-        """Return the effective largest valid x_l - x_r in input pixels."""
+    def max_disparity(self, settings: Optional[ProcessingSettings] = None,
+                      downscale: Optional[float] = None) -> float:
+        """
+        Return the effective largest valid x_l - x_r in input pixels.
+
+        The user's ``max_disparity``, else the network's ``max_disp`` over the
+        ``downscale`` it ran at (default: the settings').
+        """
         settings = settings or self._settings
         if settings.max_disparity > 0:
             return float(settings.max_disparity)
-        return float(self.estimator.config.max_disp) / settings.downscale
+        return float(self.estimator.config.max_disp) / (downscale or settings.downscale)
+
+    def warm_up(self, height: int, width: int) -> Optional[float]:
+        """
+        Prepare the network for ``height x width`` pairs at the current settings.
+
+        Runs one estimate on a generated pair (the estimator's ``warm_up``), so the
+        first real pair of that size is not slowed by graph tracing. Returns the
+        internal downscale it ran at; None for an estimator without ``warm_up``.
+
+        :raises MemoryError: when that size does not fit the memory budget.
+        """
+        warm_up = getattr(self.estimator, 'warm_up', None)
+        if warm_up is None:
+            return None
+        with self._lock:
+            settings = self._settings
+            self.estimator.iterations = settings.iterations or None
+            self.estimator.downscale = settings.downscale
+            self.estimator.max_memory_mb = settings.max_memory_mb
+            return warm_up(height, width).downscale
 
     def process_set(self, synced: Any, *,
                     outputs: Iterable[Output] = ALL_OUTPUTS) -> ProcessingResult:
@@ -222,26 +258,34 @@ class StereoProcessor:
             issues.append(Issue.from_error(exc))
             skipped = {out: exc.reason for out in wanted & CALIBRATED_OUTPUTS}
         offset = calibration.principal_offset if calibration else 0.0
-        max_raw = self.max_disparity(settings)
-        # Valid raw disparities: inside the search range and not beyond infinity.
-        min_raw = max(0.0, offset)
-        largest = max(abs(max_raw - offset), abs(offset))
         values: Dict[str, Any] = {
             'header': header, 'image_size': (height, width), 'requested': wanted,
             'left_info': left_info if wanted & INFO_OUTPUTS else None,
             'calibration': calibration, 'valid_window': (0, 0, width, height),
             'focal_length': calibration.fx if calibration else 0.0,
             'baseline': calibration.baseline if calibration else 0.0,
-            'min_disparity': min_raw - offset, 'max_disparity': max_raw - offset,
-            'delta_d': float(np.spacing(np.float32(largest))),
+            'requested_downscale': settings.downscale,
         }
         t1 = time.perf_counter()
         timings = {'decode': 1e3 * (t1 - t0), 'network': 0.0, 'depth': 0.0}
         producible = wanted if calibration is not None else wanted - CALIBRATED_OUTPUTS
+        estimate = None
         if producible & NETWORK_OUTPUTS:
             self.estimator.iterations = settings.iterations or None
             self.estimator.downscale = settings.downscale
-            estimate = self.estimator.estimate(pair.left, pair.right)
+            self.estimator.max_memory_mb = settings.max_memory_mb
+            try:
+                estimate = self.estimator.estimate(pair.left, pair.right)
+            except MemoryError as exc:
+                raise InputError(Reason.TOO_LARGE_FOR_MEMORY, str(exc)) from None
+            values['internal_downscale'] = estimate.downscale
+        max_raw = self.max_disparity(settings, estimate.downscale if estimate else None)
+        # Valid raw disparities: inside the search range and not beyond infinity.
+        min_raw = max(0.0, offset)
+        largest = max(abs(max_raw - offset), abs(offset))
+        values.update({'min_disparity': min_raw - offset, 'max_disparity': max_raw - offset,
+                       'delta_d': float(np.spacing(np.float32(largest)))})
+        if estimate is not None:
             t2 = time.perf_counter()
             raw, uncertainty = _mask_invalid(estimate.disparity, estimate.uncertainty, pair,
                                              min_raw, max_raw)

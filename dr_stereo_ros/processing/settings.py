@@ -77,6 +77,9 @@ class ProcessingSettings:
     :ivar min_depth: metres; closer depths become -Inf (REP 117); 0 disables.
     :ivar max_depth: metres; farther depths become +Inf (REP 117); 0 disables.
     :ivar publish_points: whether the ``points2`` cloud is produced.
+    :ivar max_memory_mb: MiB one inference may use; 0 = automatic (a quarter of the
+        memory available at start, at most 3 GiB). A larger pair runs at a lower
+        internal resolution (see :mod:`~dr_stereo_ros.inference.memory`).
     """
 
     iterations: int = 0
@@ -88,6 +91,7 @@ class ProcessingSettings:
     min_depth: float = 0.0
     max_depth: float = 0.0
     publish_points: bool = False
+    max_memory_mb: int = 0
 
     def __post_init__(self) -> None:
         """Reject values the processor cannot use, saying which and why."""
@@ -102,6 +106,7 @@ class ProcessingSettings:
         ranges.MAX_ERROR_RATE.check(self.max_error_rate)
         ranges.MIN_DEPTH.check(self.min_depth)
         ranges.MAX_DEPTH.check(self.max_depth)
+        ranges.MAX_MEMORY_MB.check(self.max_memory_mb)
         if self.max_depth and self.max_depth <= self.min_depth:
             msg = (f'max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth}); '
                    'use 0 for no limit')

@@ -108,6 +108,8 @@ class PipelineStats:
         self._errors = WindowStats(window_seconds)
         self._network_ms = 0.0
         self._gate = (math.nan, math.nan)
+        self._internal_downscale = math.nan
+        self._memory_downscaled = 0
         self._last_bad = 0
 
     def _now(self, now: Optional[float]) -> float:
@@ -177,6 +179,10 @@ class PipelineStats:
                 self._network_ms += outcome.network_ms
                 if result is not None and not math.isnan(result.kept_fraction):
                     self._gate = (result.gate_threshold, result.kept_fraction)
+                factor = getattr(result, 'internal_downscale', math.nan)
+                if not math.isnan(factor):
+                    self._internal_downscale = factor
+                    self._memory_downscaled += result.downscaled_for_memory
         elif skip is Reason.NO_SUBSCRIBERS:
             self._bump('no_subscribers')
         elif skip is Reason.PROCESSING_ERROR:
@@ -238,6 +244,12 @@ class PipelineStats:
             return self._network_ms / processed if processed else 0.0
 
     @property
+    def memory_downscaled_sets(self) -> int:
+        """Return how many processed sets the memory budget ran at a lower resolution."""
+        with self._lock:
+            return self._memory_downscaled
+
+    @property
     def last_gate(self) -> Tuple[float, float]:
         """Return (uncertainty cut, kept fraction) of the newest gated set (NaN before)."""
         with self._lock:
@@ -273,6 +285,9 @@ class PipelineStats:
         threshold, kept = self.last_gate
         values['gate.uncertainty_threshold'] = f'{threshold:.4f}'
         values['gate.kept_fraction'] = f'{kept:.4f}'
+        with self._lock:
+            values['internal_downscale'] = f'{self._internal_downscale:g}'
+            values['sets_downscaled_for_memory'] = str(self._memory_downscaled)
         return values
 
     def health(self, *, random_weights: bool, subscribed: bool,

@@ -31,9 +31,10 @@ import sys
 from typing import Any, Dict, List, Optional, Sequence
 
 from .errors import ReplayError
+from .live import LiveSettings as LiveDefaults
 from .topics import TopicChoice
 from .. import ranges
-from ..inference.threads import DEFAULT_THREADS, torch_threads
+from ..inference.threads import DEFAULT_THREADS, torch_threads, usable_cores
 from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
 from ..transport import apply_bundled_profile
 
@@ -86,10 +87,10 @@ def add_offline_options(group: Any, *, preview_help: str = 'write colourised dis
     group.add_argument('--device', help="torch device ('cpu', 'cuda', 'cuda:N', 'auto'); "
                        "default: the params file's device")
     group.add_argument('--threads', type=ranges.argument(ranges.THREADS),
-                       default=DEFAULT_THREADS, metavar='N',
-                       help='torch intra-op threads per process (default '
-                       f'{DEFAULT_THREADS}); CPU results are bit-identical only at '
-                       'equal thread counts')
+                       default=None, metavar='N',
+                       help='torch intra-op threads per process (default: every core for '
+                       f'a replay, {DEFAULT_THREADS} per batch worker); CPU results are '
+                       'bit-identical only at equal thread counts')
     group.add_argument('--preview', metavar='DIR', help=preview_help)
     group.add_argument('--limit', type=ranges.argument(ranges.SET_LIMIT), metavar='N',
                        help='stop after N synchronised sets')
@@ -120,9 +121,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument('--loop', action='store_true', help='play the bag again and again')
     live.add_argument('--namespace', default='',
                       help="namespace of the node's inputs (e.g. /stereo)")
-    live.add_argument('--wait-for-subscribers', default=0.0, metavar='SECONDS',
-                      type=ranges.argument(ranges.WAIT_SECONDS, float),
-                      help='wait up to this long for subscribers before playing')
+    live.add_argument('--wait-for-subscribers', default=LiveDefaults.wait_for_subscribers,
+                      metavar='SECONDS', type=ranges.argument(ranges.WAIT_SECONDS, float),
+                      help='wait up to this long for the node to subscribe before playing '
+                      f'(default {LiveDefaults.wait_for_subscribers:g}; 0: play at once, '
+                      'losing what is sent before the subscriptions match)')
     return parser
 
 
@@ -198,6 +201,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 1
 
 
+def offline_threads(requested: Optional[int]) -> int:
+    """Return the torch threads of an offline replay: ``--threads``, else every core."""
+    return requested or usable_cores()
+
+
 def _live(args: argparse.Namespace, choice: TopicChoice, ros_args: List[str]) -> int:
     from .live import LiveSettings, play_bag  # lazy: needs rclpy
 
@@ -224,7 +232,7 @@ def _offline(args: argparse.Namespace, config: StereoConfig, choice: TopicChoice
         print(f'warning: {message}', file=sys.stderr, flush=True)
 
     try:
-        with torch_threads(args.threads):
+        with torch_threads(offline_threads(args.threads)):
             report = replay_bag(args.input_bag, args.output_bag, config=config,
                                 topics=choice, storage=args.storage,
                                 output_namespace=args.output_namespace,

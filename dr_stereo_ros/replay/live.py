@@ -49,8 +49,9 @@ class LiveSettings:
     :ivar loop: start again at the end (stamps then jump back, as with a looping
         ``ros2 bag play``).
     :ivar namespace: where the node's input names resolve (e.g. '/stereo').
-    :ivar wait_for_subscribers: seconds to wait for a subscriber on every topic
-        before starting (0 = start at once).
+    :ivar wait_for_subscribers: seconds to wait, at most, for a subscriber on every
+        topic before starting (0 = start at once): messages published before the
+        node's subscriptions have matched are lost.
     :ivar qos_depth: history depth of the (reliable) publishers.
     :ivar subscriber_check: without ``wait_for_subscribers``, seconds after the
         start at which topics that still have no subscriber are warned about
@@ -60,7 +61,7 @@ class LiveSettings:
     rate: float = 1.0
     loop: bool = False
     namespace: str = ''
-    wait_for_subscribers: float = 0.0
+    wait_for_subscribers: float = 10.0
     qos_depth: int = 10
     subscriber_check: float = 2.0
 
@@ -198,13 +199,20 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
 def _wait_for_subscribers(publishers: Dict[str, Any], timeout: float,
                           log: Callable[[str], None]) -> None:
     deadline = time.monotonic() + timeout
+    announced = False
     while timeout > 0:
         waiting = [p.topic_name for p in publishers.values() if not p.get_subscription_count()]
         if not waiting:
             time.sleep(MATCH_SETTLE_SECONDS)
             return
+        if not announced:
+            log(f'waiting up to {timeout:g} s for the node to subscribe to '
+                f'{", ".join(waiting)} (--wait-for-subscribers)')
+            announced = True
         if time.monotonic() > deadline:
-            log(f'no subscriber on {", ".join(waiting)} after {timeout:g} s; starting anyway')
+            log(f'warning: no subscriber on {", ".join(waiting)} after {timeout:g} s: is '
+                'dr_stereo_node running in that namespace, with the matching '
+                'image_transport and ROS_DOMAIN_ID? Starting anyway')
             return
         time.sleep(0.02)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import os
 import sys
 import threading
@@ -61,6 +62,14 @@ _DIAGNOSTIC_LEVELS = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatu
 WORKER_STOP_SECONDS = 10.0
 
 
+@dataclasses.dataclass(frozen=True)
+class _WarmUp:
+    """A worker job: prepare the network for one image size (height, width)."""
+
+    height: int
+    width: int
+
+
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(name=spec.name, description=spec.description,
                                      read_only=spec.read_only)
@@ -101,6 +110,11 @@ class DrStereoNode(Node):
         self._pipeline = SetPipeline(self._processor, rclpy_message_classes())
         self._stats = PipelineStats(STATS_WINDOW_SECONDS)
         self._sync_lock = threading.Lock()
+        self._sizes_seen: set = set()
+        self._warmed_up: set = set()
+        self._warming: Optional[_WarmUp] = None
+        self._logged_fallbacks: set = set()
+        self._logged_downscale = math.nan
         self._sync = StereoSynchronizer(self._config.sync, on_time_jump=self._on_time_jump)
         output_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
@@ -186,6 +200,8 @@ class DrStereoNode(Node):
     def _on_message(self, slot: Slot, msg: Any) -> None:
         now = time.monotonic()
         self._stats.input_received(slot, now)
+        if slot is Slot.LEFT_INFO:
+            self._warm_up_for(msg)
         with self._sync_lock:
             sets = self._sync.add(slot, msg)
         for synced in sets:
@@ -205,16 +221,65 @@ class DrStereoNode(Node):
             wanted.discard(Output.POINTS)
         return frozenset(wanted)
 
+    def _warm_up_for(self, info: Any) -> None:
+        """Warm the network up for a CameraInfo's image size the first time it comes."""
+        size = (int(info.height), int(info.width))
+        if size in self._sizes_seen or min(size) < 1:
+            return
+        self._sizes_seen.add(size)
+        if self._worker.idle:  # a set already waiting warms the size up itself
+            self._worker.submit(_WarmUp(*size))
+
     def _on_set(self, synced: SyncedSet, now: float) -> None:
         self._stats.set_synced(now)
         if not self._wanted_outputs():
             self._stats.record(self._pipeline.run(synced, ()), now)
             return
-        self._stats.set_submitted(self._worker.submit(synced) is not None)
+        replaced = self._worker.submit(synced)
+        self._stats.set_submitted(isinstance(replaced, SyncedSet))
 
     # --- worker ----------------------------------------------------------------
-    def _process(self, synced: SyncedSet) -> None:
+    def _process(self, item: Any) -> None:
+        if isinstance(item, _WarmUp):
+            self._run_warm_up(item)
+            return
+        self._process_set(item)
+
+    def _run_warm_up(self, job: _WarmUp) -> None:
+        self._warming = job
+        started = time.monotonic()
+        try:
+            factor = self._processor.warm_up(job.height, job.width)
+        except MemoryError as exc:
+            self.get_logger().error(f'{job.width}x{job.height}: {exc}')
+            return
+        finally:
+            self._warming = None
+        self._warmed_up.add((job.height, job.width))
+        self._report_network_state(factor)
+        self.get_logger().info(f'warmed up for {job.width}x{job.height} pairs in '
+                               f'{time.monotonic() - started:.1f} s')
+
+    def _report_network_state(self, factor: Optional[float]) -> None:
+        """Log, once each, a fused graph that runs eagerly and a new memory downscale."""
+        fallbacks = getattr(self._estimator, 'fusion_fallbacks', dict)()
+        for name, reason in fallbacks.items():
+            if name not in self._logged_fallbacks:
+                self._logged_fallbacks.add(name)
+                self.get_logger().info(reason)
+        requested = self._processor.settings.downscale
+        if factor is not None and factor < requested and factor != self._logged_downscale:
+            self._logged_downscale = factor
+            budget_mb = getattr(self._estimator, 'memory_budget', 0) >> 20
+            self.get_logger().info(
+                f'the network runs at internal downscale {factor:g} (downscale '
+                f'{requested:g} lowered to fit the {budget_mb} MiB memory budget, '
+                'max_memory_mb); outputs stay at input resolution')
+
+    def _process_set(self, synced: SyncedSet) -> None:
         outcome = self._pipeline.run(synced, self._wanted_outputs())
+        if outcome.result is not None:
+            self._report_network_state(outcome.result.internal_downscale)
         if outcome.skip is Reason.PROCESSING_ERROR and not self.context.ok():
             return  # shutting down: the failure is the finished context's, harmlessly
         for out, msg in outcome.messages.items():
@@ -257,6 +322,11 @@ class DrStereoNode(Node):
         return self._stats
 
     @property
+    def warmed_up_sizes(self) -> FrozenSet[tuple]:
+        """Return the (height, width) sizes warmed up at their first CameraInfo."""
+        return frozenset(self._warmed_up)
+
+    @property
     def idle(self) -> bool:
         """Return True when the worker has nothing waiting or running."""
         return self._worker.idle
@@ -291,6 +361,12 @@ class DrStereoNode(Node):
             'iterations': str(self._estimator.iterations),
             'downscale': f'{self._estimator.downscale:g}',
             'transport': self._transport.describe(),
+            'state': ('ready' if self._warming is None else
+                      f'warming up for {self._warming.width}x{self._warming.height}'),
+            'max_memory_mb': str(self._processor.settings.max_memory_mb),
+            'memory_budget_mb': str(getattr(self._estimator, 'memory_budget', 0) >> 20),
+            'graph_fusion.eager': ', '.join(
+                sorted(getattr(self._estimator, 'fusion_fallbacks', dict)())) or 'none',
         })
         level, problems = assess(self._stats.health(
             random_weights=self._estimator.checkpoint is None,

@@ -3,7 +3,8 @@ The DR loss of DR-Stereo (paper §3.3-3.4).
 
 ``w_DR(d) = exp(-alpha |d - d_gt|) + beta`` weights every disparity term towards
 pixels that are already nearly right; ``L_total = L_init + L_UDR + L_UDC +
-sum_i L_UEC(d_UDC^i)``.
+sum_i L_UEC(d_UDC^i)``, plus, where the config asks for it, ``L_UEC`` at the two
+UDR probes ``d_0 -/+ s``.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ class DRLossConfig:
     :ivar uncertainty_weight: weight of the UEC term in the total (1, the paper's
         sum). The reported ``'uec'`` stays unweighted.
     :ivar max_disparity: GT disparities at or above this are ignored.
+    :ivar probe_weight: weight of the UEC term at the UDR probes (0: the paper's loss,
+        which supervises UEC only at the updates' disparities).
     """
 
     alpha: float = 1.0 / 8.0
@@ -41,6 +44,7 @@ class DRLossConfig:
     uncertainty_threshold: float = 3.0
     uncertainty_weight: float = 1.0
     max_disparity: float = 192.0
+    probe_weight: float = 0.0
 
 
 def rectification_weight(disp: torch.Tensor, gt: torch.Tensor, alpha: float,
@@ -68,7 +72,7 @@ def dr_loss(output: DRStereoOutput, gt: torch.Tensor, valid: torch.Tensor,
     :param output: the network's training-mode output (all intermediates present).
     :param gt: ground-truth disparity (B, 1, H, W).
     :param valid: (B, 1, H, W) mask of pixels with ground truth.
-    :return: dict with 'total', 'init', 'udr', 'udc', 'uec' (scalars) and 'epe'
+    :return: dict with 'total', 'init', 'udr', 'udc', 'uec' (probes included) and 'epe'
         (final-disparity end-point error on the masked pixels, for logging).
     :raises ValueError: if the output lacks the training intermediates.
     """
@@ -98,6 +102,15 @@ def dr_loss(output: DRStereoOutput, gt: torch.Tensor, valid: torch.Tensor,
                                     config.uncertainty_threshold)
         per_pixel = F.smooth_l1_loss(u, target, reduction='none')
         loss_uec = loss_uec + _masked_mean(per_pixel, mask)
+    loss_probe = gt.new_zeros(())
+    if config.probe_weight and output.uncertainty_probes is not None:
+        for sign, u in zip((-1.0, 1.0), output.uncertainty_probes):
+            probe = output.disparity_init + sign * output.probe_offset
+            target = uncertainty_target(probe, gt, config.uncertainty_slope,
+                                        config.uncertainty_threshold)
+            per_pixel = F.smooth_l1_loss(u, target, reduction='none')
+            loss_probe = loss_probe + _masked_mean(per_pixel, mask)
+    loss_uec = loss_uec + config.probe_weight * loss_probe
     total = loss_init + loss_udr + loss_udc + config.uncertainty_weight * loss_uec
     with torch.no_grad():
         epe = _masked_mean((output.disparity - gt).abs(), mask)

@@ -30,23 +30,37 @@ class TrainedPart(Enum):
         frozen and runs as at inference (BatchNorm on its running statistics), so
         the head learns the features, disparities and GRU updates it will be shown.
         The disparity still moves with the head, through UDR and UDC.
+    :cvar REFINEMENT: what refines the initial disparity: UEC (hence UDR), the
+        context encoder, the GRU update block and its upsampling weights. The feature
+        encoder, cost volume and initial regression are frozen and run as at
+        inference, so a step back-propagates through the updates only.
     """
 
     WHOLE = 'whole'
     UNCERTAINTY = 'uncertainty'
+    REFINEMENT = 'refinement'
+
+
+#: The network's modules each partial part trains.
+PART_MODULES = {
+    TrainedPart.UNCERTAINTY: UNCERTAINTY_HEAD,
+    TrainedPart.REFINEMENT: UNCERTAINTY_HEAD + ('cnet', 'context_zqr_convs', 'update_block',
+                                                'spx_2_gru', 'spx_gru'),
+}
 
 
 def trained_modules(model: DRStereo, part: TrainedPart) -> nn.Module:
     """
     Return the modules ``part`` trains, as one module.
 
-    The network itself for the whole; for the uncertainty head a
-    :class:`~torch.nn.ModuleList` of the network's own ``uec`` (and ``uec_image``).
+    The network itself for the whole; for another part a
+    :class:`~torch.nn.ModuleList` of the network's own modules in
+    :data:`PART_MODULES` (those the network has).
     """
-    if part is not TrainedPart.UNCERTAINTY:
+    if part is TrainedPart.WHOLE:
         return model
-    heads = (getattr(model, name) for name in UNCERTAINTY_HEAD)
-    return nn.ModuleList(m for m in heads if m is not None)
+    modules = (getattr(model, name) for name in PART_MODULES[part])
+    return nn.ModuleList(m for m in modules if m is not None)
 
 
 def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
@@ -54,9 +68,11 @@ def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
     Put ``model`` in training mode with only ``part`` training.
 
     The network's own flag is set (its forward returns the training outputs the
-    loss needs); for :attr:`TrainedPart.UNCERTAINTY` every submodule but the head is
-    then set back to evaluation mode, so its BatchNorms neither use batch
-    statistics nor update their running ones.
+    loss needs); for a partial part every submodule outside it is then set back
+    to evaluation mode, so its BatchNorms neither use batch
+    statistics nor update their running ones. :attr:`TrainedPart.REFINEMENT` also
+    keeps the BatchNorms inside it on their running statistics (their scale and
+    shift still train).
     """
     model.train()
     trained = trained_modules(model, part)
@@ -64,6 +80,10 @@ def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
         heads = [id(m) for m in trained.children()]
         for child in model.children():
             child.train(id(child) in heads)
+    if part is TrainedPart.REFINEMENT:
+        for module in trained.modules():
+            if isinstance(module, nn.modules.batchnorm._BatchNorm):
+                module.eval()
 
 
 def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:
@@ -89,7 +109,7 @@ def parameter_groups(model: DRStereo, lr: float, encoder_lr_scale: float = 0.0,
     trainable and form a second group at ``encoder_lr_scale * lr``; at 0 they stay
     frozen (``requires_grad`` False, as the network is built). For
     :attr:`TrainedPart.UNCERTAINTY` only the UEC head's parameters train; every other
-    one is frozen.
+    one is frozen; likewise for :attr:`TrainedPart.REFINEMENT`.
 
     :raises ValueError: for a scale > 0 on a network without a pretrained encoder,
         or with a part other than the whole network.

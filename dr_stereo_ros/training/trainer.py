@@ -34,6 +34,7 @@ from ..model.checkpoint import (architecture_of, load_checkpoint, load_igev_chec
                                 warm_start_state_dict)
 from ..model.config import FeatureEncoder
 from ..sparsification import sparsification_auc
+from ..stage_errors import StageErrors, StageScore
 
 
 #: Precisions a run may ask for (see :func:`training_uses_bf16`).
@@ -67,6 +68,10 @@ class TrainConfig:
     :ivar validate_every: steps between validations (0: never).
     :ivar val_samples: synthetic validation pairs (fixed seed, never real test data);
         they are the first pairs of ``dr-stereo-eval --dataset synthetic``.
+    :ivar val_small_samples: small-disparity validation pairs (the ``small``
+        domain's held-out seed) scored with the standard ones; 0: none.
+    :ivar probe_loss_weight: weight of the UEC loss at the UDR probes (0: the
+        paper's loss).
     :ivar bn_batches: before every validation, BatchNorm statistics are recomputed
         as plain averages over the first ``bn_batches`` training batches (see
         :mod:`.batch_norm_statistics`); 0 keeps the training's moving averages.
@@ -103,6 +108,8 @@ class TrainConfig:
     checkpoint_minutes: float = 5.0
     validate_every: int = 500
     val_samples: int = 16
+    val_small_samples: int = 0
+    probe_loss_weight: float = 0.0
     bn_batches: int = 50
     seed: int = 0
     num_workers: int = 1
@@ -142,6 +149,13 @@ class TrainConfig:
                 and self.uncertainty_loss_weight > 0):
             msg = ("uncertainty_loss_weight must be a positive number (1: the paper's "
                    f'loss), got {self.uncertainty_loss_weight}')
+            raise ValueError(msg)
+        if not self.probe_loss_weight >= 0:
+            msg = ("probe_loss_weight must be >= 0 (0: the paper's loss), got "
+                   f'{self.probe_loss_weight}')
+            raise ValueError(msg)
+        if self.val_small_samples < 0:
+            msg = f'val_small_samples must be >= 0, got {self.val_small_samples}'
             raise ValueError(msg)
         if self.uec_image_channels is not None and self.uec_image_channels < 0:
             msg = ('uec_image_channels must be >= 0 (0: no image cue; None: the '
@@ -183,7 +197,8 @@ class TrainConfig:
 #: statistics it is evaluated and saved with, which training-mode steps never read;
 #: for ``valid_iters``, the update count saved with it).
 _RESUMABLE_CHANGES = frozenset({'num_workers', 'checkpoint_minutes', 'validate_every',
-                                'val_samples', 'channels_last', 'bn_batches',
+                                'val_samples', 'val_small_samples', 'channels_last',
+                                'bn_batches',
                                 'precision', 'valid_iters'})
 
 
@@ -241,6 +256,7 @@ class Trainer:
     :param train_set: dataset whose item ``i`` is a dict with 'left', 'right'
         (3, H, W) in [0, 255], 'disparity' and 'valid' (1, H, W).
     :param val_set: optional validation dataset of the same form.
+    :param small_val_set: optional small-disparity validation dataset, the same form.
     :param metadata: extra metadata stored in every checkpoint (e.g. the data source).
     :param device: 'auto' (CUDA when available), 'cpu', 'cuda' or 'cuda:N'. Whether
         bf16 autocast runs follows the config's precision
@@ -249,12 +265,14 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, run_dir: Path, train_set: Dataset,
                  val_set: Optional[Dataset] = None,
-                 metadata: Optional[Dict[str, Any]] = None, *, device: str = 'cpu') -> None:
+                 metadata: Optional[Dict[str, Any]] = None, *, device: str = 'cpu',
+                 small_val_set: Optional[Dataset] = None) -> None:
         """Create model, optimiser and schedule; nothing is loaded yet."""
         self.config = config
         self.run_dir = Path(run_dir)
         self.train_set = train_set
         self.val_set = val_set
+        self.small_val_set = small_val_set
         self.metadata = dict(metadata or {})
         self.device = resolve_device(device)
         self.autocast_bf16 = training_uses_bf16(config.precision, self.device)
@@ -264,7 +282,8 @@ class Trainer:
         if self.channels_last:
             to_channels_last(self.model)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity),
-                                        uncertainty_weight=config.uncertainty_loss_weight)
+                                        uncertainty_weight=config.uncertainty_loss_weight,
+                                        probe_weight=config.probe_loss_weight)
         groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale,
                                   config.trained_part)
         self.optimizer = torch.optim.AdamW(groups, lr=config.lr,
@@ -387,13 +406,16 @@ class Trainer:
         stored_samples = stored.get('val_samples', self.config.val_samples)
         stored_bn = stored.get('bn_batches', 0)  # runs before it kept moving averages
         stored_iters = stored.get('valid_iters')
+        stored_small = stored.get('val_small_samples', 0)
         if (stored_samples != self.config.val_samples or stored_bn != self.config.bn_batches
-                or stored_iters != self.config.valid_iters):
+                or stored_iters != self.config.valid_iters
+                or stored_small != self.config.val_small_samples):
             # Scores on another validation set, with other BatchNorm statistics or
             # another update count do not compare: best.pt restarts.
             self.state.best_val = math.inf
             self._log(f'validation changed ({stored_samples} -> {self.config.val_samples} '
-                      f'pairs, BatchNorm statistics over {stored_bn} -> '
+                      f'pairs, {stored_small} -> {self.config.val_small_samples} '
+                      f'small-disparity pairs, BatchNorm statistics over {stored_bn} -> '
                       f'{self.config.bn_batches} batches, {stored_iters} -> '
                       f'{self.config.valid_iters} updates): the best score restarts')
         return True
@@ -524,46 +546,70 @@ class Trainer:
         """
         Return the validation score ``best.pt`` is kept by (lower is better).
 
-        'val_bad2' for a whole-network run, 'val_auc' (the mean per-pair
-        sparsification AUC of the bad-2 rate by the uncertainty) for a head-only one.
+        'val_bad2' for a whole-network run, 'val_bad1' for a refinement one, 'val_auc'
+        (the mean per-pair sparsification AUC of the bad-2 rate by the uncertainty)
+        for a head-only one.
         """
-        return 'val_auc' if self.config.trained_part is TrainedPart.UNCERTAINTY else 'val_bad2'
+        part = self.config.trained_part
+        if part is TrainedPart.UNCERTAINTY:
+            return 'val_auc'
+        return 'val_bad1' if part is TrainedPart.REFINEMENT else 'val_bad2'
 
     @torch.no_grad()
     def validate(self) -> Dict[str, float]:
-        """Evaluate on the validation set; keep ``best.pt`` by :attr:`selection_metric`."""
+        """
+        Evaluate on the validation pairs; keep ``best.pt`` by :attr:`selection_metric`.
+
+        Scores every stage (init, UDR, each update) on the standard pairs and the
+        small-disparity ones together: ``val_epe``, ``val_bad1``, ``val_bad2``,
+        ``val_median`` and ``val_auc`` for the final output, ``val_bad1_it{k}`` for
+        k updates, ``val_init_median``/``val_udr_median``, and ``val_small_*`` for
+        the small-disparity pairs alone.
+        """
         if self.val_set is None:
             return {}
         if self.config.bn_batches:
             self.recompute_batch_norm()
         self.model.eval()
-        errors, bad2, count = 0.0, 0.0, 0.0
+        every, small = StageErrors(), StageErrors()
         aucs: List[float] = []
-        for i in range(min(self.config.val_samples, len(self.val_set))):
-            item = {key: value.to(self.device) for key, value in self.val_set[i].items()
-                    if isinstance(value, torch.Tensor)}
-            out = self.model(item['left'][None], item['right'][None])
-            mask = item['valid'][None].bool() & (item['disparity'][None] <
-                                                 self.config.max_disparity)
-            err = (out.disparity - item['disparity'][None]).abs()[mask]
-            errors += float(err.sum())
-            bad2 += float((err > 2.0).sum())
-            count += float(mask.sum())
-            if err.numel():
-                aucs.append(sparsification_auc((err > 2.0).cpu().numpy(),
-                                               out.uncertainty[mask].float().cpu().numpy()))
+        sets = [(self.val_set, self.config.val_samples, None)]
+        if self.small_val_set is not None and self.config.val_small_samples:
+            sets.append((self.small_val_set, self.config.val_small_samples, small))
+        for dataset, count, own in sets:
+            for i in range(min(count, len(dataset))):
+                item = {key: value.to(self.device) for key, value in dataset[i].items()
+                        if isinstance(value, torch.Tensor)}
+                out = self.model(item['left'][None], item['right'][None], stages=True)
+                gt = item['disparity'][0].cpu().numpy()
+                mask = (item['valid'][0].bool().cpu().numpy()
+                        & (gt < self.config.max_disparity))
+                stages = {k: v[0, 0].float().cpu().numpy() for k, v in out.stages().items()}
+                for scores in (every, own) if own is not None else (every,):
+                    scores.add(stages, gt, mask)
+                if mask.any():
+                    err = np.abs(stages[next(reversed(stages))] - gt)[mask]
+                    aucs.append(sparsification_auc(
+                        err > 2.0, out.uncertainty[0, 0].float().cpu().numpy()[mask]))
         set_training_mode(self.model, self.config.trained_part)
-        result = {'val_epe': errors / max(count, 1.0), 'val_bad2': bad2 / max(count, 1.0),
-                  'val_auc': float(np.mean(aucs)) if aucs else math.nan}
+        result = _validation_result(every.scores(), 'val_')
+        if len(sets) > 1:
+            result.update(_validation_result(small.scores(), 'val_small_'))
+        result['val_auc'] = float(np.mean(aucs)) if aucs else math.nan
         self._record(result)
         score = result[self.selection_metric]
         if score < self.state.best_val:
             self.state.best_val = score
             save_checkpoint(self.run_dir / 'best.pt', self.model,
                             metadata=self._metadata(result))
+        updates = ' '.join(f'{k.rsplit("it", 1)[1]}:{100 * v:.2f}' for k, v in result.items()
+                           if k.startswith('val_bad1_it'))
         self._log(f'step {self.state.step}: val EPE {result["val_epe"]:.3f} '
-                  f'bad-2 {100 * result["val_bad2"]:.2f}% uncertainty AUC '
-                  f'{result["val_auc"]:.4f}')
+                  f'bad-1 {100 * result["val_bad1"]:.2f}% '
+                  f'bad-2 {100 * result["val_bad2"]:.2f}% median {result["val_median"]:+.3f} '
+                  f'(init {result["val_init_median"]:+.3f}, UDR '
+                  f'{result["val_udr_median"]:+.3f}); bad-1 by updates {updates}; '
+                  f'uncertainty AUC {result["val_auc"]:.4f}')
         return result
 
     # ---------------------------------------------------------------------- logging
@@ -614,6 +660,21 @@ def _progress(start: int, total: int, enabled: bool):
     from tqdm import tqdm
     return tqdm(total=total, initial=start, disable=not enabled, unit='step',
                 dynamic_ncols=True, desc='train')
+
+
+def _validation_result(scores: Dict[str, StageScore], prefix: str) -> Dict[str, float]:
+    """Flatten per-stage scores into ``metrics.jsonl`` keys (see :meth:`Trainer.validate`)."""
+    final = scores[next(reversed(scores))]
+    out = {f'{prefix}epe': final.epe, f'{prefix}bad1': final.bad1,
+           f'{prefix}bad2': final.bad2, f'{prefix}median': final.median_error}
+    for name in ('init', 'udr'):
+        if name in scores:
+            out[f'{prefix}{name}_median'] = scores[name].median_error
+            out[f'{prefix}{name}_bad1'] = scores[name].bad1
+    for name, score in scores.items():
+        if name.startswith('update '):
+            out[f'{prefix}bad1_it{name.split()[1]}'] = score.bad1
+    return out
 
 
 def _config_dict(config: TrainConfig) -> Dict[str, Any]:

@@ -6,7 +6,7 @@ one host through a shared-memory segment of 512 KiB per participant by default.
 A best-effort sample larger than that (a 741x500 ``rgb8`` image is 1.1 MB, a
 ``32FC1`` map 1.5 MB) is lost on the way, and the sending process's segment is
 the one that counts. The bundled profile (``fastdds_large_messages.xml``) is the
-default participant profile with a 16 MB segment plus UDPv4 for other hosts.
+default participant profile with a 128 MB segment plus UDPv4 for other hosts.
 
 What the user set wins: their own profile file, ``FASTDDS_BUILTIN_TRANSPORTS``,
 a ``DEFAULT_FASTRTPS_PROFILES.xml`` in the working directory (Fast DDS loads it
@@ -27,7 +27,7 @@ from typing import Dict, Mapping, MutableMapping, Optional, Union
 #: The profile file shipped with the package.
 PROFILE_NAME = 'fastdds_large_messages.xml'
 #: Shared-memory segment of the bundled profile (bytes).
-SEGMENT_BYTES = 16 * 1024 * 1024
+SEGMENT_BYTES = 128 * 1024 * 1024
 #: The rmw implementations that run on Fast DDS (Jazzy's default is the first).
 FASTDDS_RMWS = ('rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp')
 #: Read by Fast DDS 2.x (ROS 2 Jazzy, including the PyPI wheels' 2.14).

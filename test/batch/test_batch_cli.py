@@ -3,7 +3,6 @@
 import json
 
 from dr_stereo_ros.batch.cli import build_parser, main
-from dr_stereo_ros.inference.threads import DEFAULT_THREADS
 import pytest
 
 
@@ -25,7 +24,7 @@ def test_usage_errors(tmp_path, capsys, options, message):
 def test_replay_options_and_defaults():
     """The replay options are there, with replay's defaults; --ray takes an optional address."""
     args = build_parser().parse_args(['a', 'b', '--output-dir', 'o', '--ray'])
-    assert (args.inputs, args.threads, args.ray, args.workers) == (['a', 'b'], DEFAULT_THREADS,
+    assert (args.inputs, args.threads, args.ray, args.workers) == (['a', 'b'], None,
                                                                    '', None)
     for option in ('params_file', 'device', 'preview', 'limit', 'storage', 'output_namespace',
                    'left_topic', 'right_info_topic', 'json', 'no_progress', 'resume'):

@@ -197,3 +197,27 @@ def test_a_baseline_checkpoint_is_scored_on_the_same_pairs(tmp_path, capsys, one
                     + common) == 0
     table = capsys.readouterr().out
     assert 'baseline: ' in table and '  baseline  ' in table
+
+
+def test_stages_scores_every_stage_and_the_last_is_the_estimate(capsys, one_thread):
+    args = ['--random-init', '--dataset', 'synthetic', '--limit', '2', '--synthetic-size',
+            '48x80', '--iterations', '3', '--precision', 'fp32', '--device', 'cpu',
+            '--stages']
+    torch.manual_seed(0)
+    assert cli.main(args + ['--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out['stages']) == ['init', 'udr', 'update 1', 'update 2', 'update 3']
+    assert out['count'] == 2
+    torch.manual_seed(0)
+    estimator = cli.make_estimator(cli.build_parser().parse_args(args))
+    pairs = list(synthetic_pairs(2, config=cli._synthetic_config('48x80')))
+    disparity = np.concatenate([estimator.estimate(p.left, p.right).disparity.ravel()
+                                for p in pairs])
+    gt = np.concatenate([p.disparity.ravel() for p in pairs])
+    assert out['stages']['update 3']['epe'] == pytest.approx(np.abs(disparity - gt).mean(),
+                                                             rel=1e-3)
+    torch.manual_seed(0)
+    assert cli.main(args) == 0
+    table = capsys.readouterr().out
+    assert '| stage | EPE (px) | bad-1 (%) | bad-2 (%) | median d - gt (px) |' in table
+    assert '| update 3 |' in table

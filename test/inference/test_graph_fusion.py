@@ -1,5 +1,8 @@
 """oneDNN graph fusion: when it is used, that it computes the same, and its fallback."""
 
+from contextlib import contextmanager
+import logging
+import re
 import warnings
 
 import cv2
@@ -7,7 +10,7 @@ from dr_stereo_ros.inference import BUNDLED_WEIGHTS, graph_fusion
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.graph_fusion import (fuse_graphs, FUSED_KEEPING_DTYPES,
                                                   FUSED_SUBNETWORKS, FusedGraph,
-                                                  resolve_graph_fusion)
+                                                  fusion_fallbacks, resolve_graph_fusion)
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 import numpy as np
 import pytest
@@ -15,6 +18,16 @@ import torch
 from torch import nn
 
 CPU = torch.device('cpu')
+
+
+@contextmanager
+def _logged_once(caplog, pattern):
+    """Expect one INFO line matching ``pattern`` from the fusion module in the block."""
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger=graph_fusion.__name__):
+        yield
+    lines = [r.getMessage() for r in caplog.records if re.search(pattern, r.getMessage())]
+    assert len(lines) == 1 and all(r.levelno == logging.INFO for r in caplog.records)
 
 
 def test_auto_fuses_cpu_bf16_only_and_refuses_other_cases():
@@ -55,8 +68,8 @@ def test_fused_graph_equals_eager_bf16_and_keeps_one_graph_per_size(monkeypatch)
     assert [key[1][0][-2:] for key in fused.graphs] == [(20, 24), (8, 8)]
 
 
-def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
-    """Training-style calls bypass the graph; an untraceable module warns once."""
+def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace(caplog):
+    """Training-style calls bypass the graph; an untraceable module logs once."""
     stack = _conv_stack().float()
     fused = FusedGraph(stack, 'stack')
     x = torch.randn(1, 3, 8, 8, requires_grad=True)
@@ -83,14 +96,14 @@ def test_fused_graph_runs_eagerly_with_gradients_and_after_a_failed_trace():
 
     broken = FusedGraph(ReturnsAnInt().eval(), 'broken')
     with torch.inference_mode():
-        with pytest.warns(RuntimeWarning, match="graph fusion of 'broken' failed"):
+        with _logged_once(caplog, "graph fusion of 'broken' failed"):
             out = broken(torch.ones(1, 1, 2, 2))
         assert broken.failed and out['count'] == 1
-        assert broken(torch.ones(1, 1, 2, 2))['count'] == 1  # no second warning
+        assert broken(torch.ones(1, 1, 2, 2))['count'] == 1  # no second log line
 
 
-def test_a_graph_that_computes_differently_runs_eagerly(monkeypatch):
-    """A miscompiled fusion (outputs off by more than the tolerance) warns and falls back."""
+def test_a_graph_that_computes_differently_runs_eagerly(monkeypatch, caplog):
+    """A miscompiled fusion (outputs off by more than the tolerance) logs and falls back."""
     stack = _conv_stack()
     x = torch.randn(1, 3, 8, 8) * 50
     bf16 = torch.autocast('cpu', dtype=torch.bfloat16)  # as the estimator calls it
@@ -112,10 +125,10 @@ def test_a_graph_that_computes_differently_runs_eagerly(monkeypatch):
     monkeypatch.setattr(graph_fusion, '_trace', off_by(1.2))
     wrong = FusedGraph(stack, 'wrong')
     with torch.inference_mode(), bf16:
-        with pytest.warns(RuntimeWarning, match="fusion of 'wrong' computes differently"):
+        with _logged_once(caplog, "fusion of 'wrong' computes differently"):
             got = wrong(x)
         assert torch.equal(got, want) and wrong.failed and not wrong.graphs
-        assert torch.equal(wrong(x), want)  # eager from then on, no second warning
+        assert torch.equal(wrong(x), want)  # eager from then on, no second log line
 
 
 def test_mismatch_is_relative_to_the_eager_scale_and_checks_the_structure():
@@ -198,8 +211,9 @@ def test_fused_estimator_gives_the_eager_estimate():
         assert len(wrappers) == (_fused_count(estimator.model) if fusion is None else 0)
         # Every stack traces and fuses; one that this CPU's oneDNN computes differently
         # from eager (seen: the context encoder on AVX512-BF16) runs eagerly, as warned.
-        differs = [str(w.message) for w in caught if 'computes differently' in str(w.message)]
-        assert not [w for w in caught if 'failed, running it eagerly' in str(w.message)]
+        differs = list(fusion_fallbacks(estimator.model).values())
+        assert not [m for m in differs if 'failed, running it eagerly' in m]
+        assert not [w for w in caught if 'graph fusion' in str(w.message)]  # logged, not warned
         for wrapper in wrappers:
             assert wrapper.failed is any(f"'{wrapper.name}'" in m for m in differs)
             assert bool(wrapper.graphs) is not wrapper.failed
@@ -212,7 +226,7 @@ def test_fused_estimator_gives_the_eager_estimate():
     assert not StereoEstimator(BUNDLED_WEIGHTS, device='cpu', precision='fp32').graph_fusion
 
 
-def test_failed_trace_falls_back_under_the_callers_autocast(monkeypatch):
+def test_failed_trace_falls_back_under_the_callers_autocast(monkeypatch, caplog):
     """fp32 images into a bf16 stack: the eager fallback still gets autocast's casts."""
     stack = _conv_stack()
     fused = FusedGraph(stack, 'stack')
@@ -223,7 +237,7 @@ def test_failed_trace_falls_back_under_the_callers_autocast(monkeypatch):
     monkeypatch.setattr(graph_fusion, '_trace', refuse)
     x = torch.randn(1, 3, 12, 12) * 50
     with torch.inference_mode(), torch.autocast('cpu', dtype=torch.bfloat16):
-        with pytest.warns(RuntimeWarning, match='no graph today'):
+        with _logged_once(caplog, 'no graph today'):
             got = fused(x)
         want = stack(x)
     assert fused.failed and torch.equal(got, want)

@@ -59,6 +59,23 @@ def test_eval_output_shapes_and_ranges():
     assert torch.isfinite(out.disparity).all()
 
 
+def test_stages_at_inference_keep_every_update_and_the_udr_probes():
+    torch.manual_seed(0)
+    model = DRStereo(DRStereoConfig.lite().with_overrides(udr_step=0.5)).eval()
+    left, right = _pair()
+    with torch.no_grad():
+        plain = model(left, right, iters=3)
+        staged = model(left, right, iters=3, stages=True)
+    assert list(plain.stages()) == ['final']
+    assert list(staged.stages()) == ['init', 'udr', 'update 1', 'update 2', 'update 3']
+    assert torch.allclose(staged.disparity, plain.disparity, atol=1e-4)
+    below, above = staged.uncertainty_probes
+    assert below.shape == above.shape == (1, 1, 64, 96) and staged.probe_offset == 2.0
+    # UDR moved d_0 by s * (U(d - s) - U(d + s)), s = 0.5 at 1/4 (2 px) resolution.
+    moved = staged.disparity_udr - staged.disparity_init
+    assert torch.allclose(moved, 2.0 * (below - above), atol=1e-3)
+
+
 def test_training_output_has_every_intermediate_and_same_type():
     torch.manual_seed(0)
     model = DRStereo(DRStereoConfig.lite().with_overrides(train_iters=3)).train()

@@ -67,3 +67,11 @@ def test_live_transport_note_names_the_node_setting_and_the_bag_params_file():
                             Slot.RIGHT_IMAGE: 'sensor_msgs/msg/Image'})
     assert mixed.startswith('warning: the bag mixes image transports (left compressed, '
                             'right raw)')
+
+
+def test_an_offline_replay_uses_every_core_unless_told():
+    from dr_stereo_ros.inference.threads import usable_cores
+    from dr_stereo_ros.replay.cli import build_parser, offline_threads
+    args = build_parser().parse_args(['in', 'out'])
+    assert args.threads is None and offline_threads(args.threads) == usable_cores()
+    assert offline_threads(build_parser().parse_args(['in', 'out', '--threads', '1']).threads) == 1

@@ -101,7 +101,7 @@ def stop(proc):
 
 
 def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
-    """Every frame of the synthetic bag, played live, equals the offline replay."""
+    """Every frame of the synthetic bag, played live at the defaults, equals offline replay."""
     params_file = SYNTHETIC.params(BAGS)
     params = load_parameters_file(params_file)
     extra = []
@@ -142,8 +142,8 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
         time.sleep(1.0)  # let the node see our subscriptions too (its outputs are lazy)
         player, player_log = start(
             [sys.executable, '-m', 'dr_stereo_ros.replay.cli', '--live',
-             str(SYNTHETIC.path(BAGS)), '--namespace', NAMESPACE, '--rate', str(RATE),
-             '--wait-for-subscribers', str(TIMEOUT)], env)
+             str(SYNTHETIC.path(BAGS)), '--namespace', NAMESPACE, '--rate', str(RATE)],
+            env)  # at its defaults: it waits for the node's subscriptions itself
         assert player.wait(timeout=TIMEOUT) == 0, ''.join(player_log)
         assert 'published 20 messages' in ''.join(player_log), ''.join(player_log)
         assert collector.wait_for(stamps, TIMEOUT), (
@@ -163,10 +163,10 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
 
 
 def test_live_player_notes_the_transport_and_warns_without_subscribers():
-    """Nobody listening: a warning names every topic; with a listener: no warning."""
+    """Nobody listening: the bounded wait ends in a warning naming every topic."""
     bag = SYNTHETIC.path(BAGS)  # raw images, 5 sets 0.2 s apart
     lines = []
-    assert play_bag(bag, LiveSettings(namespace='/nobody_listens', subscriber_check=0.3),
+    assert play_bag(bag, LiveSettings(namespace='/nobody_listens', wait_for_subscribers=0.3),
                     log=lines.append) == 20
     assert any(line.startswith('publishing raw images (.../image_rect): the node takes them '
                                f'with its default image_transport:=raw (or --params-file '

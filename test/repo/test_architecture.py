@@ -24,13 +24,14 @@ _OFFLINE = frozenset({'training', 'evaluation', 'data', 'model', 'inference', 'g
                       'help_text', 'visualization'})
 
 #: Leaf modules that import nothing of the package and that every part may use.
-EVERYWHERE = frozenset({'ranges', 'sparsification'})
+EVERYWHERE = frozenset({'ranges', 'sparsification', 'stage_errors'})
 
 #: part -> the parts it may import (besides EVERYWHERE). Lower layers first.
 ALLOWED: Dict[str, FrozenSet[str]] = {
     # Leaves: import nothing from the package.
     'ranges': _BASE,
     'sparsification': _BASE,
+    'stage_errors': _BASE,
     'geometry': _BASE,
     'help_text': _BASE,
     'visualization': _BASE,

@@ -309,6 +309,48 @@ def bad_set(case, stamp):
     return {'infos': small}
 
 
+def test_a_pair_over_the_memory_budget_runs_downscaled_at_input_resolution(ros):
+    """max_memory_mb below the pair's need: a lower internal resolution, said and counted."""
+    from dr_stereo_ros.inference import memory
+    _, _, node, harness = ros
+    estimator = node.processor.estimator
+    half = memory.inference_peak_bytes(H // 2, W // 2, precision=estimator.precision,
+                                       disparity_bins=estimator.config.disparity_bins)
+    budget_mb = math.ceil(half / memory.MIB)
+    try:
+        assert all(r.successful for r in set_params(node, max_memory_mb=budget_mb))
+        stamp = next_stamp()
+        harness.publish(stamp)
+        msgs = harness.wait_for([Output.DISPARITY, Output.DEPTH], stamp)
+        factor, _ = estimator.network_plan(H, W)
+        assert factor < 1.0
+        image = msgs[Output.DISPARITY].image
+        assert (image.height, image.width) == (H, W)
+        # The search range in input pixels grows as the network's resolution falls.
+        assert msgs[Output.DISPARITY].max_disparity == pytest.approx(
+            192 / factor + MOTORCYCLE_DOFFS)
+        values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+        assert float(values['internal_downscale']) == pytest.approx(factor)
+        assert int(values['sets_downscaled_for_memory']) >= 1
+        assert values['memory_budget_mb'] == str(budget_mb)
+    finally:
+        assert all(r.successful for r in set_params(node, max_memory_mb=0))
+
+
+def test_the_first_camera_info_of_a_size_warms_the_network_up(ros):
+    """A CameraInfo alone (no images) prepares the network for its size."""
+    _, _, node, harness = ros
+    size = (H + 32, W + 32)
+    synced = node.counts.sets
+    left, right = motorcycle_infos(CLASSES, size[0], size[1], next_stamp())
+    harness.pubs['left_info'].publish(left)
+    harness.pubs['right_info'].publish(right)
+    wait_until(lambda: size in node.warmed_up_sizes, what='warm-up')
+    values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+    assert values['state'] == 'ready'
+    assert node.counts.sets == synced  # infos alone make no set
+
+
 @pytest.mark.parametrize('case', sorted(BAD_CASES))
 def test_bad_input_is_counted_and_the_next_pair_processed(ros, case):
     """Each bad set increments its counter; the following good set is published."""

@@ -126,3 +126,25 @@ def test_uncertainty_loss_does_not_reach_the_disparity():
     dr_loss(out, gt, _map(1, 1).bool())['uec'].backward()
     assert disp.grad is None
     assert unc.grad is not None and float(unc.grad.abs().sum()) > 0
+
+
+def test_the_probe_term_supervises_uec_at_both_udr_probes():
+    gt = _map(10.0, 20.0)
+    valid = _map(1, 1).bool()
+    d0 = _map(11.0, 20.0)
+    below, above = _map(0.3, 0.6), _map(0.8, 0.2)
+    out = DRStereoOutput(disparity=d0, uncertainty=d0 * 0, disparity_init=d0,
+                         disparity_udr=d0, disparity_iterations=[d0],
+                         uncertainty_iterations=[d0 * 0],
+                         uncertainty_probes=(below, above), probe_offset=2.0)
+    without = dr_loss(out, gt, valid)
+    with_probes = dr_loss(out, gt, valid, DRLossConfig(probe_weight=0.5))
+
+    def term(u, e):
+        return _smooth_l1(u - _sigmoid(1.5 * abs(e) - 3.0))
+
+    # Probes at d0 - 2 = (9, 18) and d0 + 2 = (13, 22): errors (-1, -2) and (3, 2).
+    probes = ((term(0.3, 1.0) + term(0.6, 2.0)) / 2 + (term(0.8, 3.0) + term(0.2, 2.0)) / 2)
+    assert float(with_probes['uec'] - without['uec']) == pytest.approx(0.5 * probes, rel=1e-5)
+    difference = float(with_probes['total'] - without['total'])
+    assert difference == pytest.approx(0.5 * probes, rel=1e-5)

@@ -122,3 +122,22 @@ def test_an_uncertainty_run_trains_the_image_cue_with_the_head():
     optimizer.step()
     assert all(torch.equal(v, body[k]) for k, v in model.state_dict().items() if k in body)
     assert all(not torch.equal(v, cue[k]) for k, v in model.uec_image.state_dict().items())
+
+
+def test_a_refinement_run_trains_the_updates_and_uec_and_freezes_the_cost_volume():
+    model = _model('lite')
+    groups = parameter_groups(model, 1e-4, part=TrainedPart.REFINEMENT)
+    trained = {id(p) for p in groups[0]['params']}
+    for name in ('uec', 'cnet', 'update_block', 'spx_gru', 'context_zqr_convs'):
+        assert {id(p) for p in getattr(model, name).parameters()} <= trained
+    for name in ('feature', 'cost_agg', 'classifier', 'corr_stem', 'spx'):
+        params = list(getattr(model, name).parameters())
+        assert params and not any(p.requires_grad for p in params)
+    set_training_mode(model, TrainedPart.REFINEMENT)
+    assert model.training and model.update_block.training and model.uec.training
+    assert not model.cost_agg.training and not model.feature.training
+    left = torch.rand(1, 3, 64, 96) * 255
+    out = model(left, torch.roll(left, -4, dims=3))
+    # The initial disparity comes from frozen modules alone: no graph behind it.
+    assert not out.disparity_init.requires_grad
+    assert out.disparity.requires_grad

@@ -317,3 +317,23 @@ def test_the_image_cue_setting_reaches_the_network_and_must_not_be_negative():
     assert _config(uec_image_channels=8).model_config().uec_image_channels == 8
     with pytest.raises(ValueError, match='uec_image_channels must be >= 0'):
         _config(uec_image_channels=-2)
+
+
+def test_validation_scores_every_update_count_and_the_small_disparity_pairs(tmp_path):
+    data = ShiftedTextures(length=8)
+    trainer = Trainer(_config(validate_every=1, val_samples=2, val_small_samples=1,
+                              valid_iters=3, trained_part='refinement'),
+                      tmp_path, data, val_set=data, small_val_set=ShiftedTextures(length=2))
+    result = trainer.validate()
+    assert trainer.selection_metric == 'val_bad1'
+    assert {f'val_bad1_it{k}' for k in (1, 2, 3)} <= set(result)
+    assert result['val_bad1_it3'] == result['val_bad1']
+    assert {'val_median', 'val_init_median', 'val_udr_median', 'val_small_bad1'} <= set(result)
+    assert 0.0 <= result['val_small_bad1'] <= 1.0
+    log = (tmp_path / 'train.log').read_text()
+    assert 'bad-1 by updates 1:' in log and '3:' in log
+    again = Trainer(_config(validate_every=1, val_samples=2, val_small_samples=0,
+                            valid_iters=3, trained_part='refinement'),
+                    tmp_path, data, val_set=data)
+    trainer.save()
+    assert again.resume() and again.state.best_val == float('inf')

@@ -26,7 +26,7 @@ def test_nothing_set_gets_the_bundled_profile_in_both_variables(tmp_path):
     assert environ == {'ROS_DOMAIN_ID': '7', **BOTH}
     assert settings.source is TransportSource.BUNDLED_PROFILE and settings.large_messages_ok
     assert settings.rmw == 'rmw_fastrtps_cpp'
-    assert settings.describe() == ('bundled Fast DDS profile (16 MB shared memory + UDPv4), '
+    assert settings.describe() == ('bundled Fast DDS profile (128 MB shared memory + UDPv4), '
                                    f'FASTRTPS_DEFAULT_PROFILES_FILE={PROFILE}')
     # A child process inherits it and keeps it; applying again changes nothing.
     assert apply_bundled_profile(environ, tmp_path) == settings
@@ -52,7 +52,7 @@ def test_nothing_set_gets_the_bundled_profile_in_both_variables(tmp_path):
     ({'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}, TransportSource.OTHER_RMW,
      'rmw_cyclonedds_cpp, with its own transport configuration'),
     ({'FASTRTPS_DEFAULT_PROFILES_FILE': PROFILE}, TransportSource.BUNDLED_PROFILE,
-     'bundled Fast DDS profile (16 MB shared memory + UDPv4), '
+     'bundled Fast DDS profile (128 MB shared memory + UDPv4), '
      f'FASTRTPS_DEFAULT_PROFILES_FILE={PROFILE}'),
 ])
 def test_what_the_user_set_is_kept_and_described(tmp_path, user, source, described):
@@ -82,7 +82,7 @@ def test_fastdds_rmws_take_the_profile_and_a_working_directory_profile_wins(tmp_
 
 
 def test_the_profile_is_the_default_participant_with_big_shared_memory_and_udp():
-    """16 MB SHM + UDPv4 only, as the default participant profile, and nothing else."""
+    """128 MB SHM + UDPv4 only, as the default participant profile, and nothing else."""
     root = ElementTree.parse(PROFILE).getroot()
     ns = {'p': root.tag[1:].split('}')[0]}
     descriptors = {d.findtext('p:transport_id', namespaces=ns): d
@@ -90,7 +90,7 @@ def test_the_profile_is_the_default_participant_with_big_shared_memory_and_udp()
     types = {name: d.findtext('p:type', namespaces=ns) for name, d in descriptors.items()}
     assert sorted(types.values()) == ['SHM', 'UDPv4']
     (shm,) = [d for d in descriptors.values() if d.findtext('p:type', namespaces=ns) == 'SHM']
-    assert int(shm.findtext('p:segment_size', namespaces=ns)) == SEGMENT_BYTES == 16 << 20
+    assert int(shm.findtext('p:segment_size', namespaces=ns)) == SEGMENT_BYTES == 128 << 20
     (participant,) = root.findall('p:participant', ns)
     # rmw_fastrtps starts from the default participant QoS: only a default profile applies.
     assert participant.get('is_default_profile') == 'true'
@@ -122,7 +122,7 @@ def test_an_installed_copy_of_the_profile_counts_as_the_bundled_one(tmp_path):
     copy.write_bytes(bundled_profile().read_bytes())
     settings = transport_in_force({'FASTRTPS_DEFAULT_PROFILES_FILE': str(copy)}, tmp_path)
     assert settings.source is TransportSource.BUNDLED_PROFILE and settings.setting == str(copy)
-    copy.write_text(copy.read_text().replace('16777216', '4194304'))  # edited: the user's
+    copy.write_text(copy.read_text().replace('134217728', '4194304'))  # edited: the user's
     settings = transport_in_force({'FASTRTPS_DEFAULT_PROFILES_FILE': str(copy)}, tmp_path)
     assert settings.source is TransportSource.USER_PROFILE
     missing = transport_in_force({'FASTRTPS_DEFAULT_PROFILES_FILE': str(tmp_path / 'no.xml')})

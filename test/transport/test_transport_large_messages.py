@@ -213,7 +213,7 @@ def account(observer, before, started, stamps, label):
 def test_a_configured_driver_gets_full_size_pairs_through_the_node(ros):
     """A sender with the documented profile: >= 95 % synced, >= 95 % of outputs arrive."""
     observer, node_log = ros
-    assert any('transport: bundled Fast DDS profile (16 MB shared memory + UDPv4)' in line
+    assert any('transport: bundled Fast DDS profile (128 MB shared memory + UDPv4)' in line
                for line in node_log), ''.join(node_log)
     before, started = observer.latest(), time.monotonic()
     assert before['transport'].startswith('bundled Fast DDS profile')  # also in /diagnostics

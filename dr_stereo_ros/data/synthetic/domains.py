@@ -10,6 +10,9 @@ synthetic scenes, and a training run may mix some of them:
   textureless and repetitive surfaces;
 - ``camera``: the small disparities of a real rig (at most 96 px, mostly below 64);
   scored at a larger image (384x512);
+- ``small``: small disparities (at most 30 px, as at a long range-to-baseline
+  ratio: outdoor and driving scenes) on more strongly slanted surfaces, where
+  only sub-pixel precision separates good from bad;
 - ``shifted``: scenes seen through two cameras unlike the training ones (per-camera
   gain, gamma and blur, sensor noise, other texture families, a sub-pixel vertical
   misalignment). Only its disparity range is a generator setting; the cameras are
@@ -32,11 +35,14 @@ class SyntheticDomain(str, enum.Enum):
     STANDARD = 'standard'
     PHOTOMETRIC = 'photometric'
     CAMERA = 'camera'
+    SMALL = 'small'
     SHIFTED = 'shifted'
 
 
 #: Largest disparity of the shifted domain's scenes (a real rig's range).
 SHIFTED_MAX_DISPARITY = 64.0
+#: Largest disparity of the small-disparity domain's scenes.
+SMALL_MAX_DISPARITY = 30.0
 #: Image size (height, width) the camera domain is scored at.
 CAMERA_IMAGE_SIZE = (384, 512)
 
@@ -65,6 +71,10 @@ def domain_config(domain: SyntheticDomain, base: SyntheticConfig = SyntheticConf
         height, width = (base.height, base.width) if keep_size else CAMERA_IMAGE_SIZE
         return dataclasses.replace(base, height=height, width=width, max_disparity=96.0,
                                    typical_max_disparity=64.0, large_disparity_prob=0.1)
+    if domain is SyntheticDomain.SMALL:
+        return dataclasses.replace(base, max_disparity=SMALL_MAX_DISPARITY,
+                                   typical_max_disparity=SMALL_MAX_DISPARITY,
+                                   large_disparity_prob=0.0, max_slope=0.3)
     return base
 
 

@@ -1,0 +1,166 @@
+"""
+How much memory one inference needs, and the internal resolution that fits a budget.
+
+The model is ``peak = fixed + per_pixel * P + volume + correlation`` above the
+loaded estimator, for the padded network size ``H x W`` (``P = H * W``):
+
+- ``per_pixel``: the 2-D activations of both views (fitted per mode);
+- ``volume``: the 3-D cost volumes, ``P / 16 * bins * VOLUME_CHANNELS * bytes``;
+- ``correlation``: the all-pairs correlation pyramid of the G_f lookup,
+  ``P / 16 * W / 4 * per_column`` (fitted per mode), which grows with the width.
+
+The fitted coefficients and the measurements behind them are in
+docs/memory.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Dict, Optional, Sequence, Tuple
+
+from .backends import Backend
+
+MIB = 1 << 20
+
+#: Channels of the 3-D volumes alive at once (group-wise volume, its stem and the
+#: attention-weighted copy), each ``bins x H/4 x W/4``.
+VOLUME_CHANNELS = 24
+
+#: Cost-volume bins assumed for a network without a config (the lite preset's).
+DEFAULT_BINS = 48
+
+#: The automatic budget: this fraction of the memory available at start, at most
+#: :data:`AUTO_BUDGET_CAP_MB`.
+AUTO_BUDGET_FRACTION = 0.25
+AUTO_BUDGET_CAP_MB = 3072
+
+#: Internal downscale factors tried, largest first, as fractions of the user's.
+DOWNSCALE_STEPS: Tuple[float, ...] = (1.0, 0.875, 0.75, 0.625, 0.5, 0.4375, 0.375,
+                                      0.3125, 0.25, 0.1875, 0.125)
+
+
+@dataclass(frozen=True)
+class PeakCoefficients:
+    """
+    Fitted terms of one mode (precision, fused graphs or not, backend).
+
+    :ivar fixed_mb: MiB needed whatever the size.
+    :ivar per_pixel: bytes per network-resolution pixel (2-D activations).
+    :ivar per_column: bytes per 1/4-resolution pixel and right-view column (the
+        correlation pyramid).
+    :ivar value_bytes: bytes of one activation value (2 for bf16, 4 for fp32).
+    """
+
+    fixed_mb: float
+    per_pixel: float
+    per_column: float
+    value_bytes: int
+
+
+#: (precision, fused) -> coefficients, fitted on the torch backend (docs/memory.md).
+COEFFICIENTS: Dict[Tuple[str, bool], PeakCoefficients] = {
+    ('bf16', False): PeakCoefficients(33.4, 704.8, 8.73, 2),
+    ('bf16', True): PeakCoefficients(43.1, 2438.7, 8.73, 2),
+    ('fp32', False): PeakCoefficients(163.1, 1050.1, 17.46, 4),
+    ('fp16', False): PeakCoefficients(33.4, 704.8, 8.73, 2),
+}
+
+#: The ONNX runtimes hold their own copy of every activation: fp32, and plan their
+#: buffers ahead; this factor scales the fp32 torch model for them.
+RUNTIME_FACTOR = {Backend.TORCH: 1.0, Backend.ONNXRUNTIME: 1.5, Backend.OPENVINO: 1.5}
+
+
+def padded_size(height: int, width: int, multiple: int = 32) -> Tuple[int, int]:
+    """Return ``(height, width)`` rounded up to a multiple of ``multiple``."""
+    return -(-height // multiple) * multiple, -(-width // multiple) * multiple
+
+
+def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAULT_BINS,
+                         precision: str = 'bf16', fused: bool = False,
+                         backend: Backend = Backend.TORCH) -> int:
+    """
+    Predict the peak memory of one inference above the loaded estimator.
+
+    :param height: network input height (padded to 32 here).
+    :param width: network input width.
+    :param disparity_bins: cost-volume bins (the network's ``max_disp / 4``).
+    :param precision: 'bf16', 'fp16', 'fp32' or 'int8' (counted as fp32).
+    :param fused: whether fused oneDNN graphs run (bf16 on the CPU only).
+    :param backend: the runtime (:class:`~.backends.Backend`).
+    :return: bytes.
+    :raises ValueError: for a size below one pixel or an unknown precision.
+    """
+    if height < 1 or width < 1:
+        msg = f'image size must be positive, got {height}x{width}'
+        raise ValueError(msg)
+    precision = 'fp32' if precision == 'int8' or backend is not Backend.TORCH else precision
+    key = (precision, fused and precision == 'bf16')
+    if key not in COEFFICIENTS:
+        msg = f'no memory model for precision {precision!r}'
+        raise ValueError(msg)
+    c = COEFFICIENTS[key]
+    h, w = padded_size(height, width)
+    quarter = (h // 4) * (w // 4)
+    volume = quarter * disparity_bins * VOLUME_CHANNELS * c.value_bytes
+    correlation = quarter * (w // 4) * c.per_column
+    peak = c.fixed_mb * MIB + c.per_pixel * h * w + volume + correlation
+    return int(peak * RUNTIME_FACTOR[backend])
+
+
+def available_memory_bytes(meminfo: str = '/proc/meminfo') -> Optional[int]:
+    """Return the kernel's MemAvailable in bytes, None where it cannot be read."""
+    try:
+        with open(meminfo, encoding='ascii') as stream:
+            for line in stream:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def resolve_budget_bytes(max_memory_mb: int, available: Optional[int] = None) -> int:
+    """
+    Return the inference budget in bytes for a ``max_memory_mb`` setting.
+
+    :param max_memory_mb: MiB; 0 = automatic, :data:`AUTO_BUDGET_FRACTION` of the
+        available memory and at most :data:`AUTO_BUDGET_CAP_MB` (the cap alone where
+        the available memory is unknown).
+    :param available: available bytes (default: read from the kernel).
+    :raises ValueError: for a negative setting.
+    """
+    if max_memory_mb < 0:
+        msg = f'max_memory_mb must be >= 0 (0 = automatic), got {max_memory_mb}'
+        raise ValueError(msg)
+    if max_memory_mb:
+        return int(max_memory_mb) * MIB
+    cap = AUTO_BUDGET_CAP_MB * MIB
+    available = available_memory_bytes() if available is None else available
+    return cap if available is None else int(min(cap, AUTO_BUDGET_FRACTION * available))
+
+
+def fitting_downscale(height: int, width: int, requested: float, budget_bytes: int, *,
+                      steps: Sequence[float] = DOWNSCALE_STEPS, **mode) -> float:
+    """
+    Return the largest factor, ``requested`` times a step, whose inference fits.
+
+    :param height: input height.
+    :param width: input width.
+    :param requested: the user's downscale (the budget only ever lowers it).
+    :param budget_bytes: the budget (:func:`resolve_budget_bytes`).
+    :param mode: :func:`inference_peak_bytes`' keyword arguments.
+    :raises MemoryError: when even the smallest step does not fit.
+    """
+    for step in steps:
+        factor = requested * step
+        h = max(1, int(round(height * factor)))
+        w = max(1, int(round(width * factor)))
+        if inference_peak_bytes(h, w, **mode) <= budget_bytes:
+            return factor
+    smallest = inference_peak_bytes(max(1, round(height * requested * steps[-1])),
+                                    max(1, round(width * requested * steps[-1])), **mode)
+    msg = (f'a {width}x{height} pair needs {math.ceil(smallest / MIB)} MiB even at '
+           f'downscale {requested * steps[-1]:g}, over the {budget_bytes // MIB} MiB '
+           'budget; raise max_memory_mb or lower downscale')
+    raise MemoryError(msg)
