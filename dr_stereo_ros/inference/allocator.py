@@ -41,6 +41,12 @@ M_MMAP_MAX = -4
 M_ARENA_MAX = -8
 SETTINGS = ((M_TRIM_THRESHOLD, 1 << 30), (M_MMAP_MAX, 0), (M_ARENA_MAX, 1))
 
+#: While large blocks are mapped (:func:`map_large_blocks`): blocks from 4 MiB up are
+#: mapped on their own, and freed memory above 128 KiB at the heap's top is returned.
+M_MMAP_THRESHOLD = -3
+LARGE_BLOCK_SETTINGS = ((M_MMAP_MAX, 1 << 16), (M_MMAP_THRESHOLD, 4 << 20),
+                        (M_TRIM_THRESHOLD, 128 << 10))
+
 #: Environment variable that, set to ``default``, keeps glibc's defaults.
 ENVIRONMENT_VARIABLE = 'DR_STEREO_MALLOC'
 
@@ -49,6 +55,7 @@ _attempted = False
 _changed = False  # at least one setting took effect: the process is not as it was
 _applied = False  # all of them did
 _opted_out = False
+_large_blocks_mapped = False
 
 
 def reuse_freed_memory() -> bool:
@@ -82,6 +89,30 @@ def reuse_freed_memory() -> bool:
         _changed = any(results)
         _applied = all(results)
         return _applied
+
+
+def map_large_blocks(enabled: bool) -> bool:
+    """
+    Switch between reusing freed memory (False) and mapping large blocks (True).
+
+    For an inference too large for its freed blocks to be reused without the heap
+    fragmenting: its large tensors are then mapped and unmapped one by one, so the
+    resident size follows what is live. Acts only where :func:`reuse_freed_memory`
+    is in effect, process-wide, until the next call; returns whether it acted.
+    """
+    global _large_blocks_mapped
+    with _lock:
+        if not _applied:
+            return False
+        if enabled == _large_blocks_mapped:
+            return True
+        mallopt = ctypes.CDLL(None).mallopt
+        mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+        mallopt.restype = ctypes.c_int
+        for parameter, value in (LARGE_BLOCK_SETTINGS if enabled else SETTINGS[:2]):
+            mallopt(parameter, value)
+        _large_blocks_mapped = enabled
+        return True
 
 
 def freed_memory_reused() -> bool:

@@ -254,10 +254,7 @@ class StereoEstimator:
 
         :raises MemoryError: when the pair does not fit the budget at any downscale.
         """
-        config = getattr(self.model, 'config', None)
-        bins = config.disparity_bins if config is not None else memory.DEFAULT_BINS
-        mode = {'disparity_bins': bins, 'precision': self.precision,
-                'backend': self._backend}
+        mode = self._memory_mode()
         eager = memory.fitting_downscale(height, width, self.downscale, self.memory_budget,
                                          fused=False, **mode)
         if not self._graph_fusion:
@@ -268,6 +265,13 @@ class StereoEstimator:
         except MemoryError:
             return eager, False
         return (fused, True) if fused >= eager else (eager, False)
+
+    def _memory_mode(self) -> Dict[str, object]:
+        """Return the memory model's keyword arguments for this estimator."""
+        config = getattr(self.model, 'config', None)
+        bins = config.disparity_bins if config is not None else memory.DEFAULT_BINS
+        return {'disparity_bins': bins, 'precision': self.precision,
+                'backend': self._backend}
 
     def fusion_fallbacks(self) -> Dict[str, str]:
         """Return ``{sub-network: reason}`` for fused graphs this CPU runs eagerly."""
@@ -375,6 +379,9 @@ class StereoEstimator:
                  ) -> Tuple[torch.Tensor, torch.Tensor]:
         """Return the network's (disparity, uncertainty) for padded (1, 3, H, W) images."""
         if self._backend is Backend.TORCH:
+            if self.device.type == 'cpu':
+                allocator.map_large_blocks(memory.maps_large_blocks(
+                    left.shape[-2], left.shape[-1], **self._memory_mode()))
             with torch.inference_mode(), self._autocast():
                 out = self.model(left, right, iters=self.iterations)
             if self.device.type == 'cuda':

@@ -35,6 +35,13 @@ DEFAULT_BINS = 48
 AUTO_BUDGET_FRACTION = 0.25
 AUTO_BUDGET_CAP_MB = 3072
 
+#: A torch inference whose eager peak the fitted terms put at this or more runs with
+#: its large blocks mapped (:func:`~.allocator.map_large_blocks`) instead of reusing
+#: freed heap memory; its eager peak is then :data:`MAPPED_PEAK_FACTOR` of the fitted
+#: (measured in fp32 only; the other precisions keep the fitted peak).
+LARGE_INFERENCE_BYTES = 2 << 30
+MAPPED_PEAK_FACTOR = {'fp32': 0.7}
+
 #: Internal downscale factors tried, largest first, as fractions of the user's.
 DOWNSCALE_STEPS: Tuple[float, ...] = (1.0, 0.875, 0.75, 0.625, 0.5, 0.4375, 0.375,
                                       0.3125, 0.25, 0.1875, 0.125)
@@ -91,6 +98,30 @@ def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAU
     :return: bytes.
     :raises ValueError: for a size below one pixel or an unknown precision.
     """
+    peak = _fitted_peak(height, width, disparity_bins, precision, fused, backend)
+    if not fused and maps_large_blocks(height, width, disparity_bins=disparity_bins,
+                                       precision=precision, backend=backend):
+        fitted_precision = 'fp32' if precision == 'int8' else precision
+        peak *= MAPPED_PEAK_FACTOR.get(fitted_precision, 1.0)
+    return int(peak * RUNTIME_FACTOR[backend])
+
+
+def maps_large_blocks(height: int, width: int, **mode) -> bool:
+    """
+    Return whether a torch inference at this network size maps its large blocks.
+
+    Decided on the eager network's fitted peak (:data:`LARGE_INFERENCE_BYTES`), fused
+    graphs or not. Takes :func:`inference_peak_bytes`' keyword arguments but ``fused``.
+    """
+    backend = mode.get('backend', Backend.TORCH)
+    peak = _fitted_peak(height, width, mode.get('disparity_bins', DEFAULT_BINS),
+                        mode.get('precision', 'bf16'), False, backend)
+    return backend is Backend.TORCH and peak >= LARGE_INFERENCE_BYTES
+
+
+def _fitted_peak(height: int, width: int, disparity_bins: int, precision: str,
+                 fused: bool, backend: Backend) -> float:
+    """Return the fitted terms' peak in bytes (torch, freed memory reused)."""
     if height < 1 or width < 1:
         msg = f'image size must be positive, got {height}x{width}'
         raise ValueError(msg)
@@ -104,8 +135,7 @@ def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAU
     quarter = (h // 4) * (w // 4)
     volume = quarter * disparity_bins * VOLUME_CHANNELS * c.value_bytes
     correlation = quarter * (w // 4) * c.per_column
-    peak = c.fixed_mb * MIB + c.per_pixel * h * w + volume + correlation
-    return int(peak * RUNTIME_FACTOR[backend])
+    return c.fixed_mb * MIB + c.per_pixel * h * w + volume + correlation
 
 
 def available_memory_bytes(meminfo: str = '/proc/meminfo') -> Optional[int]:

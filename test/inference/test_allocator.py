@@ -28,6 +28,8 @@ from dr_stereo_ros.inference import allocator
 if sys.argv[1] == 'opt-out':
     allocator.keep_default_malloc()
 applied = allocator.reuse_freed_memory() if sys.argv[1] != 'default' else False
+if sys.argv[1] == 'mapped':
+    applied = allocator.map_large_blocks(True)
 def touch():
     t = torch.empty(16 * 1024 * 1024)
     t.fill_(1.0)
@@ -94,3 +96,14 @@ def test_reuse_is_idempotent_and_cannot_be_undone():
     assert allocator.freed_memory_reused() is True
     with pytest.raises(RuntimeError, match='cannot be undone'):
         allocator.keep_default_malloc()
+
+
+@glibc_only
+def test_mapped_large_blocks_are_returned_when_freed():
+    """While large blocks are mapped, a freed 64 MB block leaves; switching back keeps it."""
+    mapped = _repeated_allocation_faults('mapped')
+    assert mapped['applied'] is True and min(mapped['faults']) >= 30
+    assert allocator.reuse_freed_memory() is True
+    assert allocator.map_large_blocks(True) is True
+    assert allocator.map_large_blocks(False) is True
+    assert allocator.freed_memory_reused() is True

@@ -56,6 +56,21 @@ def test_the_peak_grows_with_size_precision_and_the_fused_graphs():
         memory.inference_peak_bytes(0, 10)
 
 
+def test_large_fp32_inferences_map_their_blocks_and_are_predicted_lower():
+    assert not memory.maps_large_blocks(720, 1280, precision='fp32')
+    assert memory.maps_large_blocks(1080, 1920, precision='fp32')
+    assert not memory.maps_large_blocks(1080, 1920, precision='fp32',
+                                        backend=Backend.ONNXRUNTIME)
+    mapped = memory.inference_peak_bytes(1080, 1920, precision='fp32')
+    fitted = memory.inference_peak_bytes(1080, 1920, precision='fp32', fused=True)
+    assert mapped == pytest.approx(0.7 * fitted, rel=1e-6)  # fp32 has no fused graphs
+    # bf16 keeps its fitted peak (not measured with mapped blocks).
+    assert memory.inference_peak_bytes(1080, 1920) == \
+        memory.inference_peak_bytes(1080, 1920, fused=False, precision='fp16')
+    # 1080p fp32 fits the automatic budget's cap at full resolution.
+    assert memory.fitting_downscale(1080, 1920, 1.0, 3072 * MIB, precision='fp32') == 1.0
+
+
 def test_the_budget_only_ever_lowers_the_downscale():
     budget = memory.inference_peak_bytes(1080, 1920)
     assert memory.fitting_downscale(1080, 1920, 1.0, budget) == 1.0
