@@ -13,7 +13,8 @@ import torch
 MIB = memory.MIB
 
 # One process per size: the peak resident memory (VmHWM, reset once the estimator is
-# loaded) of three estimates above the loaded estimator (eager graphs, the precision this CPU runs by default).
+# loaded) of three estimates above the loaded estimator (eager graphs, the precision
+# this CPU runs by default).
 _MEASURE = """
 import json, sys
 import numpy as np, torch
