@@ -49,7 +49,7 @@ run_side() {  # side round tree [extra dr-stereo-bench options...]
   # DR_STEREO_MALLOC would override --malloc on both sides: only the options count.
   cd "$tree" && env -u DR_STEREO_MALLOC PYTHONPATH="$tree" "$root/.venv/bin/python" -c \
     'import sys, dr_stereo_ros; print("package:", dr_stereo_ros.__file__, file=sys.stderr)
-from dr_stereo_ros.benchmark.bench import main; sys.exit(main())' \
+from dr_stereo_ros.commands.bench import main; sys.exit(main())' \
     --presets lite --variants default --sizes motorcycle --repeats 7 --warmup 2 \
     --no-flops --json "$out/$side-$i.json" "$@" > /dev/null 2> "$out/$side-$i.log" \
     || { cat "$out/$side-$i.log" >&2; exit 1; }

@@ -43,7 +43,7 @@ def main() -> int:
 
     namespace = '/large'
     params = sum((['-p', p] for p in args.param), [])
-    node = subprocess.Popen([sys.executable, '-m', 'dr_stereo_ros.ros.node', '--ros-args',
+    node = subprocess.Popen([sys.executable, '-m', 'dr_stereo_ros.commands.node', '--ros-args',
                              '-r', f'__ns:={namespace}'] + params, env=dict(os.environ))
     rclpy.init()
     harness = rclpy.create_node('large_pair_sender')

@@ -39,12 +39,12 @@ if [ "$PRESET" = lite-imagenet ]; then ENCODER=(--encoder-lr-scale "${ENCODER_LR
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 if command -v nvidia-smi > /dev/null; then nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; fi
 echo "warm start: $INIT"
-"$PYTHON" -m dr_stereo_ros.train_cli --run-dir "$RUN" --device "$DEVICE" --preset "$PRESET" \
+"$PYTHON" -m dr_stereo_ros.commands.train --run-dir "$RUN" --device "$DEVICE" --preset "$PRESET" \
   --steps "$STEPS" --batch-size "$BATCH" --crop 256 320 --lr 2e-4 --workers "$WORKERS" \
   --train-iters 4 --udr-step 1.5 "${ENCODER[@]}" \
   --validate-every 500 --val-samples 48 --checkpoint-minutes 2 --minutes "$MINUTES" \
   --init-weights "$INIT" --no-progress
-"$PYTHON" -m dr_stereo_ros.train_cli --run-dir "$RUN" --export "$OUT/dr_stereo_lite_gpu.pt" \
+"$PYTHON" -m dr_stereo_ros.commands.train --run-dir "$RUN" --export "$OUT/dr_stereo_lite_gpu.pt" \
   --valid-iters 1 --udr-step 1.5 --bn-batches "$BN_BATCHES"
 cp "$RUN/train.log" "$RUN/metrics.jsonl" "$OUT/"
 tail -n 5 "$RUN/train.log"

@@ -96,7 +96,7 @@ def synthetic_replay(tmp_path_factory):
     process's (the batch tests compare their outputs with it, bit for bit).
     """
     from dr_stereo_ros.inference.threads import torch_threads
-    from dr_stereo_ros.replay.cli import main
+    from dr_stereo_ros.commands.replay import main
     import torch
 
     bags = Path(__file__).resolve().parent.parent / 'bags'

@@ -1,8 +1,9 @@
 """
-Evaluation: metrics, the SGBM baseline, calibration of the uncertainty, ``dr-stereo-eval``.
+Evaluation: metrics, the SGBM baseline, calibration of the uncertainty.
 
 The pairs it scores (the held-out Motorcycle pair, datasets, the synthetic validation
-set) come from :mod:`dr_stereo_ros.data`.
+set) come from :mod:`dr_stereo_ros.data`; the commands that run it, ``dr-stereo-eval``
+and ``dr-stereo-calibrate``, are in :mod:`dr_stereo_ros.commands`.
 """
 
 from .evaluate import evaluate_pairs

@@ -9,9 +9,10 @@ through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
 ``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
 (only outputs with subscribers are computed) and ``/diagnostics`` at 1 Hz.
 
-``main`` selects the bundled Fast DDS profile before ``rclpy.init`` unless the
-user chose a transport (:mod:`dr_stereo_ros.transport`, docs/transport.md), so
-that full-size outputs reach best-effort subscribers in other processes.
+The command's ``main`` (:mod:`dr_stereo_ros.commands.node`) selects the bundled
+Fast DDS profile before ``rclpy.init`` unless the user chose a transport
+(:mod:`dr_stereo_ros.transport`, docs/transport.md), so that full-size outputs
+reach best-effort subscribers in other processes, and passes it to the node.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import copy
 import dataclasses
 import math
 import os
-import sys
 import threading
 import time
 from typing import Any, Dict, FrozenSet, List, Optional
@@ -28,9 +28,6 @@ from typing import Any, Dict, FrozenSet, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -40,7 +37,6 @@ from stereo_msgs.msg import DisparityImage
 
 from .messages import rclpy_message_classes
 from .worker import LatestWorker
-from ..inference import allocator
 from ..processing import (create_estimator, Output, PARAMETERS, ParameterSpec, Reason,
                           settings_from_parameters, Slot, StereoProcessor,
                           StereoSynchronizer, SyncedSet, SyncStats)
@@ -49,7 +45,7 @@ from ..processing.parameters import NODE_NAME
 from ..processing.pipeline import SetPipeline
 from ..processing.stats import LogLine, PipelineStats, SetCounts, STATS_WINDOW_SECONDS
 from ..processing.topics import COMPRESSED_SUFFIX, DIAGNOSTICS_TOPIC, IMAGE_SLOTS, INPUT_TOPICS
-from ..transport import apply_bundled_profile, transport_in_force, TransportSettings
+from ..transport import transport_in_force, TransportSettings
 
 OUTPUT_TYPES = {
     Output.DISPARITY: DisparityImage, Output.UNCERTAINTY: Image, Output.DEPTH: Image,
@@ -90,8 +86,9 @@ class DrStereoNode(Node):
 
     :param node_name: ROS node name.
     :param transport: the transport settings the process's context was created
-        with, for the startup log (default: read from the environment; ``main``
-        passes what :func:`~dr_stereo_ros.transport.apply_bundled_profile` chose).
+        with, for the startup log (default: read from the environment; ``main`` of
+        :mod:`dr_stereo_ros.commands.node` passes what
+        :func:`~dr_stereo_ros.transport.apply_bundled_profile` chose).
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace,
         parameter_overrides, cli_args, context...).
     :raises ValueError: for invalid parameter values (the node does not start).
@@ -387,42 +384,3 @@ class DrStereoNode(Node):
                 f'the inference worker was still busy {WORKER_STOP_SECONDS:g} s after '
                 'the stop request; destroying the node without waiting for it')
         super().destroy_node()
-
-
-def main(args: Any = None) -> int:
-    """
-    Run the node until shutdown (``ros2 run dr_stereo_ros dr_stereo_node``).
-
-    :return: 0 after a normal shutdown, 1 when the node could not start (a bad
-        parameter, a missing checkpoint, an unavailable device).
-    """
-    # Before any thread exists (DDS's, the worker), so that all share the heap that
-    # keeps freed memory (inference/allocator.py; DR_STEREO_MALLOC=default opts out).
-    allocator.reuse_freed_memory()
-    # Before the participant exists: Fast DDS reads its profile once (docs/transport.md).
-    transport = apply_bundled_profile()
-    rclpy.init(args=args)
-    # The executor exists before the (slow) node start, so that Ctrl-C at any time
-    # after the startup log line lands in spin() or in this try block.
-    executor = SingleThreadedExecutor()
-    node = None
-    try:
-        try:
-            node = DrStereoNode(transport=transport)
-        except (ValueError, FileNotFoundError, ParameterException) as exc:
-            rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
-            return 1
-        executor.add_node(node)
-        executor.spin()  # an unexpected error here ends the process with its traceback
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

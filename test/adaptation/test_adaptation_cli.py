@@ -4,10 +4,10 @@ import json
 from pathlib import Path
 
 from dr_stereo_ros.adaptation import loop, output, run
-from dr_stereo_ros.adaptation.cli import main
 from dr_stereo_ros.adaptation.errors import ExitCode
 from dr_stereo_ros.adaptation.guard import GuardVerdict
 from dr_stereo_ros.adaptation.inputs import load_frames, tree_sha256
+from dr_stereo_ros.commands.adapt import main
 from dr_stereo_ros.data.synthetic.domain_shift import (DomainShift, render_shifted,
                                                        write_shifted_folder)
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator, ToneCorrection

@@ -2,7 +2,7 @@
 
 import json
 
-from dr_stereo_ros.batch.cli import build_parser, main
+from dr_stereo_ros.commands.batch import build_parser, main
 import pytest
 
 

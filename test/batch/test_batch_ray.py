@@ -6,11 +6,11 @@ import os
 from pathlib import Path
 
 from batch_stubs import bag_bytes, make_dying_stub, make_stub, StubEstimator, write_long_bag
-from dr_stereo_ros.batch.cli import main as batch_main
 from dr_stereo_ros.batch.ray_engine import RayEngine
 from dr_stereo_ros.batch.runner import BatchRun
 from dr_stereo_ros.batch.summary import BagStatus
 from dr_stereo_ros.batch.work import BatchSettings
+from dr_stereo_ros.commands.batch import main as batch_main
 from dr_stereo_ros.replay import replay_bag
 import pytest
 

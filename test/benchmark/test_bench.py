@@ -2,7 +2,7 @@
 
 import json
 
-from dr_stereo_ros.benchmark import bench, bench_report, bench_stats
+from dr_stereo_ros.benchmark import bench_report, bench_stats
 from dr_stereo_ros.benchmark.bench_core import (BenchSettings, count_gflops,
                                                 count_gflops_by_module,
                                                 count_gflops_per_update, ModelPlan,
@@ -15,6 +15,7 @@ from dr_stereo_ros.benchmark.bench_stats import gemm_gflops, latency_stats, medi
 from dr_stereo_ros.benchmark.bench_variants import (build_estimator, checkpoint_preset,
                                                     ModelSource,
                                                     parse_variant, parse_variants, Variant)
+from dr_stereo_ros.commands import bench
 from dr_stereo_ros.evaluation.sgbm import SGBMConfig
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import resolve_precision

@@ -2,7 +2,7 @@
 
 import json
 
-from dr_stereo_ros.benchmark import export as export_cli
+from dr_stereo_ros.commands import export as export_cli
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, Weights
 from dr_stereo_ros.inference.export import ExportSpec, file_sha256
 import onnx

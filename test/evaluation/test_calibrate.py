@@ -2,6 +2,7 @@
 
 import json
 
+from dr_stereo_ros.commands import calibrate as calibrate_cli
 from dr_stereo_ros.data.sources import synthetic_pairs, SYNTHETIC_VALIDATION_SEED
 from dr_stereo_ros.data.synthetic import SyntheticConfig
 from dr_stereo_ros.evaluation import calibrate
@@ -88,7 +89,7 @@ def test_compare_quantiles_scores_each_fit_on_the_proxy_and_higher_is_safer():
 
 
 def test_fit_domains_default_leaves_the_proxy_family_out():
-    parser = calibrate.build_parser()
+    parser = calibrate_cli.build_parser()
     assert parser.parse_args(['--checkpoint', 'w.pt']).fit_domains == FIT_DOMAINS
     assert PROXY_DOMAIN not in FIT_DOMAINS
     both = parser.parse_args(['--checkpoint', 'w.pt', '--fit-domains', 'standard, shifted'])
@@ -116,13 +117,13 @@ def test_cli_fits_writes_and_the_estimator_applies(tmp_path, capsys, monkeypatch
         domains.append((domain, count, held_out))
         return synthetic_pairs(count, config=tiny, seed=CALIBRATION_SEEDS[domain])
 
-    monkeypatch.setattr(calibrate, 'domain_pairs', tiny_pairs)
+    monkeypatch.setattr(calibrate, 'domain_pairs', tiny_pairs)  # what collect_samples runs
     path = save_checkpoint(tmp_path / 'w.pt', DRStereo(DRStereoConfig.lite()),
                            metadata={'steps': 1})
     out = tmp_path / 'calibrated.pt'
     args = ['--checkpoint', str(path), '--output', str(out), '--pairs-scale', '0.02',
             '--bins', '10', '--device', 'cpu', '--json']
-    assert calibrate.main(args) == 0
+    assert calibrate_cli.main(args) == 0
     printed = json.loads(capsys.readouterr().out)
     stored = read_checkpoint(out)['metadata']
     assert stored['steps'] == 1 and stored[METADATA_KEY] == printed['calibration']
@@ -137,7 +138,7 @@ def test_cli_fits_writes_and_the_estimator_applies(tmp_path, capsys, monkeypatch
     assert printed['proxy']['ece'] == pytest.approx(proxy['ece'], abs=1e-4)
     assert StereoEstimator(out, device='cpu').calibration == calibration
     assert METADATA_KEY not in read_checkpoint(path)['metadata']  # input untouched
-    assert calibrate.main(['--checkpoint', str(tmp_path / 'no.pt')]) == 2
+    assert calibrate_cli.main(['--checkpoint', str(tmp_path / 'no.pt')]) == 2
     assert 'does not exist' in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        calibrate.main([])
+        calibrate_cli.main([])

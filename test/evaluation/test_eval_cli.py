@@ -5,9 +5,10 @@ import json
 from typing import Dict
 
 import cv2
+from dr_stereo_ros.commands import evaluate as cli
 from dr_stereo_ros.data.sources import synthetic_pairs
 from dr_stereo_ros.data.synthetic import SyntheticConfig
-from dr_stereo_ros.evaluation import cli, metrics
+from dr_stereo_ros.evaluation import metrics
 from dr_stereo_ros.evaluation.evaluate import evaluate_pairs, METRIC_KEYS
 from dr_stereo_ros.evaluation.sgbm import SGBMBaseline, SGBMConfig
 from dr_stereo_ros.inference import weights as weights_module

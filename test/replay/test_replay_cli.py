@@ -2,8 +2,8 @@
 
 import sys
 
+from dr_stereo_ros.commands.replay import main
 from dr_stereo_ros.processing import Slot
-from dr_stereo_ros.replay.cli import main
 from dr_stereo_ros.replay.live import bag_params_file, transport_note
 from dr_stereo_ros.replay.topics import COMPRESSED_IMAGE_TYPE
 import pytest
@@ -71,7 +71,7 @@ def test_live_transport_note_names_the_node_setting_and_the_bag_params_file():
 
 def test_an_offline_replay_uses_every_core_unless_told():
     from dr_stereo_ros.inference.threads import usable_cores
-    from dr_stereo_ros.replay.cli import build_parser, offline_threads
+    from dr_stereo_ros.commands.replay import build_parser, offline_threads
     args = build_parser().parse_args(['in', 'out'])
     assert args.threads is None and offline_threads(args.threads) == usable_cores()
     assert offline_threads(build_parser().parse_args(['in', 'out', '--threads', '1']).threads) == 1

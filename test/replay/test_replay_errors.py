@@ -3,10 +3,10 @@
 import json
 import sqlite3
 
+from dr_stereo_ros.commands.replay import main
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.replay import replay_bag, ReplayError
-from dr_stereo_ros.replay.cli import main
 import pytest
 from replay_bags import bag_messages, OUTPUTS, PERIOD, STAMP0, stamp_of, TYPESTORE, write_bag
 import torch

@@ -121,7 +121,7 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
         prefix = f'qos_overrides.{NAMESPACE}/{topic}.subscription.'
         overrides += ['-p', prefix + 'reliability:=reliable', '-p', prefix + 'depth:=10']
     node_proc, node_log = start(
-        [sys.executable, '-m', 'dr_stereo_ros.ros.node', '--ros-args', '-r',
+        [sys.executable, '-m', 'dr_stereo_ros.commands.node', '--ros-args', '-r',
          f'__ns:={NAMESPACE}', '--params-file', str(params_file)] + extra + overrides, env)
     player = None
     context = rclpy.Context()
@@ -141,7 +141,7 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
             time.sleep(0.05)
         time.sleep(1.0)  # let the node see our subscriptions too (its outputs are lazy)
         player, player_log = start(
-            [sys.executable, '-m', 'dr_stereo_ros.replay.cli', '--live',
+            [sys.executable, '-m', 'dr_stereo_ros.commands.replay', '--live',
              str(SYNTHETIC.path(BAGS)), '--namespace', NAMESPACE, '--rate', str(RATE)],
             env)  # at its defaults: it waits for the node's subscriptions itself
         assert player.wait(timeout=TIMEOUT) == 0, ''.join(player_log)

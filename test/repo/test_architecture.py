@@ -20,8 +20,6 @@ _DATA = frozenset({'geometry'})
 _MODEL = frozenset()
 _INFERENCE = frozenset({'model', 'data', 'geometry'})  # data: int8 calibration pairs
 _PROCESSING = frozenset({'inference', 'model', 'geometry', 'transport'})
-_OFFLINE = frozenset({'training', 'evaluation', 'data', 'model', 'inference', 'geometry',
-                      'help_text', 'visualization'})
 
 #: Leaf modules that import nothing of the package and that every part may use.
 EVERYWHERE = frozenset({'ranges', 'sparsification', 'stage_errors'})
@@ -43,22 +41,23 @@ ALLOWED: Dict[str, FrozenSet[str]] = {
     'inference': _INFERENCE,
     # The ROS-free processing core, and its drivers.
     'processing': _PROCESSING,
-    'ros': frozenset({'processing', 'inference', 'geometry', 'transport'}),
-    'replay': frozenset({'processing', 'inference', 'geometry', 'transport',
-                         'visualization'}),
+    'ros': frozenset({'processing', 'transport'}),
+    'replay': frozenset({'processing', 'visualization'}),
     'batch': frozenset({'replay', 'processing', 'inference', 'transport'}),
     # Offline work on pairs: neither imports the other.
     'training': frozenset({'data', 'model', 'inference', 'geometry'}),
-    'evaluation': frozenset({'data', 'model', 'inference', 'geometry', 'help_text',
-                             'visualization'}),
-    # Commands that compose the layers below.
-    'train_cli': _OFFLINE,
-    'adaptation': _OFFLINE | {'replay', 'processing', 'transport'},
+    'evaluation': frozenset({'data', 'inference', 'visualization'}),
+    # Adaptation to unlabeled recordings: trains and scores on pairs from bags.
+    'adaptation': frozenset({'training', 'evaluation', 'data', 'model', 'inference',
+                             'replay', 'processing'}),
     'readme_tables': frozenset({'inference', 'processing', 'model'}),
     # The benchmarks measure everything, the node included.
-    'benchmark': _OFFLINE | {'batch', 'replay', 'processing', 'ros', 'transport'},
-    'tools': _OFFLINE | {'batch', 'replay', 'processing', 'ros', 'transport'},
+    'benchmark': frozenset({'batch', 'ros', 'processing', 'evaluation', 'data', 'model',
+                            'inference', 'geometry'}),
 }
+#: The command-line tools (one module per console script) compose every part below;
+#: no part imports them.
+ALLOWED['commands'] = frozenset(ALLOWED)
 
 
 def _allowed(part: str) -> FrozenSet[str]:
@@ -147,6 +146,13 @@ def test_imports_follow_the_allowed_directions():
 def test_the_named_layers_stay_apart(lower, upper):
     """The cycles this table replaced: none of these imports exists, lazy ones included."""
     found = [where for source, target, where in _edges() if (source, target) == (lower, upper)]
+    assert not found, '\n'.join(found)
+
+
+def test_nothing_imports_the_commands():
+    """The commands are the top layer: no part's row names them, and no import does."""
+    assert not [part for part, lower in ALLOWED.items() if 'commands' in lower]
+    found = [where for _, target, where in _edges() if target == 'commands']
     assert not found, '\n'.join(found)
 
 

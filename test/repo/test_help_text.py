@@ -1,9 +1,9 @@
 """Tests of the plain-text --help built from reStructuredText docstrings."""
 
-from dr_stereo_ros import train_cli
-from dr_stereo_ros.benchmark import bench
-from dr_stereo_ros.benchmark import export as export_cli
-from dr_stereo_ros.evaluation import calibrate, cli as eval_cli
+from dr_stereo_ros.commands import bench, calibrate
+from dr_stereo_ros.commands import evaluate as eval_cli
+from dr_stereo_ros.commands import export as export_cli
+from dr_stereo_ros.commands import train as train_cli
 from dr_stereo_ros.help_text import doc_description, plain_text
 import pytest
 

@@ -44,7 +44,7 @@ def test_launch_file_compiles_and_names_the_node_executable_and_config(tmp_path)
     """It compiles, starts the setup.py executable of the node and uses the shared config."""
     py_compile.compile(str(LAUNCH_FILE), cfile=str(tmp_path / 'launch.pyc'), doraise=True)
     strings = string_constants(LAUNCH_FILE)
-    assert console_scripts()['dr_stereo_node'] == 'dr_stereo_ros.ros.node:main'
+    assert console_scripts()['dr_stereo_node'] == 'dr_stereo_ros.commands.node:main'
     assert {'dr_stereo_ros', 'dr_stereo_node', 'config', 'dr_stereo.yaml'} <= strings
     assert set(ARGUMENTS) <= strings
     assert (ROOT / 'config' / 'dr_stereo.yaml').is_file()

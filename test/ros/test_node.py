@@ -569,7 +569,7 @@ def test_console_entry_point_with_params_file(tmp_path):
     text = (Path(__file__).resolve().parents[2] / 'config' / 'dr_stereo.yaml').read_text()
     params.write_text(text.replace('iterations: 0', 'iterations: 3'))
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'dr_stereo_ros.ros.node', '--ros-args', '--params-file',
+        [sys.executable, '-m', 'dr_stereo_ros.commands.node', '--ros-args', '--params-file',
          str(params), '-p', 'device:=cpu', '-p', 'downscale:=0.5'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines = []

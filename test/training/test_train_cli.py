@@ -1,6 +1,6 @@
 """``dr-stereo-train``: the export of the shipped-weights file, and the training options."""
 
-from dr_stereo_ros import train_cli as cli
+from dr_stereo_ros.commands import train as cli
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import read_checkpoint, save_checkpoint
 import pytest

@@ -275,7 +275,7 @@ def test_c_live_replay_of_a_full_size_raw_bag_reaches_the_node(ros, tmp_path):
                            [(left, np.roll(left, -8, axis=1))] * COUNT)
     before, started = observer.latest(), time.monotonic()
     # Recorded at 5 Hz: rate 0.4 plays 2 Hz.
-    output = run([sys.executable, '-m', 'dr_stereo_ros.replay.cli', '--live', str(bag),
+    output = run([sys.executable, '-m', 'dr_stereo_ros.commands.replay', '--live', str(bag),
                   '--namespace', NAMESPACE, '--rate', str(RATE / 5.0),
                   '--wait-for-subscribers', '60'], environment())
     assert 'transport: bundled Fast DDS profile' in output, output

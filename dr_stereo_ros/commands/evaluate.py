@@ -20,14 +20,15 @@ from pathlib import Path
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from .calibration_data import domain_pairs, SyntheticDomain
-from .evaluate import evaluate_pairs
-from .metrics import valid_ground_truth
-from .plots import reliability_diagram, risk_coverage_plot
-from .sgbm import SGBMConfig
+from .options import add_device_option
 from ..data.sources import (DATASET_NAMES, open_pairs, SYNTHETIC_VALIDATION_SEED,
                             SYNTHETIC_VALIDATION_SIZE)
 from ..data.synthetic import SyntheticConfig
+from ..evaluation.calibration_data import domain_pairs, SyntheticDomain
+from ..evaluation.evaluate import evaluate_pairs
+from ..evaluation.metrics import valid_ground_truth
+from ..evaluation.plots import reliability_diagram, risk_coverage_plot
+from ..evaluation.sgbm import SGBMConfig
 from ..help_text import doc_description
 from ..inference.backends import BACKENDS, EXPORTED_PRECISIONS
 from ..inference.devices import PRECISIONS
@@ -83,8 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--backend', choices=BACKENDS, default='torch',
                         help='torch, or onnxruntime / openvino (an ONNX export per size, '
                         'cached; default: %(default)s)')
-    parser.add_argument('--device', default='auto',
-                        help="'auto' (CUDA when available), 'cpu', 'cuda[:N]'")
+    add_device_option(parser)
     parser.add_argument('--sgbm-disparities', default='auto', metavar='N|auto',
                         help='SGBM search range (auto: 64, or more if the GT needs it)')
     parser.add_argument('--no-sgbm', action='store_true', help='skip the SGBM baseline')

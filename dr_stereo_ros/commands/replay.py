@@ -25,17 +25,17 @@ mode the running node has its own parameters and writes nothing, so
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
-from .errors import ReplayError
-from .live import LiveSettings as LiveDefaults
-from .topics import TopicChoice
+from .options import add_offline_options, add_topic_options, config_from_args, topic_choice
 from .. import ranges
-from ..inference.threads import DEFAULT_THREADS, torch_threads, usable_cores
-from ..processing import load_parameters_file, settings_from_parameters, StereoConfig
+from ..inference.threads import torch_threads, usable_cores
+from ..processing import StereoConfig
+from ..replay.errors import ReplayError
+from ..replay.live import LiveSettings as LiveDefaults
+from ..replay.topics import TopicChoice
 from ..transport import apply_bundled_profile
 
 _NOTHING_WRITTEN = 'live mode writes nothing, the node publishes the outputs'
@@ -57,50 +57,6 @@ LIVE_ONLY: Dict[str, str] = {
     'namespace': 'offline, --output-namespace names the output topics',
     'wait_for_subscribers': 'offline replay publishes nothing',
 }
-
-
-def add_topic_options(parser: argparse.ArgumentParser) -> None:
-    """Add ``--left-topic``, ``--right-topic`` and the two ``--*-info-topic`` options."""
-    for side in ('left', 'right'):
-        parser.add_argument(f'--{side}-topic', help=f'{side} image topic (Image or '
-                            'CompressedImage); default: found from types and names')
-        parser.add_argument(f'--{side}-info-topic', help=f'{side} CameraInfo topic; '
-                            'default: found from types and names')
-
-
-def topic_choice(args: argparse.Namespace) -> TopicChoice:
-    """Return the :class:`TopicChoice` of parsed :func:`add_topic_options` options."""
-    return TopicChoice(args.left_topic, args.right_topic, args.left_info_topic,
-                       args.right_info_topic)
-
-
-def add_offline_options(group: Any, *, preview_help: str = 'write colourised disparity/'
-                        'uncertainty/depth PNGs per frame') -> None:
-    """
-    Add the options of an offline replay (shared by ``dr-stereo-batch``).
-
-    ``--params-file``, ``--device``, ``--threads``, ``--preview``, ``--limit``,
-    ``--storage``, ``--output-namespace``, ``--json`` and ``--no-progress``.
-    """
-    group.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '
-                       'config/dr_stereo.yaml); default: the node defaults')
-    group.add_argument('--device', help="torch device ('cpu', 'cuda', 'cuda:N', 'auto'); "
-                       "default: the params file's device")
-    group.add_argument('--threads', type=ranges.argument(ranges.THREADS),
-                       default=None, metavar='N',
-                       help='torch intra-op threads per process (default: every core for '
-                       f'a replay, {DEFAULT_THREADS} per batch worker); CPU results are '
-                       'bit-identical only at equal thread counts')
-    group.add_argument('--preview', metavar='DIR', help=preview_help)
-    group.add_argument('--limit', type=ranges.argument(ranges.SET_LIMIT), metavar='N',
-                       help='stop after N synchronised sets')
-    group.add_argument('--storage', choices=('mcap', 'sqlite3'),
-                       help="output storage (default: the input's)")
-    group.add_argument('--output-namespace', help='namespace of the output topics '
-                       '(default: the one the image topics share, e.g. /stereo)')
-    group.add_argument('--json', action='store_true',
-                       help='print the report as JSON instead of text')
-    group.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -156,21 +112,6 @@ def check_mode_options(parser: argparse.ArgumentParser, args: argparse.Namespace
     parser.error(f"{', '.join(first)} and {last} are {mode}. {reasons}")
 
 
-def config_from_args(args: argparse.Namespace) -> StereoConfig:
-    """
-    Return the settings of ``--params-file`` (node defaults without), with ``--device``.
-
-    :raises ValueError: for a parameter file the node would refuse.
-    :raises OSError: when the file cannot be read.
-    """
-    config = (settings_from_parameters(load_parameters_file(args.params_file))
-              if args.params_file else StereoConfig())
-    if args.device:
-        config = dataclasses.replace(
-            config, model=dataclasses.replace(config.model, device=args.device))
-    return config
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     Run ``dr-stereo-replay``.
@@ -207,7 +148,7 @@ def offline_threads(requested: Optional[int]) -> int:
 
 
 def _live(args: argparse.Namespace, choice: TopicChoice, ros_args: List[str]) -> int:
-    from .live import LiveSettings, play_bag  # lazy: needs rclpy
+    from ..replay.live import LiveSettings, play_bag  # lazy: needs rclpy
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
@@ -226,7 +167,7 @@ def _live(args: argparse.Namespace, choice: TopicChoice, ros_args: List[str]) ->
 
 
 def _offline(args: argparse.Namespace, config: StereoConfig, choice: TopicChoice) -> int:
-    from .offline import replay_bag  # lazy: keeps --help fast (torch)
+    from ..replay.offline import replay_bag  # lazy: keeps --help fast (torch)
 
     def warn(message: str) -> None:
         print(f'warning: {message}', file=sys.stderr, flush=True)

@@ -30,8 +30,8 @@ import cv2
 import numpy as np
 import torch
 
-from .bench_data import parse_size
 from .. import ranges
+from ..benchmark.bench_data import parse_size
 from ..data.motorcycle import load_motorcycle
 from ..evaluation.metrics import bad_pixel_rate
 from ..help_text import doc_description, plain_text

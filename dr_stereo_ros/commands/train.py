@@ -24,13 +24,13 @@ from typing import List, Optional
 
 import torch
 
-from .data.synthetic.domains import SyntheticDomain, TRAINABLE_DOMAINS
-from .evaluation.record import motorcycle_record
-from .help_text import doc_description
-from .model.checkpoint import load_checkpoint, save_checkpoint
-from .model.config import PRESETS
-from .training.parameter_groups import TrainedPart
-from .training.trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
+from ..data.synthetic.domains import SyntheticDomain, TRAINABLE_DOMAINS
+from ..evaluation.record import motorcycle_record
+from ..help_text import doc_description
+from ..model.checkpoint import load_checkpoint, save_checkpoint
+from ..model.config import PRESETS
+from ..training.parameter_groups import TrainedPart
+from ..training.trainer import TRAIN_PRECISIONS, TrainConfig, Trainer
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,7 +165,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
 
 
 def _synthetic_data(config: TrainConfig):
-    from .data.synthetic import DomainMixture, SyntheticConfig, SyntheticStereo
+    from ..data.synthetic import DomainMixture, SyntheticConfig, SyntheticStereo
     height, width = config.crop
     synth = SyntheticConfig(height=height, width=width)
     train = DomainMixture(config.train_domains, synth,
@@ -180,9 +180,9 @@ def _synthetic_data(config: TrainConfig):
 
 
 def _small_validation(config: TrainConfig):
-    from .data.synthetic import SyntheticConfig, SyntheticStereo
-    from .data.synthetic.domains import domain_config
-    from .evaluation.calibration_data import HELD_OUT_SEEDS
+    from ..data.synthetic import SyntheticConfig, SyntheticStereo
+    from ..data.synthetic.domains import domain_config
+    from ..evaluation.calibration_data import HELD_OUT_SEEDS
     if not config.val_small_samples:
         return None
     height, width = config.crop

@@ -32,12 +32,12 @@ from typing import Any, Dict, List, Optional, Sequence
 import cv2
 import torch
 
-from .bench_core import BenchSettings, ModelPlan, run_benchmark
-from .bench_report import format_markdown, format_node, format_table
-from .bench_variants import (BACKEND_VARIANTS, checkpoint_preset, COMPILE_VARIANTS,
-                             DEFAULT_VARIANTS, ModelSource, PAPER_VARIANTS, parse_variant,
-                             parse_variants)
 from .. import ranges
+from ..benchmark.bench_core import BenchSettings, ModelPlan, run_benchmark
+from ..benchmark.bench_report import format_markdown, format_node, format_table
+from ..benchmark.bench_variants import (BACKEND_VARIANTS, checkpoint_preset,
+                                        COMPILE_VARIANTS, DEFAULT_VARIANTS, ModelSource,
+                                        PAPER_VARIANTS, parse_variant, parse_variants)
 from ..data.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
@@ -216,7 +216,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         result = run_benchmark(settings, log)
         if node_settings is not None:
             # Imported only here: it brings in rclpy and the node.
-            from .bench_node import run_node_benchmark
+            from ..benchmark.bench_node import run_node_benchmark
             log(f'node: {node_settings.seconds:g} s at {node_settings.rate_hz:g} Hz ...')
             result['node'] = run_node_benchmark(node_settings)
     except FileNotFoundError as exc:
@@ -235,7 +235,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _node_settings(args: argparse.Namespace, settings: BenchSettings):
-    from .bench_node import NodeBenchSettings
+    from ..benchmark.bench_node import NodeBenchSettings
     options = resolve_options(args)
     checkpoint = '' if args.checkpoint is None else str(args.checkpoint)
     return NodeBenchSettings(seconds=options['node_seconds'], rate_hz=args.node_rate,

@@ -23,12 +23,12 @@ import sys
 import time
 from typing import Any, Dict, Optional, Sequence
 
-from .errors import AdaptInputError, ExitCode
-from .loop import AdaptConfig, BudgetError
-from .losses import Photometric
-from .parameters import AdaptedParameters
+from .options import add_topic_options, topic_choice
+from ..adaptation.errors import AdaptInputError, ExitCode
+from ..adaptation.loop import AdaptConfig, BudgetError
+from ..adaptation.losses import Photometric
+from ..adaptation.parameters import AdaptedParameters
 from ..inference.threads import DEFAULT_THREADS, torch_threads
-from ..replay.cli import add_topic_options, topic_choice
 
 _DEFAULTS = AdaptConfig()
 
@@ -93,7 +93,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     Run ``dr-stereo-adapt``.
 
-    :return: an :class:`~.errors.ExitCode`.
+    :return: an :class:`~dr_stereo_ros.adaptation.errors.ExitCode`.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -128,9 +128,9 @@ def _fail(code: ExitCode, message: str) -> int:
 
 
 def _run(args: argparse.Namespace, config: AdaptConfig, output: Path, started: float) -> int:
-    from .inputs import load_frames  # lazy: keeps --help fast (torch, rosbags)
-    from .output import adapted_metadata, write_checkpoint
-    from .run import run_adaptation
+    from ..adaptation.inputs import load_frames  # lazy: keeps --help fast (torch, rosbags)
+    from ..adaptation.output import adapted_metadata, write_checkpoint
+    from ..adaptation.run import run_adaptation
     from ..inference import BUNDLED_WEIGHTS
 
     init = Path(args.init) if args.init else BUNDLED_WEIGHTS

@@ -21,10 +21,9 @@ import json
 import sys
 from typing import Optional, Sequence
 
-from .planning import DEFAULT_CHUNK_SETS, MAX_AUTO_CHUNKS
+from .options import add_offline_options, add_topic_options, config_from_args, topic_choice
 from .. import ranges
-from ..replay.cli import add_offline_options, add_topic_options, config_from_args, \
-    topic_choice
+from ..batch.planning import DEFAULT_CHUNK_SETS, MAX_AUTO_CHUNKS
 
 #: Exit code of an interrupted batch (128 + SIGINT, as shells report it).
 INTERRUPTED = 130
@@ -81,8 +80,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .runner import BatchRun  # lazy: torch
-    from .work import BatchSettings
+    from ..batch.runner import BatchRun  # lazy: torch
+    from ..batch.work import BatchSettings
     from ..inference.threads import DEFAULT_THREADS, usable_cores
 
     args.threads = args.threads or DEFAULT_THREADS
@@ -90,7 +89,7 @@ def _run(args: argparse.Namespace) -> int:
                              storage=args.storage, output_namespace=args.output_namespace,
                              limit=args.limit, threads=args.threads, preview=args.preview)
     if args.ray is None:
-        from .local import LocalEngine
+        from ..batch.local import LocalEngine
 
         workers = args.workers or max(1, usable_cores() // args.threads)
         if workers * args.threads > usable_cores():
@@ -101,7 +100,7 @@ def _run(args: argparse.Namespace) -> int:
         def engine():
             return LocalEngine(workers, settings)
     else:
-        from .ray_engine import RayEngine
+        from ..batch.ray_engine import RayEngine
 
         def engine():
             return RayEngine(settings, address=args.ray or None, workers=args.workers)
