@@ -1,11 +1,10 @@
-"""Tests of the README's generated tables (parameters and results)."""
+"""Tests of the README's generated tables (parameters and results): scripts/readme_tables.py."""
 
 from pathlib import Path
 
-from dr_stereo_ros import readme_tables
-from dr_stereo_ros.processing.parameter_docs import parameter_table
-from dr_stereo_ros.processing.parameters import ParameterSpec
+from dr_stereo_ros.processing.parameters import PARAMETERS, ParameterSpec
 import pytest
+import readme_tables  # scripts/ is on pytest's path (setup.cfg)
 
 README = Path(__file__).resolve().parent.parent / 'README.md'
 
@@ -14,13 +13,26 @@ def test_readme_tables_are_current():
     """README.md holds the tables generated from the parameter table and the registry."""
     text = README.read_text(encoding='utf-8')
     assert readme_tables.render_readme(text) == text, (
-        'a generated table in README.md is stale: run python -m dr_stereo_ros.readme_tables')
+        'a generated table in README.md is stale: run python scripts/readme_tables.py')
+
+
+def test_parameter_table_has_one_row_per_parameter_with_its_values():
+    """Every parameter is a row: default, range or choices, live or read-only."""
+    rows = readme_tables.parameter_table().splitlines()[2:]
+    assert [row.split('`')[1] for row in rows] == [spec.name for spec in PARAMETERS]
+    by_name = {row.split('`')[1]: row for row in rows}
+    assert by_name['downscale'].startswith('| `downscale` | `1.0` | 0.05 – 1 | live |')
+    assert '| `raw`, `compressed` | read-only |' in by_name['image_transport']
+    assert by_name['checkpoint'].startswith("| `checkpoint` | `''` | string | read-only |")
+    assert by_name['publish_points'].startswith('| `publish_points` | `false` | bool | live |')
+    assert '| 0 – 1000000 |' in by_name['max_depth']
 
 
 def test_replace_section_rewrites_only_between_the_markers(tmp_path):
     """The text around the markers is kept; a second run changes nothing."""
     table = readme_tables.GeneratedTable(
-        'parameters', lambda: parameter_table([ParameterSpec('gain', 2, 'a | b', minimum=1)]))
+        'parameters',
+        lambda: readme_tables.parameter_table([ParameterSpec('gain', 2, 'a | b', minimum=1)]))
     text = f'intro\n{table.begin_marker}\nold\n{table.end_marker}\noutro\n'
     new = readme_tables.replace_section(text, table)
     assert new.startswith('intro\n') and new.endswith('\noutro\n')

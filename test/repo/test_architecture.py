@@ -50,7 +50,6 @@ ALLOWED: Dict[str, FrozenSet[str]] = {
     # Adaptation to unlabeled recordings: trains and scores on pairs from bags.
     'adaptation': frozenset({'training', 'evaluation', 'data', 'model', 'inference',
                              'replay', 'processing'}),
-    'readme_tables': frozenset({'inference', 'processing', 'model'}),
     # The benchmarks measure everything, the node included.
     'benchmark': frozenset({'batch', 'ros', 'processing', 'evaluation', 'data', 'model',
                             'inference', 'geometry'}),

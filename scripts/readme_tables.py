@@ -1,17 +1,20 @@
+#!/usr/bin/env python3
 """
-The README's generated tables: parameters and results.
+Regenerate the README's generated tables: the node's parameters and the results.
 
-The parameter table comes from the code's parameter table, the results table from the
-weights registry.
+    python scripts/readme_tables.py            # rewrite README.md
+    python scripts/readme_tables.py --check    # exit 1 if a table is stale
 
-Each table sits between two marker comments in ``README.md``; this module renders the
-tables and rewrites only the text between the markers, so the code stays the single
-source. After a parameter or a shipped weights file changes::
+The parameter table is rendered from the node's parameter table
+(``dr_stereo_ros.processing.parameters.PARAMETERS``), the results table from the
+weights registry (``dr_stereo_ros.inference.weights``). Each table sits between two
+marker comments in ``README.md``; this script renders the tables and rewrites only
+the text between the markers, so the code stays the single source. Run it after a
+parameter or a shipped weights file changes; it runs no network.
 
-    python -m dr_stereo_ros.readme_tables            # rewrite README.md
-    python -m dr_stereo_ros.readme_tables --check    # exit 1 if a table is stale
-
-``test/test_readme_tables.py`` fails while a table in the README is stale.
+This is development tooling, outside the installed package: the tests import it
+(setup.cfg puts ``scripts/`` on pytest's path), and ``test/test_readme_tables.py``
+fails while a table in the README is stale.
 """
 
 from __future__ import annotations
@@ -20,14 +23,68 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 import sys
-from typing import Callable, Optional, Sequence, Tuple, Union
+from typing import Callable, Iterable, List, Optional, Sequence, Tuple, Union
 
-from .inference.weights import results_table
-from .processing.parameter_docs import parameter_table
+from dr_stereo_ros.inference.weights import results_table
+from dr_stereo_ros.processing.parameters import PARAMETERS, ParameterSpec
 
-#: The repository's README (absent in an installed package; pass a path then).
+#: The repository's README.
 DEFAULT_README = Path(__file__).resolve().parents[1] / 'README.md'
-GENERATOR = 'python -m dr_stereo_ros.readme_tables'
+GENERATOR = 'python scripts/readme_tables.py'
+
+#: The parameter table's header rows.
+PARAMETER_HEADER = ('| parameter | default | range / choices | live | description |\n'
+                    '| --- | --- | --- | --- | --- |')
+
+
+def _number(value: Union[int, float]) -> str:
+    """Write a bound without an exponent or a needless ``.0`` (1e6 -> 1000000)."""
+    if float(value).is_integer():
+        return str(int(value))
+    return repr(float(value))
+
+
+def _default(spec: ParameterSpec) -> str:
+    """Write a default as it is written in a ROS 2 YAML params file."""
+    value = spec.default
+    if isinstance(value, bool):
+        return '`true`' if value else '`false`'
+    if isinstance(value, str):
+        return f'`{value}`' if value else "`''`"
+    return f'`{value!r}`'
+
+
+def _range(spec: ParameterSpec) -> str:
+    """Write the allowed values: choices, a numeric range, or the type."""
+    if spec.choices:
+        return ', '.join(f'`{choice}`' for choice in spec.choices)
+    if isinstance(spec.default, bool):
+        return 'bool'
+    if isinstance(spec.default, str):
+        return 'string'
+    low = '−∞' if spec.minimum is None else _number(spec.minimum)
+    high = '∞' if spec.maximum is None else _number(spec.maximum)
+    return f'{low} – {high}'
+
+
+def _cell(text: str) -> str:
+    """Escape what would end a Markdown table cell."""
+    return text.replace('|', '\\|').replace('\n', ' ')
+
+
+def parameter_table(specs: Iterable[ParameterSpec] = PARAMETERS) -> str:
+    """
+    Return the Markdown table of ``specs``, one row per parameter, in table order.
+
+    Columns: name, default, range or choices, live (changeable while the node
+    runs) or read-only (a restart), description.
+    """
+    rows: List[str] = [PARAMETER_HEADER]
+    for spec in specs:
+        live = 'read-only' if spec.read_only else 'live'
+        rows.append(f'| `{spec.name}` | {_default(spec)} | {_range(spec)} | {live} | '
+                    f'{_cell(spec.description)} |')
+    return '\n'.join(rows)
 
 
 @dataclass(frozen=True)
