@@ -8,7 +8,7 @@ order), and the scores it was chosen and reported by (:class:`WeightsMetrics`).
 ``checkpoint`` parameter), replay and batch load.
 
 The numbers are data, not prose: the README's results table is rendered from them
-(``python -m dr_stereo_ros.readme_tables``), and a test checks that they match what
+(``python scripts/readme_tables.py``), and a test checks that they match what
 the file's own metadata recorded at export.
 """
 
