@@ -1,30 +1,4 @@
-"""
-Keep freed memory in the C heap, so that large tensors reuse pages already mapped.
-
-By default glibc's ``malloc`` serves a block above its mmap threshold (128 KiB at
-first, raised as blocks are freed, to at most 32 MiB) by mapping fresh memory, and
-returns it to the system when the block is freed; a thread other than the main one
-allocates from its own arena, made of 64 MiB heaps that are mapped and unmapped as
-they fill and empty. One estimate allocates and frees many large tensors (a
-741x500 pair's G_f store alone is 40 MB), so each call faulted their pages in
-again, and the kernel zeroes each one first.
-
-:func:`reuse_freed_memory` turns that off for the process: no block is mapped on
-its own (``M_MMAP_MAX`` 0), freed memory at the top of the heap is kept up to 1 GiB
-(``M_TRIM_THRESHOLD``), and threads share the main arena (``M_ARENA_MAX`` 1) if
-they first allocate after the call: ``dr_stereo_node`` makes it first thing, before
-DDS or its worker start threads (glibc may hand a thread started later an arena
-made before the call). The resident size
-then stays near the largest peak an estimate has had (about 0.9 GB for the lite
-network on a 741x500 pair; 802-804 MB over 150 estimates at 640x480 in a worker
-thread) instead of dropping between calls, and may first grow by a few blocks
-while the heap settles. Set ``DR_STEREO_MALLOC=default`` in the
-environment to leave the allocator alone in a process (e.g. a component container
-shared with other nodes); ``dr-stereo-bench --malloc default`` does the same, for
-A/B runs in alternating processes (``scripts/bench_ab.sh``; docs/performance.md). An
-allocator preloaded instead of glibc's (jemalloc, tcmalloc) ignores the settings,
-though :func:`freed_memory_reused` may then still say True.
-"""
+"""Process-wide glibc ``malloc`` settings that keep freed memory for large tensors' reuse."""
 
 from __future__ import annotations
 
@@ -60,12 +34,10 @@ _large_blocks_mapped = False
 
 def reuse_freed_memory() -> bool:
     """
-    Make the process's ``malloc`` keep and reuse freed memory (glibc on Linux).
+    Make ``malloc`` keep freed memory, process-wide and for good; return if in effect.
 
-    Process-wide and permanent; only the first call acts. Returns whether it is in
-    effect: False after :func:`keep_default_malloc`, with ``DR_STEREO_MALLOC=default``,
-    or where the C library is not glibc or refuses a setting, which changes nothing
-    but speed.
+    Only the first call acts; call it before threads start. Not in effect after
+    :func:`keep_default_malloc`, with ``DR_STEREO_MALLOC=default`` or off glibc.
     """
     global _attempted, _changed, _applied
     with _lock:
@@ -92,14 +64,7 @@ def reuse_freed_memory() -> bool:
 
 
 def map_large_blocks(enabled: bool) -> bool:
-    """
-    Switch between reusing freed memory (False) and mapping large blocks (True).
-
-    For an inference too large for its freed blocks to be reused without the heap
-    fragmenting: its large tensors are then mapped and unmapped one by one, so the
-    resident size follows what is live. Acts only where :func:`reuse_freed_memory`
-    is in effect, process-wide, until the next call; returns whether it acted.
-    """
+    """Map large blocks (True) or reuse freed memory (False), process-wide; return if acted."""
     global _large_blocks_mapped
     with _lock:
         if not _applied:
@@ -121,11 +86,7 @@ def freed_memory_reused() -> bool:
 
 
 def keep_default_malloc() -> None:
-    """
-    Make later :func:`reuse_freed_memory` calls do nothing (for A/B benchmarks).
-
-    :raises RuntimeError: if the settings were changed already (it cannot be undone).
-    """
+    """Make later :func:`reuse_freed_memory` calls no-ops; RuntimeError if already changed."""
     global _opted_out
     with _lock:
         if _changed:

@@ -1,13 +1,4 @@
-"""
-Runtimes the network can run in: PyTorch, ONNX Runtime and OpenVINO.
-
-The ONNX Runtime and OpenVINO backends run an ONNX export of the same network
-(:mod:`.export`). An export is specific to one input size and update count; a
-new (padded) size or count is exported again into the cache
-(:func:`.export.cached_export`: the first estimate at a size takes the export's
-seconds, later ones, and later processes, reuse the file). Images are never padded
-beyond the next multiple of 32, so every backend computes the same function.
-"""
+"""Runtimes the network can run in: PyTorch, ONNX Runtime and OpenVINO (cached exports)."""
 
 from __future__ import annotations
 
@@ -19,9 +10,7 @@ import numpy as np
 
 from .devices import Precision
 
-#: ONNX Runtime providers tried in this order (the CPU one always comes last).
-#: The GPU ones are used when the installed onnxruntime has them; they are untested
-#: here (no GPU).
+#: ONNX Runtime providers tried in this order, when installed (the CPU one comes last).
 ORT_GPU_PROVIDERS = ('TensorrtExecutionProvider', 'CUDAExecutionProvider')
 
 #: (left, right) float32 NCHW arrays -> (disparity, uncertainty) arrays.
@@ -54,13 +43,7 @@ EXPORTED_PRECISIONS: Tuple[str, ...] = (Precision.INT8.value,)
 
 
 def backend_precision(backend: Backend, precision: str) -> str:
-    """
-    Return the precision a non-torch ``backend`` runs at: 'fp32', or 'int8' (OpenVINO).
-
-    'auto' is fp32 (int8 is opt-in: it changes the output).
-
-    :raises ValueError: for a precision the backend does not run.
-    """
+    """Return 'fp32' (also for 'auto') or OpenVINO's 'int8'; ValueError for others."""
     allowed = ('auto', 'fp32', 'int8') if backend is Backend.OPENVINO else ('auto', 'fp32')
     if precision not in allowed:
         msg = (f'backend {backend.value!r} runs precision {", ".join(allowed[1:])} '
@@ -70,13 +53,7 @@ def backend_precision(backend: Backend, precision: str) -> str:
 
 
 def onnxruntime_runner(path: Path, threads: Optional[int] = None) -> Runner:
-    """
-    Return a runner of the ONNX file ``path`` in ONNX Runtime.
-
-    TensorRT and CUDA execution providers are used when present, else the CPU.
-
-    :param threads: intra-op threads (None: ONNX Runtime's default, one per core).
-    """
+    """Return a runner of the ONNX file in ONNX Runtime (TensorRT/CUDA providers when present)."""
     ort = _import('onnxruntime', 'the onnxruntime backend')
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
@@ -96,15 +73,7 @@ def onnxruntime_runner(path: Path, threads: Optional[int] = None) -> Runner:
 
 
 def openvino_runner(path: Path, threads: Optional[int] = None) -> Runner:
-    """
-    Return a runner of ``path`` (ONNX, or an OpenVINO IR .xml) on OpenVINO's CPU plugin.
-
-    fp32 inference precision is asked for explicitly: on CPUs with bf16 units the
-    plugin would otherwise run bf16 by default. An int8 IR keeps its quantized
-    convolutions.
-
-    :param threads: inference threads (None: the plugin's default).
-    """
+    """Return an fp32 runner of an ONNX file or OpenVINO IR on OpenVINO's CPU plugin."""
     ov = _import('openvino', 'the openvino backend')
     core = ov.Core()
     config = {'INFERENCE_PRECISION_HINT': 'f32', 'PERFORMANCE_HINT': 'LATENCY'}

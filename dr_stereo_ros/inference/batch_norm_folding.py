@@ -38,19 +38,9 @@ _PAIRS: Dict[Type[nn.Module], Callable[[nn.Module], Tuple[Tuple[str, str], ...]]
 
 def fold_batch_norms(model: nn.Module) -> int:
     """
-    Fold every BatchNorm that directly follows a convolution into it, in place.
+    Fold every BatchNorm that directly follows a convolution into it; return how many.
 
-    In inference mode a BatchNorm is a per-channel affine map, so
-    ``bn(conv(x)) == conv'(x)`` with rescaled weights and a shifted bias: the
-    network computes the same values (up to rounding) without the BatchNorm's extra
-    pass over every activation. The folded BatchNorms become ``nn.Identity``, so
-    the model's ``state_dict`` no longer matches a checkpoint: fold only a network
-    kept for inference (:class:`~.estimator.StereoEstimator` does).
-
-    :param model: the network, in eval mode and float32.
-    :return: the number of BatchNorms folded.
-    :raises ValueError: if the model is in training mode (its BatchNorms then use
-        batch statistics, which no weights can fold).
+    In place, inference only (the ``state_dict`` changes); ValueError in training mode.
     """
     if model.training:
         msg = 'fold_batch_norms needs an eval-mode model (call model.eval() first)'

@@ -1,16 +1,4 @@
-"""
-``UncertaintyCalibration``: the monotone map from the UEC's U to P(|e| > 2 px).
-
-The map is piecewise linear through a few knots, stored in a checkpoint's metadata
-under :data:`METADATA_KEY` as a small versioned dict::
-
-    {'format': 'dr_stereo_ros/uncertainty_calibration', 'version': 1,
-     'error_threshold_px': 2.0, 'u': [0.0, ..., 1.0], 'p': [p0, ..., p1],
-     'fitted_on': {...}}   # free-form: data, seeds, method, numbers
-
-``u`` rises strictly from 0 to 1 and ``p`` never falls and stays in [0, 1], so the
-map keeps the network's ranking of pixels. ``dr-stereo-calibrate`` fits it.
-"""
+"""``UncertaintyCalibration``: the monotone map from the UEC's U to P(|e| > 2 px)."""
 
 from __future__ import annotations
 
@@ -33,14 +21,11 @@ class CalibrationError(ValueError):
 @dataclass(frozen=True)
 class UncertaintyCalibration:
     """
-    A monotone piecewise-linear map from raw U to the probability of a bad pixel.
+    Monotone piecewise-linear map from raw U to P(|error| > ``error_threshold_px``).
 
     :ivar u: knot positions, strictly increasing from 0 to 1.
     :ivar p: knot values in [0, 1], non-decreasing.
-    :ivar error_threshold_px: the disparity error (px) whose exceedance ``p`` is the
-        probability of.
-    :ivar fitted_on: how it was fitted (data, seeds, method): for ``describe()`` and
-        people, not for the map.
+    :raises CalibrationError: for bad knots or threshold.
     """
 
     u: Tuple[float, ...]
@@ -93,11 +78,7 @@ class UncertaintyCalibration:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> 'UncertaintyCalibration':
-        """
-        Read a metadata entry written by :meth:`to_dict`.
-
-        :raises CalibrationError: for another format or version, or bad knots.
-        """
+        """Read a :meth:`to_dict` entry; CalibrationError if malformed or of another version."""
         if not isinstance(data, Mapping) or data.get('format') != CALIBRATION_FORMAT:
             msg = (f'{METADATA_KEY} is not a {CALIBRATION_FORMAT} entry; refit it with '
                    'dr-stereo-calibrate')
@@ -124,16 +105,7 @@ class UncertaintyCalibration:
 
 def knots_from_points(u: Sequence[float], p: Sequence[float],
                       max_knots: int = MAX_KNOTS) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
-    """
-    Thin a fine monotone curve to at most ``max_knots`` knots including 0 and 1.
-
-    Knots are kept at equal steps of ``p`` (where the curve changes), so flat runs
-    cost nothing; ``u`` and ``p`` must already be sorted and monotone.
-
-    :param u: increasing positions in [0, 1].
-    :param p: non-decreasing values at ``u``.
-    :param max_knots: largest number of knots returned.
-    """
+    """Return (u, p): a monotone curve thinned to at most ``max_knots`` knots, with u 0 and 1."""
     u = np.asarray(u, np.float64)
     p = np.asarray(p, np.float64)
     if u[0] > 0.0:

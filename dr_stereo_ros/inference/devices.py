@@ -13,12 +13,7 @@ import torch
 
 
 class Precision(str, enum.Enum):
-    """
-    The numeric precisions a user can ask for (``precision`` parameter, ``--precision``).
-
-    AUTO, FP32, BF16 and FP16 are torch's (:data:`TORCH_PRECISIONS`); INT8 runs only on
-    the OpenVINO backend.
-    """
+    """Precisions a user can ask for; INT8 runs only on the OpenVINO backend."""
 
     AUTO = 'auto'
     FP32 = 'fp32'
@@ -33,13 +28,7 @@ class Precision(str, enum.Enum):
     @classmethod
     def parse(cls, value: Union[str, 'Precision'],
               allowed: Optional[Iterable['Precision']] = None) -> 'Precision':
-        """
-        Return the precision named ``value`` (the edge where strings become enums).
-
-        :param value: e.g. 'bf16'.
-        :param allowed: the precisions valid here (default: all).
-        :raises ValueError: for another value, listing the valid ones.
-        """
+        """Return the precision ``value`` names; ValueError if not in ``allowed`` (default all)."""
         choices = tuple(cls) if allowed is None else tuple(allowed)
         try:
             precision = cls(value)
@@ -75,23 +64,14 @@ _DEVICE = re.compile(r'^(auto|cpu|cuda)(?::(\d+))?$')
 
 @dataclass(frozen=True)
 class DeviceChoice:
-    """
-    A requested device: its kind and, for CUDA, an optional index.
-
-    :ivar kind: :class:`Device`.
-    :ivar index: the CUDA device index ('cuda:N'), or None.
-    """
+    """A requested device: its :class:`Device` kind and, for 'cuda:N', the index."""
 
     kind: Device = Device.AUTO
     index: Optional[int] = None
 
     @classmethod
     def parse(cls, value: Union[str, 'DeviceChoice']) -> 'DeviceChoice':
-        """
-        Return the choice of 'auto', 'cpu', 'cuda' or 'cuda:N'.
-
-        :raises ValueError: for anything else, saying what is valid.
-        """
+        """Return the choice of 'auto', 'cpu', 'cuda' or 'cuda:N'; ValueError otherwise."""
         if isinstance(value, DeviceChoice):
             return value
         match = _DEVICE.match(str(value).strip().lower())
@@ -111,15 +91,7 @@ _FAST_BF16_FLAGS = frozenset({'amx_bf16', 'avx512_bf16'})
 
 
 def resolve_device(name: str) -> torch.device:
-    """
-    Map 'auto' | 'cpu' | 'cuda' | 'cuda:N' to an available torch device.
-
-    :param name: the requested device ('auto' is CUDA when available, else CPU).
-    :return: the device.
-    :raises ValueError: for an unknown name, CUDA requested where it is not
-        available, or a CUDA index this host does not have (the message lists
-        the valid choices).
-    """
+    """Return the device for 'auto' | 'cpu' | 'cuda' | 'cuda:N'; ValueError if unavailable."""
     choice = DeviceChoice.parse(name)
     if choice.kind is Device.AUTO:
         return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
@@ -146,12 +118,12 @@ def _check_cuda_device(name: str, device: torch.device) -> None:
 
 def resolve_precision(name: str, device: torch.device) -> str:
     """
-    Return 'fp32', 'bf16' or 'fp16' for the requested precision on ``device``.
+    Return 'fp32', 'bf16' or 'fp16' for ``name`` on ``device``.
 
-    'auto' is bf16 on CPUs with bf16 matrix units (AMX or AVX512-BF16, see
-    :func:`cpu_has_fast_bf16`) and fp32 on other CPUs; on CUDA it is bf16 where the
-    device supports it, fp16 otherwise. fp16 on the CPU is refused: its kernels are
-    slow and inaccurate there.
+    'auto': bf16 on CPUs with :func:`cpu_has_fast_bf16`, else fp32; on CUDA bf16 where
+    native, else fp16.
+
+    :raises ValueError: for an unknown name or fp16 on the CPU.
     """
     precision = Precision.parse(name, TORCH_PRECISIONS)
     if precision is Precision.AUTO:
@@ -172,16 +144,7 @@ def cuda_has_native_bf16(device: torch.device) -> bool:
 
 @lru_cache(maxsize=1)
 def cpu_has_fast_bf16(cpuinfo: Path = Path('/proc/cpuinfo')) -> bool:
-    """
-    Return True when this CPU has bf16 matrix units (AMX-BF16 or AVX512-BF16).
-
-    On such CPUs oneDNN runs bf16 convolutions in hardware and the whole network in
-    bf16 is markedly faster than fp32 at unchanged accuracy (``dr-stereo-bench``). The
-    flags are read from ``cpuinfo`` (Linux); elsewhere, or when PyTorch's oneDNN
-    build cannot run bf16, the answer is False and 'auto' stays fp32.
-
-    :param cpuinfo: the kernel's CPU description file.
-    """
+    """Return whether ``cpuinfo`` lists AMX-BF16 or AVX512-BF16 and oneDNN can run bf16."""
     if not torch.backends.mkldnn.is_available():
         return False
     try:

@@ -35,17 +35,12 @@ from ..model.efficientnet_lite import inline_same_padding
 @dataclass(frozen=True)
 class StereoResult:
     """
-    Output of :meth:`StereoEstimator.estimate` at the input resolution.
+    Output of :meth:`StereoEstimator.estimate`, at the input resolution.
 
-    :ivar disparity: (H, W) float32 left-view disparity in pixels, as the network
-        predicted it (not clamped: a negative value is a failed match).
-    :ivar uncertainty: (H, W) float32 in [0, 1] (1 = likely wrong): with a calibrated
-        checkpoint the probability that the disparity is off by more than 2 px
-        (:attr:`StereoEstimator.calibration`), else the UEC's raw output.
-    :ivar timings: milliseconds spent in 'preprocess', 'network', 'postprocess' and
-        'total'.
-    :ivar downscale: the factor the network ran at: the estimator's ``downscale``,
-        or less where the memory budget lowered it.
+    :ivar disparity: (H, W) float32 left-view disparity in px, unclamped (< 0: failed match).
+    :ivar uncertainty: (H, W) float32 in [0, 1]: P(|error| > 2 px) if calibrated, else raw U.
+    :ivar timings: milliseconds for 'preprocess', 'network', 'postprocess' and 'total'.
+    :ivar downscale: the factor the network ran at (the memory budget may lower it).
     """
 
     disparity: np.ndarray
@@ -56,55 +51,19 @@ class StereoResult:
 
 class StereoEstimator:
     """
-    Run DR-Stereo on rectified image pairs of any size.
+    Run DR-Stereo on rectified image pairs of any size; every option: docs/api.md.
 
-    :param checkpoint: a dr_stereo_ros checkpoint file; ``None`` builds a randomly
-        initialised network of ``config`` (useful only for tests and timing:
-        use :meth:`from_pretrained` for the bundled weights).
-    :param config: architecture when ``checkpoint`` is None (default ``lite``); with a
-        checkpoint it must match the stored architecture, and its run settings
-        (:data:`~dr_stereo_ros.model.checkpoint.RUN_SETTINGS`: update counts, UDR
-        step) replace the file's. Leave it None to run a checkpoint as exported.
-    :param device: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda' or 'cuda:N'.
-    :param precision: 'auto' (see :func:`~.devices.resolve_precision`: bf16 on CPUs
-        with AMX/AVX512-BF16 and on CUDA, else fp32), 'fp32', 'bf16' or 'fp16' (CUDA
-        only). bf16 on the CPU casts the weights once and runs the whole network in
-        bf16; on CUDA, bf16/fp16 use autocast over fp32 weights.
-    :param iterations: GRU updates at inference (default: the config's ``valid_iters``).
-    :param downscale: run the network on the images resized by this factor (0, 1]; the
-        disparity is rescaled and both maps are resized back to the input size.
-    :param channels_last: run the convolutions in channels-last memory; None
-        (auto) does on the CPU (see
-        :func:`~.memory_format.resolve_channels_last`). The output is the same
-        either way, to rounding.
-    :param graph_fusion: run the 2-D convolution stacks as fused oneDNN graphs
-        (:mod:`~.graph_fusion`); None (auto) does for bf16 on the CPU. The first
-        estimate at each input size traces them (about two seconds); the output is the
-        same to bf16 rounding.
-    :param calibrate: apply the checkpoint's uncertainty calibration (the default);
-        False publishes the UEC's raw output (what ``dr-stereo-calibrate`` fits on).
-    :param correct_tone: apply the checkpoint's tone correction to both views (the
-        default; ``dr-stereo-adapt`` fits one, see :mod:`.tone_correction`). False
-        feeds the images as they come.
-    :param reuse_freed_memory: make the process's ``malloc`` keep freed memory for
-        the next estimate rather than fault in fresh pages for every large tensor
-        (:mod:`~.allocator`; process-wide and permanent). None (auto) does on the
-        CPU; False leaves the allocator as it is, and so does
-        ``DR_STEREO_MALLOC=default`` in the environment, whatever this says.
-    :param backend: where the network runs (:class:`~.backends.Backend` or its
-        value): 'torch' (default), or 'onnxruntime' / 'openvino', which run an ONNX
-        export of this network at the padded input size and update count, exported on
-        first use into ``cache_dir`` and reused after (see :mod:`.backends`). They run
-        fp32 (OpenVINO also 'int8'); the torch network then stays fp32 on the CPU
-        (``device`` 'auto' or 'cpu'), as the exporter needs it, and
-        ``channels_last``/``graph_fusion`` do not apply.
-    :param cache_dir: where exports are cached (default
-        :func:`~.export.default_cache_dir`).
-    :param max_memory_mb: the memory one estimate may use beyond the loaded network,
-        in MiB (:mod:`.memory`); 0 (default) = automatic, from the memory available
-        at construction. A pair that would need more runs at the largest internal
-        downscale that fits (outputs stay at input size), and fused graphs are
-        skipped for sizes where only eager fits.
+    ``None`` for ``channels_last``, ``graph_fusion`` and ``reuse_freed_memory`` means auto.
+
+    :param checkpoint: a checkpoint file; None builds a randomly initialised ``config``.
+    :param config: architecture; with a checkpoint it must match, and its run settings win.
+    :param precision: 'auto' (:func:`~.devices.resolve_precision`), 'fp32', 'bf16', 'fp16'.
+    :param downscale: factor in (0, 1] for the network input; outputs stay at input size.
+    :param reuse_freed_memory: tune the process-wide ``malloc`` for good (:mod:`~.allocator`).
+    :param backend: :class:`~.backends.Backend`; the ONNX ones run a cached export on the CPU.
+    :param max_memory_mb: budget of one estimate in MiB (:mod:`.memory`); 0 = automatic.
+    :raises ValueError: for bad settings, e.g. an ONNX backend off the CPU.
+    :raises ~dr_stereo_ros.model.checkpoint.CheckpointError: for bad checkpoint metadata.
     """
 
     def __init__(self, checkpoint: Optional[Union[str, Path]] = None,
@@ -147,17 +106,12 @@ class StereoEstimator:
         self._precision = (backend_precision(self._backend, precision) if exported
                            else resolve_precision(precision, self.device))
         self.model = model.to(self.device).eval()
-        # Inference-only network: its BatchNorms become part of the convolutions
-        # before them (same values to rounding; one pass less over the activations).
+        # Inference only: BatchNorms fold into the convolutions before them.
         fold_batch_norms(self.model)
         # A fixed kernel per convolution (ONNX export needs it; no per-call kernel pad).
         inline_same_padding(self.model)
         if self._precision == 'bf16' and self.device.type == 'cpu':
-            # Cast once, so that the whole network runs in bf16 rather than autocast
-            # re-casting the weights on every call. Softmaxes, upsampling, the
-            # disparity and the GRU hidden state stay fp32 (see the model; the G_f
-            # lookups keep bf16 stores of the bf16 volume), and so do the parameters
-            # and statistics of any BatchNorm left.
+            # Cast once to run the whole network in bf16; BatchNorms left stay fp32.
             self.model.to(torch.bfloat16)
             for module in self.model.modules():
                 if isinstance(module, nn.modules.batchnorm._BatchNorm):
@@ -249,11 +203,7 @@ class StereoEstimator:
         self._max_memory_mb = int(value)
 
     def network_plan(self, height: int, width: int) -> Tuple[float, bool]:
-        """
-        Return (downscale, fused) an estimate of a ``height x width`` pair runs with.
-
-        :raises MemoryError: when the pair does not fit the budget at any downscale.
-        """
+        """Return (downscale, fused) for a ``height x width`` pair; MemoryError if none fits."""
         mode = self._memory_mode()
         eager = memory.fitting_downscale(height, width, self.downscale, self.memory_budget,
                                          fused=False, **mode)
@@ -278,12 +228,7 @@ class StereoEstimator:
         return fusion_fallbacks(self.model)
 
     def warm_up(self, height: int, width: int) -> StereoResult:
-        """
-        Run one estimate on a textured pair of this size, so the next one is not late.
-
-        Traces and checks the fused graphs for the size (and, on the ONNX backends,
-        exports it). Returns that estimate.
-        """
+        """Run and return one estimate on a textured pair of this size (traces graphs, exports)."""
         rng = np.random.default_rng(0)
         small = rng.integers(0, 256, (height // 4 + 2, width // 4 + 3, 3), dtype=np.uint8)
         image = np.repeat(np.repeat(small, 4, axis=0), 4, axis=1)
@@ -304,12 +249,10 @@ class StereoEstimator:
         """
         Estimate disparity and uncertainty of a rectified pair.
 
-        :param left: (H, W, 3) uint8 RGB or (H, W) / (H, W, 1) uint8 mono image.
+        :param left: (H, W, 3) uint8 RGB or (H, W) / (H, W, 1) uint8 mono.
         :param right: same shape and dtype as ``left``.
-
-        :raises ValueError: on empty, mismatched, non-uint8 or wrongly shaped arrays.
-        :raises MemoryError: when the pair does not fit :attr:`memory_budget` at any
-            downscale.
+        :raises ValueError: for empty, mismatched, non-uint8 or wrongly shaped arrays.
+        :raises MemoryError: when the pair fits :attr:`memory_budget` at no downscale.
         """
         t0 = time.perf_counter()
         factor, fused, (l_t, r_t), to_input = self._prepare(left, right)
@@ -328,16 +271,7 @@ class StereoEstimator:
         return StereoResult(disparity, uncertainty, timings, factor)
 
     def estimate_stages(self, left: np.ndarray, right: np.ndarray) -> Dict[str, np.ndarray]:
-        """
-        Return the disparity after every stage of the network, at the input size.
-
-        Keys as :meth:`~dr_stereo_ros.model.DRStereoOutput.stages` (``'init'``,
-        ``'udr'``, ``'update 1'``...); the last is what :meth:`estimate` returns, to
-        rounding. Torch backend only; the images are as for :meth:`estimate`.
-
-        :raises ValueError: for bad images, or on another backend.
-        :raises MemoryError: as :meth:`estimate`.
-        """
+        """Return ``{stage: disparity}`` at input size, as :meth:`estimate`; torch backend only."""
         if self._backend is not Backend.TORCH:
             msg = f'per-stage output needs the torch backend, not {self._backend.value!r}'
             raise ValueError(msg)
@@ -347,13 +281,7 @@ class StereoEstimator:
         return {name: to_input(d, True) for name, d in out.stages().items()}
 
     def _prepare(self, left: np.ndarray, right: np.ndarray):
-        """
-        Check and convert a pair for the network.
-
-        Returns (downscale, fused, padded tensors, to_input), where
-        ``to_input(map, is_disparity)`` crops a network map and resizes it (a
-        disparity also rescaled) to a float32 (H, W) array at the input size.
-        """
+        """Return (downscale, fused, padded tensors, ``to_input(map, is_disparity)``)."""
         validate_pair(left, right)
         height, width = left.shape[:2]
         factor, fused = self.network_plan(height, width)

@@ -1,13 +1,4 @@
-"""
-ONNX export of a DR-Stereo network at one input size and update count.
-
-The file has two named inputs, ``left`` and ``right``, and two outputs,
-``disparity`` and ``uncertainty``, all at the exported size (see
-:data:`INPUT_CONVENTION`). Its ``metadata_props`` say what it is: the preset, the
-sha256 of the weights, the size, the updates, the UDR step and the input
-convention (:func:`read_metadata` returns them). A file is specific to its size
-and updates: the trace unrolls the updates and fixes every shape.
-"""
+"""ONNX export of a DR-Stereo network at one input size and update count."""
 
 from __future__ import annotations
 
@@ -38,14 +29,7 @@ OUTPUT_NAMES = ('disparity', 'uncertainty')
 
 @dataclass(frozen=True)
 class ExportSpec:
-    """
-    What an exported graph is specific to.
-
-    :ivar height: input height, a multiple of 32.
-    :ivar width: input width, a multiple of 32.
-    :ivar iterations: GRU updates (unrolled into the graph).
-    :ivar opset: ONNX opset.
-    """
+    """What an export is specific to: height, width (multiples of 32), GRU updates, opset."""
 
     height: int
     width: int
@@ -122,14 +106,10 @@ def export_metadata(model: DRStereo, spec: ExportSpec, weights_sha256: str
 def export_onnx(model: DRStereo, path: Union[str, Path], spec: ExportSpec,
                 weights_sha256: str) -> Path:
     """
-    Write ``model`` as an ONNX file at ``spec``, atomically.
+    Write ``model`` as an ONNX file at ``spec``, atomically; return ``path``.
 
-    ``model`` must be an fp32, contiguous-format network on the CPU (a
-    :class:`~.estimator.StereoEstimator`'s with ``precision='fp32'`` is, after its
-    BatchNorm folding; channels-last or fused graphs are not: trace a plain one). Its
-    SAME-padded convolutions are made plain in place (:func:`inline_same_padding`).
-    The file is written next to ``path`` and renamed into place, so a reader never
-    sees half a file.
+    ``model``: fp32, contiguous, on the CPU (else ValueError); its SAME-padded
+    convolutions are made plain in place.
     """
     import onnx  # lazy: only exports need it
 
@@ -182,12 +162,7 @@ def read_metadata(path: Union[str, Path]) -> Dict[str, str]:
 
 
 def default_cache_dir() -> Path:
-    """
-    Directory exports for the ONNX Runtime and OpenVINO backends are cached in.
-
-    ``$DR_STEREO_CACHE`` when set, else ``$XDG_CACHE_HOME/dr_stereo_ros/onnx``
-    (``~/.cache/dr_stereo_ros/onnx``).
-    """
+    """Return ``$DR_STEREO_CACHE``, else ``$XDG_CACHE_HOME/dr_stereo_ros/onnx``."""
     explicit = os.environ.get('DR_STEREO_CACHE')
     if explicit:
         return Path(explicit)
@@ -197,14 +172,7 @@ def default_cache_dir() -> Path:
 
 def cached_export(model: DRStereo, spec: ExportSpec, weights_sha256: str,
                   cache_dir: Optional[Union[str, Path]] = None) -> Path:
-    """
-    Return the cached export of ``model`` at ``spec``, exporting it on a miss.
-
-    The file name is the key: weights sha256, size, updates, UDR step, opset and
-    :data:`EXPORT_VERSION`. A new size or update count is a new file; the same
-    ones reuse the file (an export takes seconds to minutes, a load well under
-    one).
-    """
+    """Return the cached export of ``model`` at ``spec``, exporting it on a miss."""
     directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     step = f'{float(model.config.udr_step):g}'.replace('.', 'p')
     name = (f'dr_stereo_{weights_sha256[:16]}_{spec.height}x{spec.width}_'

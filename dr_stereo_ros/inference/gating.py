@@ -1,11 +1,4 @@
-"""
-Risk-controlled gating: keep the most certain pixels up to a mean error probability.
-
-With a calibrated uncertainty (P(|e| > 2 px) per pixel) the mean over a set of
-pixels is that set's expected bad-2 rate. :func:`error_rate_gate` keeps the largest
-set of most-certain pixels whose mean stays at or below ``max_error_rate``, per
-frame; :func:`error_rate_threshold` is the uncertainty cut it amounts to.
-"""
+"""Risk-controlled gating: keep the most certain pixels up to a mean error probability."""
 
 from __future__ import annotations
 
@@ -29,15 +22,8 @@ def error_rate_threshold(uncertainty: np.ndarray, max_error_rate: float) -> floa
     """
     Return the largest uncertainty the error-rate gate keeps, or -inf when none.
 
-    Pixels sorted by uncertainty are kept while the mean of the kept ones stays
-    <= ``max_error_rate``. Pixels with equal uncertainty are kept or dropped together
-    (a cut through a tie would keep an arbitrary half), so the kept set is exactly
-    ``uncertainty <= threshold``. NaN pixels are never kept and do not count.
-
-    :param uncertainty: calibrated error probabilities in [0, 1], any shape.
-    :param max_error_rate: the largest allowed mean, in [0, 1]; 0 keeps only pixels of
-        probability 0, 1 keeps every non-NaN pixel.
-    :raises ValueError: for a rate outside [0, 1].
+    Pixels are kept in order of uncertainty, ties together, while their mean stays
+    <= ``max_error_rate`` (in [0, 1], else ValueError); NaN is never kept.
     """
     rate = _check_rate(max_error_rate)
     values = np.asarray(uncertainty, np.float64).ravel()
@@ -55,17 +41,7 @@ def error_rate_threshold(uncertainty: np.ndarray, max_error_rate: float) -> floa
 
 
 def error_rate_gate(uncertainty: np.ndarray, max_error_rate: float) -> np.ndarray:
-    """
-    Return the bool mask of the pixels the error-rate gate keeps.
-
-    The largest set of most-certain pixels whose mean calibrated error probability is
-    at most ``max_error_rate`` (see :func:`error_rate_threshold` for ties and NaN).
-
-    :param uncertainty: calibrated error probabilities in [0, 1], e.g. one (H, W)
-        frame.
-    :param max_error_rate: the largest allowed mean, in [0, 1].
-    :raises ValueError: for a rate outside [0, 1].
-    """
+    """Return the bool mask ``uncertainty <= error_rate_threshold(...)``."""
     values = np.asarray(uncertainty)
     threshold = error_rate_threshold(values, max_error_rate)
     with np.errstate(invalid='ignore'):

@@ -10,12 +10,7 @@ import torch.nn.functional as F
 
 
 def validate_pair(left: np.ndarray, right: np.ndarray) -> None:
-    """
-    Raise ValueError unless ``left``/``right`` are a usable uint8 image pair.
-
-    Accepted: (H, W) or (H, W, 1) mono, (H, W, 3) RGB; both uint8, same shape,
-    non-empty.
-    """
+    """Raise ValueError unless both are non-empty, equal-shape (H, W[, 1 or 3]) uint8 arrays."""
     for name, img in (('left', left), ('right', right)):
         if not isinstance(img, np.ndarray):
             msg = f'{name} image must be a numpy array, got {type(img).__name__}'

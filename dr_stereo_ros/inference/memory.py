@@ -1,17 +1,4 @@
-"""
-How much memory one inference needs, and the internal resolution that fits a budget.
-
-The model is ``peak = fixed + per_pixel * P + volume + correlation`` above the
-loaded estimator, for the padded network size ``H x W`` (``P = H * W``):
-
-- ``per_pixel``: the 2-D activations of both views (fitted per mode);
-- ``volume``: the 3-D cost volumes, ``P / 16 * bins * VOLUME_CHANNELS * bytes``;
-- ``correlation``: the all-pairs correlation pyramid of the G_f lookup,
-  ``P / 16 * W / 4 * per_column`` (fitted per mode), which grows with the width.
-
-The fitted coefficients and the measurements behind them are in
-docs/memory.md.
-"""
+"""Peak memory of one inference and the internal downscale that fits a budget (docs/memory.md)."""
 
 from __future__ import annotations
 
@@ -35,10 +22,9 @@ DEFAULT_BINS = 48
 AUTO_BUDGET_FRACTION = 0.25
 AUTO_BUDGET_CAP_MB = 3072
 
-#: A torch inference whose eager peak the fitted terms put at this or more runs with
-#: its large blocks mapped (:func:`~.allocator.map_large_blocks`) instead of reusing
-#: freed heap memory; its eager peak is then :data:`MAPPED_PEAK_FACTOR` of the fitted
-#: (measured in fp32 only; the other precisions keep the fitted peak).
+#: Fitted eager peak from which a torch inference maps its large blocks
+#: (:func:`~.allocator.map_large_blocks`); its peak is then scaled by
+#: :data:`MAPPED_PEAK_FACTOR` (fp32 only).
 LARGE_INFERENCE_BYTES = 2 << 30
 MAPPED_PEAK_FACTOR = {'fp32': 0.7}
 
@@ -49,15 +35,7 @@ DOWNSCALE_STEPS: Tuple[float, ...] = (1.0, 0.875, 0.75, 0.625, 0.5, 0.4375, 0.37
 
 @dataclass(frozen=True)
 class PeakCoefficients:
-    """
-    Fitted terms of one mode (precision, fused graphs or not, backend).
-
-    :ivar fixed_mb: MiB needed whatever the size.
-    :ivar per_pixel: bytes per network-resolution pixel (2-D activations).
-    :ivar per_column: bytes per 1/4-resolution pixel and right-view column (the
-        correlation pyramid).
-    :ivar value_bytes: bytes of one activation value (2 for bf16, 4 for fp32).
-    """
+    """Fitted terms of one mode: MiB fixed, bytes per pixel, per 1/4-res pixel and column."""
 
     fixed_mb: float
     per_pixel: float
@@ -73,8 +51,7 @@ COEFFICIENTS: Dict[Tuple[str, bool], PeakCoefficients] = {
     ('fp16', False): PeakCoefficients(33.4, 704.8, 8.73, 2),
 }
 
-#: The ONNX runtimes hold their own copy of every activation: fp32, and plan their
-#: buffers ahead; this factor scales the fp32 torch model for them.
+#: Factor on the fp32 torch model for each runtime (the ONNX ones plan their own buffers).
 RUNTIME_FACTOR = {Backend.TORCH: 1.0, Backend.ONNXRUNTIME: 1.5, Backend.OPENVINO: 1.5}
 
 
@@ -87,15 +64,10 @@ def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAU
                          precision: str = 'bf16', fused: bool = False,
                          backend: Backend = Backend.TORCH) -> int:
     """
-    Predict the peak memory of one inference above the loaded estimator.
+    Predict the peak bytes of one inference above the loaded estimator.
 
-    :param height: network input height (padded to 32 here).
-    :param width: network input width.
-    :param disparity_bins: cost-volume bins (the network's ``max_disp / 4``).
+    :param disparity_bins: cost-volume bins (``max_disp / 4``).
     :param precision: 'bf16', 'fp16', 'fp32' or 'int8' (counted as fp32).
-    :param fused: whether fused oneDNN graphs run (bf16 on the CPU only).
-    :param backend: the runtime (:class:`~.backends.Backend`).
-    :return: bytes.
     :raises ValueError: for a size below one pixel or an unknown precision.
     """
     peak = _fitted_peak(height, width, disparity_bins, precision, fused, backend)
@@ -107,12 +79,7 @@ def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAU
 
 
 def maps_large_blocks(height: int, width: int, **mode) -> bool:
-    """
-    Return whether a torch inference at this network size maps its large blocks.
-
-    Decided on the eager network's fitted peak (:data:`LARGE_INFERENCE_BYTES`), fused
-    graphs or not. Takes :func:`inference_peak_bytes`' keyword arguments but ``fused``.
-    """
+    """Return whether a torch inference of this size maps its large blocks (mode as below)."""
     backend = mode.get('backend', Backend.TORCH)
     peak = _fitted_peak(height, width, mode.get('disparity_bins', DEFAULT_BINS),
                         mode.get('precision', 'bf16'), False, backend)
@@ -152,12 +119,8 @@ def available_memory_bytes(meminfo: str = '/proc/meminfo') -> Optional[int]:
 
 def resolve_budget_bytes(max_memory_mb: int, available: Optional[int] = None) -> int:
     """
-    Return the inference budget in bytes for a ``max_memory_mb`` setting.
+    Return the budget in bytes; 0 = :data:`AUTO_BUDGET_FRACTION` of available, capped.
 
-    :param max_memory_mb: MiB; 0 = automatic, :data:`AUTO_BUDGET_FRACTION` of the
-        available memory and at most :data:`AUTO_BUDGET_CAP_MB` (the cap alone where
-        the available memory is unknown).
-    :param available: available bytes (default: read from the kernel).
     :raises ValueError: for a negative setting.
     """
     if max_memory_mb < 0:
@@ -173,13 +136,10 @@ def resolve_budget_bytes(max_memory_mb: int, available: Optional[int] = None) ->
 def fitting_downscale(height: int, width: int, requested: float, budget_bytes: int, *,
                       steps: Sequence[float] = DOWNSCALE_STEPS, **mode) -> float:
     """
-    Return the largest factor, ``requested`` times a step, whose inference fits.
+    Return the largest ``requested * step`` whose inference fits ``budget_bytes``.
 
-    :param height: input height.
-    :param width: input width.
-    :param requested: the user's downscale (the budget only ever lowers it).
-    :param budget_bytes: the budget (:func:`resolve_budget_bytes`).
-    :param mode: :func:`inference_peak_bytes`' keyword arguments.
+    ``mode``: :func:`inference_peak_bytes`' keyword arguments.
+
     :raises MemoryError: when even the smallest step does not fit.
     """
     for step in steps:

@@ -1,12 +1,4 @@
-"""
-int8 post-training quantization of an ONNX export for OpenVINO's CPU plugin (NNCF).
-
-Calibration uses procedural pairs only (:mod:`dr_stereo_ros.data.synthetic`,
-seed :data:`CALIBRATION_SEED`, disjoint from the training seeds 0..7 and the
-validation seed 12345), rendered at the export's size: never a real pair. The
-quantized model is an OpenVINO IR saved next to the export, its name keyed by the
-export's and the calibration's settings, and reused after.
-"""
+"""int8 post-training quantization of an ONNX export for OpenVINO's CPU plugin (NNCF)."""
 
 from __future__ import annotations
 
@@ -22,10 +14,7 @@ CALIBRATION_SEED = 2026
 CALIBRATION_PAIRS = 16
 #: Bump when the quantization settings change (the file name includes it).
 QUANTIZATION_VERSION = 2
-#: Operations left in fp32: everything but the convolutions. On 8 synthetic
-#: validation pairs (seed 12345, 320x256) NNCF's defaults, which also quantize the
-#: elementwise arithmetic and the correlation products, cost 8 points of bad-2
-#: (16.3 % fp32, 24.5 % int8); convolutions alone cost 2.9 (19.1 %).
+#: Operations left in fp32: everything but the convolutions.
 FP32_TYPES = ('MatMul', 'Einsum', 'Multiply', 'Add', 'Subtract', 'Divide', 'ReduceSum',
               'ReduceMean', 'Interpolate', 'AvgPool', 'MVN', 'Concat', 'Power',
               'SquaredDifference')
@@ -61,12 +50,9 @@ def int8_path(onnx_path: Path, count: int = CALIBRATION_PAIRS,
 def quantize_int8(onnx_path: Path, output: Path, count: int = CALIBRATION_PAIRS,
                   seed: int = CALIBRATION_SEED) -> Path:
     """
-    Quantize the ONNX export ``onnx_path`` to int8 and save it as an IR at ``output``.
+    Quantize the convolutions of ``onnx_path`` to int8 and save the IR at ``output``.
 
-    NNCF's mixed preset (symmetric int8 weights, asymmetric activations) for the
-    convolutions only (:data:`FP32_TYPES`, :data:`FP32_PATTERNS` stay fp32), with
-    ranges from ``count`` synthetic pairs at the export's size (read from its
-    inputs). The index arithmetic of the lookups is never quantized.
+    Ranges from ``count`` synthetic pairs at the export's size; ImportError without nncf.
     """
     try:
         import nncf

@@ -1,13 +1,4 @@
-"""
-Torch's intra-op thread count, which CPU results depend on.
-
-Convolutions and matrix products split their sums over the threads, so the same
-pair gives disparities that differ in the last bits between 1 and 2 threads
-(while repeated runs at one thread count agree bit for bit). The offline tools
-(``dr-stereo-replay``, ``dr-stereo-batch``) therefore fix the count per process
-(:data:`DEFAULT_THREADS` unless ``--threads`` says otherwise), so that a batch
-gives the bits of a replay whatever its number of workers.
-"""
+"""Torch's intra-op thread count, which CPU results depend on in their last bits."""
 
 from __future__ import annotations
 
@@ -31,11 +22,7 @@ def usable_cores() -> int:
 
 @contextmanager
 def torch_threads(count: int) -> Iterator[None]:
-    """
-    Run the block with ``count`` torch intra-op threads, then restore the count.
-
-    :raises ValueError: for a count below 1.
-    """
+    """Run the block with ``count`` (>= 1) torch intra-op threads, then restore the count."""
     if count < 1:
         msg = f'the torch thread count must be >= 1, got {count}'
         raise ValueError(msg)

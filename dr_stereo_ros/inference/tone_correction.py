@@ -1,26 +1,4 @@
-"""
-``ToneCorrection``: per-channel intensity maps that give both cameras of a rig one tone.
-
-Two cameras of a stereo rig rarely record the same surface with the same values:
-their exposure, gain, white balance and tone curve differ unless they are matched
-in hardware. The network was trained on pairs whose views differ only a little, so
-a large difference costs accuracy everywhere. ``dr-stereo-adapt`` fits, from a
-recording and without ground truth, the map ``T`` from the right camera's values to
-the left camera's. Rather than moving the right view all the way to the left
-camera's tone, both views meet half-way: a right value ``v`` becomes
-``(v + T(v)) / 2`` and a left value ``u`` becomes ``(u + T^-1(u)) / 2``, so one
-surface gets one value in both, and neither view is pushed as far from what the
-network was trained on. A checkpoint carries the two sets of tables in its
-metadata under :data:`METADATA_KEY` as a small versioned dict::
-
-    {'format': 'dr_stereo_ros/tone_correction', 'version': 1,
-     'left': [[256 ints: R], [G], [B]], 'right': [[R], [G], [B]],
-     'fitted_on': {...}}   # free-form: frames, rounds, correspondences
-
-Every table maps a value (0-255) of its channel to a value in 0-255 and never
-decreases. :class:`~dr_stereo_ros.inference.StereoEstimator` applies them to every
-pair before the network, so the node, replay and batch all see corrected pairs.
-"""
+"""``ToneCorrection``: per-channel lookup tables that give both cameras of a rig one tone."""
 
 from __future__ import annotations
 
@@ -93,11 +71,11 @@ def _lookup(table: np.ndarray, image: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class ToneCorrection:
     """
-    Monotone lookup tables (R, G, B) for each view that give both cameras one tone.
+    Non-decreasing 0-255 lookup tables (R, G, B) for each view.
 
-    :ivar left: three tuples of 256 non-decreasing ints in 0-255 for the left image.
+    :ivar left: three tuples of 256 ints for the left image.
     :ivar right: the same for the right image.
-    :ivar fitted_on: how it was fitted (for ``describe()`` and people, not for the map).
+    :ivar fitted_on: free-form description of the fit.
     """
 
     left: Tables
@@ -118,12 +96,7 @@ class ToneCorrection:
     @classmethod
     def meeting_halfway(cls, right_to_left: np.ndarray,
                         fitted_on: Optional[Mapping[str, Any]] = None) -> 'ToneCorrection':
-        """
-        Return the correction that takes both views half-way along ``right_to_left``.
-
-        :param right_to_left: (3, 256) non-decreasing tables: the left camera's value of
-            a surface the right camera records as each level.
-        """
+        """Return the correction taking both views half-way along (3, 256) ``right_to_left``."""
         forward = np.asarray(right_to_left, np.float64)
         if forward.shape != (3, LEVELS):
             msg = f'right_to_left must be (3, {LEVELS}) tables, got {forward.shape}'
@@ -153,15 +126,7 @@ class ToneCorrection:
         return self.largest_change() == 0
 
     def apply(self, left: np.ndarray, right: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        """
-        Return the pair with both views in the common tone.
-
-        :param left: (H, W, 3) uint8 RGB, or (H, W) / (H, W, 1) uint8 mono. A mono
-            image takes the mean of the three tables (they agree when the correction
-            was fitted on mono frames).
-        :param right: the same for the right view.
-        :raises ValueError: for other shapes or dtypes.
-        """
+        """Return the pair in the common tone; uint8 (H, W[, 1 or 3]) images, else ValueError."""
         return _lookup(self.table('left'), left), _lookup(self.table('right'), right)
 
     def largest_change(self) -> int:
@@ -171,7 +136,7 @@ class ToneCorrection:
                        for side in _SIDES))
 
     def to_metadata(self) -> Dict[str, Any]:
-        """Return the versioned dict stored in checkpoint metadata."""
+        """Return the versioned metadata entry: format, version, left, right, fitted_on."""
         return {'format': TONE_FORMAT, 'version': TONE_VERSION,
                 'left': [list(row) for row in self.left],
                 'right': [list(row) for row in self.right],
@@ -179,12 +144,7 @@ class ToneCorrection:
 
     @classmethod
     def from_metadata(cls, metadata: Mapping[str, Any]) -> Optional['ToneCorrection']:
-        """
-        Return the correction a checkpoint's metadata carries, or None.
-
-        :raises ToneCorrectionError: when the entry exists but is malformed or of
-            another format or version.
-        """
+        """Return the metadata's correction or None; ToneCorrectionError if malformed."""
         entry = metadata.get(METADATA_KEY)
         if entry is None:
             return None

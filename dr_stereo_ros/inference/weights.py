@@ -1,16 +1,4 @@
-"""
-The registry of shipped weights: which file, which network, how it was made, how it scored.
-
-Each :class:`Weights` member names one file under ``dr_stereo_ros/weights/`` and carries
-a :class:`WeightsInfo`: the preset, the recipe that produced the file (the commands, in
-order), and the scores it was chosen and reported by (:class:`WeightsMetrics`).
-``Weights.DEFAULT`` is what :meth:`StereoEstimator.from_pretrained`, the node (empty
-``checkpoint`` parameter), replay and batch load.
-
-The numbers are data, not prose: the README's results table is rendered from them
-(``python scripts/readme_tables.py``), and a test checks that they match what
-the file's own metadata recorded at export.
-"""
+"""Registry of shipped weights (:class:`Weights`): file, preset, recipe and scores."""
 
 from __future__ import annotations
 
@@ -25,13 +13,7 @@ WEIGHTS_DIR = Path(__file__).resolve().parent.parent / 'weights'
 
 @dataclass(frozen=True)
 class WeightsMetrics:
-    """
-    The scores of one weights file, as fractions (bad-2 0.125 is 12.5 %).
-
-    ``synthetic_*``: the 48-pair synthetic validation set (seed 12345) that chooses
-    weights. ``motorcycle_*``: the held-out Motorcycle pair at full density (fp32, one
-    update), reported and never used to choose, with OpenCV SGBM in the same run.
-    """
+    """Scores of one weights file as fractions: synthetic validation and held-out Motorcycle."""
 
     synthetic_bad2: float
     synthetic_epe: float
@@ -139,11 +121,7 @@ def _percent(fraction: float) -> str:
 
 
 def results_table(members: Tuple[Weights, ...] = (Weights.DEFAULT,)) -> str:
-    """
-    Render the README's results table: each of ``members`` and SGBM on Motorcycle.
-
-    The SGBM row comes from the first member's run (the same run, side by side).
-    """
+    """Render the README's results table: ``members``, then SGBM from the first one's run."""
     rows = ['| method | bad-2 | EPE (px) | density | uncertainty AUC, lower is better '
             '(oracle / random) | time (ms) |',
             '| --- | ---: | ---: | ---: | --- | ---: |']
