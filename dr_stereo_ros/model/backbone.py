@@ -1,14 +1,4 @@
-"""
-Multi-scale matching features: an encoder with a U-Net decoder.
-
-The default encoder reproduces the layout of timm's ``mobilenetv2_100`` (the names of
-its modules are IGEV-Stereo's ``feature.*`` checkpoint keys) without depending on
-timm, which would also pull in torchvision and a hub client. The other is an
-ImageNet EfficientNet-Lite0 (:mod:`.efficientnet_lite`), built frozen; training may
-fine-tune its convolutions (``TrainConfig.encoder_lr_scale``). Weights are never
-downloaded: the network starts from random initialisation, a checkpoint, or (for
-training only) the ImageNet file of a pinned package.
-"""
+"""Multi-scale matching features: a MobileNetV2 or EfficientNet-Lite0 encoder, U-Net decoder."""
 
 from __future__ import annotations
 
@@ -93,13 +83,9 @@ _DECODER_INPUTS: Tuple[int, int, int, int, int] = (16, 24, 32, 96, 160)
 
 class FeatureNetwork(nn.Module):
     """
-    Features at 1/4, 1/8, 1/16 and 1/32 (48, 64, 192, 160 channels).
+    Features at 1/4, 1/8, 1/16 and 1/32 (48, 64, 192, 160 channels) of an image in [-1, 1].
 
-    An encoder (:class:`FeatureEncoder`) gives five stages at 1/2..1/32; a decoder of
-    transposed convolutions fuses them back to 1/4. With EfficientNet-Lite0 the
-    encoder's 1/4..1/32 outputs (24, 40, 112, 192 channels) pass through 1x1
-    convolutions to MobileNetV2's counts, so the decoder and everything after it
-    keep their shapes (and a network trained with MobileNetV2 can warm-start them).
+    With EfficientNet-Lite0, 1x1 adapters map the encoder to MobileNetV2's channel counts.
     """
 
     out_channels: Tuple[int, int, int, int] = (48, 64, 192, 160)
@@ -144,7 +130,7 @@ class FeatureNetwork(nn.Module):
         return self
 
     def load_imagenet_encoder(self, source: Optional[Path] = None) -> None:
-        """Load the ImageNet EfficientNet-Lite0 weights into the encoder (strictly)."""
+        """Load the ImageNet weights into the EfficientNet-Lite0 encoder (else ValueError)."""
         if self.encoder_kind is not FeatureEncoder.EFFICIENTNET_LITE0:
             msg = f'the {self.encoder_kind.value} encoder has no ImageNet weights here'
             raise ValueError(msg)

@@ -1,15 +1,4 @@
-"""
-The one way to save and load DR-Stereo checkpoints.
-
-A checkpoint is one ``torch.save`` file holding a dict::
-
-    {'format': 'dr_stereo_ros/checkpoint', 'version': 1,
-     'config': DRStereoConfig.to_dict(), 'state_dict': {...},
-     'metadata': {...}}   # what it was trained on, steps, eval numbers
-
-Official IGEV-Stereo checkpoints (a bare, possibly DataParallel state dict) load into
-the ``paper`` preset with :func:`load_igev_checkpoint`.
-"""
+"""Saving and loading DR-Stereo checkpoints (one ``torch.save`` dict), and IGEV-Stereo weights."""
 
 from __future__ import annotations
 
@@ -44,11 +33,9 @@ def save_checkpoint(path: PathLike, model: DRStereo, *,
                     extra: Optional[Mapping[str, Any]] = None,
                     half_precision: bool = False) -> Path:
     """
-    Write ``model`` (config + weights + metadata) to ``path`` atomically.
+    Write ``model`` (config, weights, metadata) to ``path`` atomically; return ``path``.
 
-    :param extra: training state (optimiser, scheduler, RNG) stored in the same file.
-    :param half_precision: store floating-point weights as float16 (half the size, for
-        shipped weights; loading casts them back to the model's float32).
+    ``extra``: training state stored in the same file; ``half_precision``: float16 weights.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -73,7 +60,7 @@ def _stored(tensor: torch.Tensor, half: bool) -> torch.Tensor:
 
 
 def read_checkpoint(path: PathLike) -> Dict[str, Any]:
-    """Read and validate a checkpoint file, returning its payload dict."""
+    """Return a checkpoint file's validated payload dict; CheckpointError if it is not one."""
     path = Path(path)
     if not path.is_file():
         msg = f'checkpoint {path} does not exist'
@@ -100,12 +87,9 @@ def read_checkpoint(path: PathLike) -> Dict[str, Any]:
 def update_metadata(path: PathLike, updates: Mapping[str, Any], *,
                     output: Optional[PathLike] = None) -> Path:
     """
-    Merge ``updates`` into a checkpoint's metadata; everything else stays as stored.
+    Merge ``updates`` into a checkpoint's metadata; return the file written.
 
-    :param path: a dr_stereo_ros checkpoint.
-    :param updates: metadata entries to add or replace.
-    :param output: where to write (default: ``path`` itself, replaced atomically).
-    :return: the file written.
+    :param output: where to write (default: ``path``, replaced atomically).
     :raises CheckpointError: when ``path`` is not a readable checkpoint.
     """
     payload = read_checkpoint(path)
@@ -139,13 +123,11 @@ def preset_name(config: DRStereoConfig) -> str:
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
                     ) -> Tuple[DRStereo, Dict[str, Any]]:
     """
-    Build the network stored in ``path`` and load its weights strictly.
+    Return ``(model, metadata)`` of the checkpoint at ``path``, in eval mode on the CPU.
 
-    :param path: a file written by :func:`save_checkpoint`.
-    :param config: optional expected architecture; it must equal the stored one in every
-        field except :data:`RUN_SETTINGS`, which it overrides.
-
-    :return: ``(model, metadata)`` with the model in eval mode on the CPU.
+    :param config: expected architecture; must equal the stored one except for
+        :data:`RUN_SETTINGS`, which it overrides.
+    :raises CheckpointError: for a bad file or another architecture.
     """
     payload = read_checkpoint(path)
     try:
@@ -168,7 +150,7 @@ def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
 
 def load_weights_strict(model: DRStereo, state: Mapping[str, torch.Tensor],
                         source: str) -> None:
-    """Load ``state`` into ``model``; any missing/unexpected/misshapen key is an error."""
+    """Load ``state`` into ``model``; CheckpointError for missing, unexpected or misshapen keys."""
     own = model.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
@@ -191,12 +173,7 @@ def _preview(keys: List[str], limit: int = 5) -> str:
 
 
 def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> LoadReport:
-    """
-    Load IGEV-Stereo weights into ``model``; only UEC's (``uec*``) may be missing.
-
-    Strips a DataParallel ``module.`` prefix. Raises :class:`CheckpointError` when any
-    non-UEC key is missing, unexpected or of another shape.
-    """
+    """Load IGEV-Stereo weights; CheckpointError unless only UEC's keys are missing."""
     state = {(k[len('module.'):] if k.startswith('module.') else k): v
              for k, v in state.items()}
     own = model.state_dict()
@@ -217,11 +194,7 @@ def load_igev_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]) -> 
 
 def load_igev_checkpoint(path: PathLike, config: Optional[DRStereoConfig] = None
                          ) -> Tuple[DRStereo, LoadReport]:
-    """
-    Build a ``paper`` DR-Stereo and initialise it from an IGEV-Stereo checkpoint.
-
-    Returns the model (UEC randomly initialised) and the load report.
-    """
+    """Return a ``paper`` DR-Stereo initialised from an IGEV checkpoint and the load report."""
     path = Path(path)
     if not path.is_file():
         msg = f'IGEV-Stereo checkpoint {path} does not exist'
@@ -244,17 +217,7 @@ def load_igev_checkpoint(path: PathLike, config: Optional[DRStereoConfig] = None
 
 def warm_start_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]
                           ) -> LoadReport:
-    """
-    Copy into ``model`` every tensor of ``state`` whose name and shape it shares.
-
-    The warm start of a network whose architecture differs from the source's in some
-    parts (another feature encoder, say): the parts that keep their shapes start from
-    the source, the others keep their initialisation. ``missing`` names the
-    network's tensors left as they were, ``unexpected`` the source's tensors not used
-    (of another name or shape).
-
-    :raises CheckpointError: when no tensor at all fits (not a DR-Stereo state dict).
-    """
+    """Copy the tensors of ``state`` fitting ``model`` by name and shape; none: CheckpointError."""
     own = model.state_dict()
     fits = {k: v for k, v in state.items()
             if k in own and tuple(own[k].shape) == tuple(v.shape)}

@@ -8,16 +8,7 @@ from typing import Any, Dict, Tuple
 
 
 class FeatureEncoder(str, Enum):
-    """
-    The encoder of :class:`FeatureNetwork`.
-
-    :cvar MOBILENETV2: timm's ``mobilenetv2_100`` layout (IGEV-Stereo's), trained
-        with the rest of the network.
-    :cvar EFFICIENTNET_LITE0: EfficientNet-Lite0 started from its ImageNet weights,
-        its BatchNorms frozen and its convolutions frozen or fine-tuned slowly
-        (training's ``encoder_lr_scale``), followed by trained 1x1 adapters to
-        MobileNetV2's channel counts (:mod:`.efficientnet_lite`, :mod:`.backbone`).
-    """
+    """Encoder of :class:`FeatureNetwork`: timm's MobileNetV2 or ImageNet EfficientNet-Lite0."""
 
     MOBILENETV2 = 'mobilenetv2_100'
     EFFICIENTNET_LITE0 = 'efficientnet_lite0'
@@ -26,40 +17,26 @@ class FeatureEncoder(str, Enum):
 @dataclass(frozen=True)
 class DRStereoConfig:
     """
-    Architecture and inference settings of a DR-Stereo network.
+    Architecture and inference settings of a DR-Stereo network (defaults: :meth:`paper`).
 
-    The defaults equal :meth:`paper`: IGEV-Stereo's dimensions plus the UEC head
-    (12.77 M parameters). :meth:`lite` is the CPU default: the same architecture with
-    narrower context/update networks, two GRU levels and fewer updates.
-
-    :ivar max_disp: largest disparity (full-resolution pixels) the cost volume covers;
-        the volume has ``max_disp // 4`` bins at 1/4 resolution.
-    :ivar hidden_dims: channels of the ConvGRU hidden states at 1/4, 1/8, 1/16
-        (finest first); only the first ``n_gru_layers`` are built.
-    :ivar n_gru_layers: number of ConvGRU levels (1..3).
-    :ivar corr_levels: levels of the geometry-encoding / correlation pyramid.
+    :ivar max_disp: largest disparity in full-resolution px, a multiple of 32.
+    :ivar hidden_dims: ConvGRU hidden channels at 1/4, 1/8, 1/16 (first ``n_gru_layers``).
+    :ivar n_gru_layers: ConvGRU levels (1..3).
+    :ivar corr_levels: levels of the G_f pyramid.
     :ivar corr_radius: lookup radius r of G_f(d) (2r+1 taps per level).
-    :ivar gwc_groups: groups of the group-wise correlation volume.
-    :ivar context_widths: channels of the context encoder's first, second and later
-        stages (IGEV: 64, 96, 128).
-    :ivar context_stem_stride: stride of the context encoder's 7x7 stem. IGEV uses 1
-        (its first residual stage runs at full resolution, the costliest part of
-        the network on a CPU); 2 runs that stage at 1/2 resolution.
-    :ivar motion_dims: channels of the motion encoder's cost and disparity branches and
-        of its output (IGEV: 64, 64, 128).
-    :ivar disp_head_dim: hidden channels of the disparity head (IGEV: 256).
-    :ivar uec_dims: channels of UEC's two residual blocks (paper: 64, 32).
-    :ivar uec_image_channels: hidden channels of UEC's image cue, a term computed
-        once per pair from the left view's 1/4-resolution features and added to the
-        first block of every UEC evaluation (:class:`~.uncertainty.ImageCue`); 0
-        (the paper's head) gives UEC the cost-volume features G_f(d) alone.
-    :ivar udr_step: UDR fine-tuning magnitude s, in 1/4-resolution pixels.
-    :ivar udc_modulation: UDC modulation factor m (1/4-resolution pixels); see
-        :func:`dr_stereo_ros.model.uncertainty.udc_update`.
-    :ivar train_iters: GRU updates during training.
+    :ivar gwc_groups: groups of the group-wise correlation (divides 96).
+    :ivar context_widths: context encoder channels: first, second and later stages.
+    :ivar context_stem_stride: stride (1 or 2) of the context encoder's 7x7 stem.
+    :ivar motion_dims: motion encoder channels: cost branch, disparity branch, output.
+    :ivar disp_head_dim: hidden channels of the disparity head.
+    :ivar uec_dims: channels of UEC's two residual blocks.
+    :ivar uec_image_channels: hidden channels of UEC's :class:`~.uncertainty.ImageCue`; 0: none.
+    :ivar udr_step: UDR step s, in 1/4-resolution px.
+    :ivar udc_modulation: UDC modulation m, in 1/4-resolution px.
+    :ivar train_iters: GRU updates in training.
     :ivar valid_iters: GRU updates at inference.
-    :ivar feature_encoder: encoder of the matching-feature network
-        (:class:`~.backbone.FeatureEncoder`; stored by its value).
+    :ivar feature_encoder: :class:`FeatureEncoder` (stored by its value).
+    :raises ValueError: for invalid settings.
     """
 
     max_disp: int = 192
@@ -135,15 +112,7 @@ class DRStereoConfig:
 
     @classmethod
     def lite(cls) -> 'DRStereoConfig':
-        """
-        CPU default: same architecture, narrower and shallower (< 1/4 FLOPs).
-
-        It runs 4 GRU updates in training and at inference: 8 were no more accurate
-        on synthetic validation pairs and took 1.5x as long (docs/performance.md), and
-        training with 4 takes 2.2 s per step instead of 3.3 s on 2 CPU cores. The
-        bundled weights store their own run settings (1 update, UDR step 1.5;
-        docs/training.md).
-        """
+        """Return the CPU default: the same architecture, narrower and shallower, 4 GRU updates."""
         return cls(
             hidden_dims=(64, 64, 64),
             n_gru_layers=2,
@@ -158,12 +127,7 @@ class DRStereoConfig:
 
     @classmethod
     def lite_imagenet(cls) -> 'DRStereoConfig':
-        """
-        :meth:`lite` with ImageNet EfficientNet-Lite0 matching features.
-
-        Everything but the feature encoder keeps :meth:`lite`'s shapes, so a ``lite``
-        checkpoint warm-starts it (docs/network.md says how the encoder is trained).
-        """
+        """Return :meth:`lite` with EfficientNet-Lite0 features; ``lite`` weights warm-start it."""
         return cls.lite().with_overrides(feature_encoder=FeatureEncoder.EFFICIENTNET_LITE0)
 
     @classmethod
@@ -176,12 +140,7 @@ class DRStereoConfig:
         return presets[name]()
 
     def to_dict(self) -> Dict[str, Any]:
-        """
-        Plain-dict form for checkpoints and JSON (enums by their value).
-
-        ``uec_image_channels`` is left out when 0, so that a network without the
-        image cue writes the checkpoints that releases before it read.
-        """
+        """Return the plain dict for checkpoints and JSON (no ``uec_image_channels`` when 0)."""
         data = asdict(self)
         data['feature_encoder'] = self.feature_encoder.value
         if not self.uec_image_channels:

@@ -11,13 +11,7 @@ from .layers import InstanceNorm2d, ResidualBlock
 
 
 class ContextEncoder(nn.Module):
-    """
-    Residual encoder with two heads per GRU level (IGEV's ``MultiBasicEncoder``).
-
-    For each level (1/4, 1/8, 1/16, up to ``levels``) it returns the initial hidden
-    state (``tanh``-ed by the caller) and the context features (``relu``-ed), both
-    with ``dims[level]`` channels.
-    """
+    """Residual encoder with two heads per GRU level (IGEV's ``MultiBasicEncoder``)."""
 
     def __init__(self, dims: Sequence[int], *, levels: int,
                  widths: Tuple[int, int, int] = (64, 96, 128), stem_stride: int = 1,
@@ -51,12 +45,7 @@ class ContextEncoder(nn.Module):
                 nn.init.kaiming_normal_(m.weight, mode='fan_out', nonlinearity='relu')
 
     def forward(self, image: torch.Tensor) -> Tuple[Tuple[torch.Tensor, torch.Tensor], ...]:
-        """
-        Return ``(hidden, context)`` per level, finest (1/4) first.
-
-        A tuple of tuples, which ``torch.jit.trace`` takes as an output (a list of
-        tuples it does not), so that inference can run it as a fused graph.
-        """
+        """Return ``(hidden, context)`` pre-activation per level, finest (1/4) first, as tuples."""
         x = torch.relu(self.norm1(self.conv1(image)))
         x = self.layer3(self.layer2(self.layer1(x)))
         out = [(self.outputs04[0](x), self.outputs04[1](x))]

@@ -1,9 +1,4 @@
-"""
-Cost volumes: group-wise correlation, its 3-D regularisation, and G_f(d) lookups.
-
-The combined geometry encoding volume is built once per image pair and sampled at
-every update (as in RAFT-Stereo's ``CorrBlock1D`` and IGEV-Stereo).
-"""
+"""Cost volumes: group-wise correlation, its 3-D regularisation, and G_f(d) lookups."""
 
 from __future__ import annotations
 
@@ -21,28 +16,12 @@ _CORRELATION_CHUNK = 32
 
 
 def tracing() -> bool:
-    """
-    Return True while the network is being traced (ONNX export, ``torch.jit.trace``).
-
-    A trace records operators, not Python: the eager fast paths here write into
-    views of preallocated tensors and read overlapping ``as_strided`` windows, which
-    ONNX has no equivalent of (the export runs and computes something else). Traced,
-    they take the functional paths instead: concatenations, and gathers of one row
-    per index. The values are the same (``test_cost_volume``).
-    """
+    """Return True while the network is traced (ONNX export, ``torch.jit.trace``)."""
     return torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()
 
 
 def _band(products: torch.Tensor, span: int) -> torch.Tensor:
-    """
-    Return ``band[r, i, d] = products[r, i, t - 1 - i + d]`` of (rows, t, t + span - 1).
-
-    A view by reshapes and slices only (no ``as_strided``): row ``i`` of the band
-    starts ``t - 1`` values into the flattened row ``i`` of the product, and each
-    product row is one value longer than the stride ``t + span - 2`` the band rows
-    take, so the flat run from ``t - 1`` read in rows of that stride is the band
-    (whose first ``span`` columns are kept).
-    """
+    """Return the view ``band[r, i, d] = products[r, i, t - 1 - i + d]``, ``d < span``."""
     rows, t, length = products.shape
     if t == 1:
         return products
@@ -53,20 +32,11 @@ def _band(products: torch.Tensor, span: int) -> torch.Tensor:
 def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: int,
                                  groups: int) -> torch.Tensor:
     """
-    Group-wise correlation volume (B, groups, bins, H, W) of left-view features.
+    Return the (B, groups, bins, H, W) group-wise correlation of left-view features.
 
     ``volume[:, g, d, y, x]`` is the mean over group ``g``'s channels of
-    ``left[..., y, x] * right[..., y, x - d]``; zero where ``x - d < 0``.
-
-    Computed as matrix products: for every row and group, a chunk of ``T`` left
-    pixels against the ``T + bins - 1`` right pixels they can match, whose band of
-    ``bins`` diagonals is the volume. That is several times faster in bf16 on the
-    CPU than one product and channel mean per disparity (docs/performance.md), and equal
-    to rounding. The right view's columns are reversed, so that disparity ``d`` of
-    left pixel ``i`` is entry ``T - 1 - i + d`` of its product row: a band with
-    positive strides, copied straight into the volume in the layout of ``left``
-    (channels-last 3-D for channels-last features, else contiguous). The left
-    features carry the ``1 / (c / groups)`` of the mean.
+    ``left[..., y, x] * right[..., y, x - d]``, zero where ``x - d < 0``; in the layout of
+    ``left``. ValueError if the channels do not split into ``groups``.
     """
     b, c, h, w = left.shape
     if c % groups != 0:
@@ -108,13 +78,7 @@ def groupwise_correlation_volume(left: torch.Tensor, right: torch.Tensor, bins: 
 
 
 class CostAggregation(nn.Module):
-    """
-    3-D hourglass regularising the cost volume, guided by image features.
-
-    Downsamples the volume three times (to 1/32 of the image), gating each scale with
-    the matching-feature pyramid, then upsamples back to 8 channels at 1/4
-    (IGEV-Stereo's ``hourglass``).
-    """
+    """3-D hourglass regularising the cost volume, guided by image features."""
 
     def __init__(self, ch: int = 8, feature_channels: tuple = (48, 64, 192, 160)) -> None:
         """Create the hourglass for a ``ch``-channel volume."""
@@ -174,28 +138,12 @@ def disparity_regression(probability: torch.Tensor) -> torch.Tensor:
 def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tensor,
                    bounds: torch.Tensor, taps: int) -> torch.Tensor:
     """
-    Sample ``taps`` consecutive rows of ``store`` from a fractional start, per window.
+    Return (N, K, taps, C): ``taps`` rows of ``store`` interpolated from each window's start.
 
-    :param store: (N, L, C) rows of ``C`` values along a sampled axis (several
-        pyramid levels end to end, with ``taps + 1`` zero rows before, between and
-        after them: see :func:`_level_store`).
-    :param start: (N, K) fractional position of tap 0 of each of ``K`` windows, in
-        rows of the window's own level.
-    :param offsets: (K,) row of ``store`` holding row 0 of each window's level.
-    :param bounds: (2, K) first and last row of ``store`` a window may start at: the
-        first of the zero rows before its level and the first after it. A window
-        that would start beyond them lies wholly in the zero rows, so it reads
-        zeros, as grid_sample's ``zeros`` padding with ``align_corners=True`` does;
-        no window reads another level or pixel.
-    :return: (N, K, taps, C): tap ``t`` of window ``k`` is the linear interpolation
-        between the level's rows ``floor(s)`` and ``floor(s) + 1`` at
-        ``s = start[:, k] + t``.
-
-    The taps are one row apart, so they share one interpolation weight and the
-    ``taps + 1`` consecutive rows from ``floor(start)`` serve all of them. Without
-    autograd each window is gathered as one contiguous run of ``(taps + 1) * C``
-    values of the pixel-major store, with one index per window; with it, by one
-    index per row (the same values), whose backward is fast.
+    :param store: (N, L, C) contiguous pyramid store (:func:`_level_store`).
+    :param start: (N, K) fractional start of each window, in rows of its level.
+    :param offsets: (K,) store row of each window's level row 0.
+    :param bounds: (2, K) first and last store row a window may start at (reads zeros).
     """
     if not store.is_contiguous():
         msg = 'the store must be contiguous (as _level_store makes it): windows are runs of it'
@@ -207,9 +155,7 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
     first = torch.clamp(row0.long() + offsets, bounds[0], bounds[1])
     first = first + (torch.arange(n, device=store.device) * length).view(n, 1)
     if tracing() or (torch.is_grad_enabled() and store.requires_grad):
-        # One index per row: the backward of a gather from overlapping windows
-        # (below) is a slow generic path, this one an index_add; and ONNX has no
-        # overlapping windows (see tracing).
+        # One index per row: fast backward, and traceable.
         rows = first.unsqueeze(-1) + torch.arange(taps + 1, device=store.device)
         samples = store.reshape(n * length, channels).index_select(0, rows.view(-1))
     else:
@@ -224,22 +170,7 @@ def _window_lookup(store: torch.Tensor, start: torch.Tensor, offsets: torch.Tens
 def _level_store(first: torch.Tensor, levels: int, taps: int,
                  dtype: Optional[torch.dtype] = None
                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """
-    Stack a pyramid of (N, L, C) rows end to end, with zero rows around each level.
-
-    Level ``i + 1`` averages pairs of level ``i``'s rows (``avg_pool1d(x, 2, 2)``
-    along L). ``taps + 1`` zero rows come before the first level, between two
-    levels and after the last, so that a window of ``taps`` taps
-    (:func:`_window_lookup`) that starts anywhere from the first zero row before
-    its level to the first one after it reads only its own level and zeros.
-    Returns the (N, total, C) store, the (levels,) row where each level's row 0
-    sits, and the (2, levels) first and last row a window of that level may start
-    at (the first zero row before the level and the first after it).
-
-    The store is allocated once and every level written into its place: ``first``
-    (any strides, e.g. a permuted view of a volume) is read once, cast to ``dtype``
-    (default: its own) on the way, and no level is copied twice.
-    """
+    """Return (store, offsets, bounds) of zero-separated, average-pooled levels of ``first``."""
     padding = taps + 1
     n, length, channels = first.shape
     lengths = [length]
@@ -264,7 +195,7 @@ def _level_store(first: torch.Tensor, levels: int, taps: int,
     store[:, padding:padding + length].copy_(first)
     for i in range(1, levels):
         finer = store[:, offsets[i - 1]:offsets[i - 1] + 2 * lengths[i]]
-        # The mean of each pair; one lerp is a few times faster than add and scale.
+        # The mean of each pair.
         pooled = torch.lerp(finer[:, 0::2], finer[:, 1::2], 0.5)
         store[:, offsets[i]:offsets[i] + lengths[i]] = pooled
     for end in ends:  # the zero rows after each level (before the next one)
@@ -274,34 +205,17 @@ def _level_store(first: torch.Tensor, levels: int, taps: int,
 
 class GeometryLookup:
     """
-    Pyramid of the geometry encoding volume and all-pairs correlation.
+    Pyramid of the geometry encoding volume and all-pairs correlation, sampled as G_f.
 
-    ``lookup(disp)`` returns G_f(disp): for each pyramid level i and tap
-    ``k in [-r, r]``, the ``C`` geometry channels at disparity ``disp / 2**i + k`` and
-    the correlation of the left pixel with the right pixel at
-    ``(x - disp) / 2**i + k``. Channels are ordered level by level; within a level,
-    geometry channel ``c`` tap ``t`` is channel ``c * (2r + 1) + t``, then the
-    correlation's ``2r + 1`` taps (the order IGEV-Stereo's motion encoder expects).
+    ``lookup(disp)`` returns, per level ``i`` and tap ``k`` in [-r, r], the geometry
+    channels at ``disp / 2**i + k`` (channel ``c * (2r + 1) + t``), then the correlation at
+    ``(x - disp) / 2**i + k``, level by level (IGEV-Stereo's order).
     """
 
     def __init__(self, match_left: torch.Tensor, match_right: torch.Tensor,
                  geo_volume: torch.Tensor, *, levels: int, radius: int,
                  bf16_stores: bool = False) -> None:
-        """
-        Build the pyramids from 1/4-resolution features and volume.
-
-        The stores are fp32, unless ``bf16_stores`` is set (the network does at
-        inference), the volume is bf16 and nothing needs a gradient: a bf16 volume
-        comes from a bf16 convolution, so its values are bf16 already, and bf16
-        stores halve the memory the build and every lookup move. The correlation is
-        then a bf16 product (fp32 accumulation) rounded to bf16, and the
-        interpolation weights are rounded to bf16 (at most 2**-9 off), which the
-        convolutions reading G_f would round their input to anyway.
-
-        :meth:`lookup` returns its features in the memory layout of
-        ``match_left``, as a convolution would: channels-last for a network converted
-        to it (see :mod:`dr_stereo_ros.inference.memory_format`), else contiguous.
-        """
+        """Build the pyramids of 1/4-res features and volume (bf16 stores where allowed)."""
         self.channels_last = is_channels_last(match_left)
         needs_grad = torch.is_grad_enabled() and any(
             t.requires_grad for t in (match_left, match_right, geo_volume))
@@ -319,9 +233,7 @@ class GeometryLookup:
         self.radius = radius
         self.shape = (b, h, w)
         # Pixel-major stores: per pixel, the volume's C channels at each disparity
-        # and the correlation with each right-view column, level after level. The
-        # volume is read once, permuted and cast on its way into the store (for a
-        # channels-last volume and B = 1 the reshape is a view).
+        # and the correlation with each right-view column, level after level.
         geo = geo_volume.permute(0, 3, 4, 2, 1).reshape(b * h * w, d, c)
         corr = torch.einsum('bchx,bchy->bhxy', match_left, match_right)
         taps = 2 * radius + 1
@@ -340,12 +252,7 @@ class GeometryLookup:
         return self.levels * (2 * self.radius + 1) * (self._geo.shape[2] + 1)
 
     def lookup(self, disp: torch.Tensor) -> torch.Tensor:
-        """
-        Return G_f(disp) as (B, channels, H, W) for a (B, 1, H, W) disparity.
-
-        The result has the stores' dtype (:attr:`dtype`: bf16 at bf16 inference, else
-        fp32) and is channels-last when the matching features were.
-        """
+        """Return G_f(disp), (B, channels, H, W) in :attr:`dtype`, laid out like the features."""
         with torch.autocast(disp.device.type, enabled=False):
             return self._lookup(disp)
 

@@ -29,21 +29,16 @@ UNCERTAINTY_HEAD = ('uec', 'uec_image')
 @dataclass
 class DRStereoOutput:
     """
-    What :meth:`DRStereo.forward` returns, in every mode.
+    What :meth:`DRStereo.forward` returns: (B, 1, H, W) maps at input resolution.
 
-    All maps are (B, 1, H, W) at the input resolution; disparities are positive
-    left-view pixels, uncertainties in [0, 1].
-
-    :ivar disparity: the final disparity.
-    :ivar uncertainty: UEC uncertainty of ``disparity``.
-    :ivar disparity_init: soft-argmin initial disparity d_0 (training only, else None).
-    :ivar disparity_udr: d_0 after UDR (training only, else None).
-    :ivar disparity_iterations: d_UDC^i for i = 1..T in training; ``[disparity]`` at
-        inference.
-    :ivar uncertainty_iterations: U(d_UDC^i), aligned with ``disparity_iterations``.
-    :ivar uncertainty_probes: (U(d_0 - s), U(d_0 + s)), UEC at the two UDR probes
-        (training or ``stages`` only, and only with a UDR step; else None).
-    :ivar probe_offset: the probes' distance s from d_0, in full-resolution pixels.
+    :ivar disparity: the final left-view disparity in px.
+    :ivar uncertainty: its UEC uncertainty in [0, 1].
+    :ivar disparity_init: soft-argmin disparity d_0 (all stages kept, else None).
+    :ivar disparity_udr: d_0 after UDR (all stages kept, else None).
+    :ivar disparity_iterations: disparity after each update (only the last at inference).
+    :ivar uncertainty_iterations: U of each of ``disparity_iterations``.
+    :ivar uncertainty_probes: U at the UDR probes (all stages kept, with UDR; else None).
+    :ivar probe_offset: the probes' distance s from d_0, in full-resolution px.
     """
 
     disparity: torch.Tensor
@@ -56,13 +51,7 @@ class DRStereoOutput:
     probe_offset: float = 0.0
 
     def stages(self) -> Dict[str, torch.Tensor]:
-        """
-        Return the disparity after each stage that was kept, in order.
-
-        Keys ``'init'``, ``'udr'`` and ``'update k'`` (k = 1..T); with every stage
-        kept (training, or ``stages=True``) that is all of them, else only
-        ``'final'``.
-        """
+        """Return the kept stages' disparities: 'init', 'udr', 'update k'..., or only 'final'."""
         if self.disparity_init is None or self.disparity_udr is None:
             return {'final': self.disparity}
         out = {'init': self.disparity_init, 'udr': self.disparity_udr}
@@ -80,15 +69,7 @@ def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
 
 
 class DRStereo(nn.Module):
-    """
-    Iterative stereo network estimating disparity and its per-pixel uncertainty.
-
-    Module names of the IGEV-Stereo part equal IGEV-Stereo's checkpoint keys
-    (``feature``, ``stem_2``, ``stem_4``, ``conv``, ``desc``, ``corr_stem``,
-    ``corr_feature_att``, ``cost_agg``, ``classifier``, ``cnet``,
-    ``context_zqr_convs``, ``update_block``, ``spx*``); ``uec`` is DR-Stereo's head,
-    and ``uec_image`` its image cue where the config has one (else None).
-    """
+    """Iterative stereo network estimating disparity and uncertainty (IGEV's module names)."""
 
     def __init__(self, config: Optional[DRStereoConfig] = None) -> None:
         """Build the network with random weights (nothing is downloaded)."""
@@ -139,9 +120,8 @@ class DRStereo(nn.Module):
 
         :param left: (B, 3, H, W) RGB in [0, 255], H and W multiples of 32.
         :param right: same shape as ``left``.
-        :param iters: GRU updates; defaults to the config's train/valid iterations.
-        :param stages: also fill the intermediates at inference (``disparity_init``,
-            ``disparity_udr`` and every update's disparity), as training does.
+        :param iters: GRU updates (default: the config's train or valid count).
+        :param stages: keep every stage at inference, as training does.
         :raises ValueError: for images of the wrong shape.
         """
         self._check_inputs(left, right)

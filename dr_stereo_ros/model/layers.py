@@ -1,9 +1,4 @@
-"""
-Convolution building blocks shared by the DR-Stereo sub-networks.
-
-Attribute names (``conv``, ``bn``, ``IN``, ``conv1``/``conv2``, ``feat_att``,
-``norm1``..``norm3``, ``downsample``) follow IGEV-Stereo's checkpoint keys.
-"""
+"""Convolution building blocks shared by the sub-networks (attribute names: IGEV's keys)."""
 
 from __future__ import annotations
 
@@ -25,17 +20,7 @@ def _conv(in_ch: int, out_ch: int, *, transposed: bool, three_d: bool,
 
 
 def compute_dtype(x: torch.Tensor, conv: Optional[nn.Module] = None) -> torch.dtype:
-    """
-    Return the dtype convolutions compute ``x`` in: autocast's when it is on.
-
-    Without autocast it is the dtype of ``conv``'s weight when a convolution is
-    given (a bf16 network traced with autocast off, see
-    :mod:`dr_stereo_ros.inference.graph_fusion`), else ``x``'s own.
-
-    Casting an fp32 activation to this dtype once, before it is concatenated or fed
-    to several convolutions, gives exactly what autocast would compute, without
-    autocast casting it again at every convolution.
-    """
+    """Return the dtype convolutions compute ``x`` in: autocast's, else ``conv``'s or ``x``'s."""
     device_type = x.device.type
     if torch.is_autocast_enabled(device_type):
         return torch.get_autocast_dtype(device_type)
@@ -45,13 +30,7 @@ def compute_dtype(x: torch.Tensor, conv: Optional[nn.Module] = None) -> torch.dt
 
 
 def cat_channels(tensors: Sequence[torch.Tensor], dtype: torch.dtype) -> torch.Tensor:
-    """
-    Concatenate (B, C, H, W) tensors along C, in ``dtype``.
-
-    When any input is in channels-last memory (the layout of networks converted for
-    faster CPU convolutions), all are brought to it first: a mixed concatenation
-    comes out contiguous, and every convolution reading it would convert it back.
-    """
+    """Concatenate (B, C, H, W) tensors along C in ``dtype``; channels-last if any input is."""
     if any(is_channels_last(t) for t in tensors):
         tensors = [t.to(dtype) if is_channels_last(t) else _to_channels_last(t, dtype)
                    for t in tensors]
@@ -94,16 +73,7 @@ class ConvBnAct(nn.Module):
 
 
 class InstanceNorm2d(nn.InstanceNorm2d):
-    """
-    ``nn.InstanceNorm2d`` (no affine, no running statistics), computed as GroupNorm.
-
-    GroupNorm with one channel per group normalises each channel of each image over
-    its pixels with the biased variance: the same function, and the same (absent)
-    parameters and checkpoint keys. PyTorch's instance norm reshapes the batch into
-    channels and runs BatchNorm, which copies a channels-last input to contiguous
-    and back; its GroupNorm kernel reads channels-last directly and accumulates in
-    fp32 for bf16. On the CPU here that was 4-7 times faster at the stems' sizes.
-    """
+    """``nn.InstanceNorm2d`` (no affine, no running statistics), computed as GroupNorm."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalise each channel of each (B, C, H, W) image over its pixels."""
@@ -138,12 +108,7 @@ class ConvInAct(nn.Module):
 
 
 class UpConcat(nn.Module):
-    """
-    2x (de)convolution, resize to the skip tensor, concatenate, 3x3 conv.
-
-    IGEV's ``Conv2x`` (BatchNorm) and ``Conv2x_IN`` (InstanceNorm) with
-    ``concat=True, keep_concat=True``: the output has ``2 * out_ch`` channels.
-    """
+    """2x (de)convolution, resize to the skip, concatenate, 3x3 conv: ``2 * out_ch`` channels."""
 
     def __init__(self, in_ch: int, out_ch: int, *, deconv: bool,
                  instance_norm: bool) -> None:
@@ -187,12 +152,7 @@ class ResidualBlock(nn.Module):
                 nn.Conv2d(in_ch, out_ch, kernel_size=1, stride=stride), self.norm3)
 
     def forward(self, x: torch.Tensor, inner: Optional[torch.Tensor] = None) -> torch.Tensor:
-        """
-        Apply the block.
-
-        :param inner: a term (out_ch channels, the output's size) added to the first
-            normalised convolution before its activation; None adds nothing.
-        """
+        """Apply the block; ``inner`` (out_ch channels) is added before the first activation."""
         y = self.norm1(self.conv1(x))
         y = F.relu(y if inner is None else y + inner)
         y = F.relu(self.norm2(self.conv2(y)))
@@ -230,14 +190,7 @@ class FeatureAttention(nn.Module):
 
 
 class FrozenBatchNorm2d(nn.BatchNorm2d):
-    """
-    A BatchNorm2d whose statistics never change: it normalises as in eval mode always.
-
-    Pretrained encoders keep the statistics they were trained with (IGEV-Stereo
-    freezes its backbone's BatchNorms the same way): ``train()`` leaves this layer in
-    eval mode, and the population-statistics recompute skips it. Being a BatchNorm2d,
-    it folds into the convolution before it for inference like any other.
-    """
+    """A BatchNorm2d that always normalises as in eval mode (``train()`` keeps it in eval)."""
 
     def train(self, mode: bool = True) -> 'FrozenBatchNorm2d':
         """Stay in eval mode whatever ``mode`` asks."""

@@ -1,13 +1,4 @@
-"""
-Cost-volume uncertainty (UEC) and the two uncertainty-driven disparity updates.
-
-Paper §3.1-3.2: ``U(d) = sigmoid(conv1x1(Res(Res(G_f(d)))))`` (UEC),
-``d + s * (U(d - s) - U(d + s))`` (UDR) and
-``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))`` (UDC).
-
-Our addition, off in the paper's preset: an image cue (:class:`ImageCue`) lets
-UEC see the left view as well as G_f(d).
-"""
+"""Cost-volume uncertainty (UEC), the UDR and UDC disparity updates, and UEC's image cue."""
 
 from __future__ import annotations
 
@@ -21,12 +12,7 @@ from .layers import ResidualBlock
 
 
 class UncertaintyEstimator(nn.Module):
-    """
-    UEC: per-pixel probability that the disparity a G_f(d) was sampled at is wrong.
-
-    Two residual blocks (``geo_channels -> dims[0] -> dims[1]``, BatchNorm) and a
-    1x1 convolution with a sigmoid; 171,137 parameters for the paper's 162 channels.
-    """
+    """UEC: per-pixel probability that the disparity a G_f(d) was sampled at is wrong."""
 
     def __init__(self, geo_channels: int, dims: Tuple[int, int] = (64, 32)) -> None:
         """Create the head for ``geo_channels``-channel G_f features."""
@@ -38,12 +24,10 @@ class UncertaintyEstimator(nn.Module):
     def forward(self, geo: torch.Tensor,
                 image_term: Optional[torch.Tensor] = None) -> torch.Tensor:
         """
-        Return U in [0, 1], shape (B, 1, H, W), for G_f features (B, C, H, W).
+        Return U in [0, 1], (B, 1, H, W), for G_f features (B, C, H, W).
 
-        :param image_term: :class:`ImageCue`'s output for the pair, (b, dims[0], H, W),
-            added to the first block's normalised first convolution. ``geo`` may
-            stack several disparity probes of the same ``b`` pairs along dim 0 (B a
-            multiple of b, probe-major, as UDR does); the term is repeated to match.
+        ``image_term``: :class:`ImageCue`'s (b, dims[0], H, W) output; B may be a multiple of b
+        (probe-major), else ValueError.
         """
         if image_term is not None:
             if geo.shape[0] % image_term.shape[0]:
@@ -55,18 +39,7 @@ class UncertaintyEstimator(nn.Module):
 
 
 class ImageCue(nn.Module):
-    """
-    UEC's view of the left image: where matching is hard, whatever the disparity.
-
-    G_f(d) says how well the views match at ``d``; it cannot say that a pixel lies
-    on a texture-less wall or next to a depth edge, where a good-looking match is
-    still often wrong. This cue maps the left view's 1/4-resolution features to a
-    per-pixel term of UEC's first block (``1x1 conv -> ReLU -> 1x1 conv``). It does
-    not depend on ``d``, so it is computed once per pair and reused by every UEC
-    evaluation (the UDR probes and each update). Its last convolution starts at
-    zero, so a head warm-started from one without the cue computes what it did; the
-    first one receives gradients once the last has moved from zero.
-    """
+    """UEC's per-pair term from the left view's 1/4-res features (last convolution starts at 0)."""
 
     def __init__(self, feature_channels: int, hidden: int, out_channels: int) -> None:
         """Map ``feature_channels`` to ``out_channels`` through ``hidden`` channels."""
@@ -83,32 +56,14 @@ class ImageCue(nn.Module):
 
 def udr_probes(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],
                step: float) -> Tuple[torch.Tensor, torch.Tensor]:
-    """
-    Return UEC's uncertainty at the two UDR probes, ``(U(d - s), U(d + s))``.
-
-    Both probes go through one UEC call (in training, one set of BatchNorm statistics
-    for both, as at inference).
-
-    :param disp: disparity (B, 1, H, W) in the units ``step`` is given in.
-    :param uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
-    :param step: the fine-tuning magnitude s (> 0).
-    """
+    """Return ``(U(d - s), U(d + s))`` from one ``uncertainty_of`` call on both probes."""
     below, above = uncertainty_of(torch.cat((disp - step, disp + step), 0)).chunk(2)
     return below, above
 
 
 def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torch.Tensor],
                step: float) -> torch.Tensor:
-    """
-    Uncertainty-based disparity rectification (UDR).
-
-    ``d + s * (U(d - s) - U(d + s))``: move each pixel towards whichever of the two
-    probes the UEC finds more certain, by at most ``s``.
-
-    :param disp: disparity (B, 1, H, W) in the units ``step`` is given in.
-    :param uncertainty_of: maps a disparity map to its UEC uncertainty (same shape).
-    :param step: the fine-tuning magnitude s; 0 returns ``disp``.
-    """
+    """Return the UDR update ``d + s * (U(d - s) - U(d + s))``; ``step`` 0 returns ``disp``."""
     if step == 0:
         return disp
     below, above = udr_probes(disp, uncertainty_of, step)
@@ -117,19 +72,5 @@ def udr_update(disp: torch.Tensor, uncertainty_of: Callable[[torch.Tensor], torc
 
 def udc_update(disp: torch.Tensor, delta: torch.Tensor, uncertainty: torch.Tensor,
                modulation: float) -> torch.Tensor:
-    """
-    Uncertainty-based disparity update conditioning (UDC).
-
-    ``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))``. ``m * tanh(. / m)`` is the identity
-    for small updates and saturates at ``m``, so one update moves a pixel by at most
-    ``1.5 m``; uncertain pixels are allowed larger steps than certain ones.
-
-    We use ``m = 2`` (1/4-resolution pixels; the paper gives no value). G_f(d) looks
-    up the cost volume only within the radius ``r = 4`` around ``d``: an update
-    larger than the window the GRU has seen is a guess. With ``m = 2`` the largest
-    step, ``1.5 m = 3``, stays inside that window, so UDC splits a large correction
-    into steps the GRU can verify at the next lookup (the paper's intent), while
-    typical refinements (< 0.5 px at 1/4 scale) pass through almost unchanged
-    (``2 tanh(0.25) = 0.49``). The authors' later code uses the same value.
-    """
+    """Return the UDC update ``d + m * tanh(Delta / m) * (1 + 0.5 * U(d))`` (at most 1.5 m)."""
     return disp + modulation * torch.tanh(delta / modulation) * (1.0 + 0.5 * uncertainty)

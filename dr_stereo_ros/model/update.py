@@ -23,13 +23,7 @@ class ConvGRU(nn.Module):
 
     def forward(self, h: torch.Tensor, context: Sequence[torch.Tensor],
                 *inputs: torch.Tensor) -> torch.Tensor:
-        """
-        Update ``h`` from ``inputs``; ``context`` is the (cz, cr, cq) triple.
-
-        The state ``h`` keeps its dtype (fp32 under bf16: it accumulates small
-        updates); what the convolutions read is cast once to their compute dtype
-        before concatenation, which is what autocast would do to the concatenation.
-        """
+        """Return the updated ``h`` (dtype kept) from ``inputs`` and the (cz, cr, cq) context."""
         cz, cr, cq = context
         dtype = compute_dtype(h, self.convz)
         x = cat_channels(inputs, dtype)
@@ -55,13 +49,7 @@ class MotionEncoder(nn.Module):
         self.out_channels = out_dim
 
     def forward(self, disp: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
-        """
-        Return (B, out_dim, H, W): features with the disparity appended.
-
-        Under autocast (or with bf16 weights) the result is in the convolutions'
-        dtype (the disparity rounded to it): its reader, the 1/4 GRU, would cast it
-        so anyway.
-        """
+        """Return (B, out_dim, H, W) features, disparity appended, in the convolutions' dtype."""
         dtype = compute_dtype(geo, self.convc1)
         cost = F.relu(self.convc2(F.relu(self.convc1(geo.to(dtype)))))
         d = F.relu(self.convd2(F.relu(self.convd1(disp.to(dtype)))))

@@ -10,11 +10,8 @@ def convex_upsample(low: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """
     Upsample ``low`` (B, 1, h, w) by 4 with per-pixel convex weights.
 
-    Each full-resolution pixel is a convex combination of the 3x3 neighbourhood of its
-    1/4-resolution parent; ``weights`` (B, 9, 4h, 4w) are softmax-normalised logits.
-    The neighbourhood is edge-replicated (not zero-padded) so that border pixels are
-    not pulled towards zero. Scale a disparity by 4 before calling; an uncertainty
-    in [0, 1] stays in [0, 1].
+    ``weights``: (B, 9, 4h, 4w) softmax weights over the edge-replicated 3x3 neighbourhood
+    (else ValueError). Scale a disparity by 4 first.
     """
     b, _, h, w = low.shape
     if weights.shape[-2:] != (4 * h, 4 * w) or weights.shape[1] != 9:
