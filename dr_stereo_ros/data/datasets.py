@@ -1,16 +1,4 @@
-"""
-Readers for stereo datasets on disk: SceneFlow, KITTI 2012/2015, Middlebury 2014, ETH3D.
-
-Every reader finds its files under a root directory and yields the same items as
-:class:`~dr_stereo_ros.data.synthetic.SyntheticStereo`: ``left``/``right`` float32
-(3, H, W) in [0, 255], ``disparity`` float32 (1, H, W) in left-view pixels (0 where
-unknown) and ``valid`` bool (1, H, W). :meth:`StereoDataset.read` returns the same
-pair as a numpy :class:`~dr_stereo_ros.data.pair.StereoPair` (unknown
-disparity NaN) for evaluation.
-
-File formats are read by :mod:`dr_stereo_ros.data.formats`; random training
-crops are in :mod:`dr_stereo_ros.training.augment`.
-"""
+"""Readers for stereo datasets on disk: SceneFlow, KITTI 2012/2015, Middlebury 2014, ETH3D."""
 
 from __future__ import annotations
 
@@ -33,16 +21,7 @@ from .pair import StereoPair
 
 @dataclass(frozen=True)
 class StereoFiles:
-    """
-    Files of one pair.
-
-    :ivar name: identifier (relative path or scene name).
-    :ivar left: left image.
-    :ivar right: right image.
-    :ivar disparity: left-view ground-truth disparity.
-    :ivar mask: optional mask file (ETH3D ``mask0nocc.png``).
-    :ivar calib: optional ``calib.txt``.
-    """
+    """Files of one pair: name, left, right, disparity, optional mask and ``calib.txt``."""
 
     name: str
     left: Path
@@ -53,12 +32,7 @@ class StereoFiles:
 
 
 class StereoDataset(Dataset):
-    """
-    Base class of the readers: a list of :class:`StereoFiles` and a disparity format.
-
-    :param files: the pairs, in a fixed (sorted) order.
-    :param dataset: dataset name used in errors and metadata.
-    """
+    """Base of the readers, a sorted :class:`StereoFiles` list; FileNotFoundError when empty."""
 
     def __init__(self, files: Sequence[StereoFiles], dataset: str) -> None:
         """Store the file list."""
@@ -70,11 +44,7 @@ class StereoDataset(Dataset):
         return len(self.files)
 
     def read(self, index: int) -> StereoPair:
-        """
-        Read pair ``index`` as numpy arrays (unknown disparity NaN).
-
-        :param index: pair index.
-        """
+        """Read pair ``index`` as a :class:`StereoPair` (NaN: unknown); ValueError on sizes."""
         entry = self.files[index]
         left, right = read_image(entry.left), read_image(entry.right)
         disparity, valid = self._read_disparity(entry)
@@ -91,7 +61,7 @@ class StereoDataset(Dataset):
         return StereoPair(entry.name, left, right, disparity, valid, calibration, metadata)
 
     def __getitem__(self, index: int) -> Dict[str, torch.Tensor]:
-        """Read pair ``index`` as a dict of tensors (see the module docstring)."""
+        """Read pair ``index`` as the tensor dict of :func:`pair_to_tensors`."""
         return pair_to_tensors(self.read(index))
 
     def _read_disparity(self, entry: StereoFiles) -> Tuple[np.ndarray, np.ndarray]:
@@ -103,11 +73,7 @@ class StereoDataset(Dataset):
 
 
 def pair_to_tensors(pair: StereoPair) -> Dict[str, torch.Tensor]:
-    """
-    Convert a numpy pair to the training dict (unknown disparity set to 0).
-
-    :param pair: the pair.
-    """
+    """Return ``left``/``right`` (3, H, W), ``disparity`` (1, H, W, 0 if unknown) and ``valid``."""
     valid = pair.valid & np.isfinite(pair.disparity)
     disparity = np.where(valid, pair.disparity, 0.0).astype(np.float32)
     return {
@@ -137,15 +103,9 @@ class SceneFlowDataset(StereoDataset):
     """
     SceneFlow (FlyingThings3D, Driving, Monkaa) with PFM disparity.
 
-    Expects ``root/<Subset>/frames_<pass>/.../left/*.png``, the right views in the
-    sibling ``right`` folders and ``root/<Subset>/disparity/.../left/*.pfm``. The
-    test split is FlyingThings3D's ``TEST`` (Driving and Monkaa are training only).
-
-    :param root: directory holding the subsets (or one subset directory).
-    :param split: 'train' or 'test'.
-    :param subsets: which subsets to use.
-    :param render_pass: 'finalpass' or 'cleanpass'.
-    :raises FileNotFoundError: when no pair is found.
+    Layout: ``root/<Subset>/frames_<pass>/.../left/*.png``, sibling ``right`` folders,
+    ``root/<Subset>/disparity/.../left/*.pfm``; 'test' is FlyingThings3D's ``TEST``.
+    ValueError for a bad ``split``; FileNotFoundError when no pair is found.
     """
 
     def __init__(self, root: PathLike, *, split: str = 'train',
@@ -177,16 +137,11 @@ class SceneFlowDataset(StereoDataset):
 
 class KITTIDataset(StereoDataset):
     """
-    KITTI 2012 or 2015 stereo training pairs with 16-bit PNG disparity.
+    KITTI 2012 or 2015 training pairs (``*_10.png``) with 16-bit PNG disparity.
 
-    2015: ``training/image_2``, ``image_3``, ``disp_occ_0`` (or ``disp_noc_0``);
-    2012: ``training/colored_0``, ``colored_1``, ``disp_occ`` (or ``disp_noc``).
-    Only the ``*_10.png`` frames have ground truth.
-
-    :param root: the dataset directory (holding ``training``) or ``training`` itself.
-    :param year: 2012 or 2015.
-    :param occlusion: 'all' (``disp_occ``: occluded pixels included) or 'noc'.
-    :raises FileNotFoundError: when no pair is found.
+    2015: ``training/image_2``, ``image_3``, ``disp_{occ,noc}_0``; 2012: ``colored_0``,
+    ``colored_1``, ``disp_{occ,noc}``. ``occlusion``: 'all' or 'noc'. ValueError for bad
+    options; FileNotFoundError when no pair is found.
     """
 
     def __init__(self, root: PathLike, *, year: int = 2015, occlusion: str = 'all') -> None:
@@ -217,15 +172,7 @@ class KITTIDataset(StereoDataset):
 
 
 class MiddleburyDataset(StereoDataset):
-    """
-    Middlebury 2014 scenes with PFM disparity and calib.txt.
-
-    Each scene folder holds ``im0.png``, ``im1.png``, ``disp0.pfm`` (or MiddEval3's
-    ``disp0GT.pfm``) and ``calib.txt``; ``inf`` marks unknown disparity.
-
-    :param root: directory searched recursively for scene folders.
-    :raises FileNotFoundError: when no scene is found.
-    """
+    """Middlebury 2014 scenes under ``root``: im0/im1.png, disp0[GT].pfm, calib.txt."""
 
     def __init__(self, root: PathLike) -> None:
         """Find the scenes."""
@@ -247,16 +194,10 @@ class MiddleburyDataset(StereoDataset):
 
 class ETH3DDataset(StereoDataset):
     """
-    ETH3D two-view training scenes.
+    ETH3D two-view scenes: ``im0.png``, ``im1.png``; ``disp0GT.pfm``, ``mask0nocc.png``.
 
-    Images in ``<scene>/im0.png`` and ``im1.png`` (under ``two_view_training``);
-    ground truth ``disp0GT.pfm`` and ``mask0nocc.png`` in the same folder or in
-    ``two_view_training_gt/<scene>``.
-
-    :param root: directory holding the scenes (searched recursively).
-    :param occlusion: 'all' (every pixel with finite GT) or 'noc' (only where
-        ``mask0nocc.png`` is 255).
-    :raises FileNotFoundError: when no scene with ground truth is found.
+    Ground truth in the scene folder or ``two_view_training_gt/<scene>``; ``occlusion``
+    'noc' keeps only mask 255. ValueError for a bad option; FileNotFoundError if none.
     """
 
     def __init__(self, root: PathLike, *, occlusion: str = 'all') -> None:
@@ -305,15 +246,7 @@ DATASETS = {
 
 
 def open_dataset(name: str, root: PathLike, **kwargs) -> StereoDataset:
-    """
-    Open a dataset reader by name.
-
-    :param name: one of 'sceneflow', 'kitti2015', 'kitti2012', 'middlebury', 'eth3d'.
-    :param root: the dataset directory.
-    :param kwargs: reader options (e.g. ``split='test'`` for SceneFlow).
-    :raises ValueError: for an unknown name.
-    :raises FileNotFoundError: when the reader finds nothing.
-    """
+    """Open reader ``name`` of :data:`DATASETS` (ValueError if unknown) at ``root``."""
     if name not in DATASETS:
         msg = f'unknown dataset {name!r}; choose one of {", ".join(DATASETS)}'
         raise ValueError(msg)

@@ -1,10 +1,4 @@
-"""
-File formats of stereo datasets: PFM, KITTI 16-bit PNG disparity, Middlebury calib.txt.
-
-PFM (SceneFlow, Middlebury, ETH3D): 'Pf' gray or 'PF' colour, little-endian when the
-scale is negative, rows stored bottom to top, ``inf`` = no ground truth. KITTI PNGs
-store disparity * 256 in 16 bits, 0 = no ground truth.
-"""
+"""File formats of stereo datasets: PFM, KITTI 16-bit PNG disparity, Middlebury calib.txt."""
 
 from __future__ import annotations
 
@@ -24,13 +18,7 @@ PathLike = Union[str, Path]
 
 
 def read_pfm(path: PathLike) -> np.ndarray:
-    """
-    Read a PFM file as float32, rows top to bottom.
-
-    :param path: ``.pfm`` file ('Pf' gray or 'PF' colour).
-    :return: (H, W) or (H, W, 3) float32 array.
-    :raises ValueError: when the file is not a valid PFM.
-    """
+    """Read a PFM file as (H, W) or (H, W, 3) float32, top row first; ValueError if invalid."""
     path = Path(path)
     with open(path, 'rb') as f:
         kind = f.readline().strip()
@@ -61,15 +49,7 @@ def read_pfm(path: PathLike) -> np.ndarray:
 
 
 def write_pfm(path: PathLike, array: np.ndarray, *, little_endian: bool = True) -> Path:
-    """
-    Write a float array as PFM (rows stored bottom to top).
-
-    :param path: destination file.
-    :param array: (H, W) or (H, W, 3) array (cast to float32).
-    :param little_endian: byte order (encoded as the sign of the scale).
-    :return: the path written.
-    :raises ValueError: for other shapes.
-    """
+    """Write an (H, W) or (H, W, 3) array as float32 PFM (else ValueError); return the path."""
     array = np.asarray(array, np.float32)
     if array.ndim == 3 and array.shape[2] == 1:
         array = array[..., 0]
@@ -94,13 +74,7 @@ def write_pfm(path: PathLike, array: np.ndarray, *, little_endian: bool = True) 
 
 
 def read_kitti_disparity(path: PathLike) -> Tuple[np.ndarray, np.ndarray]:
-    """
-    Read a KITTI 16-bit disparity PNG.
-
-    :param path: PNG with disparity * 256 (0 = no ground truth).
-    :return: (disparity float32 with NaN where unknown, valid bool).
-    :raises ValueError: when the file is unreadable or not 16-bit.
-    """
+    """Return (disparity, NaN if unknown; valid) of a KITTI 16-bit PNG; ValueError if not one."""
     raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
         msg = f'{path}: expected a single-channel 16-bit PNG'
@@ -111,14 +85,7 @@ def read_kitti_disparity(path: PathLike) -> Tuple[np.ndarray, np.ndarray]:
 
 
 def write_kitti_disparity(path: PathLike, disparity: np.ndarray) -> Path:
-    """
-    Write disparity as a KITTI 16-bit PNG (non-finite or <= 0 stored as 0 = unknown).
-
-    :param path: destination PNG.
-    :param disparity: (H, W) disparity in px (< 256).
-    :return: the path written.
-    :raises OSError: when OpenCV cannot write the file.
-    """
+    """Write (H, W) px disparity (< 256) as a KITTI PNG, unknown as 0; OSError if it fails."""
     d = np.asarray(disparity, np.float64)
     ok = np.isfinite(d) & (d > 0)
     raw = np.zeros(d.shape, np.uint16)
@@ -137,14 +104,11 @@ class MiddleburyCalibration:
     """
     Contents of a Middlebury 2014 / ETH3D ``calib.txt``.
 
-    :ivar cam0: left camera matrix (3x3, px).
-    :ivar cam1: right camera matrix (3x3, px).
-    :ivar doffs: x-difference of the principal points, ``cam1 cx - cam0 cx`` (px).
-    :ivar baseline: camera baseline in millimetres (as stored in the file).
-    :ivar width: image width (px).
-    :ivar height: image height (px).
-    :ivar ndisp: conservative bound on the number of disparity levels.
-    :ivar extras: the other keys (vmin, vmax, isint, dyavg, dymax, ...) as floats.
+    :ivar cam0: left camera matrix (3x3, px); ``cam1`` the right one.
+    :ivar doffs: ``cam1 cx - cam0 cx`` (px).
+    :ivar baseline: in millimetres, as stored.
+    :ivar ndisp: conservative bound on the disparity levels.
+    :ivar extras: the other keys as floats.
     """
 
     cam0: np.ndarray
@@ -157,13 +121,7 @@ class MiddleburyCalibration:
     extras: Dict[str, float] = field(default_factory=dict)
 
     def stereo_calibration(self) -> StereoCalibration:
-        """
-        Return the calibration as :class:`StereoCalibration` (baseline in metres).
-
-        ``doffs`` is kept: the right principal point is ``cam0 cx + doffs``, so depth
-        is ``fx * B / (d + doffs)`` as Middlebury defines it, also where ``cam1``'s cx
-        and ``doffs`` disagree (``doffs`` is the value depth is defined with).
-        """
+        """Return the :class:`StereoCalibration` (baseline in m, right cx ``cam0 cx + doffs``)."""
         cx_left = float(self.cam0[0, 2])
         return StereoCalibration(
             fx=float(self.cam0[0, 0]), fy=float(self.cam0[1, 1]),
@@ -173,13 +131,7 @@ class MiddleburyCalibration:
 
 
 def read_middlebury_calibration(path: PathLike) -> MiddleburyCalibration:
-    """
-    Parse a Middlebury-format ``calib.txt`` (``key=value`` lines, matrices in ``[]``).
-
-    :param path: the file.
-    :raises ValueError: when a required key (cam0, cam1, baseline, width, height)
-        is missing or malformed.
-    """
+    """Parse a Middlebury ``calib.txt``; ValueError for bad cam0, cam1, baseline or size."""
     values: Dict[str, str] = {}
     for line in Path(path).read_text().splitlines():
         if '=' in line:
@@ -212,12 +164,7 @@ def _parse_matrix(text: str) -> np.ndarray:
 
 
 def read_image(path: PathLike) -> np.ndarray:
-    """
-    Read an image as (H, W, 3) uint8 RGB (gray is replicated, 16-bit scaled down).
-
-    :param path: image file.
-    :raises ValueError: when OpenCV cannot read it.
-    """
+    """Read an image as (H, W, 3) uint8 RGB (gray replicated, 16-bit scaled); else ValueError."""
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         msg = f'could not read image {path}'

@@ -1,10 +1,4 @@
-"""
-The held-out real pair: Middlebury 2014 Motorcycle from scikit-image.
-
-``skimage.data.stereo_motorcycle()`` ships the pair at quarter resolution (741x500)
-with ground-truth disparity (invalid pixels are ``inf``, although its docstring says
-NaN; 92.6 % are valid). It is for evaluation only: never train, tune or select on it.
-"""
+"""The held-out real pair, Middlebury 2014 Motorcycle from scikit-image: evaluation only."""
 
 from __future__ import annotations
 
@@ -21,13 +15,7 @@ MOTORCYCLE_SIZE = (500, 741)
 
 
 def load_motorcycle() -> StereoPair:
-    """
-    Load Middlebury 2014 Motorcycle (quarter size) with its GT and calibration.
-
-    :return: pair named 'motorcycle'; invalid GT is NaN in ``disparity`` and false in
-        ``valid``.
-    :raises RuntimeError: when the installed scikit-image ships a different pair.
-    """
+    """Return 'motorcycle' (quarter size, NaN GT where unknown, calib); RuntimeError if changed."""
     from skimage import data as skdata  # lazy: scikit-image is slow to import
 
     left, right, disparity = skdata.stereo_motorcycle()

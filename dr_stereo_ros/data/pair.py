@@ -15,16 +15,13 @@ class StereoPair:
     """
     A rectified pair, optionally with left-view ground-truth disparity.
 
-    :ivar name: short identifier used in reports and file names.
-    :ivar left: (H, W, 3) uint8 RGB left image.
-    :ivar right: (H, W, 3) uint8 RGB right image.
-    :ivar disparity: (H, W) float32 ground truth in px, NaN where unknown; None when
-        the pair has none.
-    :ivar valid: (H, W) bool, where the ground truth is defined; None without ground
-        truth, and the finite pixels of ``disparity`` when only that is given.
+    :ivar name: short identifier for reports and file names.
+    :ivar left: (H, W, 3) uint8 RGB left image; ``right`` likewise.
+    :ivar disparity: (H, W) float32 ground truth in px, NaN where unknown, or None.
+    :ivar valid: (H, W) bool, where ground truth is defined (default: finite ``disparity``).
     :ivar calibration: the pair's calibration, when known.
     :ivar metadata: free-form extras (dataset, file paths, ndisp, ...).
-    :raises ValueError: on construction with images or ground truth that do not match.
+    :raises ValueError: for images or ground truth that do not match.
     """
 
     name: str
@@ -71,11 +68,7 @@ class StereoPair:
         return self.disparity is not None
 
     def require_ground_truth(self) -> StereoPair:
-        """
-        Return the pair itself when it has ground truth.
-
-        :raises ValueError: naming the pair when it has none (metrics need it).
-        """
+        """Return the pair itself if it has ground truth, else ValueError naming it."""
         if self.disparity is None:
             msg = f'pair {self.name!r} has no ground-truth disparity to score against'
             raise ValueError(msg)

@@ -21,13 +21,7 @@ DATASET_NAMES = ('sceneflow', 'kitti2015', 'kitti2012', 'middlebury', 'eth3d', '
 def synthetic_pairs(count: int = SYNTHETIC_VALIDATION_SIZE, *,
                     config: SyntheticConfig = SyntheticConfig(),
                     seed: int = SYNTHETIC_VALIDATION_SEED) -> Iterator[StereoPair]:
-    """
-    Yield ``count`` generated pairs (augmented views) as a fixed validation set.
-
-    :param count: number of pairs.
-    :param config: generator settings.
-    :param seed: dataset seed (keep it distinct from the training seed).
-    """
+    """Yield ``count`` generated pairs (augmented views) of data set ``seed`` for validation."""
     dataset = SyntheticStereo(config, length=max(1, count), seed=seed)
     for index in range(count):
         s = dataset.sample(index)
@@ -39,15 +33,7 @@ def synthetic_pairs(count: int = SYNTHETIC_VALIDATION_SIZE, *,
 
 def dataset_pairs(name: str, root: Union[str, Path], limit: Optional[int] = None,
                   **kwargs) -> Tuple[Iterator[StereoPair], int]:
-    """
-    Return an iterator over a dataset's pairs and how many it will yield.
-
-    :param name: a reader name of :func:`~dr_stereo_ros.data.datasets.open_dataset`.
-    :param root: the dataset directory.
-    :param limit: at most this many pairs (first ones, in sorted order).
-    :param kwargs: reader options.
-    :raises FileNotFoundError: when the reader finds nothing.
-    """
+    """Return (iterator, count) of the first ``limit`` pairs of reader ``name`` at ``root``."""
     dataset = open_dataset(name, root, **kwargs)
     count = len(dataset) if limit is None else min(len(dataset), limit)
     return (dataset.read(i) for i in range(count)), count
@@ -60,12 +46,9 @@ def open_pairs(*, pair: Optional[str] = None, dataset: Optional[str] = None,
     """
     Return the pairs named by the CLI options and their count.
 
-    :param pair: 'motorcycle' (the default when ``dataset`` is None).
-    :param dataset: one of :data:`DATASET_NAMES`.
-    :param root: dataset directory (not needed for 'synthetic').
-    :param limit: at most this many pairs.
-    :param synthetic_config: generator settings for 'synthetic'.
-    :param kwargs: reader options.
+    ``pair``: 'motorcycle' (default without ``dataset``); ``dataset``: one of
+    :data:`DATASET_NAMES` (``root`` needed except for 'synthetic').
+
     :raises ValueError: for unknown names, both or a missing ``root``.
     """
     if pair is not None and dataset is not None:

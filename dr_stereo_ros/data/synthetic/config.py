@@ -8,28 +8,21 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class SyntheticConfig:
     """
-    Settings of the procedural stereo generator.
+    Settings of the procedural stereo generator (sizes and disparities in px).
 
-    :ivar height: image height in pixels.
-    :ivar width: image width in pixels.
-    :ivar max_disparity: largest disparity any sample may contain (pixels).
-    :ivar typical_max_disparity: most samples draw their own maximum disparity in
-        ``[0.15, 1] * typical_max_disparity``; the rest go up to ``max_disparity``.
-    :ivar large_disparity_prob: probability that a sample's maximum is drawn from
-        ``[typical_max_disparity, max_disparity]``.
-    :ivar min_objects: fewest foreground objects per scene.
-    :ivar max_objects: most foreground objects per scene.
+    :ivar typical_max_disparity: most samples draw their maximum from
+        ``[0.15, 1] * typical_max_disparity``; ``large_disparity_prob`` of them from up to
+        ``max_disparity``.
+    :ivar min_objects: fewest foreground objects per scene; ``max_objects`` most.
     :ivar thin_object_prob: probability that an object is a pole/bar or a wire.
     :ivar hole_prob: probability that a solid object has a hole.
     :ivar max_slope: largest ``|b|`` (horizontal disparity gradient, px/px).
     :ivar max_vertical_slope: largest ``|c|`` (vertical disparity gradient, px/px).
-    :ivar photo_texture_prob: probability that a layer is textured by a photograph.
-    :ivar textureless_prob: probability of a flat or gradient (textureless) layer.
-    :ivar repetitive_prob: probability of stripes or a checkerboard.
+    :ivar photo_texture_prob: probability of a photograph texture; ``textureless_prob`` of
+        a flat or gradient layer, ``repetitive_prob`` of stripes or a checkerboard.
     :ivar augment: apply the photometric augmentation (off: augmented == clean).
     :ivar grayscale_prob: probability that both views are converted to gray.
-    :ivar blur_prob: probability of a Gaussian blur (different sigma per view).
-    :ivar max_blur_sigma: largest blur sigma (pixels).
+    :ivar blur_prob: probability of a blur (per-view sigma up to ``max_blur_sigma``).
     :ivar max_noise_std: largest Gaussian noise standard deviation (gray levels).
     :ivar asymmetry: strength of the per-view photometric differences (0 = equal).
     """

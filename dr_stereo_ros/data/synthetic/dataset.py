@@ -17,14 +17,9 @@ class SyntheticStereo(Dataset):
     """
     Map-style dataset of procedural stereo pairs, deterministic per (seed, index).
 
-    Items are dicts of torch tensors: ``left``/``right`` float32 (3, H, W) in
-    [0, 255] (augmented), ``disparity`` float32 (1, H, W) left-view pixels,
-    ``valid`` bool (1, H, W) (ground truth defined: every pixel, occluded ones
-    included) and ``occluded`` bool (1, H, W).
-
-    :param config: generator settings.
-    :param length: number of items.
-    :param seed: dataset seed; use different seeds for training and validation.
+    Items: ``left``/``right`` float32 (3, H, W) in [0, 255], ``disparity`` float32 (1, H, W)
+    left-view px, ``valid`` and ``occluded`` bool (1, H, W). ValueError for ``length`` < 1 or
+    ``seed`` < 0.
     """
 
     def __init__(self, config: SyntheticConfig = SyntheticConfig(), *,
@@ -45,12 +40,7 @@ class SyntheticStereo(Dataset):
         return self.length
 
     def sample(self, index: int) -> SyntheticSample:
-        """
-        Render item ``index`` as numpy arrays.
-
-        :param index: item index in ``[0, len)``.
-        :raises IndexError: when the index is out of range.
-        """
+        """Render item ``index`` as a :class:`SyntheticSample`; IndexError out of range."""
         index = int(index)
         if not 0 <= index < self.length:
             msg = f'index {index} out of range for a dataset of length {self.length}'
@@ -77,19 +67,9 @@ class SyntheticStereo(Dataset):
 
 class DomainMixture(SyntheticStereo):
     """
-    Procedural pairs whose item ``i`` is drawn from domain ``i % len(domains)``.
+    Procedural pairs whose item ``i`` comes from domain ``i % len(domains)``, seed ``[seed, i]``.
 
-    Every item keeps the scene seed of :class:`SyntheticStereo` (``[seed, i]``) and
-    the image size of ``config``; only the domain's generator settings differ. A
-    mixture of the standard domain alone is exactly ``SyntheticStereo(config)``.
-
-    :param domains: the domains, in turn; ``shifted`` is refused (it is the held-out
-        proxy for real scenes).
-    :param config: settings every domain starts from (see
-        :func:`~.domains.domain_config`).
-    :param length: number of items.
-    :param seed: dataset seed.
-    :raises ValueError: as :func:`~.domains.trainable_domains` does.
+    :raises ValueError: as :func:`~.domains.trainable_domains` (e.g. for ``shifted``).
     """
 
     def __init__(self, domains: Sequence[SyntheticDomain],

@@ -1,16 +1,4 @@
-"""
-Synthetic stereo pairs with a controlled domain shift and exact ground truth.
-
-The training generator (:mod:`.synthetic`) already varies photometry a little; a
-*domain shift* is what a deployed robot sees and the training data does not: other
-texture families, stronger blur, sensor noise, and two cameras whose gain and gamma
-differ. :func:`shift_sample` applies a :class:`DomainShift` to the clean views of a
-rendered pair (the geometry, hence the ground truth, is untouched) and
-:func:`render_shifted` renders one shifted pair deterministically from a seed.
-:func:`write_shifted_folder` writes N of them as ``left/``, ``right/`` PNGs plus
-``disparity/`` PFMs: the layout ``dr-stereo-adapt`` reads (it ignores
-``disparity/``), so the adaptation can be scored against the ground truth.
-"""
+"""Synthetic pairs through shifted cameras and textures, written as ``dr-stereo-adapt`` reads."""
 
 from __future__ import annotations
 
@@ -53,24 +41,16 @@ class TextureFamily(enum.Enum):
 @dataclass(frozen=True)
 class DomainShift:
     """
-    A camera/scene change between the training data and a deployment.
+    A camera and scene change from training to deployment (defaults: docs/adaptation.md).
 
-    Each view is mapped ``out = 255 * gain * (in / 255) ** gamma``, then blurred,
-    then given Gaussian sensor noise and quantised to uint8.
+    Each view becomes ``255 * gain * (in / 255) ** gamma``, blurred, with Gaussian noise,
+    quantised to uint8. ValueError for negative sigmas, non-positive gains or gammas.
 
-    The defaults are the shift the adaptation is tuned on: it takes the bundled
-    network from about 8 % to 29 % bad-2 on the same scenes (256x320), mostly through
-    the two cameras' gain and gamma. The noise-only texture family with blur 1.4 and noise
-    6 was tried first: there the census error at the true disparity and 1 px off
-    differ by 1 %, too little signal for any photometric self-supervision.
-
-    :ivar blur_sigma: Gaussian blur of both views (pixels, 0 = none).
+    :ivar blur_sigma: Gaussian blur of both views (px, 0 = none).
     :ivar noise_sigma: sensor noise standard deviation (gray levels, 0 = none).
-    :ivar left_gain: per-channel (R, G, B) gain of the left camera.
-    :ivar right_gain: per-channel gain of the right camera.
-    :ivar left_gamma: gamma of the left camera (1 = linear).
-    :ivar right_gamma: gamma of the right camera.
-    :ivar textures: the texture family of the scenes.
+    :ivar left_gain: per-channel (R, G, B) gain of the left camera; ``right_gain`` likewise.
+    :ivar left_gamma: gamma of the left camera (1 = linear); ``right_gamma`` likewise.
+    :ivar textures: the scenes' :class:`TextureFamily`.
     """
 
     blur_sigma: float = 1.0
@@ -115,13 +95,7 @@ class DomainShift:
 
 def apply_camera(image: np.ndarray, gain: RGB, gamma: float, blur_sigma: float,
                  noise_sigma: float, rng: np.random.Generator) -> np.ndarray:
-    """
-    Pass one uint8 RGB view through a camera model (gamma, gain, blur, noise).
-
-    :param image: (H, W, 3) uint8.
-    :param rng: source of the noise.
-    :return: the (H, W, 3) uint8 view the camera records.
-    """
+    """Return an (H, W, 3) uint8 RGB view through the camera model (gamma, gain, blur, noise)."""
     levels = 255.0 * (np.arange(256) / 255.0) ** gamma
     lut = np.clip(np.rint(levels[:, None] * np.asarray(gain)[None, :]), 0, 255)
     out = cv2.LUT(image, lut.astype(np.uint8).reshape(256, 1, 3))
@@ -134,13 +108,7 @@ def apply_camera(image: np.ndarray, gain: RGB, gamma: float, blur_sigma: float,
 
 
 def shift_sample(sample: SyntheticSample, shift: DomainShift, seed: int) -> SyntheticSample:
-    """
-    Return ``sample`` seen through the shifted cameras (the ground truth is unchanged).
-
-    The clean views are mapped; the result's ``left``/``right`` are the shifted ones.
-
-    :param seed: seed of the sensor noise: the same seed gives the same pixels.
-    """
+    """Return ``sample`` with its clean views shifted (same ground truth; noise seeded)."""
     rng = np.random.default_rng([int(seed), 0x5E1F7])
     left = apply_camera(sample.left_clean, shift.left_gain, shift.left_gamma,
                         shift.blur_sigma, shift.noise_sigma, rng)
@@ -151,13 +119,7 @@ def shift_sample(sample: SyntheticSample, shift: DomainShift, seed: int) -> Synt
 
 def render_shifted(shift: DomainShift, seed: int, index: int, *, height: int = 256,
                    width: int = 320, max_disparity: float = 64.0) -> SyntheticSample:
-    """
-    Render pair ``index`` of the shifted data set ``seed`` (deterministic).
-
-    :param shift: the domain shift.
-    :param seed: data-set seed (use different seeds for adaptation and held-back frames).
-    :param index: item index.
-    """
+    """Render pair ``index`` of the shifted data set ``seed``, deterministically."""
     config = shift.generator_config(height, width, max_disparity=max_disparity)
     sample = render_pair(np.random.default_rng([int(seed), int(index)]), config)
     return shift_sample(sample, shift, seed=int(seed) * 100_003 + int(index))
@@ -166,12 +128,7 @@ def render_shifted(shift: DomainShift, seed: int, index: int, *, height: int = 2
 def write_shifted_folder(root: PathLike, shift: DomainShift, count: int, *, seed: int,
                          height: int = 256, width: int = 320,
                          max_disparity: float = 64.0) -> List[Path]:
-    """
-    Write ``count`` shifted pairs as ``root/{left,right}/NNNN.png`` + ``disparity/NNNN.pfm``.
-
-    :return: the left image paths written.
-    :raises ValueError: when ``count`` < 1.
-    """
+    """Write ``count`` (>= 1) pairs to ``root/{left,right,disparity}/``; return the left paths."""
     if count < 1:
         msg = f'count must be >= 1, got {count}'
         raise ValueError(msg)

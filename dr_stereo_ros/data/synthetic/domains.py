@@ -1,24 +1,4 @@
-"""
-Named families of generator settings: the synthetic domains.
-
-Real cameras differ from the training scenes in ways nobody can enumerate, so the
-project scores (and fits its uncertainty calibration) on several families of
-synthetic scenes, and a training run may mix some of them:
-
-- ``standard``: the generator's defaults, the training scenes;
-- ``photometric``: stronger blur, noise and left/right gain/gamma differences, more
-  textureless and repetitive surfaces;
-- ``camera``: the small disparities of a real rig (at most 96 px, mostly below 64);
-  scored at a larger image (384x512);
-- ``small``: small disparities (at most 30 px, as at a long range-to-baseline
-  ratio: outdoor and driving scenes) on more strongly slanted surfaces, where
-  only sub-pixel precision separates good from bad;
-- ``shifted``: scenes seen through two cameras unlike the training ones (per-camera
-  gain, gamma and blur, sensor noise, other texture families, a sub-pixel vertical
-  misalignment). Only its disparity range is a generator setting; the cameras are
-  applied to rendered pairs by ``dr_stereo_ros.evaluation.calibration_data``. It is
-  the held-out proxy for real scenes, so training never uses it.
-"""
+"""Named families of generator settings, the synthetic domains (docs/uncertainty.md)."""
 
 from __future__ import annotations
 
@@ -30,13 +10,13 @@ from .config import SyntheticConfig
 
 
 class SyntheticDomain(str, enum.Enum):
-    """A family of synthetic scenes (see the module docstring)."""
+    """A family of synthetic scenes; ``shifted`` is the held-out proxy, never trained on."""
 
-    STANDARD = 'standard'
-    PHOTOMETRIC = 'photometric'
-    CAMERA = 'camera'
-    SMALL = 'small'
-    SHIFTED = 'shifted'
+    STANDARD = 'standard'        #: the generator's defaults, the training scenes
+    PHOTOMETRIC = 'photometric'  #: more blur, noise, L/R gain/gamma, weak texture
+    CAMERA = 'camera'            #: a real rig's disparities (<= 96 px), at 384x512
+    SMALL = 'small'              #: <= 30 px disparities on strongly slanted surfaces
+    SHIFTED = 'shifted'          #: unlike cameras and textures (evaluation.calibration_data)
 
 
 #: Largest disparity of the shifted domain's scenes (a real rig's range).
@@ -49,15 +29,7 @@ CAMERA_IMAGE_SIZE = (384, 512)
 
 def domain_config(domain: SyntheticDomain, base: SyntheticConfig = SyntheticConfig(), *,
                   keep_size: bool = False) -> SyntheticConfig:
-    """
-    Return the generator settings of ``domain``.
-
-    :param domain: the domain (or its name).
-    :param base: settings every domain starts from, its image size included.
-    :param keep_size: keep ``base``'s image size for the camera domain too (training
-        crops); otherwise that domain is rendered at :data:`CAMERA_IMAGE_SIZE`.
-    :raises ValueError: for an unknown domain name.
-    """
+    """Return ``domain``'s generator settings on ``base`` (``keep_size``: also for ``camera``)."""
     domain = SyntheticDomain(domain)
     if domain is SyntheticDomain.SHIFTED:
         return dataclasses.replace(base, max_disparity=SHIFTED_MAX_DISPARITY,
@@ -84,13 +56,7 @@ TRAINABLE_DOMAINS = tuple(d for d in SyntheticDomain if d is not SyntheticDomain
 
 def trainable_domains(value: Union[str, Iterable[Union[str, SyntheticDomain]]]
                       ) -> Tuple[SyntheticDomain, ...]:
-    """
-    Read the domains a training run draws from: domains or names, or a comma list.
-
-    :param value: e.g. ``'standard,camera'`` or ``[SyntheticDomain.STANDARD]``.
-    :raises ValueError: for an unknown name, no domain, a domain named twice, or the
-        shifted domain (the held-out proxy for real scenes).
-    """
+    """Return the training domains of ``'a,b'`` or a sequence; ValueError if bad or ``shifted``."""
     names = value.split(',') if isinstance(value, str) else list(value)
     try:
         domains = tuple(SyntheticDomain(getattr(n, 'value', n).strip()) for n in names)

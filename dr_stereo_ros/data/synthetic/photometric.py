@@ -1,10 +1,4 @@
-"""
-Photometric augmentation of a rendered pair: it never moves pixels.
-
-Gamma, contrast, brightness and gain differ between the views (``asymmetry``), with
-optional gray conversion, blur and noise, so the ground truth stays exact and the
-pair stays rectified.
-"""
+"""Photometric augmentation of a rendered pair, different per view; never moves pixels."""
 
 from __future__ import annotations
 

@@ -1,12 +1,4 @@
-"""
-Rendering a scene into both views, with exact, occlusion-correct ground truth.
-
-A surface point seen at left pixel ``x`` appears at ``x_r = x - d(x, y)`` in the
-right image, so both views sample each texture through a single affine warp
-(``cv2.warpAffine``). Visibility is a z-buffer on disparity (larger is nearer) in
-both views; a left pixel is occluded when it leaves the right image or the right
-view shows a different, nearer layer at its reprojection.
-"""
+"""Rendering a scene into both views, with exact, occlusion-correct ground truth."""
 
 from __future__ import annotations
 
@@ -28,11 +20,9 @@ class SyntheticSample:
     """
     One rendered stereo pair (numpy, HWC).
 
-    :ivar left_clean: (H, W, 3) uint8 left view before photometric augmentation.
-    :ivar right_clean: (H, W, 3) uint8 right view before photometric augmentation.
-    :ivar left: (H, W, 3) uint8 augmented left view.
-    :ivar right: (H, W, 3) uint8 augmented right view.
-    :ivar disparity: (H, W) float32 left-view disparity in pixels (>= 0).
+    :ivar left_clean: (H, W, 3) uint8 left view before augmentation; ``right_clean`` likewise.
+    :ivar left: (H, W, 3) uint8 augmented left view; ``right`` likewise.
+    :ivar disparity: (H, W) float32 left-view disparity in px (>= 0).
     :ivar disparity_right: (H, W) float32 right-view disparity (front-most layer).
     :ivar occluded: (H, W) bool, left pixels not visible in the right view.
     :ivar max_disparity: the maximum disparity drawn for this sample.
@@ -49,14 +39,7 @@ class SyntheticSample:
 
 
 def render_pair(rng: np.random.Generator, config: SyntheticConfig) -> SyntheticSample:
-    """
-    Render one random stereo pair with exact ground truth.
-
-    :param rng: source of randomness; the result is a deterministic function of its
-        state and ``config``.
-    :param config: generator settings.
-    :return: the clean and augmented views, left/right disparity and occlusion mask.
-    """
+    """Render one random stereo pair, deterministic in ``rng``'s state and ``config``."""
     height, width = config.height, config.width
     sample_max = sample_max_disparity(rng, config)
     layers = make_scene(rng, config, sample_max)

@@ -1,10 +1,4 @@
-"""
-Scenes: a slanted background plane and foreground objects, each an affine disparity plane.
-
-Every layer carries ``d(x, y) = a + b*x + c*y`` in left-image coordinates, a texture
-and (foreground objects) the polygons that cut it out: ellipses, star polygons, blobs,
-poles and wires, some with holes.
-"""
+"""Scenes: a slanted background plane and foreground objects, each an affine disparity plane."""
 
 from __future__ import annotations
 

@@ -1,9 +1,4 @@
-"""
-Textures of the scene layers: photographs, multi-scale noise, stripes, flat surfaces.
-
-Photographs are the ones shipped inside scikit-image (never its stereo pair); each
-layer draws one texture and an affine map from image to texture coordinates.
-"""
+"""Textures of the scene layers: scikit-image photographs, noise, stripes, flat surfaces."""
 
 from __future__ import annotations
 
