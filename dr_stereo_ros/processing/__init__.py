@@ -1,20 +1,4 @@
-"""
-The ROS-free processing core shared by the node and bag replay.
-
-Typical use (bag replay does exactly this; the node adds threads and topics)::
-
-    config = settings_from_parameters(load_parameters_file('config/dr_stereo.yaml'))
-    processor = StereoProcessor(create_estimator(config.model, config.processing),
-                                config.processing)
-    sync = StereoSynchronizer(config.sync)
-    classes = MessageClasses.from_typestore(typestore)
-    for synced in sync.add(Slot.LEFT_IMAGE, msg):
-        try:
-            result = processor.process_set(synced)
-        except InputError as exc:
-            ...  # exc.reason: a Reason; nothing can be published for this set
-        messages = build_output_messages(result, classes)  # {Output: message}
-"""
+"""The ROS-free processing core shared by the node and bag replay."""
 
 from .camera import stereo_calibration
 from .counters import ReasonCounter, WindowStats

@@ -30,18 +30,9 @@ def info_size(info: Any) -> Tuple[int, int]:
 
 def described_images(info: Any) -> Tuple[np.ndarray, Tuple[int, int]]:
     """
-    Return the P and the (height, width) of the images a CameraInfo describes.
+    Return the P and (height, width) of the images a CameraInfo describes (binning, ROI).
 
-    A CameraInfo holds the full-resolution calibration; ``binning_x/y`` (0 and 1 mean
-    none) and a non-empty ``roi`` (in full-resolution pixels) say that the images are a
-    binned window of it, as image_proc's crop_decimate publishes. P is adjusted as
-    image_geometry does: cx and cy shifted by the ROI's offset, then the first row
-    divided by binning_x and the second by binning_y (so the baseline -Tx/fx stays).
-
-    :param info: CameraInfo, or any object with ``p``, ``width`` and ``height`` (and
-        optionally ``binning_x``, ``binning_y`` and ``roi``).
-    :raises InputError: fx_zero (P does not have 12 values), info_size_mismatch (an
-        ROI outside the calibrated image, or with only one of width and height set).
+    :raises InputError: fx_zero (P without 12 values), info_size_mismatch (bad ROI).
     """
     p = projection(info).copy()
     height, width = info_size(info)
@@ -67,19 +58,10 @@ def described_images(info: Any) -> Tuple[np.ndarray, Tuple[int, int]]:
 def stereo_calibration(left_info: Any, right_info: Any,
                        image_size: Tuple[int, int]) -> StereoCalibration:
     """
-    Build and check the calibration of a rectified pair.
+    Return the checked calibration of a rectified pair of ``image_size`` (height, width).
 
-    :param left_info: the left camera's CameraInfo (any object with ``p``,
-        ``width``, ``height``).
-    :param right_info: the right camera's CameraInfo.
-    :param image_size: (height, width) of the images it must describe.
-    :return: the calibration; its checks all pass (never a ValueError here).
-    :raises InputError: camera_info_missing (an info is None), empty_image (an
-        image size below 1x1), fx_zero (P has a zero, negative or non-finite focal
-        length: camera not calibrated), zero_baseline, negative_baseline (left and
-        right swapped), not_rectified (fx, fy or cy differ between the cameras),
-        info_size_mismatch (the images an info describes, after its binning and ROI
-        (see :func:`described_images`), differ in size from these).
+    :raises InputError: camera_info_missing, empty_image, fx_zero, zero_baseline,
+        negative_baseline, not_rectified, info_size_mismatch.
     """
     if left_info is None or right_info is None:
         sides = (('left', left_info), ('right', right_info))

@@ -9,17 +9,9 @@ from typing import Deque, Dict, Iterable, Optional, Tuple
 
 
 class ReasonCounter:
-    """
-    Count events per reason and throttle their log lines per reason.
-
-    Thread-safe.
-
-    :param reasons: reasons always reported (with zero counts) by :meth:`counts`.
-    :param throttle_seconds: at most one log line per reason per this period.
-    """
+    """Count events per reason; throttle their log lines per ``throttle_seconds``. Thread-safe."""
 
     def __init__(self, reasons: Iterable[str] = (), throttle_seconds: float = 5.0) -> None:
-        """Start every listed reason at zero."""
         self._counts: Dict[str, int] = {str(r): 0 for r in reasons}
         self._last_log: Dict[str, float] = {}
         self._suppressed: Dict[str, int] = {}
@@ -27,12 +19,7 @@ class ReasonCounter:
         self._lock = threading.Lock()
 
     def record(self, reason: str, now: float) -> Optional[int]:
-        """
-        Count one event of ``reason`` at time ``now`` (seconds).
-
-        :return: None when its log line should be suppressed, else the number of
-            events suppressed since the previous log line of this reason.
-        """
+        """Count ``reason`` at ``now``; return None to suppress its log, else suppressed count."""
         reason = str(reason)
         with self._lock:
             self._counts[reason] = self._counts.get(reason, 0) + 1
@@ -55,16 +42,9 @@ class ReasonCounter:
 
 
 class WindowStats:
-    """
-    Event rate and value statistics over a sliding time window.
-
-    Thread-safe.
-
-    :param window_seconds: how far back events count.
-    """
+    """Event rate and value statistics over a sliding ``window_seconds`` window. Thread-safe."""
 
     def __init__(self, window_seconds: float = 5.0) -> None:
-        """Start empty."""
         self._window = float(window_seconds)
         self._events: Deque[Tuple[float, float]] = collections.deque()
         self._start: Optional[float] = None

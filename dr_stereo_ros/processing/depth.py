@@ -1,9 +1,4 @@
-"""
-Depth gating and point packing for the node's outputs.
-
-Disparity to depth and to points (REP 117, REP 118, REP 103) is stereo geometry:
-:mod:`dr_stereo_ros.geometry`.
-"""
+"""Depth gating and point packing for the node's outputs (geometry: ``geometry.py``)."""
 
 from __future__ import annotations
 
@@ -12,11 +7,7 @@ import numpy as np
 
 def gate_by_uncertainty(depth: np.ndarray, uncertainty: np.ndarray,
                         threshold: float) -> np.ndarray:
-    """
-    Return a copy of ``depth`` with NaN wherever uncertainty exceeds ``threshold``.
-
-    Non-finite uncertainties count as exceeding it.
-    """
+    """Return a copy of ``depth``: NaN where uncertainty > ``threshold`` or non-finite."""
     if depth.shape != uncertainty.shape:
         msg = f'depth {depth.shape} and uncertainty {uncertainty.shape} differ in shape'
         raise ValueError(msg)

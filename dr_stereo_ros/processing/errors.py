@@ -8,13 +8,7 @@ from typing import FrozenSet
 
 
 class Reason(str, enum.Enum):
-    """
-    Why a message or set was not (or only partly) turned into outputs.
-
-    The values are the keys users see: ``bad_input.<reason>`` in the node's
-    diagnostics (:data:`BAD_INPUT_REASONS`) and the ``skipped`` / ``issues``
-    counts of a replay report.
-    """
+    """Why a set was not (fully) processed; values are ``bad_input.<reason>`` and report keys."""
 
     UNKNOWN_ENCODING = 'unknown_encoding'
     ENCODING_MISMATCH = 'encoding_mismatch'
@@ -54,15 +48,9 @@ PROCESSING_ERROR = Reason.PROCESSING_ERROR
 
 
 class InputError(ValueError):
-    """
-    An input message or set that cannot be processed.
-
-    :param reason: the :class:`Reason` code (what diagnostics count).
-    :param message: a human-readable explanation with what to fix.
-    """
+    """An unusable input: ``reason`` (a :class:`Reason`) and a ``message`` with the fix."""
 
     def __init__(self, reason: Reason, message: str) -> None:
-        """Store the reason code next to the message."""
         super().__init__(message)
         self.reason = Reason(reason)
 
@@ -73,12 +61,7 @@ class InputError(ValueError):
 
 @dataclass(frozen=True)
 class Issue:
-    """
-    A problem with an input set that still let part of it be processed.
-
-    :ivar reason: the :class:`Reason` code.
-    :ivar message: a human-readable explanation.
-    """
+    """A problem that still let part of a set be processed: ``reason`` and ``message``."""
 
     reason: Reason
     message: str

@@ -26,13 +26,7 @@ class Level(enum.IntEnum):
 
 @dataclass(frozen=True)
 class CameraTraffic:
-    """
-    Messages one camera delivered over the window.
-
-    :ivar image_topic: its image topic (as named in the messages).
-    :ivar images: images received.
-    :ivar infos: CameraInfos received.
-    """
+    """One camera's ``images`` and ``infos`` received over the window, on ``image_topic``."""
 
     image_topic: str
     images: int
@@ -40,16 +34,7 @@ class CameraTraffic:
 
     @property
     def images_lost(self) -> bool:
-        """
-        Return True when CameraInfos arrive but few of the same camera's images do.
-
-        A driver publishes one CameraInfo per image; when at least
-        :data:`MIN_MISSING_IMAGES` more infos than images came, and fewer images than
-        :data:`MIN_IMAGE_FRACTION` of the infos, the large messages are being lost on
-        the way (the small ones get through). A few infos are enough to judge: the
-        lost large samples crowd out some small ones too, and on a loaded host as few
-        as two of a 2 Hz camera's ten infos may arrive in 5 s.
-        """
+        """Return True when many more CameraInfos than images arrived (see the thresholds)."""
         return (self.infos - self.images >= MIN_MISSING_IMAGES
                 and self.images < MIN_IMAGE_FRACTION * self.infos)
 
@@ -57,19 +42,11 @@ class CameraTraffic:
 @dataclass(frozen=True)
 class HealthSnapshot:
     """
-    What the node saw over one diagnostics period.
+    What the node saw over one diagnostics period (counts over ``window_seconds``).
 
-    :ivar random_weights: the network runs without trained weights.
-    :ivar bad_inputs: input sets rejected or partly processed for bad input since
-        the previous verdict.
-    :ivar processing_errors: sets whose processing raised an unexpected error, over
-        the last ``window_seconds`` (one estimate may take longer than a period).
-    :ivar processed: sets processed and published over that window.
-    :ivar subscribed: some output has a subscriber (the node is expected to work).
-    :ivar silent_inputs: input topics without a message for longer than the window
-        (once the node has run that long).
-    :ivar window_seconds: that window, for the messages.
-    :ivar cameras: images and CameraInfos per camera over that window.
+    :ivar bad_inputs: since the previous verdict; ``processing_errors``, ``processed``.
+    :ivar subscribed: some output has a subscriber; ``random_weights``: no trained weights.
+    :ivar silent_inputs: inputs silent longer than the window; ``cameras``: traffic.
     """
 
     random_weights: bool = False
@@ -84,14 +61,9 @@ class HealthSnapshot:
 
 def assess(snapshot: HealthSnapshot) -> Tuple[Level, List[str]]:
     """
-    Return the level and the problems (a short phrase each) of ``snapshot``.
+    Return the level and the problems (short phrases) of ``snapshot``.
 
-    ERROR when sets failed with unexpected errors and none was processed (the node
-    publishes nothing); WARN for random weights, bad input, occasional processing
-    errors, inputs that went silent while an output has subscribers, and images
-    lost in transport (:attr:`CameraTraffic.images_lost`, reported instead of
-    their topics being silent). Sets replaced by newer ones (the newest-wins
-    worker) are normal and no problem.
+    ERROR: sets failed and none was processed; WARN: any other problem (docs/node.md).
     """
     level, problems = Level.OK, []
     window = f'{snapshot.window_seconds:g} s'

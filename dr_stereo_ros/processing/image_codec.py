@@ -1,9 +1,4 @@
-"""
-Convert sensor_msgs Image / CompressedImage messages to numpy arrays and back.
-
-The functions read message fields by name only, so they accept rclpy messages,
-rosbags typestore messages or any object with the same attributes.
-"""
+"""Image / CompressedImage messages (read by field name) to numpy arrays and back."""
 
 from __future__ import annotations
 
@@ -37,12 +32,9 @@ _HOST_BIG_ENDIAN = sys.byteorder == 'big'
 @dataclass(frozen=True)
 class DecodedImage:
     """
-    Pixels of one image message.
+    Pixels of one image message, in ``encoding`` (one of :data:`ENCODINGS`).
 
-    :ivar pixels: (H, W) or (H, W, C) array in host byte order; it may share memory
-        with the message, so treat it as read-only.
-    :ivar encoding: the supported encoding the pixels are in (see :data:`ENCODINGS`);
-        compressed colour images decode to 'rgb8' or 'rgba8'.
+    :ivar pixels: (H, W) or (H, W, C), host byte order; may share the message's memory.
     """
 
     pixels: np.ndarray
@@ -50,11 +42,7 @@ class DecodedImage:
 
 
 def normalize_encoding(encoding: str) -> str:
-    """
-    Return the supported encoding name for ``encoding``.
-
-    :raises InputError: (unknown_encoding) when the encoding is not supported.
-    """
+    """Return the supported name of ``encoding``; raise InputError (unknown_encoding) else."""
     name = ENCODING_ALIASES.get(encoding, encoding)
     if name not in ENCODINGS:
         msg = (f'image encoding {encoding!r} is not supported; use one of '
@@ -79,11 +67,7 @@ def is_compressed(msg: Any) -> bool:
 
 
 def decode_image(msg: Any) -> DecodedImage:
-    """
-    Decode an Image or CompressedImage message.
-
-    :raises InputError: with the reason why the message is unusable.
-    """
+    """Decode an Image or CompressedImage; raise InputError saying why it is unusable."""
     if is_compressed(msg):
         return decode_compressed(msg)
     return decode_raw(msg)
@@ -93,7 +77,7 @@ def decode_raw(msg: Any) -> DecodedImage:
     """
     Decode a sensor_msgs/Image, honouring ``step`` padding and ``is_bigendian``.
 
-    :raises InputError: (empty_image, unknown_encoding, bad_step, data_size).
+    :raises InputError: empty_image, unknown_encoding, bad_step, data_size.
     """
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height == 0 or width == 0:
@@ -123,12 +107,7 @@ def decode_raw(msg: Any) -> DecodedImage:
 
 
 def decode_compressed(msg: Any) -> DecodedImage:
-    """
-    Decode a sensor_msgs/CompressedImage holding jpeg or png data.
-
-    :raises InputError: (unknown_encoding for other formats, empty_image,
-        decode_failed).
-    """
+    """Decode a jpeg or png CompressedImage; raise InputError with the reason."""
     fmt = str(msg.format).lower()
     if 'compresseddepth' in fmt:
         msg_ = (f'compressed format {msg.format!r} (compressedDepth) is not supported; '
@@ -159,9 +138,7 @@ def decode_compressed(msg: Any) -> DecodedImage:
 
 def image_fields(pixels: np.ndarray, encoding: str) -> Dict[str, Any]:
     """
-    Return the sensor_msgs/Image fields (less the header) holding ``pixels``.
-
-    ``data`` is returned as ``bytes``, rows are unpadded and in host byte order.
+    Return the Image fields (no header) of ``pixels``: ``data`` bytes, unpadded, host order.
 
     :raises ValueError: when the array does not fit ``encoding``.
     """
@@ -184,12 +161,9 @@ def image_fields(pixels: np.ndarray, encoding: str) -> Dict[str, Any]:
 def encode_compressed(pixels: np.ndarray, encoding: str, fmt: str = 'png',
                       jpeg_quality: int = 95) -> Tuple[str, bytes]:
     """
-    Compress an image as image_transport's ``compressed`` plugin does.
+    Compress as image_transport's ``compressed`` plugin; return (``format``, ``data``).
 
-    :param pixels: array in ``encoding`` (mono8, mono16, rgb8, bgr8, rgba8, bgra8).
-    :param fmt: 'png' or 'jpeg'.
-    :return: the CompressedImage ``format`` string and ``data`` bytes.
-    :raises ValueError: for 32FC1 input, mono16 jpeg or an unknown format.
+    :raises ValueError: for 32FC1 input, mono16 jpeg or an unknown ``fmt``.
     """
     encoding = normalize_encoding(encoding)
     if fmt not in ('png', 'jpeg'):

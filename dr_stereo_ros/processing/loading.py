@@ -19,18 +19,10 @@ RANDOM_WEIGHTS_WARNING = (
 def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettings] = None,
                      *, warn: Callable[[str], None] = print) -> StereoEstimator:
     """
-    Load the network ``model`` names.
+    Load ``model``'s network; an empty checkpoint: bundled weights (else random + ``warn``).
 
-    An empty checkpoint loads the bundled weights; when those are missing, ``warn``
-    is called with :data:`RANDOM_WEIGHTS_WARNING` and a randomly initialised lite
-    network is returned (check ``estimator.checkpoint is None``).
-
-    :param model: checkpoint, device, precision and backend.
-    :param processing: initial iterations, downscale and memory budget (default
-        settings if None).
-    :param warn: receives the warning about random weights.
     :raises FileNotFoundError: when a non-empty checkpoint does not exist.
-    :raises ValueError: for an unusable device/precision or checkpoint.
+    :raises ValueError: for an unusable device, precision or checkpoint.
     """
     processing = processing or ProcessingSettings()
     kwargs = {'device': model.device, 'precision': model.precision,

@@ -1,10 +1,4 @@
-"""
-Build output messages from a :class:`~.processor.ProcessingResult`.
-
-The message classes are passed in (:class:`MessageClasses`), so the same code
-builds rclpy messages in the node and rosbags typestore messages in bag replay:
-both have the same field names, and every field is given explicitly.
-"""
+"""Build output messages from a :class:`~.processor.ProcessingResult` with given classes."""
 
 from __future__ import annotations
 
@@ -30,19 +24,9 @@ def _float64_ndarray(values: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class MessageClasses:
     """
-    The message types outputs are built from, and how byte/float arrays are stored.
+    The message types outputs are built from (``time``, ``header``, ``image``, ...).
 
-    :ivar time: builtin_interfaces/Time.
-    :ivar header: std_msgs/Header.
-    :ivar image: sensor_msgs/Image.
-    :ivar camera_info: sensor_msgs/CameraInfo.
-    :ivar region_of_interest: sensor_msgs/RegionOfInterest.
-    :ivar disparity_image: stereo_msgs/DisparityImage.
-    :ivar point_cloud2: sensor_msgs/PointCloud2.
-    :ivar point_field: sensor_msgs/PointField.
-    :ivar uint8_array: turns ``bytes`` into the type of a ``uint8[]`` field.
-    :ivar float64_sequence: turns a float64 array into the type of a ``float64[]``
-        field (CameraInfo.d).
+    :ivar uint8_array: ``bytes`` to a ``uint8[]`` field; ``float64_sequence``: to ``float64[]``.
     """
 
     time: Any
@@ -58,11 +42,7 @@ class MessageClasses:
 
     @classmethod
     def from_typestore(cls, typestore: Any) -> 'MessageClasses':
-        """
-        Return the classes of a rosbags typestore.
-
-        e.g. ``rosbags.typesys.get_typestore(Stores.ROS2_JAZZY)``.
-        """
+        """Return the classes of a rosbags typestore (e.g. ROS2_JAZZY)."""
         types = typestore.types
         return cls(time=types['builtin_interfaces/msg/Time'],
                    header=types['std_msgs/msg/Header'],
@@ -119,12 +99,7 @@ def camera_info_message(classes: MessageClasses, header: HeaderData, info: Any) 
 
 def calibration_info_message(classes: MessageClasses, calibration: StereoCalibration,
                              side: str, header: HeaderData) -> Any:
-    """
-    Return the rectified CameraInfo of one camera of ``calibration`` (no distortion).
-
-    :param side: 'left' or 'right' (the right one's P holds -fx * baseline).
-    :raises ValueError: for another side.
-    """
+    """Return the rectified CameraInfo of ``side`` ('left' or 'right'); raise ValueError else."""
     roi = classes.region_of_interest(x_offset=0, y_offset=0, height=0, width=0,
                                      do_rectify=False)
     return classes.camera_info(
@@ -137,11 +112,7 @@ def calibration_info_message(classes: MessageClasses, calibration: StereoCalibra
 
 def point_cloud_message(classes: MessageClasses, header: HeaderData, points: np.ndarray,
                         colors: Optional[np.ndarray] = None) -> Any:
-    """
-    Return an organised sensor_msgs/PointCloud2 (height x width) of ``points``.
-
-    Fields x, y, z (float32) and, with ``colors``, PCL's packed float32 rgb.
-    """
+    """Return an organised PointCloud2 of ``points``: float32 x, y, z (+ packed rgb)."""
     height, width = points.shape[:2]
     names = ['x', 'y', 'z'] + (['rgb'] if colors is not None else [])
     order = '>' if sys.byteorder == 'big' else '<'
@@ -160,11 +131,7 @@ def point_cloud_message(classes: MessageClasses, header: HeaderData, points: np.
 
 def build_output_messages(result: ProcessingResult, classes: MessageClasses,
                           outputs: Optional[Iterable[Output]] = None) -> Dict[Output, Any]:
-    """
-    Return the messages of every output ``result`` holds (or of ``outputs`` only).
-
-    Keys are :class:`~.processor.Output` members (their values are topic names).
-    """
+    """Return {:class:`~.topics.Output`: message} of ``result`` (or of ``outputs`` only)."""
     chosen = result.outputs if outputs is None else result.outputs & frozenset(outputs)
     header = result.header
     builders = {

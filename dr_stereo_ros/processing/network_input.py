@@ -14,13 +14,9 @@ from .image_codec import DecodedImage
 @dataclass(frozen=True)
 class NetworkPair:
     """
-    A validated pair ready for :meth:`StereoEstimator.estimate`.
+    A validated pair for ``estimate``: ``left``, ``right`` (H, W) or (H, W, 3) uint8.
 
-    :ivar left: (H, W) uint8 mono or (H, W, 3) uint8 RGB.
-    :ivar right: same shape as ``left``.
-    :ivar left_invalid: (H, W) bool, pixels that were NaN/Inf in the input, or None.
-    :ivar right_invalid: the same for the right image, or None.
-    :ivar issue: the non-finite-pixel issue when there were such pixels, else None.
+    ``left_invalid``, ``right_invalid``: (H, W) bool non-finite input pixels, or None.
     """
 
     left: np.ndarray
@@ -43,15 +39,9 @@ class NetworkPair:
 
 def network_pair(left: DecodedImage, right: DecodedImage) -> NetworkPair:
     """
-    Check that two decoded images form a pair and convert them to uint8.
+    Check two decoded images form a pair; return them as uint8 (one scale for both).
 
-    Colour encodings become RGB; mono16 and 32FC1 are scaled to 8 bits with one
-    scale for both images (so that matching intensities stay matched): mono16 by
-    the pair's maximum, 32FC1 from the pair's finite minimum..maximum. NaN/Inf
-    pixels (32FC1 only) become 0 and are reported in the invalid masks.
-
-    :raises InputError: (encoding_mismatch, size_mismatch, empty_image,
-        non_finite_pixels when an image has no finite pixel at all).
+    :raises InputError: encoding_mismatch, size_mismatch, empty_image, non_finite_pixels.
     """
     if left.encoding != right.encoding:
         msg = (f'left image is {left.encoding} but right image is {right.encoding}; '

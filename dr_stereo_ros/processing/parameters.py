@@ -1,9 +1,4 @@
-"""
-The node's parameters, ROS-free: names, defaults, ranges, and settings from them.
-
-One table serves the node (which declares these with descriptors) and bag replay
-(which reads the same ``--params-file`` YAML), so both use the same values.
-"""
+"""The node's parameters, ROS-free: names, defaults, ranges; shared by node and replay."""
 
 from __future__ import annotations
 
@@ -30,17 +25,11 @@ ROS_PARAMETER_PREFIXES = ('qos_overrides.', 'use_sim_time', 'start_type_descript
 @dataclass(frozen=True)
 class ParameterSpec:
     """
-    One parameter: default (which fixes its type), range and description.
+    One parameter: ``default`` (bool, int, float or str; fixes its type), range, description.
 
-    :ivar name: parameter name.
-    :ivar default: default value; bool, int, float or str.
-    :ivar description: what it does (shown by ``ros2 param describe``).
-    :ivar read_only: True when a change needs a restart (the node refuses it).
-    :ivar minimum: inclusive lower bound of numbers, or None (``limits``' when given).
-    :ivar maximum: inclusive upper bound of numbers, or None (``limits``' when given).
+    :ivar read_only: a change needs a restart (the node refuses it).
+    :ivar minimum: inclusive bound or None (``maximum`` too; ``limits`` sets both).
     :ivar choices: allowed strings, or empty for any.
-    :ivar limits: the :class:`~dr_stereo_ros.ranges.Range` of a number (the table
-        the settings check too); it sets ``minimum`` and ``maximum``.
     """
 
     name: str
@@ -59,11 +48,7 @@ class ParameterSpec:
             object.__setattr__(self, 'maximum', self.limits.maximum)
 
     def validate(self, value: Any) -> Union[bool, int, float, str]:
-        """
-        Return ``value`` converted to this parameter's type.
-
-        :raises ValueError: for a wrong type or a value out of range.
-        """
+        """Return ``value`` as this parameter's type; raise ValueError for a bad type or range."""
         kind = type(self.default)
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
@@ -148,14 +133,7 @@ def defaults() -> Dict[str, Any]:
 
 @dataclass(frozen=True)
 class StereoConfig:
-    """
-    All settings from one set of parameter values.
-
-    :ivar model: what :func:`~.loading.create_estimator` loads.
-    :ivar processing: the :class:`~.processor.StereoProcessor` settings.
-    :ivar sync: the :class:`~.sync.StereoSynchronizer` settings.
-    :ivar image_transport: 'raw' or 'compressed' (the node's subscriptions).
-    """
+    """All settings from parameters: ``model``, ``processing``, ``sync``, ``image_transport``."""
 
     model: ModelSettings = field(default_factory=ModelSettings)
     processing: ProcessingSettings = field(default_factory=ProcessingSettings)
@@ -164,11 +142,7 @@ class StereoConfig:
 
 
 def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
-    """
-    Build the settings from parameter values (missing ones take their default).
-
-    :raises ValueError: for unknown names, wrong types or values out of range.
-    """
+    """Build the settings from parameter values (defaults for missing); raise ValueError if bad."""
     unknown = sorted(name for name in values if name not in SPECS
                      and not name.startswith(ROS_PARAMETER_PREFIXES))
     if unknown:
@@ -195,10 +169,9 @@ def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
 
 def load_parameters_file(path: Union[str, Path], node_name: str = NODE_NAME) -> Dict[str, Any]:
     """
-    Read a ROS 2 ``--params-file`` YAML and return this node's parameters.
+    Return this node's parameters from a ``--params-file`` YAML.
 
-    Entries under ``/**`` apply first, then those under ``node_name`` (with or
-    without a leading slash or namespace). Nested keys are joined with dots.
+    ``/**`` entries apply first, then ``node_name``'s; nested keys are joined with dots.
 
     :raises ValueError: when the file is not a ROS 2 parameter file.
     """

@@ -1,14 +1,4 @@
-"""
-The per-set pipeline: one synchronised set in, one :class:`SetOutcome` out.
-
-This is the flow the node, offline replay (and so the batch) and the node
-benchmark share: process the set with :class:`~.processor.StereoProcessor`,
-build the output messages with :func:`~.messages.build_output_messages`, and
-say what happened: the messages to publish, or why there are none (a
-:class:`~.errors.Reason`), the non-fatal issues of the set and the timings.
-Counting outcomes is :class:`~.stats.PipelineStats`' job; publishing or writing
-the messages is the driver's.
-"""
+"""The per-set pipeline shared by node, replay and benchmark: one set in, one outcome out."""
 
 from __future__ import annotations
 
@@ -29,19 +19,14 @@ _EMPTY: Mapping[Output, Any] = MappingProxyType({})
 @dataclass(frozen=True)
 class SetOutcome:
     """
-    What became of one synchronised set.
+    What became of one synchronised set (``stamp_ns``: its left image's).
 
-    :ivar stamp_ns: the set's stamp (its left image's).
     :ivar messages: {output: message} to publish; empty when skipped.
     :ivar result: the arrays behind ``messages`` (None when processing failed).
-    :ivar skip: why nothing is published, or None when ``messages`` holds some.
-    :ivar detail: what went wrong, for a log line ('' when published).
-    :ivar issues: non-fatal problems of the set (e.g. no usable calibration, so
-        only uncertainty was produced).
-    :ivar timings: milliseconds: the processor's 'decode', 'network', 'depth',
-        plus 'messages' (building them) and 'total' (the whole pipeline).
-    :ivar error: the unexpected exception of a :attr:`Reason.PROCESSING_ERROR`
-        skip (its traceback says where), else None.
+    :ivar skip: the :class:`~.errors.Reason` nothing is published, or None.
+    :ivar issues: non-fatal problems; ``detail``: what went wrong, for a log line.
+    :ivar timings: ms: 'decode', 'network', 'depth', 'messages', 'total'.
+    :ivar error: the exception of a PROCESSING_ERROR skip, else None.
     """
 
     stamp_ns: int
@@ -65,31 +50,17 @@ class SetOutcome:
 
 
 class SetPipeline:
-    """
-    Turn synchronised sets into messages (thread-safe as the processor is).
-
-    :param processor: the processing core (its settings may change between sets).
-    :param classes: the message classes to build (rclpy's in the node, a rosbags
-        typestore's in replay).
-    """
+    """Turn sets into messages of ``classes`` (thread-safe as ``processor`` is)."""
 
     def __init__(self, processor: StereoProcessor, classes: MessageClasses) -> None:
-        """Keep the processor and the message classes."""
         self.processor = processor
         self.classes = classes
 
     def run(self, synced: SyncedSet, outputs: Iterable[Output] = ALL_OUTPUTS) -> SetOutcome:
         """
-        Process one set into the messages of ``outputs``.
+        Process one set into the messages of ``outputs``; never raises for a set.
 
-        Never raises for a set: an unusable one is skipped with its
-        :class:`~.errors.Reason` (the :class:`~.errors.InputError`'s), an
-        unexpected exception with :attr:`Reason.PROCESSING_ERROR` (one bad set
-        must not stop a node or a replay).
-
-        :param synced: the set.
-        :param outputs: the outputs wanted (the node: those with subscribers);
-            none skips the set with :attr:`Reason.NO_SUBSCRIBERS`.
+        Failures skip with their :class:`~.errors.Reason`; no ``outputs``: NO_SUBSCRIBERS.
         """
         wanted: FrozenSet[Output] = frozenset(outputs)
         stamp = synced.stamp_ns

@@ -1,11 +1,4 @@
-"""
-``StereoProcessor``: the one processing path of the live node and of bag replay.
-
-It takes one synchronised set (left image, right image, left and right
-CameraInfo) as message-like objects, runs the network and derives disparity,
-uncertainty, depth, gated depth and points as numpy arrays. Building messages
-from the result is :mod:`.messages`' job.
-"""
+"""``StereoProcessor``: the one processing path of the node and bag replay (numpy out)."""
 
 from __future__ import annotations
 
@@ -41,13 +34,7 @@ CALIBRATED_OUTPUTS: FrozenSet[Output] = frozenset(
 
 @dataclass(frozen=True)
 class HeaderData:
-    """
-    The parts of a std_msgs/Header the outputs copy from the left image.
-
-    :ivar sec: stamp seconds.
-    :ivar nanosec: stamp nanoseconds.
-    :ivar frame_id: the left camera's optical frame.
-    """
+    """The left image's stamp (``sec``, ``nanosec``) and ``frame_id``, copied to every output."""
 
     sec: int
     nanosec: int
@@ -67,45 +54,17 @@ class HeaderData:
 @dataclass(frozen=True)
 class ProcessingResult:
     """
-    Everything derived from one set, at the input resolution.
+    Everything derived from one set, at input resolution; None for outputs not produced.
 
-    Arrays are None for outputs that were not requested or were skipped.
-
-    :ivar header: stamp and frame of the left image (every output's header).
-    :ivar image_size: (height, width).
-    :ivar requested: the outputs that were asked for (after ``publish_points``).
-    :ivar disparity: (H, W) float32 in stereo_msgs/DisparityImage's convention,
-        d = x_l - x_r - (cx_l - cx_r) (so Z = f*B/d), NaN where invalid (a raw
-        disparity below 0 or below cx_l - cx_r, i.e. d < 0, is a failed match); None
-        without a valid calibration.
-    :ivar uncertainty: (H, W) float32 in [0, 1]; 1 where the disparity is invalid and
-        where the match falls left of the right image (never measured).
-    :ivar depth: (H, W) float32 metres with REP 117 NaN/+Inf/-Inf.
-    :ivar depth_filtered: ``depth`` with NaN where the gate drops the pixel
-        (uncertainty > ``gate_threshold``).
-    :ivar points: (H, W, 3) float32 XYZ of ``depth_filtered``, NaN where invalid.
-    :ivar colors: (H, W) float32 packed RGB of the left image for ``points``.
-    :ivar left_info: the input left CameraInfo when ``depth/camera_info`` was
-        requested.
-    :ivar calibration: the checked calibration, None when unusable.
-    :ivar focal_length: f for DisparityImage (0 without calibration).
-    :ivar baseline: t for DisparityImage (0 without calibration).
-    :ivar min_disparity: smallest valid value of ``disparity``.
-    :ivar max_disparity: largest valid value of ``disparity``.
-    :ivar delta_d: smallest disparity increment (float32 spacing at the maximum).
-    :ivar valid_window: (x_offset, y_offset, width, height) of potentially valid
-        disparities: the whole image (the network estimates every pixel; invalid
-        ones are NaN).
-    :ivar gate_threshold: the uncertainty cut of ``depth_filtered``: the
-        ``uncertainty_threshold``, or the one the error-rate gate chose for this frame
-        (-inf when it keeps nothing); NaN when the gate did not run.
-    :ivar kept_fraction: the fraction of pixels the gate kept (NaN when it did not run).
-    :ivar issues: non-fatal problems of this set (each one a diagnostics count).
-    :ivar skipped: requested outputs that could not be produced, with why.
-    :ivar timings: milliseconds: 'decode', 'network', 'depth', 'total'.
-    :ivar internal_downscale: the factor the network ran at (NaN when it did not
-        run); below ``requested_downscale`` where the memory budget lowered it.
-    :ivar requested_downscale: the settings' ``downscale``.
+    :ivar disparity: (H, W) float32, d = x_l - x_r - (cx_l - cx_r), NaN where invalid.
+    :ivar uncertainty: (H, W) float32 in [0, 1]; 1 where invalid or never measured.
+    :ivar depth: (H, W) float32 metres, REP 117; ``depth_filtered``: the gated depth.
+    :ivar points: (H, W, 3) float32 XYZ; ``colors``: (H, W) packed RGB.
+    :ivar gate_threshold: the cut used (-inf: none kept, NaN: no gate); ``kept_fraction``.
+    :ivar focal_length: DisparityImage ``f``, ``baseline`` its ``t`` (0: no calibration).
+    :ivar skipped: {output: reason} requested but not produced.
+    :ivar timings: ms: 'decode', 'network', 'depth', 'total'.
+    :ivar internal_downscale: the network's factor (NaN: not run).
     """
 
     header: HeaderData
@@ -156,15 +115,9 @@ class ProcessingResult:
 
 class StereoProcessor:
     """
-    Process synchronised stereo sets with a :class:`StereoEstimator`.
+    Process synchronised sets with an estimator (``estimate``, ``iterations``, ``downscale``).
 
-    Thread-safe for one processing thread plus any number of threads replacing
-    :attr:`settings` (a new settings object applies from the next set).
-
-    :param estimator: a :class:`~dr_stereo_ros.inference.StereoEstimator` (or any
-        object with ``estimate(left, right)``, settable ``iterations`` and
-        ``downscale`` and ``config.max_disp``).
-    :param settings: the initial :class:`ProcessingSettings`.
+    Thread-safe for one processing thread plus threads replacing :attr:`settings`.
     """
 
     def __init__(self, estimator: Any, settings: Optional[ProcessingSettings] = None) -> None:
@@ -187,12 +140,7 @@ class StereoProcessor:
 
     def max_disparity(self, settings: Optional[ProcessingSettings] = None,
                       downscale: Optional[float] = None) -> float:
-        """
-        Return the effective largest valid x_l - x_r in input pixels.
-
-        The user's ``max_disparity``, else the network's ``max_disp`` over the
-        ``downscale`` it ran at (default: the settings').
-        """
+        """Return the largest valid x_l - x_r in input pixels (default: at the settings')."""
         settings = settings or self._settings
         if settings.max_disparity > 0:
             return float(settings.max_disparity)
@@ -200,11 +148,7 @@ class StereoProcessor:
 
     def warm_up(self, height: int, width: int) -> Optional[float]:
         """
-        Prepare the network for ``height x width`` pairs at the current settings.
-
-        Runs one estimate on a generated pair (the estimator's ``warm_up``), so the
-        first real pair of that size is not slowed by graph tracing. Returns the
-        internal downscale it ran at; None for an estimator without ``warm_up``.
+        Run one estimate on a generated pair; return its internal downscale (None: no warm_up).
 
         :raises MemoryError: when that size does not fit the memory budget.
         """
@@ -227,17 +171,10 @@ class StereoProcessor:
     def process(self, left: Any, right: Any, left_info: Any = None, right_info: Any = None,
                 *, outputs: Iterable[Output] = ALL_OUTPUTS) -> ProcessingResult:
         """
-        Process one set.
+        Process one set; without CameraInfos only uncertainty can come.
 
-        :param left: left sensor_msgs/Image or CompressedImage (message-like).
-        :param right: right image, same type.
-        :param left_info: left CameraInfo or None (disparity and depth outputs are then
-            skipped; the network runs only if uncertainty is wanted).
-        :param right_info: right CameraInfo or None.
-        :param outputs: which :class:`Output` to compute; ``points2`` also needs
-            ``settings.publish_points``. The network runs only when an output needs it.
-        :return: the arrays and per-output status.
-        :raises InputError: when the images cannot be used at all (nothing to publish).
+        :param outputs: which :class:`Output` to compute (``points2`` needs ``publish_points``).
+        :raises InputError: when the images cannot be used at all.
         """
         with self._lock:
             return self._process(left, right, left_info, right_info, frozenset(outputs))
@@ -332,14 +269,7 @@ class StereoProcessor:
 
 
 def gate_threshold(uncertainty: np.ndarray, settings: ProcessingSettings) -> float:
-    """
-    Return the uncertainty cut of ``depth_filtered`` for one frame.
-
-    ``threshold`` mode: ``settings.uncertainty_threshold``. ``error_rate`` mode: the
-    cut of :func:`~dr_stereo_ros.inference.error_rate_threshold` at
-    ``settings.max_error_rate`` over the frame's uncertainty, in which unmeasurable
-    pixels count with uncertainty 1 (-inf when nothing can be kept).
-    """
+    """Return the frame's uncertainty cut for ``depth_filtered`` (-inf: keep nothing)."""
     if settings.gate_mode is GateMode.THRESHOLD:
         return float(settings.uncertainty_threshold)
     return error_rate_threshold(uncertainty, settings.max_error_rate)
@@ -347,15 +277,7 @@ def gate_threshold(uncertainty: np.ndarray, settings: ProcessingSettings) -> flo
 
 def _mask_invalid(disparity: np.ndarray, uncertainty: np.ndarray, pair: NetworkPair,
                   min_raw: float, max_raw: float) -> Tuple[np.ndarray, np.ndarray]:
-    """
-    Mark what the network could not have measured.
-
-    Invalid disparities become NaN with uncertainty 1: outside ``[min_raw, max_raw]``
-    (below the search range's 0, or below cx_l - cx_r: beyond infinity, no match at
-    all) or landing on bad input pixels. A pixel whose match falls left of the right
-    image keeps the network's (extrapolated) disparity but gets uncertainty 1, so the
-    gated outputs drop it (at any ``uncertainty_threshold`` below 1).
-    """
+    """Set NaN disparity and uncertainty 1 where unmeasurable, uncertainty 1 off-image."""
     raw = disparity.astype(np.float32, copy=True)
     with np.errstate(invalid='ignore'):
         invalid = ~np.isfinite(raw) | (raw < min_raw) | (raw > max_raw)

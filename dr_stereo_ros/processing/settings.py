@@ -14,16 +14,12 @@ from ..inference.devices import DeviceChoice, Precision
 @dataclass(frozen=True)
 class ModelSettings:
     """
-    Which network to load and where; changing any of these needs a reload.
+    Which network to load and where; a change needs a reload.
 
-    :ivar checkpoint: a checkpoint file; empty = the bundled weights (a randomly
-        initialised lite network, with a loud warning, when there are none).
-    :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'.
-    :ivar precision: a :class:`~dr_stereo_ros.inference.devices.Precision` (its name is
-        accepted and parsed): auto, fp32, bf16, fp16 (CUDA only) or int8 (backend
-        openvino only).
-    :ivar backend: 'torch', 'onnxruntime' or 'openvino'
-        (:class:`~dr_stereo_ros.inference.backends.Backend`).
+    :ivar checkpoint: a checkpoint file; empty: the bundled weights.
+    :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'; ``backend``: torch, onnxruntime, openvino.
+    :ivar precision: a :class:`~dr_stereo_ros.inference.devices.Precision` or its name.
+    :raises ValueError: for an unknown precision, device or backend name.
     """
 
     checkpoint: str = ''
@@ -32,11 +28,7 @@ class ModelSettings:
     backend: str = 'torch'
 
     def __post_init__(self) -> None:
-        """
-        Parse the precision into a :class:`Precision`, check the device and backend names.
-
-        Whether the device exists is checked when loading.
-        """
+        """Parse the precision; check the device and backend names (not availability)."""
         object.__setattr__(self, 'precision', Precision.parse(self.precision))
         object.__setattr__(self, 'device', str(DeviceChoice.parse(self.device)))
         if self.backend not in BACKENDS:
@@ -45,14 +37,7 @@ class ModelSettings:
 
 
 class GateMode(str, enum.Enum):
-    """
-    How ``depth_filtered`` (and ``points2``) choose the pixels they keep.
-
-    ``THRESHOLD`` keeps pixels whose uncertainty is at most ``uncertainty_threshold``;
-    ``ERROR_RATE`` keeps, per frame, the most certain pixels whose mean uncertainty
-    (a calibrated error probability) is at most ``max_error_rate``
-    (:func:`~dr_stereo_ros.inference.error_rate_gate`).
-    """
+    """How ``depth_filtered`` gates: on ``uncertainty_threshold`` or ``max_error_rate``."""
 
     THRESHOLD = 'threshold'
     ERROR_RATE = 'error_rate'
@@ -63,23 +48,11 @@ class ProcessingSettings:
     """
     Settings of :class:`~.processor.StereoProcessor`, all changeable between sets.
 
-    :ivar iterations: GRU updates per pair; 0 = the network's default
-        (``valid_iters`` of its config).
-    :ivar downscale: the network runs on images resized by this factor in
-        :data:`~dr_stereo_ros.ranges.DOWNSCALE`; outputs stay at input resolution.
-    :ivar max_disparity: disparities (x_l - x_r, input pixels) above this are
-        invalid; 0 = the network's range, ``max_disp / downscale``.
-    :ivar gate_mode: how ``depth_filtered`` gates (:class:`GateMode`).
-    :ivar uncertainty_threshold: in ``threshold`` mode, ``depth_filtered`` is NaN where
-        the uncertainty exceeds this (1 keeps every pixel).
-    :ivar max_error_rate: in ``error_rate`` mode, the largest mean error probability
-        (expected bad-2 rate) of the pixels ``depth_filtered`` keeps.
-    :ivar min_depth: metres; closer depths become -Inf (REP 117); 0 disables.
-    :ivar max_depth: metres; farther depths become +Inf (REP 117); 0 disables.
-    :ivar publish_points: whether the ``points2`` cloud is produced.
-    :ivar max_memory_mb: MiB one inference may use; 0 = automatic (a quarter of the
-        memory available at start, at most 3 GiB). A larger pair runs at a lower
-        internal resolution (see :mod:`~dr_stereo_ros.inference.memory`).
+    :ivar iterations: GRU updates per pair (0: default); ``downscale``: network input scale.
+    :ivar max_disparity: input pixels, larger is invalid (0: the network's range).
+    :ivar gate_mode: with ``uncertainty_threshold`` (1 keeps all) or ``max_error_rate``.
+    :ivar min_depth: metres, nearer is -Inf; ``max_depth``: farther is +Inf; 0: off.
+    :ivar max_memory_mb: MiB per inference; 0: automatic.
     """
 
     iterations: int = 0

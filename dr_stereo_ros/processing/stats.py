@@ -1,12 +1,4 @@
-"""
-:class:`PipelineStats`: the one owner of the per-set counters and rates.
-
-The node feeds it every message, set and :class:`~.pipeline.SetOutcome` and
-reads from it the ``/diagnostics`` values and the inputs of the health verdict
-(:mod:`.health`); offline replay feeds it the same outcomes and fills its
-report from it. Times are monotonic seconds, passed in or read from ``clock``.
-Thread-safe.
-"""
+""":class:`PipelineStats`: the per-set counters and rates behind diagnostics and reports."""
 
 from __future__ import annotations
 
@@ -32,15 +24,9 @@ LOG_THROTTLE_SECONDS = 5.0
 @dataclass(frozen=True)
 class SetCounts:
     """
-    Set counters since the start.
+    Set counters since the start: ``sets``, ``submitted``, ``dropped``, ``processed``.
 
-    :ivar sets: synchronised sets in.
-    :ivar submitted: sets handed to the node's worker.
-    :ivar dropped: sets replaced by a newer one before the worker took them.
-    :ivar processed: sets whose outputs were published (or written).
-    :ivar rejected: sets skipped for bad input or with nothing to publish.
-    :ivar no_subscribers: sets skipped because no output had a subscriber.
-    :ivar errors: sets (or publications) that failed with an unexpected error.
+    Also ``rejected`` (bad input), ``no_subscribers`` and ``errors`` (unexpected).
     """
 
     sets: int = 0
@@ -54,13 +40,7 @@ class SetCounts:
 
 @dataclass(frozen=True)
 class LogLine:
-    """
-    A (throttled) line to log about a skipped set, an issue or an error.
-
-    :ivar reason: why.
-    :ivar message: what happened.
-    :ivar suppressed: lines of this reason suppressed since its previous line.
-    """
+    """A throttled log line: ``reason``, ``message``, ``suppressed`` lines since the last."""
 
     reason: Reason
     message: str
@@ -80,17 +60,15 @@ class LogLine:
 
 class PipelineStats:
     """
-    Counters, rates and latencies of the per-set pipeline.
+    Counters, rates and latencies of the per-set pipeline. Thread-safe.
 
-    :param window_seconds: how far back rates and latencies look.
-    :param throttle_seconds: at most one :class:`LogLine` per reason per this period.
-    :param clock: monotonic seconds, when a call passes no ``now``.
+    :param window_seconds: rate window; ``throttle_seconds``: per-reason log period.
+    :param clock: monotonic seconds, for calls without ``now``.
     """
 
     def __init__(self, window_seconds: float = STATS_WINDOW_SECONDS,
                  throttle_seconds: float = LOG_THROTTLE_SECONDS,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        """Start every counter at zero."""
         self.window_seconds = float(window_seconds)
         self._clock = clock
         self._started = clock()
@@ -133,14 +111,7 @@ class PipelineStats:
 
     def count_skip(self, reason: Reason, number: int = 1, message: str = '',
                    now: Optional[float] = None) -> Optional[LogLine]:
-        """
-        Count ``number`` messages or sets skipped for ``reason`` outside a set's outcome.
-
-        e.g. stamp jumps (:attr:`Reason.TIME_JUMP_BACKWARDS`) and images without a
-        partner (:attr:`Reason.UNMATCHED_IMAGE`).
-
-        :return: the line to log, or None when throttled or ``number`` is 0.
-        """
+        """Count ``number`` skips of ``reason``; return the line to log, or None."""
         if number <= 0:
             return None
         with self._lock:
@@ -153,11 +124,8 @@ class PipelineStats:
     def record(self, outcome: SetOutcome, now: Optional[float] = None,
                latency_ms: Optional[float] = None) -> List[LogLine]:
         """
-        Count one set's outcome once the driver has published (or written) it.
+        Count one set's outcome once published; ``latency_ms``: stamp to publish, if known.
 
-        :param outcome: what :meth:`~.pipeline.SetPipeline.run` returned.
-        :param now: when the driver was done with it.
-        :param latency_ms: the set's age when published (stamp to publish), if known.
         :return: the lines to log (bad input, errors), throttled per reason.
         """
         now = self._now(now)
@@ -257,12 +225,7 @@ class PipelineStats:
 
     def diagnostic_values(self, sync: SyncStats,
                           now: Optional[float] = None) -> Dict[str, str]:
-        """
-        Return the counter and rate key/values of ``/diagnostics``.
-
-        :param sync: the synchroniser's counters.
-        :param now: the time the rates are for.
-        """
+        """Return the ``/diagnostics`` counter and rate values at ``now``."""
         now = self._now(now)
         counts = self.counts
         values = {f'input_rate_hz.{INPUT_TOPICS[slot]}': f'{w.rate(now):.2f}'
@@ -292,13 +255,7 @@ class PipelineStats:
 
     def health(self, *, random_weights: bool, subscribed: bool,
                now: Optional[float] = None) -> HealthSnapshot:
-        """
-        Return what :func:`~.health.assess` judges, and start the next period.
-
-        Bad inputs count since the previous call; errors, processed sets and each
-        camera's traffic over the window; inputs are silent when nothing came for
-        longer than the window (once the pipeline has run that long).
-        """
+        """Return what :func:`~.health.assess` judges, and start the next period."""
         now = self._now(now)
         bad = self.bad_input_counts()
         bad_total = sum(bad.values()) - bad.get(Reason.PROCESSING_ERROR, 0)

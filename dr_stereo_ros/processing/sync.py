@@ -1,37 +1,4 @@
-"""
-Time synchronisation of the four stereo inputs (two images, two CameraInfos).
-
-Pure Python and clock-free: stamps are integer nanoseconds, so the node and bag
-replay share it. The modes follow stereo_image_proc's disparity node:
-
-- exact (``approximate_sync`` false): equal stamps pair.
-- approximate with ``approximate_sync_tolerance_seconds`` > 0 (message_filters'
-  ApproximateEpsilonTime there): stamps at most the tolerance apart pair, the
-  nearest partner first (choose a tolerance below half the frame period).
-- approximate with tolerance 0.0 (message_filters' ApproximateTime there): the
-  nearest stamps pair, however far apart. Our approximation of that policy: the
-  pivot is the later of the oldest left and the oldest right image; its partner
-  is the image of the other side nearest to it, chosen once that side holds an
-  image stamped at or after the pivot (so no later arrival can be nearer; an
-  exact tie goes to the older image). Images older than the partner are dropped
-  and counted. Each CameraInfo goes to the image of its side it is nearest to
-  (ties to the older image), chosen once the info queue holds a stamp at or
-  after the image's (and, for an info stamped after it, once the next image of
-  that side is there). Offset streams thus wait for one more frame of the other
-  side before a set comes out; equal stamps do not wait.
-
-A set is emitted as soon as both images and both CameraInfos are there (without
-a bound: as soon as those choices are final). An image pair whose infos have not
-arrived waits for them, as message_filters would, so CameraInfos that lag their
-images by a frame or more still pair. It is emitted without them
-(``SyncedSet.left_info`` / ``right_info`` None) once they cannot come any more (a
-later info of that side is already queued: each topic arrives in order) or when
-an image arrives that its queue has no room for, so that a dead camera_info stream
-costs disparity and depth (the processor still gives uncertainty, ``queue_size``
-frames late), not the images. Older images that never find a partner are dropped
-and counted. A stamp older than the previous one on the same input (a looping bag,
-a restarted driver) resets the synchroniser.
-"""
+"""Time synchronisation of the two images and two CameraInfos (ns stamps; docs/node.md)."""
 
 from __future__ import annotations
 
@@ -59,13 +26,9 @@ class SyncSettings:
     """
     Synchronisation settings under stereo_image_proc's parameter names.
 
-    :ivar approximate: ``approximate_sync``: pair the nearest stamps instead of
-        equal ones.
-    :ivar tolerance_seconds: ``approximate_sync_tolerance_seconds`` (approximate
-        mode only): the largest stamp difference that pairs; 0.0 means no bound
-        (nearest stamps pair, however far apart).
-    :ivar queue_size: ``queue_size``: messages kept per input while waiting. Without a
-        bound at least 2 are kept (see :attr:`capacity`).
+    :ivar approximate: ``approximate_sync``; ``tolerance_seconds``: >= 0, 0.0: no bound.
+    :ivar queue_size: >= 1, messages kept per input (see :attr:`capacity`).
+    :raises ValueError: for a negative tolerance or a queue size below 1.
     """
 
     approximate: bool = False
@@ -73,7 +36,6 @@ class SyncSettings:
     queue_size: int = 5
 
     def __post_init__(self) -> None:
-        """Reject a negative tolerance or an empty queue."""
         if not self.tolerance_seconds >= 0:
             msg = f'tolerance_seconds must be >= 0, got {self.tolerance_seconds}'
             raise ValueError(msg)
@@ -88,36 +50,18 @@ class SyncSettings:
 
     @property
     def capacity(self) -> int:
-        """
-        Return how many messages each input queue holds.
-
-        ``queue_size``, but at least 2 when :attr:`unbounded`: a nearest-stamp pair
-        settles only once the other side holds a later image, so a queue of one
-        would always drop the image that waits for its partner.
-        """
+        """Return the messages kept per input: ``queue_size``, at least 2 when unbounded."""
         return max(self.queue_size, 2) if self.unbounded else self.queue_size
 
     @property
     def tolerance_ns(self) -> int:
-        """
-        Return the largest stamp difference that pairs, in nanoseconds.
-
-        0 in exact mode, and also when :attr:`unbounded` (where it is not used).
-        """
+        """Return the pairing tolerance in ns (0 in exact or unbounded mode)."""
         return int(round(self.tolerance_seconds * 1e9)) if self.approximate else 0
 
 
 @dataclass(frozen=True)
 class SyncedSet:
-    """
-    One synchronised set.
-
-    :ivar left: left image message.
-    :ivar right: right image message.
-    :ivar left_info: left CameraInfo, None when it did not arrive.
-    :ivar right_info: right CameraInfo, None when it did not arrive.
-    :ivar stamp_ns: the left image's stamp.
-    """
+    """One synced set; ``left_info``/``right_info`` None when missing, ``stamp_ns`` the left's."""
 
     left: Any
     right: Any
@@ -133,14 +77,7 @@ class SyncedSet:
 
 @dataclass
 class SyncStats:
-    """
-    Counters of a :class:`StereoSynchronizer` (cumulative).
-
-    :ivar sets: sets emitted.
-    :ivar incomplete_sets: sets emitted without one or both CameraInfos.
-    :ivar dropped_images: images discarded without being part of a set.
-    :ivar resets: resets because a stamp jumped backwards.
-    """
+    """Cumulative ``sets``, ``incomplete_sets``, ``dropped_images`` and ``resets``."""
 
     sets: int = 0
     incomplete_sets: int = 0
@@ -150,18 +87,13 @@ class SyncStats:
 
 class StereoSynchronizer:
     """
-    Match left/right images and CameraInfos by stamp.
+    Match images and CameraInfos by stamp. Not thread-safe.
 
-    Not thread-safe: call from one thread (or under a lock).
-
-    :param settings: the :class:`SyncSettings`.
-    :param on_time_jump: called as ``on_time_jump(slot, previous_ns, stamp_ns)``
-        when a stamp goes backwards (before the reset).
+    :param on_time_jump: ``on_time_jump(slot, previous_ns, stamp_ns)`` before a reset.
     """
 
     def __init__(self, settings: Optional[SyncSettings] = None, *,
                  on_time_jump: Optional[Callable[[Slot, int, int], None]] = None) -> None:
-        """Start with empty queues."""
         self._settings = settings or SyncSettings()
         self._on_time_jump = on_time_jump
         self.stats = SyncStats()
@@ -190,11 +122,9 @@ class StereoSynchronizer:
 
     def add(self, slot: Slot, msg: Any, stamp_ns: Optional[int] = None) -> List[SyncedSet]:
         """
-        Add one message and return the sets it completes, oldest first.
+        Add ``msg`` on ``slot`` (stamp: ``stamp_ns`` or its header's); return completed sets.
 
-        :param slot: which input ``msg`` came from.
-        :param msg: the message (kept as is in the emitted set).
-        :param stamp_ns: its stamp; default ``msg.header.stamp``.
+        A stamp older than the previous one on ``slot`` resets the synchroniser first.
         """
         slot = Slot(slot)
         stamp = header_stamp_ns(msg) if stamp_ns is None else int(stamp_ns)
@@ -249,14 +179,7 @@ class StereoSynchronizer:
         return pairs
 
     def _nearest_pairs(self, final: bool) -> List[Tuple[int, int]]:
-        """
-        Pair images by nearest stamp without a bound (approximate, tolerance 0).
-
-        Walks both queues from their oldest images: the later of the two heads is
-        the pivot, and its partner is the nearest image on the other side. A pair is
-        settled once the other side holds an image at or after the pivot; unsettled
-        pairs are returned only when ``final`` (end of input).
-        """
+        """Return settled nearest-stamp (left, right) index pairs (all if ``final``)."""
         lefts = [stamp for stamp, _ in self._queues[Slot.LEFT_IMAGE]]
         rights = [stamp for stamp, _ in self._queues[Slot.RIGHT_IMAGE]]
         pairs: List[Tuple[int, int]] = []
@@ -277,16 +200,7 @@ class StereoSynchronizer:
 
     def _nearest_info(self, slot: Slot, image: Slot,
                       index: int) -> Tuple[Optional[int], bool]:
-        """
-        Return (info index or None, settled) for image ``index`` of ``image``.
-
-        Without a bound: an info is a candidate unless the last emitted image or the
-        next queued image of the same side is strictly nearer to it; the nearest
-        candidate wins. Settled means the info queue holds a stamp at or after the
-        image's (no later info can be nearer) and, when the choice is an info
-        stamped after the image, the next image of that side is there too (it could
-        be nearer to that info).
-        """
+        """Return (info index or None, settled) for image ``index`` (unbounded mode)."""
         images = self._queues[image]
         infos = self._queues[slot]
         stamp = images[index][0]
@@ -348,18 +262,7 @@ class StereoSynchronizer:
 
     def _give_up_on_infos(self, images: Tuple[int, int],
                           infos: Tuple[Tuple[Slot, Optional[int], int], ...]) -> bool:
-        """
-        Return whether the oldest pair should go out without its missing infos.
-
-        ``images`` are the pair's (left, right) queue indices and ``infos`` holds
-        (info slot, queued index or None, image stamp) per side. True when one of
-        the pair's images is the oldest of a queue that holds more than its capacity
-        (the newest image just arrived: waiting longer would drop the pair; an
-        older, unpaired image is dropped instead) or when every missing info's
-        queue already holds a stamp past the image's (plus the tolerance): messages
-        of one topic arrive in order, so that info was lost. Without a bound the
-        settled choices of :meth:`_nearest_info` already say so.
-        """
+        """Return whether the oldest pair goes out without its missing infos."""
         if any(index == 0 and len(self._queues[slot]) > self._settings.capacity
                for slot, index in zip(_IMAGES, images)):
             return True
@@ -388,12 +291,7 @@ class StereoSynchronizer:
 
 
 def _nearest_from(stamps: List[int], start: int, pivot: int, final: bool) -> Optional[int]:
-    """
-    Return the index (from ``start``) of the stamp nearest to ``pivot``.
-
-    None while no stamp at or after ``pivot`` is there (a later arrival could be
-    nearer), unless ``final``. On a tie the older stamp wins.
-    """
+    """Return the index from ``start`` nearest ``pivot`` (ties: older); None if unsettled."""
     for i in range(start, len(stamps)):
         if stamps[i] >= pivot:
             if i > start and pivot - stamps[i - 1] <= stamps[i] - pivot:

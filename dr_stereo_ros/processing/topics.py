@@ -1,9 +1,4 @@
-"""
-The node's topic names, relative to its namespace (stereo_image_proc's inputs).
-
-Every module that subscribes, publishes, remaps or reports a topic takes its name
-from here: the node, live and offline replay, the node benchmark and the tests.
-"""
+"""The node's topic names, relative to its namespace; every user of a topic takes it from here."""
 
 from __future__ import annotations
 
@@ -28,13 +23,7 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 
 
 class Output(str, enum.Enum):
-    """
-    The outputs; values are the node's (relative) topic names.
-
-    Each depth image sits beside its CameraInfo, as a camera driver's image and
-    ``camera_info`` do (REP 118; image_transport and depth_image_proc find the
-    calibration as the image topic's sibling ``camera_info``).
-    """
+    """The outputs; values are the node's relative topic names (REP 118 image/info siblings)."""
 
     DISPARITY = 'disparity'
     UNCERTAINTY = 'uncertainty'
@@ -49,13 +38,7 @@ ALL_OUTPUTS: FrozenSet[Output] = frozenset(Output)
 
 
 def input_topic(slot: Slot, compressed: bool = False, namespace: str = '') -> str:
-    """
-    Return the input topic of ``slot``, relative unless ``namespace`` is given.
-
-    :param slot: the input.
-    :param compressed: an image slot's ``.../image_rect/compressed`` topic.
-    :param namespace: e.g. '/stereo' gives '/stereo/left/image_rect'.
-    """
+    """Return ``slot``'s topic (``compressed``: the compressed one), under ``namespace``."""
     name = INPUT_TOPICS[slot]
     if compressed and slot in IMAGE_SLOTS:
         name += COMPRESSED_SUFFIX
