@@ -1,10 +1,4 @@
-"""
-Offline and live rosbag2 replay of DR-Stereo over the shared processing core.
-
-:func:`replay_bag` is the offline replay (ROS-free); ``play_bag`` in :mod:`.live`
-publishes a bag over ROS (needs rclpy); ``dr-stereo-replay`` is
-:mod:`dr_stereo_ros.commands.replay`.
-"""
+"""Offline (:func:`replay_bag`, ROS-free) and live (:mod:`.live`) rosbag2 replay."""
 
 from .errors import ReplayError
 from .offline import replay_bag

@@ -1,9 +1,4 @@
-"""
-rosbag2 access through ``rosbags``: storage detection, reading and writing.
-
-Readers and writers are wrapped so that every failure becomes a
-:class:`~.errors.ReplayError` that says which bag and what to do.
-"""
+"""rosbag2 access through ``rosbags``; every failure becomes a ReplayError naming the fix."""
 
 from __future__ import annotations
 
@@ -32,11 +27,7 @@ def jazzy_typestore() -> Any:
 
 
 def bag_storage(path: Union[str, Path]) -> str:
-    """
-    Return the storage ('mcap' or 'sqlite3') of a bag directory or file.
-
-    :raises ReplayError: when the path does not exist or holds no bag file.
-    """
+    """Return 'mcap' or 'sqlite3' for a bag directory or file; raise ReplayError if none."""
     path = Path(path)
     if not path.exists():
         msg = f'input bag {str(path)!r} does not exist'
@@ -50,12 +41,7 @@ def bag_storage(path: Union[str, Path]) -> str:
 
 
 def open_reader(path: Union[str, Path]) -> Reader:
-    """
-    Open a bag for reading.
-
-    :raises ReplayError: when it is missing, not a bag, or its metadata or index is
-        damaged (a truncated mcap, a corrupt metadata.yaml, ...).
-    """
+    """Open a bag; raise ReplayError when it is missing, not a bag, or damaged."""
     bag_storage(path)
     try:
         reader = Reader(Path(path))
@@ -77,12 +63,7 @@ def topic_types(reader: Reader) -> Dict[str, Optional[str]]:
 
 
 def read_messages(reader: Reader, connections: Any) -> Iterator[Tuple[Any, int, bytes]]:
-    """
-    Yield (connection, log time ns, raw CDR) of ``connections`` in log-time order.
-
-    :raises ReplayError: when the storage fails part-way (truncated or corrupt
-        file), saying after which message.
-    """
+    """Yield (connection, log time ns, CDR) in log-time order; ReplayError if storage fails."""
     count, last = 0, None
     iterator = reader.messages(connections=connections)
     while True:
@@ -102,14 +83,7 @@ def read_messages(reader: Reader, connections: Any) -> Iterator[Tuple[Any, int, 
 
 
 def deserialize(typestore: Any, data: bytes, msgtype: str, topic: str, timestamp: int) -> Any:
-    """
-    Deserialize one CDR message.
-
-    The bytes are copied first so that arrays in the message are writable (torch
-    warns about read-only numpy arrays).
-
-    :raises ReplayError: when the bytes do not hold a ``msgtype`` (corrupt message).
-    """
+    """Deserialize one CDR message (writable copy); raise ReplayError when corrupt."""
     try:
         return typestore.deserialize_cdr(bytearray(data), msgtype)
     except (SerdeError, struct.error, ValueError, IndexError, KeyError,
@@ -121,12 +95,9 @@ def deserialize(typestore: Any, data: bytes, msgtype: str, topic: str, timestamp
 
 class BagWriter:
     """
-    Write messages to a new bag, one connection per topic, created on first use.
+    Write messages to a new bag (``storage`` mcap or sqlite3), one connection per topic.
 
-    :param path: the output bag directory (must not exist).
-    :param storage: 'mcap' or 'sqlite3'.
-    :param typestore: the typestore that serialises the messages.
-    :raises ReplayError: for an unknown storage or an existing output path.
+    :raises ReplayError: for an unknown storage or an existing ``path``.
     """
 
     def __init__(self, path: Union[str, Path], storage: str, typestore: Any) -> None:

@@ -6,15 +6,8 @@ from typing import Any
 
 
 class ReplayError(RuntimeError):
-    """
-    A bag cannot be replayed (unreadable, missing topics, wrong types...).
-
-    :param message: what went wrong, where, and what to do about it.
-    :param report: the :class:`~.report.ReplayReport` of the work done before the
-        error (its output bag, if any, was closed and is readable), or None.
-    """
+    """A bag that cannot be replayed: ``message`` with the fix, ``report`` of work done or None."""
 
     def __init__(self, message: str, report: Any = None) -> None:
-        """Keep the partial report next to the message."""
         super().__init__(message)
         self.report = report

@@ -1,22 +1,7 @@
 """
-``dr-stereo-replay --live``: publish a bag's stereo topics over ROS, like ``ros2 bag play``.
+``dr-stereo-replay --live``: publish a bag's stereo inputs over ROS, like ``ros2 bag play``.
 
-The four stereo inputs are remapped to the node's input names
-(``left/image_rect`` or ``left/image_rect/compressed``, ``right/...``,
-``left/camera_info``, ``right/camera_info``) under ``namespace``, and published
-as recorded (serialised bytes, stamps unchanged) at the recorded log-time
-spacing divided by ``rate``. Other topics are not published. This is the only
-module of :mod:`dr_stereo_ros.replay` that needs rclpy.
-
-Compressed bag images go on ``.../image_rect/compressed``, which the node only
-subscribes to with ``image_transport: compressed``: a note at the start says
-which transport is published and how to start the node for it, and a warning
-comes when a topic still has no subscriber a moment after the start.
-
-A sender's DDS transport decides whether full-size images arrive: the
-``dr-stereo-replay --live`` command selects the bundled Fast DDS profile before
-the ROS context exists (:mod:`dr_stereo_ros.transport`, docs/transport.md);
-:func:`play_bag` uses whatever its process was started with.
+The only module of :mod:`dr_stereo_ros.replay` that needs rclpy.
 """
 
 from __future__ import annotations
@@ -45,17 +30,11 @@ class LiveSettings:
     """
     How to play a bag live.
 
-    :ivar rate: playback speed factor (2 = twice as fast), > 0.
-    :ivar loop: start again at the end (stamps then jump back, as with a looping
-        ``ros2 bag play``).
+    :ivar rate: speed factor, > 0; ``loop``: start again at the end.
     :ivar namespace: where the node's input names resolve (e.g. '/stereo').
-    :ivar wait_for_subscribers: seconds to wait, at most, for a subscriber on every
-        topic before starting (0 = start at once): messages published before the
-        node's subscriptions have matched are lost.
-    :ivar qos_depth: history depth of the (reliable) publishers.
-    :ivar subscriber_check: without ``wait_for_subscribers``, seconds after the
-        start at which topics that still have no subscriber are warned about
-        (once; 0 = no check).
+    :ivar wait_for_subscribers: seconds to wait at most; ``qos_depth``: publisher history.
+    :ivar subscriber_check: seconds after an unwaited start to warn (0: no check).
+    :raises ValueError: for values out of range.
     """
 
     rate: float = 1.0
@@ -66,7 +45,6 @@ class LiveSettings:
     subscriber_check: float = 2.0
 
     def __post_init__(self) -> None:
-        """Reject a non-positive rate, a negative wait or check, or an empty history."""
         ranges.PLAYBACK_RATE.check(self.rate, 'rate')
         ranges.WAIT_SECONDS.check(self.wait_for_subscribers, 'wait_for_subscribers')
         ranges.SUBSCRIBER_CHECK_SECONDS.check(self.subscriber_check)
@@ -79,14 +57,7 @@ def node_topic(slot: Slot, msgtype: str, namespace: str) -> str:
 
 
 def bag_params_file(path: Union[str, Path]) -> Optional[Path]:
-    """
-    Return the parameters file kept for a bag, ``<bags>/params/<bag name>.yaml``, or None.
-
-    The bundled sample bags have one (e.g. ``bags/params/motorcycle.yaml`` for
-    ``bags/motorcycle``).
-
-    :param path: the bag directory, or its .mcap / .db3 file.
-    """
+    """Return ``<bags>/params/<bag name>.yaml`` of a bag directory or file, or None."""
     bag = Path(path)
     if bag.is_file():
         bag = bag.parent
@@ -95,15 +66,7 @@ def bag_params_file(path: Union[str, Path]) -> Optional[Path]:
 
 
 def transport_note(image_types: Dict[Slot, str], params_file: Optional[Path] = None) -> str:
-    """
-    Return a one-line note on which image transport is published and what the node needs.
-
-    :param image_types: message type of the left and right image topics.
-    :param params_file: the bag's parameters file (see :func:`bag_params_file`);
-        suggested when its ``image_transport`` matches the published one.
-    :return: the note, e.g. 'publishing compressed images (.../image_rect/compressed):
-        start the node with -p image_transport:=compressed'.
-    """
+    """Return a note on the image transport of ``image_types`` and the node's setting."""
     transports = {slot: 'compressed' if msgtype == COMPRESSED_IMAGE_TYPE else 'raw'
                   for slot, msgtype in image_types.items()}
     if len(set(transports.values())) > 1:
@@ -135,14 +98,9 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
              topics: TopicChoice = TopicChoice(), *, args: Any = None,
              log: Callable[[str], None] = print) -> int:
     """
-    Publish the stereo topics of a bag until its end (or forever with ``loop``).
+    Publish a bag's stereo topics to its end (or forever with ``loop``); return the count.
 
-    :param path: the bag.
-    :param settings: rate, loop, namespace, waiting.
-    :param topics: stereo topics given explicitly (the others are found).
-    :param args: ROS arguments for ``rclpy.init`` (e.g. ``--ros-args ...``).
-    :param log: receives progress lines.
-    :return: the number of messages published.
+    :param args: ROS arguments for ``rclpy.init``; ``log`` receives progress lines.
     :raises ReplayError: for an unusable bag or topics.
     """
     import rclpy  # lazy: offline replay must work without a ROS middleware
@@ -248,22 +206,9 @@ def play_messages(reader: Any, connections: Any, publishers: Dict[str, Any],
                   clock: Callable[[], float] = time.monotonic,
                   sleep: Callable[[float], None] = time.sleep) -> int:
     """
-    Publish the bag's messages paced by their log times, once or (``settings.loop``) forever.
+    Publish messages at ``(t_k - t_0) / rate`` into each pass; return how many.
 
-    Message ``k`` of a pass goes out ``(t_k - t_0) / rate`` seconds after the pass
-    started (``t`` = log time); a late publisher catches up without sleeping rather
-    than drifting. Each pass of a loop starts again at the first message.
-
-    :param reader: an open rosbags reader.
-    :param connections: the connections to play.
-    :param publishers: topic -> object with ``publish(bytes)``.
-    :param settings: rate and loop.
-    :param running: returns False to stop (checked before every message and after
-        every pass).
-    :param after_publish: called after every message (the subscriber check).
-    :param clock: monotonic seconds (a test passes a fake one).
-    :param sleep: sleeps the given seconds.
-    :return: the number of messages published.
+    :param publishers: topic -> ``publish(bytes)``; ``running``: False stops.
     :raises ReplayError: when the stereo topics hold no messages.
     """
     published = 0

@@ -1,13 +1,4 @@
-"""
-Offline bag replay over the node's processing core.
-
-The bag's stereo topics go, in log-time order, through the same
-:class:`~dr_stereo_ros.processing.StereoSynchronizer` and
-:class:`~dr_stereo_ros.processing.StereoProcessor` as the live node, and
-every synchronised set is processed (nothing is dropped: there is no clock to
-keep up with). Outputs are written with the input stamps, at the left image's
-log time, to a new bag under the node's output topic names.
-"""
+"""Offline bag replay over the node's processing core: every set, into a new bag."""
 
 from __future__ import annotations
 
@@ -25,7 +16,7 @@ from .bag import (bag_storage, BagWriter, deserialize, jazzy_typestore, open_rea
                   read_messages, topic_types)
 from .errors import ReplayError
 from .report import ReplayReport
-from .topics import find_stereo_topics, output_topic, TopicChoice
+from .topics import find_stereo_topics, output_topic, StereoTopics, TopicChoice
 from ..processing import (create_estimator, MessageClasses, ProcessingResult, Slot,
                           StereoConfig, StereoProcessor, StereoSynchronizer, SyncedSet)
 from ..processing.errors import Reason
@@ -44,36 +35,24 @@ MAX_ERROR_LOGS = 3
 @dataclass(frozen=True)
 class SetRange:
     """
-    The synchronised sets of a bag to process, by index (0-based, in stamp order).
+    The sets [``start``, ``stop``) of a bag, in stamp order (``stop`` None: to the end).
 
-    A replay of a range reads the bag from its start (the synchroniser must see
-    the same messages as in a whole replay, so the sets and their pairing are the
-    same) and stops after the range's last set; sets before ``start`` are paired
-    but not processed nor counted. Ranges that cover a bag give, together, the
-    outputs of one whole replay.
+    Earlier sets are paired but neither processed nor counted.
 
-    :ivar start: index of the first set to process.
-    :ivar stop: index after the last one; None = to the end of the bag.
+    :raises ValueError: for a negative or empty range.
     """
 
     start: int = 0
     stop: Optional[int] = None
 
     def __post_init__(self) -> None:
-        """Reject negative or empty ranges."""
         if self.start < 0 or (self.stop is not None and self.stop <= self.start):
             msg = f'a set range needs 0 <= start < stop, got [{self.start}, {self.stop})'
             raise ValueError(msg)
 
 
 def write_previews(directory: Union[str, Path], index: int, result: ProcessingResult) -> None:
-    """
-    Write colourised disparity, uncertainty and depth PNGs of one processed set.
-
-    Files are ``NNNNNN_disparity.png``, ``NNNNNN_uncertainty.png`` and
-    ``NNNNNN_depth.png`` (``index`` zero-padded); depth is coloured between its
-    2nd and 98th percentiles.
-    """
+    """Write ``NNNNNN_{disparity,uncertainty,depth}.png`` of set ``index`` to ``directory``."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     stem = f'{index:06d}'
@@ -91,7 +70,7 @@ def write_previews(directory: Union[str, Path], index: int, result: ProcessingRe
 
 
 class _Replay:
-    """One replay's state (kept out of the public function to stay short)."""
+    """One replay's state: writes, counts and previews each processed set."""
 
     def __init__(self, pipeline: SetPipeline, writer: BagWriter, report: ReplayReport,
                  namespace: str, preview_dir: Optional[Path],
@@ -175,38 +154,24 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
     """
     Replay ``input_bag`` through DR-Stereo and write the outputs to ``output_bag``.
 
-    :param input_bag: rosbag2 directory (or .mcap / .db3 file), mcap or sqlite3.
-    :param output_bag: the new bag to write (must not exist).
-    :param config: settings (e.g. from ``--params-file``); ``image_transport`` is
-        ignored (the bag's message types decide).
+    Rejected sets and sets that raise are skipped, counted in ``report.skipped``.
+
+    :param input_bag: rosbag2 directory or .mcap / .db3 file; ``output_bag``: a new path.
+    :param config: settings (``image_transport`` is ignored: the bag's types decide).
     :param topics: input topics given explicitly; the others are found in the bag.
-    :param estimator: a ready :class:`~dr_stereo_ros.inference.StereoEstimator`;
-        None loads ``config.model`` (bundled weights by default).
-    :param storage: output storage, 'mcap' or 'sqlite3'; None = the input's.
-    :param output_namespace: namespace of the output topics; None = the namespace
-        the two image topics share (e.g. '/stereo' gives '/stereo/disparity').
-    :param preview_dir: write colourised PNGs per processed set there.
-    :param limit: stop after this many synchronised sets.
-    :param progress: show a tqdm progress bar (on stderr).
-    :param warn: receives warnings (random weights, the first processing errors).
-    :param on_result: called with each :class:`ProcessingResult`, in order.
-    :param sets: process only this :class:`SetRange` of the bag (a chunk of a long
-        bag; not with ``limit``). The report then counts that range's sets, and an
-        empty or wholly skipped range is no error: :func:`check_outcome` of the
-        merged reports tells.
-    :return: the report. A set rejected by the processor, or whose processing
-        raises an unexpected exception (e.g. a torch ``RuntimeError``), is skipped
-        and counted in ``report.skipped`` (the latter as 'processing_error', the
-        first few also as warnings) and the replay goes on.
-    :raises ReplayError: for an unreadable, corrupt or truncated bag, missing or
-        ambiguous topics, wrong message types or an existing output; its
-        ``report`` holds what was done, and the output bag written so far is
-        closed and readable.
+    :param estimator: a ready estimator; None loads ``config.model``.
+    :param storage: 'mcap' or 'sqlite3', None: the input's; ``output_namespace``: None:
+        the image topics' namespace.
+    :param limit: stop after this many sets; ``sets``: only this :class:`SetRange` (then
+        an empty result is no error).
+    :param progress: tqdm bar on stderr; ``warn``, ``on_result``: callbacks.
+    :raises ValueError: for both ``limit`` and ``sets``.
+    :raises ReplayError: for an unusable bag, topics or output; ``exc.report`` holds
+        what was done, and the output bag written so far is closed and readable.
     """
     if sets is not None and limit is not None:
         msg = 'give limit or sets, not both'
         raise ValueError(msg)
-    chosen = sets or SetRange(0, limit)
     input_bag, output_bag = Path(input_bag), Path(output_bag)
     report = ReplayReport(str(input_bag), str(output_bag))
     report.settings = dataclasses.asdict(config.processing)
@@ -217,61 +182,17 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
             msg = f'output bag {str(output_bag)!r} exists already; remove it or choose another'
             raise ReplayError(msg)
         reader = open_reader(input_bag)
-        available = topic_types(reader)
-        stereo = find_stereo_topics(available, topics)
-        report.topics = stereo.as_dict()
-        report.ignored_topics = {t: info.msgcount for t, info in reader.topics.items()
-                                 if t not in stereo.slots()}
-        report.storage = storage or bag_storage(input_bag)
-        report.output_namespace = output_namespace or stereo.namespace()
-        if estimator is None:
-            estimator = create_estimator(config.model, config.processing,
-                                         warn=lambda m: _warn(report, warn, m))
-        report.weights = str(estimator.checkpoint or 'RANDOM WEIGHTS')
+        stereo = _choose_topics(reader, input_bag, topics, storage, output_namespace, report)
+        estimator = _estimator(estimator, config, report, warn)
         typestore = jazzy_typestore()
         writer = BagWriter(output_bag, report.storage, typestore)
-        slots = stereo.slots()
         pipeline = SetPipeline(StereoProcessor(estimator, config.processing),
                                MessageClasses.from_typestore(typestore))
         replay = _Replay(pipeline, writer, report, report.output_namespace,
                          Path(preview_dir) if preview_dir else None, on_result, warn)
-        sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: replay.count_skip(
-            Reason.TIME_JUMP_BACKWARDS))
-        connections = [c for c in reader.connections if c.topic in slots]
-        total = sum(c.msgcount for c in connections)
         started = time.perf_counter()
-        emitted = 0
-
-        def room() -> bool:
-            return chosen.stop is None or emitted < chosen.stop
-
-        def handle(synced: SyncedSet) -> None:
-            nonlocal emitted
-            if emitted >= chosen.start:
-                replay.process(synced)
-            else:  # before the range: paired, not processed
-                replay.take_log_time(synced)
-            emitted += 1
-
-        with tqdm(total=total, disable=not progress, unit='msg', desc='replay') as bar:
-            for connection, log_time, data in read_messages(reader, connections):
-                if not room():
-                    break
-                topic = connection.topic
-                msg = deserialize(typestore, data, connection.msgtype, topic, log_time)
-                report.messages_read[topic] = report.messages_read.get(topic, 0) + 1
-                slot = slots[topic]
-                if slot is Slot.LEFT_IMAGE:
-                    replay.log_times[header_stamp_ns(msg)] = log_time
-                for synced in sync.add(slot, msg):
-                    if room():
-                        handle(synced)
-                bar.update(1)
-                bar.set_postfix(pairs=report.pairs)
-            for synced in sync.flush() if room() else ():
-                if room():
-                    handle(synced)
-        replay.count_skip(Reason.UNMATCHED_IMAGE, sync.stats.dropped_images)
+        _feed(reader, stereo.slots(), typestore, replay, config,
+              sets or SetRange(0, limit), progress)
         report.seconds = time.perf_counter() - started
     except ReplayError as exc:
         report.error = str(exc)
@@ -288,16 +209,72 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
     return report
 
 
-def check_outcome(report: ReplayReport, config: StereoConfig = StereoConfig()) -> None:
-    """
-    Raise when a whole-bag replay produced nothing.
+def _choose_topics(reader: Any, input_bag: Path, topics: TopicChoice, storage: Optional[str],
+                   output_namespace: Optional[str], report: ReplayReport) -> StereoTopics:
+    """Return the bag's stereo topics; fill the report's topics, storage and namespace."""
+    stereo = find_stereo_topics(topic_types(reader), topics)
+    report.topics = stereo.as_dict()
+    report.ignored_topics = {t: info.msgcount for t, info in reader.topics.items()
+                             if t not in stereo.slots()}
+    report.storage = storage or bag_storage(input_bag)
+    report.output_namespace = output_namespace or stereo.namespace()
+    return stereo
 
-    :param report: the report of a whole bag (or the merged reports of its ranges).
-    :param config: the replay's settings (the hint names the sync parameters).
-    :raises ReplayError: when no set was synchronised (with a hint on the sync
-        settings) or none could be processed (with the reasons); ``report.error``
-        is set to the message.
-    """
+
+def _estimator(estimator: Any, config: StereoConfig, report: ReplayReport,
+               warn: Callable[[str], None]) -> Any:
+    """Return ``estimator``, or load ``config.model``; record the weights in ``report``."""
+    if estimator is None:
+        estimator = create_estimator(config.model, config.processing,
+                                     warn=lambda m: _warn(report, warn, m))
+    report.weights = str(estimator.checkpoint or 'RANDOM WEIGHTS')
+    return estimator
+
+
+def _feed(reader: Any, slots: Dict[str, Slot], typestore: Any, replay: _Replay,
+          config: StereoConfig, chosen: SetRange, progress: bool) -> None:
+    """Synchronise the stereo messages in log-time order; process the sets of ``chosen``."""
+    report = replay.report
+    sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: replay.count_skip(
+        Reason.TIME_JUMP_BACKWARDS))
+    connections = [c for c in reader.connections if c.topic in slots]
+    total = sum(c.msgcount for c in connections)
+    emitted = 0
+
+    def room() -> bool:
+        return chosen.stop is None or emitted < chosen.stop
+
+    def handle(synced: SyncedSet) -> None:
+        nonlocal emitted
+        if emitted >= chosen.start:
+            replay.process(synced)
+        else:  # before the range: paired, not processed
+            replay.take_log_time(synced)
+        emitted += 1
+
+    with tqdm(total=total, disable=not progress, unit='msg', desc='replay') as bar:
+        for connection, log_time, data in read_messages(reader, connections):
+            if not room():
+                break
+            topic = connection.topic
+            msg = deserialize(typestore, data, connection.msgtype, topic, log_time)
+            report.messages_read[topic] = report.messages_read.get(topic, 0) + 1
+            slot = slots[topic]
+            if slot is Slot.LEFT_IMAGE:
+                replay.log_times[header_stamp_ns(msg)] = log_time
+            for synced in sync.add(slot, msg):
+                if room():
+                    handle(synced)
+            bar.update(1)
+            bar.set_postfix(pairs=report.pairs)
+        for synced in sync.flush() if room() else ():
+            if room():
+                handle(synced)
+    replay.count_skip(Reason.UNMATCHED_IMAGE, sync.stats.dropped_images)
+
+
+def check_outcome(report: ReplayReport, config: StereoConfig = StereoConfig()) -> None:
+    """Raise ReplayError (and set ``report.error``) when a whole-bag replay produced nothing."""
     if report.pairs and not report.processed:
         report.error = (f'none of the {report.pairs} synchronised sets could be processed: '
                         + ', '.join(f'{r} x{n}' for r, n in sorted(report.skipped.items())))

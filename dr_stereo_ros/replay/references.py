@@ -1,11 +1,4 @@
-"""
-Reference outputs of the sample bags: read an output bag, store, load, compare.
-
-A reference file (``.npz``) holds, for some frames of a bag, the disparity,
-uncertainty and depth images an offline replay wrote, optionally on a
-sub-sampled grid (every ``stride``-th row and column) to keep the repository
-small, plus the parameters and weights that produced them.
-"""
+"""Reference outputs (``.npz``, on a ``stride`` grid) of the sample bags: store, load, compare."""
 
 from __future__ import annotations
 
@@ -31,28 +24,14 @@ REFERENCE_OUTPUTS: Dict[str, Output] = {'disparity': Output.DISPARITY,
 
 @dataclass(frozen=True)
 class Tolerance:
-    """
-    How close two float images must be.
-
-    A pixel agrees when both values are NaN, both are the same infinity, or
-    ``|a - b| <= atol + rtol * |b|``. The images agree when at least
-    ``min_fraction`` of the pixels do.
-
-    :ivar atol: absolute tolerance.
-    :ivar rtol: relative tolerance.
-    :ivar min_fraction: fraction of pixels that must agree, in (0, 1].
-    """
+    """Image agreement: ``min_fraction`` of pixels with ``|a - b| <= atol + rtol * |b|``."""
 
     atol: float
     rtol: float = 0.0
     min_fraction: float = 0.999
 
     def agreement(self, actual: np.ndarray, expected: np.ndarray) -> float:
-        """
-        Return the fraction of pixels of ``actual`` that agree with ``expected``.
-
-        :raises ValueError: when the shapes differ.
-        """
+        """Return the fraction of ``actual``'s pixels agreeing; ValueError on other shapes."""
         actual = np.asarray(actual, np.float64)
         expected = np.asarray(expected, np.float64)
         if actual.shape != expected.shape:
@@ -76,13 +55,7 @@ TOLERANCES: Dict[str, Tolerance] = {
 
 
 def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[int, np.ndarray]]:
-    """
-    Return {output: {stamp ns: float32 image}} of the reference outputs in ``bag``.
-
-    :param bag: an output bag of :func:`~.offline.replay_bag`.
-    :param namespace: its output namespace (e.g. '/stereo').
-    :raises ReplayError: when the bag cannot be read.
-    """
+    """Return {output: {stamp ns: float32 image}} of ``bag``; ReplayError if unreadable."""
     typestore = jazzy_typestore()
     topics = {output_topic(namespace, out.value): name
               for name, out in REFERENCE_OUTPUTS.items()}
@@ -103,14 +76,7 @@ def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[
 
 @dataclass(frozen=True)
 class Reference:
-    """
-    Stored reference outputs of one bag.
-
-    :ivar stamps: (N,) int64 stamps (ns) of the stored frames.
-    :ivar images: {output: (N, h, w) float32} on the stored grid.
-    :ivar stride: the grid: every ``stride``-th row and column of the full image.
-    :ivar metadata: parameters, weights and versions that produced them.
-    """
+    """Stored reference outputs: ``stamps`` (N,) int64 ns, ``images`` {output: (N, h, w)}."""
 
     stamps: np.ndarray
     images: Dict[str, np.ndarray]
@@ -125,11 +91,7 @@ class Reference:
 def save_reference(path: Union[str, Path], frames: Mapping[str, Mapping[int, np.ndarray]],
                    stamps: Sequence[int], *, stride: int = 1,
                    metadata: Mapping[str, Any] = ()) -> Path:
-    """
-    Write the reference of ``frames`` (from :func:`read_output_images`) at ``stamps``.
-
-    :raises ReplayError: when a stamp is missing from an output.
-    """
+    """Write the reference of ``frames`` at ``stamps``; raise ReplayError for a missing stamp."""
     path = Path(path)
     arrays = {}
     for name in REFERENCE_OUTPUTS:
@@ -146,12 +108,7 @@ def save_reference(path: Union[str, Path], frames: Mapping[str, Mapping[int, np.
 
 
 def load_reference(path: Union[str, Path]) -> Reference:
-    """
-    Read a reference written by :func:`save_reference`.
-
-    :raises FileNotFoundError: when it does not exist (make it with
-        ``python scripts/make_sample_bags.py --references``).
-    """
+    """Read a reference of :func:`save_reference`; FileNotFoundError when missing."""
     path = Path(path)
     if not path.is_file():
         msg = (f'reference {path} does not exist; create it with '
@@ -167,11 +124,7 @@ def compare_to_reference(frames: Mapping[str, Mapping[int, np.ndarray]],
                          reference: Reference,
                          tolerances: Mapping[str, Tolerance] = TOLERANCES
                          ) -> Dict[str, Dict[int, float]]:
-    """
-    Return {output: {stamp: fraction of agreeing pixels}} for every reference frame.
-
-    A frame missing from ``frames`` gets 0.0.
-    """
+    """Return {output: {stamp: agreeing fraction}}; a missing frame gets 0.0."""
     scores: Dict[str, Dict[int, float]] = {}
     for name in REFERENCE_OUTPUTS:
         scores[name] = {}

@@ -9,30 +9,14 @@ from typing import Any, Dict, List, Optional
 @dataclass
 class ReplayReport:
     """
-    The outcome of :func:`~.offline.replay_bag` (filled in as the replay goes).
+    The outcome of :func:`~.offline.replay_bag`, filled in as the replay goes.
 
-    :ivar input_bag: the bag read.
-    :ivar output_bag: the bag written.
-    :ivar storage: storage of the output bag ('mcap' or 'sqlite3').
-    :ivar topics: {input name: topic} of the four stereo inputs.
-    :ivar output_namespace: namespace of the output topics.
-    :ivar weights: the checkpoint used, or 'RANDOM WEIGHTS'.
-    :ivar settings: processing settings (name: value).
-    :ivar messages_read: messages read per input topic.
-    :ivar pairs: synchronised sets the synchroniser emitted.
-    :ivar processed: sets that produced outputs.
-    :ivar outputs_written: messages written per output topic.
-    :ivar skipped: messages or sets not turned into outputs, by reason:
-        processor reasons (e.g. 'size_mismatch': sets rejected), 'processing_error'
-        (sets whose processing raised an unexpected exception), 'unmatched_image'
-        (images that never found a partner), 'time_jump_backwards' (sync resets).
-    :ivar issues: non-fatal problems of processed sets by reason (e.g.
-        'camera_info_missing': depth skipped).
-    :ivar ignored_topics: {topic: messages} of bag topics that are not inputs.
-    :ivar seconds: wall time of the replay (model loading excluded).
-    :ivar network_ms: mean network time per processed set.
-    :ivar warnings: warnings raised while loading or replaying.
-    :ivar error: the fatal error, when the replay stopped early.
+    :ivar pairs: sets synchronised; ``processed``: sets that produced outputs.
+    :ivar skipped: messages or sets not turned into outputs, by reason (processor reasons,
+        'processing_error', 'unmatched_image', 'time_jump_backwards').
+    :ivar issues: non-fatal problems of processed sets by reason.
+    :ivar seconds: wall time without model loading; ``network_ms``: mean per set.
+    :ivar weights: the checkpoint, or 'RANDOM WEIGHTS'; ``error``: the fatal error.
     """
 
     input_bag: str

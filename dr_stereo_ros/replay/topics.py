@@ -1,12 +1,4 @@
-"""
-Choose the four stereo input topics of a bag: from flags, or from types and names.
-
-A topic is a left (right) candidate when ``left`` (``right``) is one of the words
-of its name (words are split at ``/``, ``_``, ``-`` and ``.``). Among image
-candidates, rectified (``rect`` in the name) beats unrectified and raw beats
-compressed; a CameraInfo is matched to the image topic it shares the longest
-prefix with. Anything still ambiguous is an error that names the candidates.
-"""
+"""Choose the four stereo input topics of a bag: from flags, or from types and names."""
 
 from __future__ import annotations
 
@@ -29,14 +21,7 @@ _WORDS = re.compile(r'[/_\-.]+')
 
 @dataclass(frozen=True)
 class TopicChoice:
-    """
-    Topics asked for on the command line (None: find it in the bag).
-
-    :ivar left_image: left image topic (Image or CompressedImage).
-    :ivar right_image: right image topic.
-    :ivar left_info: left CameraInfo topic.
-    :ivar right_info: right CameraInfo topic.
-    """
+    """Topics given on the command line: ``left_image`` ... ``right_info``; None: find it."""
 
     left_image: Optional[str] = None
     right_image: Optional[str] = None
@@ -46,16 +31,7 @@ class TopicChoice:
 
 @dataclass(frozen=True)
 class StereoTopics:
-    """
-    The bag topics feeding each synchroniser input, and their message types.
-
-    :ivar left_image: left image topic.
-    :ivar right_image: right image topic.
-    :ivar left_info: left CameraInfo topic.
-    :ivar right_info: right CameraInfo topic.
-    :ivar left_type: message type of ``left_image``.
-    :ivar right_type: message type of ``right_image``.
-    """
+    """The bag topics of the four inputs, with the image topics' ``left_type``, ``right_type``."""
 
     left_image: str
     right_image: str
@@ -70,12 +46,7 @@ class StereoTopics:
                 self.left_info: Slot.LEFT_INFO, self.right_info: Slot.RIGHT_INFO}
 
     def namespace(self) -> str:
-        """
-        Return the namespace the two image topics share, e.g. '/stereo'.
-
-        '/stereo/left/image_rect' and '/stereo/right/image_rect' give '/stereo';
-        without a common namespace the result is '/'.
-        """
+        """Return the namespace the image topics share ('/' for none), e.g. '/stereo'."""
         common = os.path.commonprefix([self.left_image, self.right_image])
         parts = common.rsplit('/', 1)[0].strip('/')
         return '/' + parts if parts else '/'
@@ -131,14 +102,9 @@ def _pick(candidates: List[str], score, what: str, flag: str,
 def find_stereo_topics(available: Mapping[str, Optional[str]],
                        choice: TopicChoice = TopicChoice()) -> StereoTopics:
     """
-    Return the stereo topics of a bag.
+    Return the stereo topics of ``available`` ({topic: type}), given ``choice`` first.
 
-    :param available: {topic: message type} of the bag (None for a topic recorded
-        with several types).
-    :param choice: topics given explicitly; the others are looked for.
-    :raises ReplayError: when a given topic is missing or has another type, or
-        when a topic cannot be found or is ambiguous (the message lists the
-        candidates and the flag to pass).
+    :raises ReplayError: for a bad given topic, or one not found or ambiguous.
     """
     for given, allowed, flag in (
             (choice.left_image, IMAGE_TYPES, '--left-topic'),
