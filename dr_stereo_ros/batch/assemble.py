@@ -1,11 +1,4 @@
-"""
-Reassemble a bag's units: one output bag, one report, one previews folder.
-
-A unit's part bag holds the outputs of a contiguous range of sets; written one
-after the other in range order, the parts give the messages of one whole
-replay, in the same order, byte for byte (they are copied as CDR, not
-re-serialised).
-"""
+"""Reassemble a bag's units, in range order, into one output bag, report and previews folder."""
 
 from __future__ import annotations
 
@@ -24,13 +17,7 @@ STREAM_REASONS = frozenset({Reason.UNMATCHED_IMAGE.value, Reason.TIME_JUMP_BACKW
 
 
 def merge_reports(parts: Sequence[Mapping[str, Any]], output_bag: str) -> ReplayReport:
-    """
-    Return the report of a whole bag from its units' reports (in range order).
-
-    Counts of sets and outputs add up; the messages read and the stream-level
-    skips (unmatched images, time jumps) are the last unit's, which read the
-    bag to its end as a whole replay does; seconds add up (worker time).
-    """
+    """Return a whole bag's report from its units' (in range order): counts add up."""
     first, last = parts[0], parts[-1]
     report = ReplayReport(first['input_bag'], str(output_bag))
     for name in ('storage', 'topics', 'output_namespace', 'weights', 'settings',
@@ -63,9 +50,8 @@ def merge_reports(parts: Sequence[Mapping[str, Any]], output_bag: str) -> Replay
 def merge_part_bags(parts: Sequence[Union[str, Path]], output_bag: Union[str, Path],
                     storage: str) -> Dict[str, int]:
     """
-    Copy the messages of ``parts`` (in order) into the new bag ``output_bag``.
+    Copy ``parts`` in order (CDR bytes) into the new bag ``output_bag``; return counts per topic.
 
-    :return: messages written per topic.
     :raises ReplayError: when a part cannot be read or the output not written.
     """
     typestore = jazzy_typestore()
@@ -84,14 +70,7 @@ def merge_part_bags(parts: Sequence[Union[str, Path]], output_bag: Union[str, Pa
 
 
 def merge_previews(folders: Sequence[Path], processed: Sequence[int], destination: Path) -> int:
-    """
-    Move the units' previews into ``destination``, numbered as one replay numbers them.
-
-    A unit numbers its previews from 0; unit k's are shifted by the sets the
-    units before it processed.
-
-    :return: the number of files moved.
-    """
+    """Move the units' previews into ``destination``, renumbered; return the count."""
     destination.mkdir(parents=True, exist_ok=True)
     moved, offset = 0, 0
     for folder, count in zip(folders, processed):

@@ -1,11 +1,4 @@
-"""
-The local engine: ``--workers N`` processes on this machine, each one model.
-
-Workers are spawned (not forked: torch and OpenMP do not survive a fork) and
-take units one at a time over a pipe. A worker that dies (killed, out of
-memory, a crash in native code) is noticed by its process sentinel and replaced
-by a fresh one at the next unit; its unit is retried by the scheduler.
-"""
+"""The local engine: ``--workers N`` spawned processes on this machine, one model each."""
 
 from __future__ import annotations
 
@@ -59,16 +52,7 @@ class _Process:
 
 
 class LocalEngine:
-    """
-    ``workers`` local processes at ``settings.threads`` torch threads each.
-
-    On CUDA devices ('auto' with CUDA present, 'cuda') worker i gets GPU
-    ``i % count``.
-
-    :param workers: how many processes.
-    :param settings: the batch's settings.
-    :param estimator_factory: see :class:`~.work.BagWorker`.
-    """
+    """``workers`` processes of ``settings.threads`` threads; CUDA: worker i on GPU i % n."""
 
     def __init__(self, workers: int, settings: BatchSettings,
                  estimator_factory: Optional[EstimatorFactory] = None) -> None:
@@ -146,9 +130,7 @@ class LocalEngine:
                 self._slots[i] = None
 
     def __enter__(self) -> 'LocalEngine':
-        """Return self."""
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        """Stop the workers."""
         self.close()

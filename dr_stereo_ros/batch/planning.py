@@ -1,14 +1,4 @@
-"""
-From the command line's inputs to the work: bags, their outputs, and units.
-
-An input is a bag (a rosbag2 folder with its metadata.yaml, or a lone ``.mcap``
-/ ``.db3`` file), a folder searched recursively for bags (a bag's own folder is
-not searched further), or a glob pattern (``**`` recursive) matching either. Each bag becomes
-one or more :class:`WorkUnit` s: one per bag, or one per chunk of
-``chunk_sets`` synchronised sets for long bags (automatic: 256, or more so that
-a bag has at most 16 units). A bag that cannot be planned
-(unreadable, no stereo topics) gets an error instead of units and fails alone.
-"""
+"""From the command line's inputs to the work: bags, their outputs, and units."""
 
 from __future__ import annotations
 
@@ -36,16 +26,9 @@ MAX_AUTO_CHUNKS = 16
 @dataclass(frozen=True)
 class WorkUnit:
     """
-    One piece of work for a worker: a range of one bag's sets into a part bag.
+    One piece of work: a range ``sets`` of one bag into a part bag.
 
-    :ivar bag_index: index of the bag in the plan.
-    :ivar part: index of this unit among its bag's units (stamp order).
-    :ivar input_bag: the bag to read.
-    :ivar sets: the sets to process.
-    :ivar part_dir: folder of this unit's part bag (``part_dir / output name``) and
-        previews (``part_dir / 'previews'``); emptied before every attempt.
-    :ivar output_name: the name of the output bag (and of the part bag).
-    :ivar previews: whether to write previews (into ``preview_dir``).
+    :ivar part_dir: folder of the part bag and its previews; emptied before every attempt.
     """
 
     bag_index: int
@@ -75,15 +58,9 @@ class WorkUnit:
 @dataclass(frozen=True)
 class BagPlan:
     """
-    A bag and what will be done with it.
+    A bag and its plan: ``output_name``, ``ranges`` of its units, ``error`` or None.
 
-    :ivar index: position in the plan.
-    :ivar input_bag: the bag.
-    :ivar output_name: name of its output bag in the output folder.
-    :ivar max_sets: an upper bound of its synchronised sets (the fewer of its left
-        and right images, and at most ``--limit``); 0 when it could not be planned.
-    :ivar ranges: the set ranges of its units, in stamp order.
-    :ivar error: why it cannot be processed, or None.
+    ``max_sets`` bounds its sets (at most ``--limit``); 0 when it could not be planned.
     """
 
     index: int
@@ -117,12 +94,7 @@ def _bags_under(folder: Path) -> List[Path]:
 
 
 def find_bags(inputs: Iterable[str]) -> Tuple[List[Path], List[str]]:
-    """
-    Expand bags, folders of bags and globs into a list of bags (each once).
-
-    :return: (the bags in input order, then sorted within a folder or glob;
-        messages for inputs that exist not or hold no bag).
-    """
+    """Expand inputs into bags (each once); return (bags, messages for inputs without bags)."""
     bags: List[Path] = []
     problems: List[str] = []
     seen = set()
@@ -157,14 +129,7 @@ def output_name(bag: Path) -> str:
 
 
 def max_sets(bag: Path, topics: TopicChoice = TopicChoice()) -> int:
-    """
-    Return an upper bound of a bag's synchronised sets, from its index only.
-
-    Every set takes one left and one right image, so there are at most as many
-    sets as the fewer of the two.
-
-    :raises ReplayError: for an unreadable bag or missing/ambiguous topics.
-    """
+    """Return the fewer of a bag's left and right images; ReplayError if unreadable."""
     reader = open_reader(bag)
     try:
         stereo = find_stereo_topics({n: i.msgtype for n, i in reader.topics.items()}, topics)
@@ -181,13 +146,7 @@ def auto_chunk_sets(count: int) -> int:
 
 def split_sets(count: int, chunk_sets: Optional[int] = None,
                limit: Optional[int] = None) -> Tuple[SetRange, ...]:
-    """
-    Return the set ranges of a bag with at most ``count`` sets.
-
-    One range when ``count <= chunk_sets``; else chunks of ``chunk_sets`` sets
-    (None: :func:`auto_chunk_sets`). The last range is open (to the end, or to
-    ``limit``), so that sets beyond the estimate are never lost.
-    """
+    """Return the set ranges of ``count`` sets in chunks of ``chunk_sets``; the last is open."""
     if limit is not None:
         count = min(count, limit)
     if chunk_sets is None:
@@ -205,11 +164,7 @@ def split_sets(count: int, chunk_sets: Optional[int] = None,
 def plan_bags(bags: Iterable[Path], *, topics: TopicChoice = TopicChoice(),
               chunk_sets: Optional[int] = None,
               limit: Optional[int] = None) -> List[BagPlan]:
-    """
-    Plan every bag: output name, set bound and unit ranges (or why it cannot run).
-
-    Two bags with one output name: the later one fails (its output would overwrite).
-    """
+    """Plan every bag (output name, bound, ranges); of two equal names the later fails."""
     plans: List[BagPlan] = []
     names = {}
     for index, bag in enumerate(bags):
@@ -232,11 +187,7 @@ def plan_bags(bags: Iterable[Path], *, topics: TopicChoice = TopicChoice(),
 
 
 def bag_digest(bag: Path) -> str:
-    """
-    Return the sha256 of a bag's files (names, sizes and contents, sorted by name).
-
-    :raises OSError: when a file cannot be read.
-    """
+    """Return the sha256 of a bag's files (names, sizes, contents); OSError if unreadable."""
     bag = Path(bag)
     files = [bag] if bag.is_file() else sorted(p for p in bag.iterdir() if p.is_file())
     digest = hashlib.sha256()

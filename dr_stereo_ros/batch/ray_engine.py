@@ -1,17 +1,4 @@
-"""
-The Ray engine: ``--ray [ADDRESS]`` runs the workers as Ray actors.
-
-Each actor is a :class:`~.work.BagWorker` (one model, loaded once) holding
-``threads`` CPUs of the cluster and, where the cluster has GPUs and the device
-is not 'cpu', one GPU. Without an address a local cluster is started (small
-object store, no dashboard) and shut down at the end; with one the engine
-attaches to that cluster and only disconnects. Inputs and the output folder
-must be on storage every node sees at the same path (units read bags and write
-part bags there; only small reports travel through Ray).
-
-Actors are not restarted by Ray: a dead one is replaced by a fresh actor and
-the scheduler retries its unit once.
-"""
+"""The Ray engine: ``--ray [ADDRESS]`` runs the workers as :class:`~.work.BagWorker` actors."""
 
 from __future__ import annotations
 
@@ -25,11 +12,7 @@ LOCAL_OBJECT_STORE_BYTES = 100 * 1024 * 1024
 
 
 def ray_module() -> Any:
-    """
-    Import ray, or say how to install it.
-
-    :raises RuntimeError: when ray is not installed.
-    """
+    """Import ray; raise RuntimeError with the install hint when it is missing."""
     try:
         import ray
     except ImportError as exc:
@@ -41,16 +24,10 @@ def ray_module() -> Any:
 
 class RayEngine:
     """
-    Ray actors as workers.
+    Ray actors as workers, ``settings.threads`` CPUs each (and a GPU where available).
 
-    :param settings: the batch's settings.
-    :param address: a cluster to attach to ('auto', 'HOST:PORT' or 'ray://...');
-        None starts a local cluster (unless ray is initialised already, as in
-        tests: then that one is used and left running).
-    :param workers: number of actors; None = as many as the cluster's CPUs (or
-        GPUs, when workers take one) allow.
-    :param estimator_factory: see :class:`~.work.BagWorker`.
-    :param num_cpus: CPUs of a local cluster (default: this machine's).
+    :param address: 'auto', 'HOST:PORT' or 'ray://...'; None: a local cluster, shut down.
+    :param workers: number of actors; None: as the cluster's CPUs (or GPUs) allow.
     """
 
     def __init__(self, settings: BatchSettings, address: Optional[str] = None,
@@ -151,9 +128,7 @@ class RayEngine:
                 ray.shutdown()
 
     def __enter__(self) -> 'RayEngine':
-        """Return self."""
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        """Close."""
         self.close()

@@ -1,12 +1,4 @@
-"""
-The completion record of an output bag, and its check for ``--resume``.
-
-A finished output bag holds :data:`RECORD_NAME`: the input's digest, the
-settings' fingerprint, the sets and the messages written per topic. The bag is
-assembled under a temporary name and renamed into place with its record, so an
-output folder with a record is complete; ``--resume`` still checks that the
-input and settings are unchanged and that the bag holds the recorded messages.
-"""
+"""The completion record (:data:`RECORD_NAME`) of an output bag, and its ``--resume`` check."""
 
 from __future__ import annotations
 
@@ -24,13 +16,7 @@ RECORD_VERSION = 1
 
 
 def settings_fingerprint(settings: BatchSettings, weights: str) -> Dict[str, Any]:
-    """
-    Return what decides an output's content besides its input, JSON-ready.
-
-    :param settings: the batch's settings (previews excluded: they are not the bag).
-    :param weights: a digest of the weights
-        (:func:`~dr_stereo_ros.inference.export.file_sha256`).
-    """
+    """Return what decides an output's content besides its input, JSON-ready."""
     values = dataclasses.asdict(settings)
     values.pop('preview')
     values['weights'] = weights
@@ -56,12 +42,7 @@ def write_record(output_bag: Union[str, Path], record: Dict[str, Any]) -> None:
 
 def check_complete(output_bag: Union[str, Path], input_digest: str,
                    fingerprint: Dict[str, Any]) -> Tuple[bool, str]:
-    """
-    Tell whether an existing output bag is the complete output of this input.
-
-    :return: (True, '') when its record matches the input digest and settings and
-        the bag opens and holds the recorded messages per topic; else (False, why).
-    """
+    """Return (True, '') when an output bag matches its record, else (False, why)."""
     record = read_record(output_bag)
     if record is None:
         return False, f'{output_bag} has no batch record ({RECORD_NAME})'

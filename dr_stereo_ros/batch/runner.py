@@ -1,12 +1,4 @@
-"""
-Run a batch: plan the bags, run their units on an engine, assemble the outputs.
-
-Every output is written under ``OUTPUT_DIR/.dr_stereo_batch/<name>/`` and renamed
-to ``OUTPUT_DIR/<name>`` (with its completion record inside) only when all of
-its units succeeded, so a bag in ``OUTPUT_DIR`` is never a partial one. A bag
-that fails (unreadable, corrupt part-way, a unit whose worker died twice)
-leaves no output and does not stop the others.
-"""
+"""Run a batch: plan bags, run units on an engine, assemble outputs (only complete ones)."""
 
 from __future__ import annotations
 
@@ -60,23 +52,15 @@ class _Bag:
 
 class BatchRun:
     """
-    One batch over ``inputs`` into ``output_dir``.
+    One batch over ``inputs`` (bags, folders, globs) into ``output_dir``.
 
-    :param inputs: bags, folders of bags and glob patterns.
-    :param output_dir: where the output bags go (created if needed).
-    :param settings: the replay settings of every bag.
-    :param resume: skip bags whose output is complete (verified by its record);
-        otherwise an existing output fails its bag.
-    :param chunk_sets: bags with more sets are split into units of this many;
-        None = :func:`~.planning.auto_chunk_sets` per bag.
-    :param progress: show a progress bar over the sets (stderr).
-    :param log: receives one line per finished bag.
+    :param resume: skip bags whose output is complete; else an existing output fails.
+    :param chunk_sets: units of this many sets; None: :func:`~.planning.auto_chunk_sets`.
     """
 
     def __init__(self, inputs: Iterable[str], output_dir: str, settings: BatchSettings, *,
                  resume: bool = False, chunk_sets: Optional[int] = None,
                  progress: bool = False, log: Callable[[str], None] = print) -> None:
-        """Plan nothing yet."""
         self.inputs = list(inputs)
         self.output_dir = Path(output_dir)
         self.settings = settings
@@ -89,13 +73,10 @@ class BatchRun:
     def run(self, engine_factory: Callable[[], Engine],
             describe: str = '') -> BatchSummary:
         """
-        Run the batch; the engine is made (and closed) only when there is work.
+        Run the batch; ``engine_factory`` is called only when there is work.
 
-        :param engine_factory: makes the engine (e.g. ``lambda: LocalEngine(2, s)``).
-        :param describe: the engine's description when none is started.
         :raises FileNotFoundError: when the checkpoint does not exist.
-        :raises KeyboardInterrupt: passed on after the workers are stopped; the
-            bags in progress stay in the work folder, and ``--resume`` goes on.
+        :raises KeyboardInterrupt: after the workers are stopped.
         """
         started = time.perf_counter()
         fingerprint = settings_fingerprint(self.settings, weights_digest(self.settings))

@@ -1,11 +1,4 @@
-"""
-Hand units to an engine's workers; retry a unit once when its worker dies.
-
-The engines (:mod:`.local`, :mod:`.ray_engine`) only start workers, run a unit
-on an idle one and say when a unit finished or its worker died. The policy is
-here, shared: a unit whose worker died goes back to the front of the queue once
-(a fresh worker takes it); a second death is reported as the unit's error.
-"""
+"""Hand units to an engine's workers; retry a unit once when its worker dies."""
 
 from __future__ import annotations
 
@@ -32,12 +25,7 @@ class Engine(Protocol):
         """Run ``unit`` on an idle worker (started or replaced as needed)."""
 
     def wait(self) -> Tuple[WorkUnit, Optional[UnitResult], str]:
-        """
-        Wait for a running unit to end.
-
-        :return: (the unit, its result, '') or, when its worker died,
-            (the unit, None, what happened).
-        """
+        """Wait for a running unit: (unit, result, ''), or (unit, None, why) if its worker died."""
 
     def close(self) -> None:
         """Stop every worker (safe to call twice)."""
@@ -47,14 +35,9 @@ def run_units(engine: Engine, units: Iterable[WorkUnit],
               on_result: Callable[[WorkUnit, UnitResult, int], None],
               cancelled: Callable[[WorkUnit], bool] = lambda unit: False) -> None:
     """
-    Run every unit on ``engine``, at most ``engine.workers`` at a time.
+    Run ``units`` on ``engine``, at most ``engine.workers`` at a time, retrying deaths once.
 
-    :param engine: a started engine (closed by the caller).
-    :param units: the units, in the order to start them.
-    :param on_result: called with (unit, result, attempts) as each unit ends; a
-        unit whose worker died twice gets a result with the error.
-    :param cancelled: units for which this is True when their turn comes are not
-        run (e.g. another unit of their bag failed).
+    :param on_result: called with (unit, result, attempts); ``cancelled``: True skips.
     """
     queue: Deque[WorkUnit] = collections.deque(units)
     attempts: Dict[Tuple[int, int], int] = collections.defaultdict(int)

@@ -18,17 +18,9 @@ class BagStatus(str, enum.Enum):
 @dataclass
 class BagOutcome:
     """
-    One bag's outcome.
+    One bag's outcome: ``status``, ``units``, ``retries``, ``report`` dict, ``error``.
 
-    :ivar input_bag: the bag (or the input that named no bag, when it failed so).
-    :ivar output_bag: its output bag ('' when none was planned).
-    :ivar status: done, complete (skipped by ``--resume``) or failed.
-    :ivar units: how many units it was split into.
-    :ivar retries: units run again after their worker died.
-    :ivar seconds: wall time from its first unit's start to its output's rename.
-    :ivar report: its merged :class:`~dr_stereo_ros.replay.ReplayReport` as a dict
-        (for a complete bag: the recorded one), or None.
-    :ivar error: why it failed, or None.
+    ``seconds`` runs from its first unit's start to its output's rename.
     """
 
     input_bag: str
@@ -48,14 +40,7 @@ def _add(total: Dict[str, int], counts: Dict[str, int]) -> None:
 
 @dataclass
 class BatchSummary:
-    """
-    A batch's outcome.
-
-    :ivar engine: the engine, workers and threads (e.g. 'local, 2 workers x 1 thread').
-    :ivar output_dir: where the outputs are.
-    :ivar bags: every bag's outcome, in input order.
-    :ivar seconds: wall time of the whole batch (model loading included).
-    """
+    """A batch's outcome: ``engine``, ``output_dir``, ``bags`` in input order, ``seconds``."""
 
     engine: str
     output_dir: str

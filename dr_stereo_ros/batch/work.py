@@ -1,11 +1,4 @@
-"""
-What a worker does: load the model once, then replay units of bags.
-
-:class:`BagWorker` is the one piece both engines run (a local process, a Ray
-actor). Each unit is :func:`~dr_stereo_ros.replay.offline.replay_bag` itself
-(the very function of ``dr-stereo-replay``) over the unit's range of sets, into
-the unit's part bag, at the batch's torch thread count.
-"""
+"""What a worker does: load the model once, then replay units with ``replay_bag``."""
 
 from __future__ import annotations
 
@@ -32,15 +25,9 @@ EstimatorFactory = Callable[[StereoConfig], Any]
 @dataclass(frozen=True)
 class BatchSettings:
     """
-    The replay settings every bag of a batch gets (as ``dr-stereo-replay``'s options).
+    The replay settings of every bag (``dr-stereo-replay``'s options).
 
-    :ivar config: the node settings (``--params-file``, ``--device``).
-    :ivar topics: input topics given explicitly.
-    :ivar storage: output storage; None = each input's.
-    :ivar output_namespace: namespace of the output topics; None = the inputs'.
-    :ivar limit: process at most this many sets per bag.
-    :ivar threads: torch intra-op threads per worker.
-    :ivar preview: folder of the previews (one subfolder per bag), or None.
+    ``threads``: torch threads per worker; ``preview``: a folder (one subfolder per bag).
     """
 
     config: StereoConfig = field(default_factory=StereoConfig)
@@ -54,17 +41,7 @@ class BatchSettings:
 
 @dataclass(frozen=True)
 class UnitResult:
-    """
-    What a worker sends back for one unit.
-
-    :ivar bag_index: the unit's bag.
-    :ivar part: the unit's index within its bag.
-    :ivar report: the unit's :class:`~dr_stereo_ros.replay.ReplayReport` as a dict
-        (the sets of its range), or None when it failed before reading.
-    :ivar error: why the unit failed (the bag then fails), or None.
-    :ivar seconds: wall time of the unit in the worker.
-    :ivar worker: host and process id of the worker.
-    """
+    """A unit's result: ``report`` dict (None: failed early), ``error`` or None, ``seconds``."""
 
     bag_index: int
     part: int
@@ -76,16 +53,9 @@ class UnitResult:
 
 class BagWorker:
     """
-    A worker: one model, loaded once, at a fixed torch thread count.
+    A worker: one model at a fixed thread count; a load failure fails every unit instead.
 
-    :param settings: the batch's settings.
-    :param estimator_factory: builds the estimator; None = ``create_estimator`` of
-        ``settings.config`` (bundled weights by default).
-    :param device: overrides ``settings.config.model.device`` (e.g. the GPU a
-        local worker was given); None keeps it.
-
-    A model that cannot be loaded is not raised here (a Ray actor would die of
-    it and be retried): every unit then fails with the loading error.
+    :param device: overrides ``settings.config.model.device``; None keeps it.
     """
 
     def __init__(self, settings: BatchSettings,
@@ -116,11 +86,7 @@ class BagWorker:
             self.load_error = f'the worker cannot load the model: {type(exc).__name__}: {exc}'
 
     def run(self, unit: WorkUnit) -> UnitResult:
-        """
-        Replay one unit into its part bag (emptied first: it may be a retry).
-
-        Never raises for a bad bag or an unexpected error: the result says why.
-        """
+        """Replay one unit into its emptied part bag; never raises for a bad bag."""
         started = time.perf_counter()
         if self.load_error is not None:
             return UnitResult(unit.bag_index, unit.part, error=self.load_error,

@@ -1,19 +1,4 @@
-"""
-``dr_stereo_node``: the ROS 2 stereo depth node (thin glue over the processing core).
-
-Subscribes to ``left/image_rect``, ``right/image_rect``, ``left/camera_info`` and
-``right/camera_info`` (``.../image_rect/compressed`` with ``image_transport:
-compressed``), synchronises them, and lets a worker thread run the newest set
-through :class:`~dr_stereo_ros.processing.StereoProcessor`. Publishes
-``disparity``, ``uncertainty``, ``depth/image_rect`` with ``depth/camera_info``,
-``depth_filtered/image_rect`` with ``depth_filtered/camera_info`` and ``points2``
-(only outputs with subscribers are computed) and ``/diagnostics`` at 1 Hz.
-
-The command's ``main`` (:mod:`dr_stereo_ros.commands.node`) selects the bundled
-Fast DDS profile before ``rclpy.init`` unless the user chose a transport
-(:mod:`dr_stereo_ros.transport`, docs/transport.md), so that full-size outputs
-reach best-effort subscribers in other processes, and passes it to the node.
-"""
+"""``dr_stereo_node``: the ROS 2 stereo depth node over the processing core (docs/node.md)."""
 
 from __future__ import annotations
 
@@ -82,15 +67,9 @@ def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
 
 class DrStereoNode(Node):
     """
-    The DR-Stereo depth node.
+    The DR-Stereo depth node; ``kwargs`` go to :class:`rclpy.node.Node`.
 
-    :param node_name: ROS node name.
-    :param transport: the transport settings the process's context was created
-        with, for the startup log (default: read from the environment; ``main`` of
-        :mod:`dr_stereo_ros.commands.node` passes what
-        :func:`~dr_stereo_ros.transport.apply_bundled_profile` chose).
-    :param kwargs: passed to :class:`rclpy.node.Node` (namespace,
-        parameter_overrides, cli_args, context...).
+    :param transport: the process's transport, for the log (default: from the environment).
     :raises ValueError: for invalid parameter values (the node does not start).
     """
 
@@ -137,14 +116,7 @@ class DrStereoNode(Node):
 
     # --- wiring -------------------------------------------------------------
     def _input_topic(self, slot: Slot) -> str:
-        """
-        Return the topic to subscribe for input ``slot`` (remaps apply to it).
-
-        As image_transport does, the compressed topic is the remapped image topic
-        plus ``/compressed``: ``-r left/image_rect:=/cam/left/image_rect`` moves it too.
-        A raw topic stays relative: resolving it here as well would apply the remap
-        rules twice (and undo a swap of the two cameras).
-        """
+        """Return the (remappable) topic of ``slot``; compressed: image topic + ``/compressed``."""
         topic = INPUT_TOPICS[slot]
         if slot in IMAGE_SLOTS and self._config.image_transport == 'compressed':
             topic = self.resolve_topic_name(topic) + COMPRESSED_SUFFIX

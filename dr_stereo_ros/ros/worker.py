@@ -10,15 +10,9 @@ _NOTHING = object()
 
 class LatestWorker:
     """
-    Run ``handler(item)`` on a background thread, newest item first, no queue.
+    Run ``handler(item)`` on a thread named ``name``, newest item first, no queue.
 
-    :meth:`submit` never blocks: an item still waiting when a newer one arrives is
-    replaced and returned to the caller (who counts it as dropped). Exceptions
-    from ``handler`` go to ``on_error`` and the thread keeps running.
-
-    :param handler: called with each item on the worker thread.
-    :param on_error: called with the exception when ``handler`` raises.
-    :param name: thread name.
+    Exceptions from ``handler`` go to ``on_error``; the thread keeps running.
     """
 
     def __init__(self, handler: Callable[[Any], None], *,
@@ -35,7 +29,7 @@ class LatestWorker:
         self._thread.start()
 
     def submit(self, item: Any) -> Optional[Any]:
-        """Hand over ``item``; return the waiting item it replaced, or None."""
+        """Hand over ``item`` without blocking; return the waiting item it replaced, or None."""
         with self._cond:
             replaced = None if self._pending is _NOTHING else self._pending
             self._pending = item
@@ -49,13 +43,7 @@ class LatestWorker:
             return self._pending is _NOTHING and not self._busy
 
     def stop(self, timeout: float = 10.0) -> bool:
-        """
-        Stop after the current item (a waiting one is discarded) and join.
-
-        :return: True when the thread has ended, False when the current item was
-            still running after ``timeout`` seconds (the daemon thread then ends with
-            the process).
-        """
+        """Stop after the current item and join; return False if it still ran at ``timeout``."""
         with self._cond:
             self._stopping = True
             self._pending = _NOTHING

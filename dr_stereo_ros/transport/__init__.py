@@ -1,10 +1,7 @@
 """
-Which DDS transport settings a process sends with, and the bundled Fast DDS profile.
+DDS transport settings in force and the bundled Fast DDS profile (ROS-free).
 
-ROS-free: the node, ``dr-stereo-replay --live`` and the launch file call
-:func:`apply_bundled_profile` (or read :func:`transport_in_force`) before the
-ROS context exists. ``python3 -m dr_stereo_ros.transport`` prints the profile's
-path, for a camera driver's environment (docs/transport.md).
+Call :func:`apply_bundled_profile` before the ROS context exists (docs/transport.md).
 """
 
 from .fastdds import (apply_bundled_profile, bundled_profile, bundled_profile_variables,

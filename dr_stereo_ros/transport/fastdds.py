@@ -1,20 +1,4 @@
-"""
-The Fast DDS transport settings in force, from the environment, and the bundled profile.
-
-Fast DDS (rmw_fastrtps, ROS 2 Jazzy's default) shares data between processes of
-one host through a shared-memory segment of 512 KiB per participant by default.
-A best-effort sample larger than that (a 741x500 ``rgb8`` image is 1.1 MB, a
-``32FC1`` map 1.5 MB) is lost on the way, and the sending process's segment is
-the one that counts. The bundled profile (``fastdds_large_messages.xml``) is the
-default participant profile with a 128 MB segment plus UDPv4 for other hosts.
-
-What the user set wins: their own profile file, ``FASTDDS_BUILTIN_TRANSPORTS``,
-a ``DEFAULT_FASTRTPS_PROFILES.xml`` in the working directory (Fast DDS loads it
-on its own) or another rmw. Only when none of those is set does
-:func:`apply_bundled_profile` point the profile variables at the bundled file.
-Fast DDS reads them once per process, when the first participant is created, so
-this must run before ``rclpy.init``.
-"""
+"""The Fast DDS transport settings in force, from the environment, and the bundled profile."""
 
 from __future__ import annotations
 
@@ -59,14 +43,10 @@ class TransportSource(enum.Enum):
 @dataclass(frozen=True)
 class TransportSettings:
     """
-    The transport settings a process runs with.
+    The transport settings a process runs with: ``source``, ``rmw``, ``note`` ('' if none).
 
-    :ivar source: who chose them.
-    :ivar rmw: the rmw implementation (``RMW_IMPLEMENTATION`` or Jazzy's default).
-    :ivar variable: the environment variable that names ``setting`` (None for
-        Fast DDS's defaults, another rmw, or the working-directory profile).
-    :ivar setting: the profile path, or the ``FASTDDS_BUILTIN_TRANSPORTS`` value.
-    :ivar note: a caveat for the user ('' when none).
+    ``setting`` is the profile path or ``FASTDDS_BUILTIN_TRANSPORTS`` value; ``variable``
+    the environment variable naming it, or None.
     """
 
     source: TransportSource
@@ -99,7 +79,7 @@ class TransportSettings:
 
 
 def bundled_profile() -> Path:
-    """Return the path of the bundled Fast DDS profile (it ships inside the package)."""
+    """Return the path of the bundled Fast DDS profile (inside the package)."""
     return Path(__file__).resolve().parent / PROFILE_NAME
 
 
@@ -116,13 +96,7 @@ def _is_bundled(path: str) -> bool:
 
 def transport_in_force(environ: Mapping[str, str],
                        cwd: Union[str, Path, None] = None) -> TransportSettings:
-    """
-    Return the transport settings a participant created with ``environ`` would use.
-
-    :param environ: the process environment (e.g. ``os.environ``).
-    :param cwd: the working directory, where Fast DDS looks for
-        ``DEFAULT_FASTRTPS_PROFILES.xml`` (default: the current one).
-    """
+    """Return the settings a participant of ``environ`` in ``cwd`` (default: cwd) would use."""
     rmw = environ.get('RMW_IMPLEMENTATION') or FASTDDS_RMWS[0]
     if rmw not in FASTDDS_RMWS:
         return TransportSettings(TransportSource.OTHER_RMW, rmw)
@@ -157,12 +131,7 @@ def transport_in_force(environ: Mapping[str, str],
 
 
 def bundled_profile_variables(settings: TransportSettings) -> Dict[str, str]:
-    """
-    Return the environment variables that select the bundled profile for ``settings``.
-
-    Empty unless ``settings`` are Fast DDS's defaults: what the user chose is kept.
-    Both profile variables are set, so Fast DDS 2 (Jazzy) and 3 read the file.
-    """
+    """Return the variables selecting the bundled profile (none unless defaults)."""
     if settings.source is not TransportSource.FASTDDS_DEFAULTS:
         return {}
     path = str(bundled_profile())
@@ -172,13 +141,9 @@ def bundled_profile_variables(settings: TransportSettings) -> Dict[str, str]:
 def apply_bundled_profile(environ: Optional[MutableMapping[str, str]] = None,
                           cwd: Union[str, Path, None] = None) -> TransportSettings:
     """
-    Select the bundled profile unless the user chose transports; return what is in force.
+    Select the bundled profile in ``environ`` (default ``os.environ``) unless the user chose.
 
-    Call before ``rclpy.init``: Fast DDS reads its profile once, for the first
-    participant of the process. Processes started from this one inherit it.
-
-    :param environ: the environment to change (default ``os.environ``).
-    :param cwd: see :func:`transport_in_force`.
+    Call before ``rclpy.init``; return what is in force.
     """
     environ = os.environ if environ is None else environ
     environ.update(bundled_profile_variables(transport_in_force(environ, cwd)))
