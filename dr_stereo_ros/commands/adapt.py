@@ -1,17 +1,11 @@
 """
 ``dr-stereo-adapt``: adapt DR-Stereo to your own unlabeled recordings.
 
-Reads rectified stereo pairs from rosbag2 bags (topics found as
-``dr-stereo-replay`` finds them) or folders of pairs (``left/`` and ``right/``
-with the same file names), fine-tunes part of the network on them without ground
-truth, and writes a normal checkpoint only when a GT-free guard on held-back
-frames says it does not look worse than the start::
+Fine-tunes part of the network on bags or folders of pairs (left/ and right/ with the
+same file names) without ground truth, and writes the checkpoint only if a guard on
+held-back frames says it looks no worse (docs/adaptation.md):
 
     dr-stereo-adapt bags/my_robot --output my_robot.pt --minutes 12
-
-Use the result as the node's ``weights`` parameter, in a ``--params-file`` of
-``dr-stereo-replay``, or as ``StereoEstimator(checkpoint=...)``. See
-docs/adaptation.md for the method and its limits.
 """
 
 from __future__ import annotations
@@ -90,11 +84,7 @@ def _config(args: argparse.Namespace) -> AdaptConfig:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """
-    Run ``dr-stereo-adapt``.
-
-    :return: an :class:`~dr_stereo_ros.adaptation.errors.ExitCode`.
-    """
+    """Run ``dr-stereo-adapt``; return an :class:`~dr_stereo_ros.adaptation.errors.ExitCode`."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.threads < 1:

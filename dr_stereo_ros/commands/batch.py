@@ -1,18 +1,4 @@
-"""
-``dr-stereo-batch``: DR-Stereo over many bags, on local processes or a Ray cluster.
-
-Writes one output bag per input bag into ``--output-dir``, with the options of
-``dr-stereo-replay`` (the same per-bag replay runs), and prints a summary::
-
-    dr-stereo-batch bags/ 'fleet/2025-*/**/*.mcap' --output-dir out --workers 2
-    dr-stereo-batch bags/motorcycle bags/synthetic --output-dir out --ray
-    dr-stereo-batch fleet/ --output-dir /shared/out --ray auto --resume --json
-
-Each worker loads the model once and runs ``--threads`` torch threads (default
-1, as ``dr-stereo-replay``: CPU results depend on the thread count, so equal
-counts give bit-identical outputs). ``--workers`` defaults to the cores (or the
-Ray cluster's CPUs) divided by ``--threads``.
-"""
+"""``dr-stereo-batch``: DR-Stereo over many bags, on local processes or Ray (docs/batch.md)."""
 
 from __future__ import annotations
 
@@ -62,9 +48,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     Run ``dr-stereo-batch``.
 
-    :return: 0 when every bag is done or complete, 1 when one failed (the summary
-        says which and why) or the batch could not start, 2 on a usage error,
-        130 when interrupted (``--resume`` continues).
+    :return: 0 when no bag failed, 1 when one did or it could not start, 2 usage, 130 Ctrl-C.
     """
     parser = build_parser()
     args = parser.parse_args(argv)

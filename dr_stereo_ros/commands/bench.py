@@ -8,16 +8,10 @@ Examples::
     dr-stereo-bench --quick                           # smoke run (seconds)
     dr-stereo-bench --presets lite --variants default,bf16+ds0.5 --node
 
-Variants are tokens joined by '+': default, fp32|bf16|fp16|auto, itN (GRU
-updates), dsX (downscale), cl / nocl (channels-last on / off), fuse / nofuse
-(fused oneDNN graphs on / off), compile (torch.compile), and ort / ov (the
-ONNX Runtime / OpenVINO backends; ov+int8 for OpenVINO int8).
-
-``--malloc default`` keeps the C allocator's defaults, which every estimator on
-the CPU otherwise changes for the whole process (``reuse``, see
-:mod:`dr_stereo_ros.inference.allocator`); it cannot be a variant, so A/B it in
-alternating processes
-(``A_ARGS='--malloc default' scripts/bench_ab.sh .``).
+Variants are tokens joined by '+': default, fp32|bf16|fp16|auto, itN (GRU updates),
+dsX (downscale), cl / nocl (channels-last), fuse / nofuse (fused oneDNN graphs),
+compile (torch.compile), ort / ov (ONNX Runtime / OpenVINO; ov+int8).
+``--malloc default`` keeps the C allocator's defaults for the whole process.
 """
 
 from __future__ import annotations
@@ -121,11 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def resolve_options(args: argparse.Namespace) -> Dict[str, Any]:
-    """
-    Return the options --quick and the defaults fill in (explicit values win).
-
-    :param args: parsed options.
-    """
+    """Return the parsed ``args`` with what --quick and the defaults fill in (explicit wins)."""
     base = QUICK if args.quick else DEFAULTS
     resolved = {}
     for key, default in DEFAULTS.items():
@@ -135,12 +125,7 @@ def resolve_options(args: argparse.Namespace) -> Dict[str, Any]:
 
 
 def build_settings(args: argparse.Namespace) -> BenchSettings:
-    """
-    Return the :class:`BenchSettings` the options describe.
-
-    :param args: parsed options.
-    :raises ValueError: for an unknown preset, a bad variant or size, or bad counts.
-    """
+    """Return the :class:`BenchSettings` of ``args``; raise ValueError for bad options."""
     options = resolve_options(args)
     presets = [p.strip() for p in args.presets.split(',') if p.strip()]
     unknown = sorted(set(presets) - {'lite', 'paper'})
@@ -190,12 +175,7 @@ def _logger(start: float):
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """
-    Run the benchmark and print its table; return the exit status.
-
-    :param argv: command-line arguments (default: ``sys.argv[1:]``).
-    :return: 0 on success, 2 for bad options, 1 when weights are missing.
-    """
+    """Run the benchmark, print its table; return 0, 2 for bad options, 1 without weights."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.threads is not None:

@@ -1,22 +1,7 @@
 """
 ``dr-stereo-calibrate``: fit the uncertainty calibration and store it in a checkpoint.
 
-Runs the network (its raw UEC output) on the calibration pairs of synthetic
-domains (:mod:`~dr_stereo_ros.evaluation.calibration_data`; never on real pairs),
-fits the monotone map from U to P(|e| > 2 px)
-(:mod:`~dr_stereo_ros.evaluation.calibration_fit`), scores it on the real-scene
-proxy (the shifted domain's held-out pairs) and writes it into the checkpoint's
-metadata, where :class:`~dr_stereo_ros.inference.StereoEstimator` applies it
-(:mod:`dr_stereo_ros.evaluation.calibrate` does the fitting and scoring). Rerun it
-whenever the weights change.
-
-Examples::
-
-    dr-stereo-calibrate --checkpoint run/best.pt              # in place
-    dr-stereo-calibrate --checkpoint run/best.pt --output run/calibrated.pt
-    dr-stereo-calibrate --checkpoint run/best.pt --dry-run    # fit and print only
-    dr-stereo-calibrate --checkpoint run/best.pt --dry-run --compare-quantiles
-    dr-stereo-calibrate --checkpoint run/best.pt --dry-run --leave-one-domain-out
+Rerun it whenever the weights change (docs/uncertainty.md).
 """
 
 from __future__ import annotations
@@ -95,7 +80,7 @@ def _domain_list(text: str) -> Tuple[SyntheticDomain, ...]:
 def run(args: argparse.Namespace, progress: Callable[[str], None] = print
         ) -> Tuple[Any, Dict[str, Any]]:
     """
-    Fit as the options say, write the checkpoint unless ``--dry-run``.
+    Fit as the options say; write the checkpoint unless ``--dry-run``.
 
     :return: the calibration and the report.
     :raises ValueError: on bad options or an unreadable checkpoint.
@@ -152,11 +137,7 @@ def run(args: argparse.Namespace, progress: Callable[[str], None] = print
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """
-    Run ``dr-stereo-calibrate``; return the process exit code.
-
-    :param argv: arguments (default: ``sys.argv[1:]``).
-    """
+    """Run ``dr-stereo-calibrate`` on ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     args = build_parser().parse_args(argv)
     stream = sys.stderr if args.json else sys.stdout
     log = functools.partial(print, file=stream, flush=True)

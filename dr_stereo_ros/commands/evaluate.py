@@ -1,14 +1,4 @@
-"""
-``dr-stereo-eval``: DR-Stereo and OpenCV SGBM side by side on pairs with ground truth.
-
-Examples::
-
-    dr-stereo-eval --pair motorcycle                 # bundled weights, held-out pair
-    dr-stereo-eval --checkpoint run/best.pt --dataset kitti2015 --root ~/kitti --json
-    dr-stereo-eval --random-init --dataset synthetic --limit 5 --save previews/
-    dr-stereo-eval --dataset synthetic --plots docs/   # reliability + risk-coverage PNGs
-    dr-stereo-eval --dataset synthetic --limit 48 --stages --iterations 8  # per stage
-"""
+"""``dr-stereo-eval``: DR-Stereo and OpenCV SGBM side by side on pairs with ground truth."""
 
 from __future__ import annotations
 
@@ -114,10 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def make_estimator(args: argparse.Namespace, checkpoint: Optional[str] = None):
     """
-    Build the StereoEstimator the options ask for.
+    Build the estimator ``args`` ask for (``checkpoint`` overrides their weights).
 
-    :param args: parsed options.
-    :param checkpoint: these weights instead of the ones the options name.
     :raises FileNotFoundError: when the bundled weights are missing.
     """
     # Imported here so that --help and option errors do not pay torch's start-up.
@@ -142,9 +130,8 @@ def make_estimator(args: argparse.Namespace, checkpoint: Optional[str] = None):
 
 def run(args: argparse.Namespace) -> Dict[str, Any]:
     """
-    Evaluate as the options say and return :func:`evaluate_pairs`' result.
+    Evaluate as ``args`` say; return :func:`evaluate_pairs`' result.
 
-    :param args: parsed options.
     :raises ValueError: on inconsistent options.
     :raises FileNotFoundError: on missing weights or dataset files.
     """
@@ -198,10 +185,8 @@ def run(args: argparse.Namespace) -> Dict[str, Any]:
 
 def stage_errors(estimator: Any, pairs: Any) -> Dict[str, Any]:
     """
-    Score every stage of the network over ``pairs`` (see ``--stages``).
+    Score every stage of a torch ``estimator`` over ``pairs`` with ground truth.
 
-    :param estimator: a torch-backend StereoEstimator.
-    :param pairs: :class:`~dr_stereo_ros.data.pairs.StereoPair` with ground truth.
     :return: {'stages': {name: {epe, bad1, bad2, median_error}}, 'count', 'settings'}.
     """
     from ..stage_errors import StageErrors
@@ -223,14 +208,7 @@ def data_name(args: argparse.Namespace) -> str:
 
 
 def write_plots(result: Dict[str, Any], directory: str, name: str) -> Dict[str, str]:
-    """
-    Write the reliability diagram and the risk-coverage curve of ``result``.
-
-    :param result: an :func:`evaluate_pairs` result.
-    :param directory: output directory (created).
-    :param name: file-name stem of the data.
-    :return: kind -> file path.
-    """
+    """Write ``result``'s reliability and risk-coverage plots; return kind -> path."""
     calibration = result['model']['calibration']
     kind = 'raw U' if 'raw (uncalibrated)' in result['model']['name'] else 'calibrated'
     title = f"{name} ({result['count']} pair{'s' if result['count'] != 1 else ''}, {kind})"
@@ -249,11 +227,7 @@ def write_plots(result: Dict[str, Any], directory: str, name: str) -> Dict[str, 
 
 
 def format_table(result: Dict[str, Any]) -> str:
-    """
-    Return the human-readable report of an :func:`evaluate_pairs` result.
-
-    :param result: the result dict.
-    """
+    """Return the human-readable report of an :func:`evaluate_pairs` result."""
     lines = [f"model: {result['model']['name']}"]
     if result.get('baseline') is not None:
         lines.append(f"baseline: {result['baseline']['name']}")
@@ -323,20 +297,12 @@ def _aligned(table: List[List[str]], label_columns: int) -> List[str]:
 
 
 def to_json(result: Dict[str, Any]) -> str:
-    """
-    Return ``result`` as strict JSON (non-finite numbers become null).
-
-    :param result: the result dict.
-    """
+    """Return ``result`` as strict JSON (non-finite numbers become null)."""
     return json.dumps(_finite(result), indent=2, allow_nan=False)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """
-    Run ``dr-stereo-eval``; return the process exit code.
-
-    :param argv: arguments (default: ``sys.argv[1:]``).
-    """
+    """Run ``dr-stereo-eval`` on ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -6,14 +6,9 @@ Examples::
     dr-stereo-export dr_stereo_640x480.onnx                 # bundled weights, 640x480
     dr-stereo-export net.onnx --size 1280x736 --iterations 4 --checkpoint run/best.pt
 
-The file has inputs ``left`` and ``right`` (RGB 0..255 float32, 1x3xHxW, edge-padded
-to the exported size, a multiple of 32) and outputs ``disparity`` and
-``uncertainty`` (1x1xHxW); its metadata holds the preset, the weights' sha256, the
-size, the updates, the UDR step and the input convention. Before it says done, the
-exporter runs the Motorcycle pair (resized to the export size) through PyTorch and
-through ONNX Runtime on the file and compares them: a numerical check of the
-export, not an evaluation. It fails (exit 1, the file removed) when the mean
-disparity difference exceeds 0.05 px or bad-2 differs by more than 0.2 points.
+Inputs left, right: RGB 0..255 float32 1x3xHxW, edge-padded to the size (a multiple of
+32); outputs disparity, uncertainty: 1x1xHxW. A failed PyTorch vs ONNX Runtime check on
+Motorcycle exits 1 and removes the file (docs/deployment.md).
 """
 
 from __future__ import annotations
@@ -53,13 +48,7 @@ class CheckResult:
     """
     PyTorch against ONNX Runtime on one pair at the export size.
 
-    :ivar mean_abs_diff: mean |disparity difference| (px).
-    :ivar max_abs_diff: largest |disparity difference| (px).
-    :ivar uncertainty_mean_abs_diff: mean |uncertainty difference|.
-    :ivar bad2_torch: bad-2 (%) of the PyTorch disparity against the ground truth.
-    :ivar bad2_onnx: bad-2 (%) of the ONNX Runtime disparity.
-    :ivar seconds_torch: PyTorch run time.
-    :ivar seconds_onnx: ONNX Runtime run time (session built beforehand).
+    Disparity differences in px (``mean_abs_diff``, ``max_abs_diff``), bad-2 in %, seconds.
     """
 
     mean_abs_diff: float
@@ -115,13 +104,7 @@ def load_for_export(checkpoint: Path, udr_step: Optional[float] = None,
 
 
 def motorcycle_at(size: Tuple[int, int]) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """
-    Return Motorcycle at ``size`` (H, W): (left, right) float32 1x3xHxW and its GT.
-
-    A size at least the pair's (500x741) gets the pair edge-padded right and bottom,
-    as the estimator pads it (the GT is NaN in the padding); a smaller one gets it
-    resized, with the GT resized by nearest neighbour and scaled by the width ratio.
-    """
+    """Return Motorcycle at ``size`` (H, W): (left, right) float32 1x3xHxW and its GT."""
     pair = load_motorcycle()
     height, width = size
     rows, cols = pair.size
@@ -205,11 +188,7 @@ def _describe(report: Dict[str, Any]) -> str:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """
-    Export, check and report; return the exit status.
-
-    :return: 0 when written (and checked), 1 when the check failed, 2 for bad options.
-    """
+    """Export, check and report; return 0 when done, 1 when the check failed, 2 for bad options."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.threads is not None:

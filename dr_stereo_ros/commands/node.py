@@ -1,12 +1,4 @@
-"""
-``dr_stereo_node``: run the ROS 2 stereo depth node (:mod:`dr_stereo_ros.ros.node`).
-
-``main`` makes freed memory reusable and selects the bundled Fast DDS profile
-before ``rclpy.init`` unless the user chose a transport (:mod:`dr_stereo_ros.transport`,
-docs/transport.md), so that full-size outputs reach best-effort subscribers in
-other processes; then it spins :class:`~dr_stereo_ros.ros.node.DrStereoNode` until
-shutdown. ``python -m dr_stereo_ros.commands.node --ros-args ...`` runs it too.
-"""
+"""``dr_stereo_node``: set memory reuse and the transport, then spin the ROS 2 node."""
 
 from __future__ import annotations
 
@@ -24,12 +16,7 @@ from ..transport import apply_bundled_profile
 
 
 def main(args: Any = None) -> int:
-    """
-    Run the node until shutdown (``ros2 run dr_stereo_ros dr_stereo_node``).
-
-    :return: 0 after a normal shutdown, 1 when the node could not start (a bad
-        parameter, a missing checkpoint, an unavailable device).
-    """
+    """Run the node until shutdown; return 0 after a normal shutdown, 1 when it cannot start."""
     # Before any thread exists (DDS's, the worker), so that all share the heap that
     # keeps freed memory (inference/allocator.py; DR_STEREO_MALLOC=default opts out).
     allocator.reuse_freed_memory()

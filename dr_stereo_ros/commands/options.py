@@ -1,14 +1,4 @@
-"""
-Options that several commands declare the same way, so that they cannot drift.
-
-The bag options of ``dr-stereo-replay``: the topic choice (also ``dr-stereo-batch``
-and ``dr-stereo-adapt``) and the offline replay options (also ``dr-stereo-batch``),
-and the ``--device`` option of ``dr-stereo-eval`` and ``dr-stereo-calibrate``.
-Options that differ between commands (their defaults or help) stay in their parsers.
-
-Only argparse and :mod:`dr_stereo_ros.ranges` are imported here at once; what an
-option needs at parse time is imported when it is used.
-"""
+"""Options several commands declare the same way (imports only argparse and ranges at once)."""
 
 from __future__ import annotations
 
@@ -48,12 +38,7 @@ def topic_choice(args: argparse.Namespace) -> TopicChoice:
 
 def add_offline_options(group: Any, *, preview_help: str = 'write colourised disparity/'
                         'uncertainty/depth PNGs per frame') -> None:
-    """
-    Add the options of an offline replay (``dr-stereo-replay``, ``dr-stereo-batch``).
-
-    ``--params-file``, ``--device``, ``--threads``, ``--preview``, ``--limit``,
-    ``--storage``, ``--output-namespace``, ``--json`` and ``--no-progress``.
-    """
+    """Add the offline replay options (``--params-file``, ``--device``, ``--threads``, ...)."""
     from ..inference.threads import DEFAULT_THREADS
 
     group.add_argument('--params-file', help='dr_stereo_node parameters YAML (e.g. '

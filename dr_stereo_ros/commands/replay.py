@@ -1,26 +1,4 @@
-"""
-``dr-stereo-replay``: DR-Stereo over a rosbag2 bag, offline or live.
-
-Offline (the default) reads INPUT_BAG, runs every synchronised stereo set
-through the node's processing core and writes the outputs to OUTPUT_BAG::
-
-    dr-stereo-replay bags/motorcycle output/motorcycle_out --preview output/previews
-
-``--live`` publishes INPUT_BAG's stereo topics over ROS for a running
-``dr_stereo_node`` instead, like ``ros2 bag play`` with the topics remapped to
-the node's input names::
-
-    dr-stereo-replay --live bags/synthetic --rate 0.5 --namespace /stereo
-
-It sends full-size images with the bundled Fast DDS profile unless you set a
-profile or transport of your own (docs/transport.md).
-
-Options of the other mode are refused (exit code 2), not ignored: in ``--live``
-mode the running node has its own parameters and writes nothing, so
-``--params-file``, ``--preview``, ``--limit``, ``--storage``,
-``--output-namespace``, ``--json`` and ``--no-progress`` are offline-only, and
-``--rate``, ``--loop``, ``--namespace`` and ``--wait-for-subscribers`` are live-only.
-"""
+"""``dr-stereo-replay``: DR-Stereo over a rosbag2 bag, offline or live (docs/replay.md)."""
 
 from __future__ import annotations
 
@@ -91,13 +69,9 @@ def _flag(dest: str) -> str:
 
 def check_mode_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """
-    Refuse options of the other mode (they would be ignored) with a usage error.
+    Refuse options of the other mode, before heavy imports (``parser``'s defaults tell).
 
-    Runs before anything heavy is imported (rclpy, torch).
-
-    :param parser: the parser that produced ``args`` (its defaults tell what was given).
-    :param args: the parsed arguments.
-    :raises SystemExit: code 2, with a message naming each such option and why.
+    :raises SystemExit: code 2, naming each such option.
     """
     given = {dest: why for dest, why in (OFFLINE_ONLY if args.live else LIVE_ONLY).items()
              if getattr(args, dest) != parser.get_default(dest)}
@@ -114,12 +88,9 @@ def check_mode_options(parser: argparse.ArgumentParser, args: argparse.Namespace
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """
-    Run ``dr-stereo-replay``.
+    Run ``dr-stereo-replay``; ROS arguments after ``--ros-args`` go to rclpy (``--live``).
 
-    :param argv: arguments (default ``sys.argv[1:]``); ROS arguments after
-        ``--ros-args`` are passed to rclpy in ``--live`` mode.
-    :return: 0 on success, 1 on a replay error (the message says what and where),
-        2 on a usage error.
+    :return: 0 on success, 1 on a replay error, 2 on a usage error.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: List[str] = []

@@ -1,18 +1,4 @@
-"""
-``dr-stereo-train``: train DR-Stereo, resume runs and export the shipped weights.
-
-Examples::
-
-    dr-stereo-train --run-dir runs/lite --preset lite --steps 20000
-    dr-stereo-train --run-dir runs/lite --minutes 90          # resume, stop after 90 min
-    dr-stereo-train --run-dir runs/lite --export dr_stereo_ros/weights/dr_stereo_lite.pt
-    dr-stereo-train --run-dir runs/uec --preset lite-imagenet --trained-part uncertainty \
-        --init-weights dr_stereo_ros/weights/dr_stereo_lite.pt --steps 600 --lr 1e-4
-
-The command sits above the training and evaluation packages (neither imports the
-other): it trains with :mod:`dr_stereo_ros.training` and records the exported
-weights' held-out Motorcycle numbers with :mod:`dr_stereo_ros.evaluation`.
-"""
+"""``dr-stereo-train``: train DR-Stereo, resume runs and export the shipped weights."""
 
 from __future__ import annotations
 
@@ -248,10 +234,9 @@ def _export(run_dir: Path, target: Path, last: bool = False,
 def _recompute_batch_norm(run_dir: Path, model: torch.nn.Module, metadata: dict,
                           batches: int) -> int:
     """
-    Recompute ``model``'s BatchNorm statistics as its run's trainer would.
+    Recompute ``model``'s BatchNorm statistics as its run's trainer would; return the batches.
 
-    Builds that run's training set and a CPU :class:`Trainer` for it (its optimiser is
-    never stepped) and copies the recomputed statistics back into ``model``.
+    :raises ValueError: when the checkpoint records no ``train_config``.
     """
     stored = metadata.get('train_config')
     if not isinstance(stored, dict):
