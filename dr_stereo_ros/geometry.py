@@ -1,16 +1,9 @@
 """
 Rectified stereo geometry: one calibration type, disparity to depth and to points.
 
-This module sits at the bottom of the package (it imports nothing from it): the
-node's processing core, training, evaluation and the dataset readers all use it.
-Depth follows REP 117 and REP 118: float32 metres along the optical axis, and
-
-- NaN: no valid measurement: a non-finite disparity, or a negative adjusted
-  disparity d - (cx_l - cx_r) (a point beyond infinity is a failed match, and
-  reporting it as +Inf would claim free space that was never observed).
-- +Inf: out of range, farther than can be measured: an adjusted disparity of
-  exactly 0 (at infinity) or a depth beyond ``max_depth``.
-- -Inf: too close: a depth below ``min_depth``.
+Depth is float32 metres along the optical axis (REP 117/118): NaN no valid measurement
+(non-finite or negative adjusted disparity), +Inf out of range (adjusted disparity 0 or
+beyond ``max_depth``), -Inf too close (below ``min_depth``).
 """
 
 from __future__ import annotations
@@ -24,23 +17,14 @@ import numpy as np
 @dataclass(frozen=True)
 class StereoCalibration:
     """
-    Pinhole calibration of a rectified stereo pair (pixels of the images it describes).
+    Pinhole calibration of a rectified pair, in pixels of its images; depth ``fx B / (d + doffs)``.
 
-    The principal points may differ in x (Middlebury's ``doffs = cx_right - cx_left``),
-    so depth is ``Z = fx * B / (d + doffs)``, not ``fx * B / d``. Built from two
-    projection matrices (:meth:`from_projections`) the values come from P, as in
-    stereo_image_proc.
-
-    :ivar fx: focal length in x (px) of both cameras, > 0; the right camera's P[0].
-    :ivar fy: focal length in y (px) of both cameras, > 0; the left camera's P[5].
-    :ivar cx_left: principal point x of the left camera (px), P_l[2].
-    :ivar cx_right: principal point x of the right camera (px), P_r[2].
-    :ivar cy: principal point y of both cameras (px), P_l[6].
-    :ivar baseline: distance between the optical centres (m), > 0;
-        B = -P_r[3] / P_r[0].
-    :ivar width: image width (px), >= 1.
-    :ivar height: image height (px), >= 1.
-    :raises ValueError: on construction with fx, fy or baseline <= 0 or an empty size.
+    :ivar fx: focal length in x (px), > 0; ``fy`` in y.
+    :ivar cx_left: principal point x of the left camera (px); ``cx_right`` of the right.
+    :ivar cy: principal point y of both cameras (px).
+    :ivar baseline: distance between the optical centres (m), > 0.
+    :ivar width: image width (px), >= 1; ``height`` likewise.
+    :raises ValueError: for fx, fy or baseline <= 0 or an empty size.
     """
 
     fx: float
@@ -65,17 +49,10 @@ class StereoCalibration:
     def from_projections(cls, p_left: np.ndarray, p_right: np.ndarray,
                          width: int, height: int) -> StereoCalibration:
         """
-        Return the calibration that two rectified 3x4 projection matrices describe.
+        Return the calibration of two rectified 3x4 projection matrices (12 values each).
 
-        fx and the baseline come from the right camera's P (``B = -P_r[0, 3] /
-        P_r[0, 0]``), fy and cy from the left one's, and each camera keeps its own
-        cx (so ``doffs = P_r[0, 2] - P_l[0, 2]``).
-
-        :param p_left: the left camera's P, (3, 4) or 12 values.
-        :param p_right: the right camera's P.
-        :param width: image width (px).
-        :param height: image height (px).
-        :raises ValueError: for a P that is not 12 values, and as the constructor does.
+        fx and ``B = -P_r[0, 3] / P_r[0, 0]`` come from the right P, fy and cy from the left;
+        ValueError for another size.
         """
         p_l, p_r = (np.asarray(p, dtype=np.float64).reshape(-1) for p in (p_left, p_right))
         if p_l.size != 12 or p_r.size != 12:
@@ -104,24 +81,12 @@ class StereoCalibration:
         return self.fx * self.baseline
 
     def intrinsics(self, side: str = 'left') -> np.ndarray:
-        """
-        Return the 3x3 camera matrix K of one camera.
-
-        :param side: 'left' or 'right'.
-        :raises ValueError: for another side.
-        """
+        """Return the 3x3 camera matrix K of the 'left' or 'right' camera (else ValueError)."""
         cx = self._cx(side)
         return np.array([[self.fx, 0.0, cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def projection(self, side: str = 'left') -> np.ndarray:
-        """
-        Return the 3x4 projection matrix P as in sensor_msgs/CameraInfo.
-
-        The right camera has ``P[0, 3] = -fx * baseline``.
-
-        :param side: 'left' or 'right'.
-        :raises ValueError: for another side.
-        """
+        """Return the 3x4 CameraInfo P of the 'left' or 'right' camera (right: P[0, 3] = -fx B)."""
         p = np.zeros((3, 4))
         p[:, :3] = self.intrinsics(side)
         if side == 'right':
@@ -129,26 +94,14 @@ class StereoCalibration:
         return p
 
     def depth_from_disparity(self, disparity: np.ndarray) -> np.ndarray:
-        """
-        Return depth in metres, ``fx * B / (d + doffs)``; NaN where undefined.
-
-        Unlike the node's depth output there is no 'out of range' here (ground
-        truth): REP 117's +/-Inf become NaN.
-
-        :param disparity: (H, W) disparity in px; non-finite marks invalid pixels.
-        """
+        """Return depth in metres, ``fx * B / (d + doffs)``, NaN where not finite (no +/-Inf)."""
         depth = depth_from_disparity(disparity, self.fx, self.baseline,
                                      principal_offset=self.principal_offset)
         depth[~np.isfinite(depth)] = np.nan
         return depth
 
     def scaled(self, factor: float) -> StereoCalibration:
-        """
-        Return the calibration of the images resized by ``factor``.
-
-        :param factor: resize factor (> 0), e.g. 0.5 for half size.
-        :raises ValueError: for a non-positive factor.
-        """
+        """Return the calibration of the images resized by ``factor`` (> 0, else ValueError)."""
         if factor <= 0:
             msg = f'factor must be > 0, got {factor}'
             raise ValueError(msg)
@@ -172,15 +125,11 @@ def depth_from_disparity(disparity: np.ndarray, focal_length: float, baseline: f
                          principal_offset: float = 0.0, min_depth: float = 0.0,
                          max_depth: float = math.inf) -> np.ndarray:
     """
-    Return Z = f*B / (d - (cx_l - cx_r)) as float32 with REP 117 special values.
+    Return Z = f*B / (d - (cx_l - cx_r)) in metres as float32, with REP 117 special values.
 
-    :param disparity: (H, W) disparity x_l - x_r in pixels; NaN/Inf are invalid.
-    :param focal_length: f in pixels.
-    :param baseline: B in metres (> 0).
-    :param principal_offset: cx_l - cx_r in pixels (0 when the disparity is already
-        adjusted, as in a stereo_msgs/DisparityImage).
-    :param min_depth: depths below this become -Inf (0 disables).
-    :param max_depth: depths above this become +Inf (inf disables).
+    :param disparity: (H, W) disparity x_l - x_r in px; NaN/Inf are invalid.
+    :param principal_offset: cx_l - cx_r in px (0 for an already adjusted disparity).
+    :param min_depth: depths below this become -Inf (0 disables); ``max_depth``: +Inf.
     :raises ValueError: on a non-positive f*B or inconsistent limits.
     """
     focal_baseline = float(focal_length) * float(baseline)
@@ -204,12 +153,7 @@ def depth_from_disparity(disparity: np.ndarray, focal_length: float, baseline: f
 
 def points_from_depth(depth: np.ndarray, fx: float, fy: float, cx: float,
                       cy: float) -> np.ndarray:
-    """
-    Return the organised (H, W, 3) float32 cloud X, Y, Z in the optical frame.
-
-    REP 103 optical frame: x right, y down, z forward. Pixels whose depth is not
-    finite (NaN, +/-Inf) give NaN points.
-    """
+    """Return the organised (H, W, 3) float32 cloud in the optical frame; NaN for bad depth."""
     height, width = depth.shape
     z = np.where(np.isfinite(depth), depth, np.nan).astype(np.float32)
     u = (np.arange(width, dtype=np.float32) - np.float32(cx)) / np.float32(fx)

@@ -1,10 +1,4 @@
-"""
-Plain-text ``--help`` for the command-line tools, from their reStructuredText docstrings.
-
-The module docstrings are written for Sphinx (double-backtick literals, roles such
-as :class:, 'Examples::' before a literal block), but argparse prints text as
-given, so the markup is removed before a docstring becomes a description.
-"""
+"""Plain-text ``--help`` for the command-line tools, from their reStructuredText docstrings."""
 
 import re
 from typing import Optional
@@ -21,15 +15,9 @@ _LONE_MARKER = re.compile(r'^[ \t]*::[ \t]*\n?', re.MULTILINE)
 
 def plain_text(text: str) -> str:
     """
-    Return ``text`` without reStructuredText inline markup.
+    Return ``text`` without reST inline markup (roles keep their text, ``::`` becomes ``:``).
 
-    Roles and interpreted text keep their content (``~pkg.Name`` reads ``Name``,
-    as in Sphinx), literals lose their double backticks, and the ``::`` that
-    introduces a literal block becomes a single colon. Indentation and line
-    breaks are kept, so literal blocks still read as such.
-
-    :param text: reStructuredText, e.g. a module docstring.
-    :return: the same text for a terminal.
+    Indentation and line breaks are kept, so literal blocks still read as such.
     """
     text = _ROLE.sub(_role_text, text)
     text = _LITERAL.sub(r'\1', text)
@@ -44,13 +32,7 @@ def _role_text(match: 're.Match[str]') -> str:
 
 
 def doc_description(doc: Optional[str]) -> Optional[str]:
-    """
-    Return a docstring's first paragraph as one plain-text line, for argparse.
-
-    :param doc: a module's ``__doc__``; None (``python -OO``) gives None, which
-        argparse takes as no description.
-    :return: the summary without markup, or None.
-    """
+    """Return a docstring's first paragraph as one plain-text line, or None (also for None)."""
     if not doc or not doc.strip():
         return None
     summary = doc.strip().split('\n\n', 1)[0]

@@ -1,12 +1,4 @@
-"""
-Every numeric range of the package's settings, in one table.
-
-The node's parameter descriptors and validation
-(:mod:`~dr_stereo_ros.processing.parameters`), the frozen settings
-(:mod:`~dr_stereo_ros.processing.settings`), the estimator, the benchmark
-variants and the command lines all check their numbers against these. This
-module imports nothing of the package, so every layer may use it.
-"""
+"""Every numeric range of the package's settings, in one table (imports nothing of the package)."""
 
 from __future__ import annotations
 
@@ -25,11 +17,8 @@ class Range:
     An interval of allowed values, inclusive unless ``open_minimum``.
 
     :ivar name: the setting's name, for messages.
-    :ivar minimum: the lower bound.
     :ivar maximum: the upper bound (``math.inf``: none).
-    :ivar open_minimum: the lower bound itself is not allowed (e.g. a rate > 0).
-    :ivar note: what a special value means, appended to the error (e.g.
-        '0 = the network default').
+    :ivar note: what a special value means, appended to errors (e.g. '0 = automatic').
     """
 
     name: str
@@ -55,13 +44,7 @@ class Range:
         return f'{"(" if self.open_minimum else "["}{low}, {_number(self.maximum)}]'
 
     def check(self, value: Number, name: str = '') -> Number:
-        """
-        Return ``value`` when it is in the range.
-
-        :param value: the number.
-        :param name: the name to report (default: :attr:`name`), e.g. a flag.
-        :raises ValueError: naming the setting, the range and the value.
-        """
+        """Return ``value`` if in the range, else ValueError naming ``name`` or :attr:`name`."""
         if value not in self:
             note = f' ({self.note})' if self.note else ''
             msg = f'{name or self.name} must be {self._phrase()}{note}, got {value!r}'
@@ -78,15 +61,7 @@ def _number(value: float) -> str:
 
 
 def argument(limits: Range, kind: Type = int) -> Callable[[str], Number]:
-    """
-    Return an argparse ``type=`` that parses a number and checks it against ``limits``.
-
-    A bad value is a usage error naming the range, e.g. 'argument --threads:
-    --threads must be >= 1, got 0'.
-
-    :param limits: the range (its :attr:`Range.name` should be the flag).
-    :param kind: ``int`` or ``float``.
-    """
+    """Return an argparse ``type=`` parsing an ``int`` or ``float`` checked against ``limits``."""
     def parse(text: str) -> Number:
         try:
             value = kind(text)

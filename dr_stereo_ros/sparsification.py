@@ -1,11 +1,4 @@
-"""
-Sparsification of an error rate by a score: the uncertainty AUC's one definition.
-
-Removing the pixels a score ranks highest first and watching the error rate of the
-rest measures how well the score ranks errors. Training's validation (choosing an
-uncertainty head's checkpoint) and the evaluation both use these; the module imports
-nothing of the package, so every layer may.
-"""
+"""Sparsification of an error rate by a score: the uncertainty AUC's one definition."""
 
 from __future__ import annotations
 
@@ -17,19 +10,10 @@ import numpy as np
 def sparsification_curve(is_error: np.ndarray, score: np.ndarray,
                          steps: int = 20) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Return the error rate left after removing pixels in order of decreasing score.
+    Return (fractions, error_rates): the error rate left after removing top-``score`` pixels.
 
-    Point ``k`` removes the fraction ``k / steps`` (k = 0 .. steps-1) of the pixels
-    with the highest ``score`` and reports the error rate of the rest. Pixels with
-    equal scores are removed in random order, in expectation (so a constant score
-    gives a flat curve at the overall error rate). NaN scores rank highest.
-
-    :param is_error: (N,) bool, which pixels are errors.
-    :param score: (N,) removal priority (an uncertainty, or the true error for the
-        oracle).
-    :param steps: number of curve points.
-    :return: (fractions, error_rates), both of shape (steps,).
-    :raises ValueError: on empty or mismatched inputs or ``steps < 1``.
+    Point ``k`` removes the fraction ``k / steps``; ties go in expected random order, NaN
+    first. ValueError on empty or mismatched inputs or ``steps < 1``.
     """
     is_error = np.asarray(is_error, bool).ravel()
     score = np.asarray(score, np.float64).ravel()
@@ -57,14 +41,5 @@ def sparsification_curve(is_error: np.ndarray, score: np.ndarray,
 
 
 def sparsification_auc(is_error: np.ndarray, score: np.ndarray, steps: int = 20) -> float:
-    """
-    Return the normalised area under :func:`sparsification_curve` (its mean).
-
-    A random ordering gives the overall error rate; the oracle gives the minimum.
-
-    :param is_error: (N,) bool, which pixels are errors.
-    :param score: (N,) removal priority.
-    :param steps: number of curve points.
-    :raises ValueError: on empty or mismatched inputs.
-    """
+    """Return the mean of :func:`sparsification_curve`; ValueError as it."""
     return float(sparsification_curve(is_error, score, steps)[1].mean())

@@ -1,9 +1,4 @@
-"""
-Per-stage disparity errors over a set of pairs: where the refinement helps or hurts.
-
-A leaf module (numpy only), so that training's validation and ``dr-stereo-eval
---stages`` score the network's stages the same way.
-"""
+"""Per-stage disparity errors over a set of pairs (numpy only; training and ``dr-stereo-eval``)."""
 
 from __future__ import annotations
 
@@ -18,14 +13,7 @@ _MEDIAN_STRIDE = 4
 
 @dataclass(frozen=True)
 class StageScore:
-    """
-    Errors of one stage over every counted pixel of the pairs.
-
-    :ivar epe: mean absolute error (px).
-    :ivar bad1: fraction of pixels off by more than 1 px.
-    :ivar bad2: fraction off by more than 2 px.
-    :ivar median_error: median signed error ``d - gt`` (px; negative: too far).
-    """
+    """Errors of one stage: ``epe`` (px), ``bad1``/``bad2`` fractions, signed ``median_error``."""
 
     epe: float
     bad1: float
@@ -43,11 +31,8 @@ class StageErrors:
     def add(self, stages: Mapping[str, np.ndarray], gt: np.ndarray,
             valid: np.ndarray) -> None:
         """
-        Add one pair.
+        Add one pair: ``stages`` name -> (H, W) disparity, ``gt`` and bool ``valid`` (H, W).
 
-        :param stages: stage name -> (H, W) disparity, in the order to report.
-        :param gt: (H, W) ground truth.
-        :param valid: (H, W) bool mask of the counted pixels.
         :raises ValueError: when a map's shape differs from ``gt``'s.
         """
         for name, disparity in stages.items():

@@ -1,12 +1,4 @@
-"""
-Colourised previews of disparity, depth, error and uncertainty maps (RGB uint8).
-
-Colour maps: Turbo for disparity, depth and error (blue = low / far, red = high /
-near), Viridis for uncertainty on a fixed [0, 1] scale. Pixels without a value
-(NaN, +-inf) are black, which neither map uses. For depth, near is red like a large
-disparity. For error maps, a hole in the prediction is an error and shows as the
-maximum error; only pixels without ground truth are black.
-"""
+"""Colourised RGB uint8 previews of disparity, depth, error and uncertainty (no value: black)."""
 
 from __future__ import annotations
 
@@ -23,16 +15,10 @@ UNCERTAINTY_COLORMAP = cv2.COLORMAP_VIRIDIS
 def apply_colormap(values: np.ndarray, vmin: float, vmax: float,
                    colormap: int = DISPARITY_COLORMAP) -> np.ndarray:
     """
-    Return (H, W, 3) uint8 RGB of ``values`` through an OpenCV colour map.
+    Return (H, W, 3) uint8 RGB of 2-D ``values`` (else ValueError) through an OpenCV map.
 
-    ``vmin`` maps to the colour map's first entry, ``vmax`` to its last. Values outside
-    the range are clipped; non-finite values are black.
-
-    :param values: (H, W) array.
-    :param vmin: value of the first colour.
-    :param vmax: value of the last colour (> vmin; equal gives the first colour).
-    :param colormap: an OpenCV ``cv2.COLORMAP_*`` constant.
-    :raises ValueError: when ``values`` is not 2-D.
+    ``vmin`` maps to the first colour, ``vmax`` to the last; out of range is clipped,
+    non-finite black.
     """
     values = np.asarray(values, np.float64)
     if values.ndim != 2:
@@ -52,13 +38,7 @@ def apply_colormap(values: np.ndarray, vmin: float, vmax: float,
 
 def colourize_disparity(disparity: np.ndarray, vmin: Optional[float] = None,
                         vmax: Optional[float] = None) -> np.ndarray:
-    """
-    Return a Turbo-coloured disparity map (NaN/inf black).
-
-    :param disparity: (H, W) disparity in px.
-    :param vmin: value shown dark blue (default: smallest finite value).
-    :param vmax: value shown dark red (default: largest finite value).
-    """
+    """Return a Turbo-coloured disparity map (default range: the finite values; NaN/inf black)."""
     disparity = np.asarray(disparity, np.float64)
     finite = disparity[np.isfinite(disparity)]
     if vmin is None:
@@ -69,25 +49,12 @@ def colourize_disparity(disparity: np.ndarray, vmin: Optional[float] = None,
 
 
 def colourize_uncertainty(uncertainty: np.ndarray) -> np.ndarray:
-    """
-    Return a Viridis-coloured uncertainty map on the fixed scale [0, 1].
-
-    :param uncertainty: (H, W) values in [0, 1] (clipped); non-finite is black.
-    """
+    """Return a Viridis-coloured (H, W) uncertainty map on [0, 1]; non-finite black."""
     return apply_colormap(uncertainty, 0.0, 1.0, UNCERTAINTY_COLORMAP)
 
 
 def colourize_depth(depth_m: np.ndarray, min_depth: float, max_depth: float) -> np.ndarray:
-    """
-    Return a Turbo-coloured depth map: ``min_depth`` red (near), ``max_depth`` blue.
-
-    NaN, -inf (too close) and +inf (out of range) are black.
-
-    :param depth_m: (H, W) depth in metres.
-    :param min_depth: depth shown with the last (red) colour.
-    :param max_depth: depth shown with the first (blue) colour.
-    :raises ValueError: unless ``0 <= min_depth < max_depth``.
-    """
+    """Return a Turbo depth map, ``min_depth`` red to ``max_depth`` blue (else ValueError)."""
     if not 0.0 <= min_depth < max_depth:
         msg = f'need 0 <= min_depth < max_depth, got {min_depth} and {max_depth}'
         raise ValueError(msg)
@@ -97,17 +64,7 @@ def colourize_depth(depth_m: np.ndarray, min_depth: float, max_depth: float) -> 
 
 def colourize_error(error: np.ndarray, max_error: float = 8.0,
                     valid: Optional[np.ndarray] = None) -> np.ndarray:
-    """
-    Return a Turbo-coloured absolute error map from 0 (blue) to ``max_error`` (red).
-
-    A non-finite error on a valid pixel (a hole) is shown as ``max_error``; pixels
-    outside ``valid`` are black.
-
-    :param error: (H, W) absolute disparity error in px.
-    :param max_error: error shown with the last colour (> 0).
-    :param valid: (H, W) bool, pixels with ground truth (default: finite ``error``).
-    :raises ValueError: for a non-positive ``max_error``.
-    """
+    """Return a Turbo absolute-error map, 0 to ``max_error`` (> 0); holes show as maximum."""
     if max_error <= 0:
         msg = f'max_error must be > 0, got {max_error}'
         raise ValueError(msg)
@@ -121,12 +78,7 @@ def colourize_error(error: np.ndarray, max_error: float = 8.0,
 
 
 def to_rgb(image: np.ndarray) -> np.ndarray:
-    """
-    Return an (H, W, 3) uint8 RGB copy of a gray or RGB uint8 image.
-
-    :param image: (H, W), (H, W, 1) or (H, W, 3) uint8.
-    :raises ValueError: for other shapes or dtypes.
-    """
+    """Return an (H, W, 3) uint8 RGB copy of an (H, W[, 1 or 3]) uint8 image; else ValueError."""
     image = np.asarray(image)
     if image.dtype != np.uint8:
         msg = f'expected a uint8 image, got {image.dtype}'
@@ -144,15 +96,9 @@ def to_rgb(image: np.ndarray) -> np.ndarray:
 def side_by_side(images: Sequence[np.ndarray], labels: Optional[Sequence[str]] = None, *,
                  gap: int = 4, columns: Optional[int] = None) -> np.ndarray:
     """
-    Return the images tiled in a grid (row-major) with optional labels above each.
+    Return the images tiled row-major in ``columns`` (default one row), labelled if given.
 
-    Images are resized to the first image's size; gray images become RGB.
-
-    :param images: uint8 gray or RGB images.
-    :param labels: one caption per image (or None).
-    :param gap: black pixels between tiles.
-    :param columns: tiles per row (default: all in one row).
-    :raises ValueError: on no images or a label count that differs from the images.
+    Images take the first one's size. ValueError for no images or a label count mismatch.
     """
     if not images:
         msg = 'side_by_side needs at least one image'
@@ -187,15 +133,7 @@ def side_by_side(images: Sequence[np.ndarray], labels: Optional[Sequence[str]] =
 
 
 def write_png(path: Union[str, Path], rgb: np.ndarray) -> Path:
-    """
-    Write an RGB (or gray) uint8 image as PNG, creating parent directories.
-
-    :param path: destination file.
-    :param rgb: (H, W, 3) RGB or (H, W) gray uint8 image.
-    :return: the path written.
-    :raises ValueError: for a non-uint8 image.
-    :raises OSError: when OpenCV cannot write the file.
-    """
+    """Write an RGB or gray uint8 image as PNG, making parents; ValueError, OSError on failure."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     image = np.asarray(rgb)
