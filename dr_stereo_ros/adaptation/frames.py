@@ -18,10 +18,8 @@ class StereoFrame:
     """
     One rectified pair of the adaptation input.
 
-    :ivar left: (H, W, 3) uint8 RGB.
-    :ivar right: (H, W, 3) uint8 RGB.
-    :ivar source: the bag or folder it came from.
-    :ivar name: its place there (a stamp or a file name).
+    :ivar left: (H, W, 3) uint8 RGB; ``right`` the same.
+    :ivar source: the bag or folder it came from; ``name`` its place there.
     """
 
     left: np.ndarray
@@ -51,10 +49,9 @@ def padded(image: torch.Tensor) -> torch.Tensor:
 
 def fit_crop(crop: Tuple[int, int], size: Tuple[int, int]) -> Tuple[int, int]:
     """
-    Return the crop to train with: ``crop`` shrunk to the frames, multiples of 32.
+    Return ``crop`` shrunk to the frames ``size``, in multiples of 32.
 
-    :raises ValueError: when the frames are smaller than 32x32 or the crop is not
-        a positive size.
+    :raises ValueError: when the frames or the crop are under 32x32.
     """
     if crop[0] < MULTIPLE or crop[1] < MULTIPLE:
         msg = f'the crop must be at least {MULTIPLE}x{MULTIPLE}, got {crop[0]}x{crop[1]}'

@@ -1,21 +1,8 @@
 """
 The GT-free guard: does an adapted network look worse than the one it started from.
 
-Both networks are scored on the same held-back frames (never trained on) by what
-can be measured without ground truth:
-
-- the photometric (census) error of the left view rebuilt from the right one
-  through the predicted disparity, over the pixels that reproject into the view.
-  Every state of a run is scored on the same images (``guard_pair``): when a
-  fitted tone correction is judged or was accepted, the pair through it, whatever
-  correction the state's own network input went through, since the census of
-  tone-matched views tells disparities apart better;
-- the left-right inconsistency: the share of those pixels whose disparity
-  disagrees with the right view's (the network on the mirrored pair) by more
-  than 2 px;
-- how well U ranks those inconsistent pixels (the sparsification AUC over the
-  inconsistency rate, scaled so that 0 is the perfect ranking and 1 a random
-  one), so that a U that collapsed to "everything certain" is caught.
+Scores: census photometric error, left-right inconsistency (> 2 px) and how well U
+ranks the inconsistent pixels, on held-back frames. See docs/adaptation.md.
 """
 
 from __future__ import annotations
@@ -39,10 +26,8 @@ class GuardScore:
     """
     GT-free quality of a network on the held-back frames (lower is better).
 
-    :ivar photometric: mean census distance (0 = identical neighbourhoods).
-    :ivar inconsistent: share of pixels failing the 2 px left-right check.
-    :ivar uncertainty_ranking: sparsification AUC of the inconsistent pixels by U,
-        scaled between the perfect ranking (0) and a random one (1).
+    :ivar photometric: mean census distance; ``inconsistent``: share failing 2 px L-R.
+    :ivar uncertainty_ranking: AUC of the inconsistent pixels by U (0 perfect, 1 random).
     """
 
     photometric: float
@@ -57,17 +42,9 @@ class GuardScore:
 @dataclass(frozen=True)
 class GuardTolerance:
     """
-    How an adapted network must compare with the start to be kept.
+    How an adapted network must compare with the start to be kept (negative: improve).
 
-    A negative value demands an improvement. The defaults demand a clear one, because
-    a measured run improved both proxies a little (photometric -0.1 %, left-right
-    -0.13 points) while its bad-2 on held-back frames with ground truth got worse
-    (30.7 -> 31.6 %): small proxy gains are no evidence.
-
-    :ivar photometric: relative change of the photometric error allowed (-0.01: it
-        must drop by 1 %).
-    :ivar inconsistent: absolute change of the inconsistent share allowed (-0.005:
-        it must drop by half a point).
+    :ivar photometric: relative change allowed; ``inconsistent``: absolute change allowed.
     :ivar uncertainty_ranking: absolute increase of the relative AUC allowed.
     """
 
@@ -78,14 +55,7 @@ class GuardTolerance:
 
 @dataclass(frozen=True)
 class GuardVerdict:
-    """
-    The guard's decision.
-
-    :ivar accepted: True when the adapted network passes the tolerance.
-    :ivar initial: the starting network's score.
-    :ivar adapted: the adapted network's score.
-    :ivar reasons: what looked worse (empty when accepted).
-    """
+    """The guard's decision: ``accepted``, the ``initial`` and ``adapted`` scores, ``reasons``."""
 
     accepted: bool
     initial: GuardScore

@@ -1,9 +1,4 @@
-"""
-The adaptation input: rosbag2 bags, or folders of rectified pairs.
-
-Bags are found and decoded as ``dr-stereo-replay`` does; a folder holds ``left/``
-and ``right/`` with the same file names.
-"""
+"""The adaptation input: rosbag2 bags, or folders with ``left/`` and ``right/`` pairs."""
 
 from __future__ import annotations
 
@@ -36,9 +31,7 @@ class InputSource:
     """
     One input as the checkpoint metadata records it.
 
-    :ivar path: the path given.
-    :ivar kind: 'bag' or 'folder'.
-    :ivar sha256: the sha256 of its files (names and contents, sorted).
+    :ivar kind: 'bag' or 'folder'; ``sha256``: of its sorted file names and contents.
     :ivar frames: pairs taken from it.
     """
 
@@ -75,8 +68,7 @@ def folder_pairs(path: PathLike) -> Iterator[StereoFrame]:
     """
     Yield the pairs of a folder: ``left/NAME`` with ``right/NAME`` (any image suffix).
 
-    :raises AdaptInputError: when a left image has no right one (or the reverse),
-        or an image is unreadable or the two differ in size.
+    :raises AdaptInputError: for an unmatched, unreadable or mis-sized image.
     """
     path = Path(path)
 
@@ -108,13 +100,9 @@ def _rgb(image: np.ndarray) -> np.ndarray:
 
 def bag_pairs(path: PathLike, choice: TopicChoice = TopicChoice()) -> Iterator[StereoFrame]:
     """
-    Yield the pairs of a bag: left and right images with the same header stamp.
+    Yield a bag's left and right images with equal header stamps as pairs.
 
-    The stereo topics are found as ``dr-stereo-replay`` finds them (or given in
-    ``choice``); the CameraInfos are not needed here.
-
-    :raises AdaptInputError: for an unreadable bag, missing or ambiguous topics,
-        or an undecodable image.
+    :raises AdaptInputError: for an unreadable bag, bad topics or an undecodable image.
     """
     try:
         reader = open_reader(path)
@@ -169,14 +157,12 @@ def _is_bag(path: Path) -> bool:
 def load_frames(inputs: Sequence[PathLike], choice: TopicChoice = TopicChoice(), *,
                 max_frames: int = 12) -> Tuple[List[StereoFrame], List[InputSource]]:
     """
-    Read every input and return up to ``max_frames`` pairs spread over them.
+    Read every input and return up to ``max_frames`` pairs, evenly spread over them.
 
-    :param inputs: bags (directories or .mcap/.db3 files) and pair folders.
-    :param choice: stereo topics given explicitly (bags only).
-    :param max_frames: most pairs kept, evenly spaced over all pairs read.
+    :param inputs: bags (directories, .mcap/.db3 files) and pair folders.
+    :param choice: explicit stereo topics (bags only).
     :return: the pairs (one size) and a record of each input.
-    :raises AdaptInputError: for a missing input, an input that is neither a bag
-        nor a pair folder, an input without pairs, or pairs of different sizes.
+    :raises AdaptInputError: for a missing, unknown or empty input, or mixed sizes.
     """
     if max_frames < 1:
         msg = f'max_frames must be >= 1, got {max_frames}'

@@ -1,12 +1,9 @@
 """
 The adaptation loop: random crops, GT-free loss, a time budget and guarded snapshots.
 
-Only the chosen parameter group (:mod:`.parameters`) is updated, with Adam; the
-network runs in eval mode throughout (BatchNorm keeps its running statistics: a
-batch of one crop has no population statistics worth using). Every
-``check_every`` steps and at the end, the network is run on the held-back frames
-and judged by the guard (:mod:`.guard`); the best accepted snapshot is what the
-run returns, so an interrupted run still returns the best state so far (or none).
+Only the chosen parameter group is updated (Adam, eval mode); every ``check_every``
+steps and at the end the guard judges the held-back frames and the best accepted
+snapshot is kept.
 """
 
 from __future__ import annotations
@@ -37,25 +34,13 @@ class AdaptConfig:
     """
     Settings of one adaptation run.
 
-    :ivar steps: most optimiser steps.
-    :ivar minutes: wall-clock budget of the whole run (loading excluded), guard
-        checks included; the loop stops early enough for the last check.
-    :ivar crop: (height, width) of the training crops (shrunk to the frames,
-        multiples of 32).
-    :ivar lr: Adam learning rate.
-    :ivar parameters: which parameters adapt.
-    :ivar photometric: the photometric comparison.
-    :ivar weights: loss weights and thresholds.
+    :ivar steps: most optimiser steps; ``minutes``: wall-clock budget (checks included).
+    :ivar crop: (height, width) of the training crops (shrunk to the frames, x32).
     :ivar check_every: steps between guard checks (the end is always checked).
-    :ivar tolerance: what the guard lets pass.
-    :ivar grad_clip: gradient norm clip.
-    :ivar seed: seed of the crops.
-    :ivar refresh_batch_norm: first recompute every BatchNorm's running statistics
-        on the training frames (AdaBN: the input statistics of the new cameras).
-    :ivar tone_correction: first fit a tone correction of both views (:mod:`.tone`);
-        the guard judges it on every frame before any step, and the steps train on
-        the corrected pairs only when it was accepted (else the run is the run
-        without it).
+    :ivar refresh_batch_norm: first recompute BatchNorm statistics on the frames (AdaBN).
+    :ivar tone_correction: first fit and judge a tone correction of both views.
+    :raises BudgetError: for ``steps`` < 1 or ``minutes`` <= 0.
+    :raises ValueError: for ``lr`` <= 0 or ``check_every`` < 1.
     """
 
     steps: int = 150
@@ -100,15 +85,9 @@ class Snapshot:
     """
     An accepted state: the network's weights, its guard verdict and its tone correction.
 
-    :ivar step: optimiser steps taken (0: the initial weights, with a new tone
-        correction).
-    :ivar state: the network's state dict.
-    :ivar verdict: the guard's verdict.
-    :ivar tone: the tone correction the state's network input goes through (None:
-        none); the checkpoint written from the state carries it.
-    :ivar held_back_score: the state's score on the held-back frames, by which
-        snapshots are ranked, when the verdict was not made on them (None:
-        ``verdict.adapted``; the tone correction is judged on every frame).
+    :ivar step: optimiser steps taken (0: the initial weights with a new tone correction).
+    :ivar tone: the tone correction of the state's input (None: none).
+    :ivar held_back_score: the held-back score, when ``verdict`` was on other frames.
     """
 
     step: int
@@ -128,13 +107,9 @@ class AdaptResult:
     """
     What a run did.
 
-    :ivar steps: optimiser steps taken.
-    :ivar best: the best accepted snapshot (lowest photometric error), or None.
-    :ivar initial: the starting network's guard score.
-    :ivar checks: every guard verdict, with its step.
-    :ivar losses: the mean of each loss part over the steps.
-    :ivar seconds: wall-clock time of the loop and checks.
-    :ivar seconds_per_step: mean time of one optimiser step.
+    :ivar best: the best accepted snapshot, or None; ``initial``: the start's score.
+    :ivar checks: (step, verdict) of every guard check.
+    :ivar losses: mean loss parts; ``seconds``: loop time; ``seconds_per_step``: mean.
     :ivar stop: why the loop ended ('steps', 'time', 'interrupted').
     """
 
@@ -160,12 +135,7 @@ def state_copy(model: DRStereo) -> Dict[str, torch.Tensor]:
 
 @torch.no_grad()
 def refresh_right_views(model: DRStereo, frames: List[FrameTensors]) -> None:
-    """
-    Replace each training frame's right-view disparity by the current network's.
-
-    The left-right proxy error of the UEC term then follows the adapted network;
-    the pseudo-labels (the initial network's left disparity and U) stay.
-    """
+    """Replace each training frame's right-view disparity by the current network's."""
     model.eval()
     for i, frame in enumerate(frames):
         height, width = frame.left.shape[-2:]
@@ -196,24 +166,16 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
           prior: Sequence[Tuple[int, GuardVerdict]] = (),
           best: Optional[Snapshot] = None) -> AdaptResult:
     """
-    Adapt ``model`` in place to ``frames`` and return the best accepted snapshot.
+    Adapt ``model`` in place to ``frames``; it ends holding the last weights.
 
-    :param model: the network, holding the initial weights; on return it holds the
-        last weights (load ``result.best.state`` for the chosen ones).
-    :param frames: the training frames with the initial network's outputs.
-    :param held_back: the guard's frames with the initial network's outputs.
-    :param on_step: called after each step with (step, loss parts).
-    :param on_check: called after each guard check.
-    :param clock: seconds (monotonic); tests pass a fake one.
-    :param started: when the budget started (default: now).
-    :param tone: the tone correction the frames' pairs went through (it is recorded
-        in the snapshots).
-    :param initial: the starting network's guard score, when the held-back frames'
-        references are not its outputs (default: scored from them).
-    :param prior: guard checks made before the loop (reported first).
-    :param best: a snapshot accepted before the loop (the tone correction alone).
-    :raises BudgetError: when the budget left cannot fit one step and the final
-        check (measured on the first step and on the reference pass).
+    :param frames: training frames, ``held_back``: guard frames, with the start's outputs.
+    :param on_step: called with (step, loss parts); ``on_check``: with (step, verdict).
+    :param clock: monotonic seconds; ``started``: when the budget started (default: now).
+    :param tone: the tone correction the pairs went through (recorded in snapshots).
+    :param initial: the start's guard score (default: scored from ``held_back``).
+    :param prior: guard checks made before the loop; ``best``: a snapshot accepted then.
+    :return: the result; ``result.best.state`` holds the chosen weights.
+    :raises BudgetError: when the budget cannot fit one step and the final check.
     :raises ValueError: for empty frame lists.
     """
     if not frames or not held_back:
@@ -232,10 +194,7 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     sums: Dict[str, float] = {}
     check_seconds: Optional[float] = None
     step_seconds: List[float] = []
-    if clock() - started > budget:
-        msg = (f'a budget of {config.minutes:g} min is too small: it was spent before the '
-               "first step (reading the input and the initial network's pass)")
-        raise BudgetError(msg)
+    _require_time_left(config, clock() - started)
     if config.refresh_batch_norm:
         recompute_batch_norm_statistics(
             model, frames, lambda f: model(padded(f.left), padded(f.right)))
@@ -243,18 +202,7 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     try:
         while result.steps < config.steps:
             t0 = clock()
-            frame = frames[int(rng.integers(len(frames)))]
-            y, x = crop_origin(rng, size, crop)
-            window = frame.crop(y, x, *crop)
-            with torch.enable_grad():
-                out = model(window.left, window.right)
-                parts = adaptation_loss(window.left, window.right, out.disparity,
-                                        out.uncertainty, window.reference, config.weights,
-                                        config.photometric)
-                optimizer.zero_grad(set_to_none=True)
-                parts['total'].backward()
-                torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
-                optimizer.step()
+            parts = _train_step(model, frames, rng, size, crop, optimizer, params, config)
             result.steps += 1
             values = {k: float(v.detach()) for k, v in parts.items()}
             for key, value in values.items():
@@ -266,12 +214,7 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
             elapsed = clock() - started
             if check_seconds is None:
                 check_seconds = _estimate_check(held_back, frames, crop, step_seconds[0])
-                if elapsed + check_seconds > budget:
-                    msg = (f'a budget of {config.minutes:g} min is too small: one step took '
-                           f'{step_seconds[0]:.1f} s and the final guard check takes about '
-                           f'{check_seconds:.0f} s more; give at least '
-                           f'{(elapsed + check_seconds) / 60 * 1.2:.1f} min')
-                    raise BudgetError(msg)
+                _require_final_check(config, elapsed, step_seconds[0], check_seconds)
             out_of_time = elapsed + np.mean(step_seconds) + check_seconds > budget
             if last or out_of_time or result.steps % config.check_every == 0:
                 t_check = clock()
@@ -288,6 +231,49 @@ def adapt(model: DRStereo, frames: Sequence[FrameTensors],
     result.seconds = clock() - started
     result.seconds_per_step = float(np.mean(step_seconds)) if step_seconds else 0.0
     return result
+
+
+def _train_step(model: DRStereo, frames: Sequence[FrameTensors], rng: np.random.Generator,
+                size: Tuple[int, int], crop: Tuple[int, int],
+                optimizer: torch.optim.Optimizer, params: List[torch.nn.Parameter],
+                config: AdaptConfig) -> Dict[str, torch.Tensor]:
+    """Take one optimiser step on a random crop of a random frame; return the loss parts."""
+    frame = frames[int(rng.integers(len(frames)))]
+    y, x = crop_origin(rng, size, crop)
+    window = frame.crop(y, x, *crop)
+    with torch.enable_grad():
+        out = model(window.left, window.right)
+        parts = adaptation_loss(window.left, window.right, out.disparity,
+                                out.uncertainty, window.reference, config.weights,
+                                config.photometric)
+        optimizer.zero_grad(set_to_none=True)
+        parts['total'].backward()
+        torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
+        optimizer.step()
+    return parts
+
+
+def _require_time_left(config: AdaptConfig, spent: float) -> None:
+    """Raise :class:`BudgetError` when ``spent`` seconds already exceed the budget."""
+    if spent > 60.0 * config.minutes:
+        msg = (f'a budget of {config.minutes:g} min is too small: it was spent before the '
+               "first step (reading the input and the initial network's pass)")
+        raise BudgetError(msg)
+
+
+def _require_final_check(config: AdaptConfig, elapsed: float, step: float,
+                         check: float) -> None:
+    """
+    Check that the final guard check fits the budget after the first step.
+
+    :raises BudgetError: when ``elapsed + check`` seconds exceed it.
+    """
+    if elapsed + check > 60.0 * config.minutes:
+        msg = (f'a budget of {config.minutes:g} min is too small: one step took '
+               f'{step:.1f} s and the final guard check takes about '
+               f'{check:.0f} s more; give at least '
+               f'{(elapsed + check) / 60 * 1.2:.1f} min')
+        raise BudgetError(msg)
 
 
 def _estimate_check(held_back: Sequence[FrameTensors], frames: Sequence[FrameTensors],
@@ -316,10 +302,9 @@ def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[Fram
 def _replaces(best: Optional[Snapshot], adapted: GuardScore,
               tolerance: GuardTolerance) -> bool:
     """
-    Whether an accepted state scoring ``adapted`` on the held-back frames replaces ``best``.
+    Whether an accepted state scoring ``adapted`` replaces ``best``.
 
-    It must beat an earlier step's photometric error, and be clearly better (the
-    guard's rule) than a tone correction alone, whose verdict was on every frame.
+    It must beat a step's photometric error, or clearly beat a tone correction alone.
     """
     if best is None:
         return True

@@ -1,9 +1,8 @@
 """
 GT-free losses of the adaptation: photometric, smoothness, self-distillation, UEC.
 
-All maps are (B, 1, H, W) (images (B, 3, H, W) in [0, 255]); disparities are
-positive left-view pixels, so the left pixel ``x`` sees the right pixel
-``x - d(x)``. Every loss is a masked mean over the pixels it is defined on.
+Maps are (B, 1, H, W), images (B, 3, H, W) in [0, 255]; left pixel ``x`` sees right
+pixel ``x - d(x)``.
 """
 
 from __future__ import annotations
@@ -35,22 +34,9 @@ class LossWeights:
     """
     Weights and thresholds of :func:`adaptation_loss`.
 
-    :ivar photometric: weight of the photometric reconstruction term.
-    :ivar smoothness: weight of the edge-aware first-order smoothness.
-    :ivar distillation: weight of the L1 pull toward the frozen initial model on its
-        confident pixels.
-    :ivar confident: tau, the initial model's U at or below which a pixel is a
-        pseudo-label.
-    :ivar uncertainty: weight of the UEC term on the proxy error.
-    :ivar proxy_slope: a of the UEC target ``sigmoid(a * e - thr)`` (as in training).
-    :ivar proxy_threshold: thr of that target.
-    :ivar occlusion_px: left-right disagreement above which a pixel counts as
-        occluded (no photometric term) when ``left_right_mask`` is set.
-    :ivar left_right_mask: mask the photometric term by the left-right check too;
-        off by default: against a right-view disparity of the initial network it
-        also masks every pixel the adaptation corrects (measured: 30-90 % of the
-        pixels of a shifted crop), so occlusion comes from the left disparity
-        (:func:`hidden_in_right_view`).
+    :ivar confident: U at or below which the initial model's pixel is a pseudo-label.
+    :ivar proxy_slope: a, and ``proxy_threshold`` thr, of the UEC target sigmoid(a e - thr).
+    :ivar occlusion_px: L-R disagreement (px) masked when ``left_right_mask`` is set.
     """
 
     photometric: float = 1.0
@@ -71,11 +57,7 @@ def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 
 
 def warp_from_right(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
-    """
-    Sample ``right`` (B, C, H, W) at ``x - d(x)``: the left view it reconstructs.
-
-    Bilinear; pixels sampled outside the image are zero (see :func:`in_view`).
-    """
+    """Bilinearly sample ``right`` (B, C, H, W) at ``x - d(x)``; zero outside."""
     _, _, height, width = right.shape
     xs = torch.arange(width, dtype=disparity.dtype, device=disparity.device)
     ys = torch.arange(height, dtype=disparity.dtype, device=disparity.device)
@@ -102,36 +84,19 @@ def mirrored(image: torch.Tensor) -> torch.Tensor:
 
 def left_right_difference(disparity_left: torch.Tensor,
                           disparity_right: torch.Tensor) -> torch.Tensor:
-    """
-    Return ``|d_L(x) - d_R(x - d_L(x))|``, the left-right disagreement per left pixel.
-
-    ``disparity_right`` is the right view's disparity in right-image coordinates
-    (positive; the right pixel ``x_r`` sees the left pixel ``x_r + d_R``), e.g. the
-    network's output on the mirrored pair, flipped back.
-    """
+    """Return ``|d_L(x) - d_R(x - d_L(x))|`` per left pixel (``d_R``: right-view coordinates)."""
     return (disparity_left - warp_from_right(disparity_right, disparity_left)).abs()
 
 
 def occlusion_mask(disparity_left: torch.Tensor, disparity_right: torch.Tensor,
                    threshold: float = 1.0) -> torch.Tensor:
-    """
-    Return the mask of left pixels that pass the left-right check (True = visible).
-
-    A pixel fails when it reprojects outside the right view or when the two views'
-    disparities disagree by more than ``threshold`` pixels (occluded or mismatched).
-    """
+    """Return the left pixels in the right view whose L-R disagreement is <= ``threshold``."""
     agree = left_right_difference(disparity_left, disparity_right) <= threshold
     return agree & in_view(disparity_left)
 
 
 def hidden_in_right_view(disparity: torch.Tensor, margin: float = 0.5) -> torch.Tensor:
-    """
-    Return the left pixels that a nearer surface hides in the right view (True = hidden).
-
-    From the left disparity alone: the pixel ``x + k`` lands at or left of where ``x``
-    lands, and in front of it, when ``d(x + k) - d(x) >= k``. Checked for every
-    ``k`` up to the largest disparity; ``margin`` px of slack ignores sub-pixel noise.
-    """
+    """Return the left pixels hidden by a nearer surface in the right view (from ``d`` alone)."""
     width = disparity.shape[-1]
     reach = min(width - 1, int(torch.ceil(disparity.detach().max()).item()) + 1)
     hidden = torch.zeros_like(disparity, dtype=torch.bool)
@@ -188,12 +153,7 @@ def photometric_error(left: torch.Tensor, right: torch.Tensor, disparity: torch.
 
 
 def edge_aware_smoothness(disparity: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
-    """
-    Return the mean first-order smoothness of ``disparity / mean(disparity)``.
-
-    Gradients are down-weighted by ``exp(-|image gradient|)`` (intensities in
-    [0, 1]), so disparity may jump at image edges.
-    """
+    """Return the first-order smoothness of ``disparity / mean``, weighted by exp(-|grad I|)."""
     norm = disparity / disparity.mean(dim=(2, 3), keepdim=True).clamp_min(1e-3)
     gray = _gray(image)
     dx = (norm[..., :, 1:] - norm[..., :, :-1]).abs()
@@ -211,14 +171,7 @@ def proxy_uncertainty_target(proxy_error: torch.Tensor, slope: float,
 
 @dataclass(frozen=True)
 class Reference:
-    """
-    What the frozen initial model and the left-right check say about a crop.
-
-    :ivar disparity: the frozen model's left disparity (pseudo-label).
-    :ivar uncertainty: its (raw) U.
-    :ivar disparity_right: a right-view disparity (right-image coordinates) for the
-        left-right check.
-    """
+    """The frozen initial model's ``disparity``, ``uncertainty`` and ``disparity_right``."""
 
     disparity: torch.Tensor
     uncertainty: torch.Tensor
@@ -233,14 +186,10 @@ def adaptation_loss(left: torch.Tensor, right: torch.Tensor, disparity: torch.Te
     """
     Return the adaptation loss and its parts for one crop.
 
-    :param left: (B, 3, H, W) left images.
-    :param right: (B, 3, H, W) right images.
-    :param disparity: the adapted model's left disparity (with gradients).
-    :param uncertainty: its U (with gradients).
-    :param reference: the frozen model's outputs and the right-view disparity.
-    :param valid: optional mask of pixels to use at all (e.g. not padding).
-    :return: 'total', 'photometric', 'smoothness', 'distillation', 'uncertainty'
-        and, for logging, 'occluded' (fraction of pixels that fail the check).
+    :param disparity: the adapted model's left disparity; ``uncertainty`` its U (grads).
+    :param reference: the frozen model's outputs; ``valid``: optional pixel mask.
+    :return: 'total', 'photometric', 'smoothness', 'distillation', 'uncertainty',
+        'occluded' (share of masked pixels).
     """
     valid = torch.ones_like(disparity, dtype=torch.bool) if valid is None else valid.bool()
     with torch.no_grad():

@@ -1,20 +1,8 @@
 """
-Write the adapted network as a normal checkpoint, atomically, with its provenance.
+Write the adapted network as a checkpoint, atomically, with its provenance.
 
-The file is written under a temporary name next to the output and moved over it
-with ``os.replace`` only when complete, so an interrupted write leaves the old file
-(or none) and never a truncated one.
-
-The kept state's tone correction, if any, is stored under
-:data:`~dr_stereo_ros.inference.tone_correction.METADATA_KEY`, where every
-estimator finds it.
-
-The initial checkpoint's uncertainty calibration (a map from raw U to
-P(error > 2 px), fitted on the initial network and its inputs) is *not* carried
-over: adaptation changes what U means, through the weights or through the corrected
-input, so the map would be stale. The metadata says so
-(``uncertainty_calibration_dropped``); refit it with ``dr-stereo-calibrate`` on data
-of the new domain.
+The kept tone correction is stored in the metadata; the initial uncertainty
+calibration is dropped (``uncertainty_calibration_dropped``).
 """
 
 from __future__ import annotations
@@ -81,11 +69,7 @@ def adapted_metadata(run: AdaptRun, init: PathLike, sources: Sequence[InputSourc
 
 def write_checkpoint(path: PathLike, model: DRStereo, state: Mapping[str, torch.Tensor],
                      metadata: Mapping[str, Any]) -> Path:
-    """
-    Write ``model`` holding ``state`` to ``path`` through a temporary file.
-
-    :return: ``path``.
-    """
+    """Write ``model`` holding ``state`` to ``path`` via a temporary file; return ``path``."""
     path = Path(path)
     model.load_state_dict(dict(state))
     tmp = path.with_name(f'.{path.name}.adapt-{os.getpid()}.tmp')

@@ -36,7 +36,7 @@ def batch_norm_parameters(model: nn.Module) -> List[nn.Parameter]:
 
 def select_parameters(model: DRStereo, which: AdaptedParameters) -> List[nn.Parameter]:
     """
-    Freeze every parameter of ``model`` except the ``which`` group; return that group.
+    Freeze ``model`` except the ``which`` group and return that group.
 
     :raises ValueError: when the group is empty for this network.
     """

@@ -19,14 +19,9 @@ class FrameTensors:
     """
     A frame as (1, 3, H, W) float tensors with the network's outputs on it.
 
-    :ivar left: left image as the network sees it (tone-corrected when a correction
-        is in effect).
-    :ivar right: right image, the same way.
-    :ivar reference: disparity and U of the left view and the right view's disparity.
-    :ivar guard_pair: the (left, right) images the guard's photometric error
-        compares, when they are not ``left`` and ``right``: every state of a run is
-        scored on the same pixels, whatever tone correction its network input went
-        through (None: ``left`` and ``right``).
+    :ivar left: left image as the network sees it; ``right`` the same.
+    :ivar reference: disparity and U of the left view, and the right view's disparity.
+    :ivar guard_pair: the (left, right) images the guard scores, when not ``left``/``right``.
     """
 
     left: torch.Tensor
@@ -57,12 +52,7 @@ def run_both_views(model: DRStereo, left: torch.Tensor, right: torch.Tensor) -> 
     """
     Run ``model`` (eval mode) on a pair and on its mirror (the right view's disparity).
 
-    The mirrored pair (flipped right image as the left one, flipped left image as
-    the right one) is an ordinary rectified pair whose left disparity, flipped
-    back, is the right view's disparity.
-
-    :param left: (1, 3, H, W) in [0, 255], any size (padded here).
-    :param right: the same shape.
+    :param left: (1, 3, H, W) in [0, 255], any size (padded here); ``right`` the same.
     """
     height, width = left.shape[-2:]
     out = model(padded(left), padded(right))
@@ -100,9 +90,9 @@ def frame_tensors(model: DRStereo, frame: StereoFrame,
     """
     Return ``frame`` as tensors with ``model``'s outputs for both views.
 
-    :param tone: the correction the network's input goes through (None: none).
-    :param guard_tone: the correction of the images the guard scores the frame on
-        (None: the recorded pair); by default the network's input pair.
+    :param tone: the correction of the network's input (None: none).
+    :param guard_tone: the correction of the pair the guard scores (None: as recorded;
+        default: the network's input).
     """
     left, right = corrected_pair(frame, tone)
     same = guard_tone is Scoring.AS_INPUT or guard_tone is tone

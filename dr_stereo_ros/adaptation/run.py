@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 import sys
 import time
-from typing import List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, List, Optional, Sequence, Tuple, Union
 
 from .frames import StereoFrame
 from .guard import GuardScore, GuardVerdict, judge, score_frames
 from .loop import adapt, AdaptConfig, AdaptResult, BudgetError, Snapshot, state_copy
-from .reference import as_scored_by_input, frame_tensors
+from .reference import as_scored_by_input, frame_tensors, FrameTensors
 from .tone import fit_tone_correction, ToneFit
 from ..inference.tone_correction import ToneCorrection
 from ..model import DRStereo
@@ -26,17 +26,11 @@ class AdaptRun:
     """
     A finished (or interrupted) run.
 
-    :ivar model: the network (holding the last weights, not necessarily the best).
-    :ivar metadata: the initial checkpoint's metadata.
-    :ivar result: the loop's result.
-    :ivar trained: names of the frames trained on.
-    :ivar held_back: names of the frames the guard scored.
-    :ivar reference_seconds: time of the initial network's passes over the frames
-        (the tone fit included).
-    :ivar tone_fit: the fitted tone correction, when one was fitted (whether or not
-        the guard accepted it: see ``result.checks`` at step 0).
-    :ivar tone: the tone correction the steps trained with (the fitted one when the
-        guard accepted it, else the initial checkpoint's, else None).
+    :ivar model: the network, holding the last weights (not necessarily the best).
+    :ivar trained: names of the frames trained on; ``held_back``: those the guard scored.
+    :ivar reference_seconds: time of the initial passes over the frames (tone fit included).
+    :ivar tone_fit: the fitted tone correction, accepted or not (None: not fitted).
+    :ivar tone: the tone correction the steps trained with (None: none).
     """
 
     model: DRStereo
@@ -58,10 +52,9 @@ class AdaptRun:
 
 def split_frames(count: int) -> Tuple[List[int], List[int]]:
     """
-    Return (trained, held-back) frame indices; the held-back ones spread over the input.
+    Return (trained, held-back) frame indices, about 20 % held back, spread over the input.
 
-    One frame is both (the guard then scores the frame trained on); otherwise
-    ``max(1, round(0.2 * count))`` frames are held back.
+    :raises ValueError: when ``count`` < 1; one frame is both trained and held back.
     """
     if count < 1:
         msg = 'no frames to adapt on'
@@ -78,75 +71,105 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
                    config: AdaptConfig = AdaptConfig(), *, progress: bool = False,
                    started: float = None) -> AdaptRun:
     """
-    Load ``init``, fit a tone correction, compute the outputs on every frame, and adapt.
+    Load ``init``, fit and judge a tone correction, score the start, and adapt.
 
-    The guard scores the start (the initial checkpoint as it runs, with its own tone
-    correction if it has one) on the held-back frames. Ctrl-C before the loop, or a
-    budget that leaves no room for a step, ends the run with what was accepted so far
-    (the tone correction alone, or nothing). When
-    ``config.tone_correction`` is on, a tone correction of both views is fitted on the
-    training frames and judged first (step 0): the initial weights with it against the
-    start, on the corrected pairs of every frame. If accepted, it is the first
-    snapshot, and the steps train on corrected pairs and are scored on them; if not,
-    the rest of the run is the run without the option.
+    Ctrl-C before the loop, or a budget with no room for a step after an accepted
+    tone correction, ends the run with what was accepted so far (or nothing).
 
     :param init: the checkpoint to start from.
     :param frames: the input pairs (one size).
     :param progress: show a tqdm progress bar on stderr.
     :param started: when the time budget started (default: now).
+    :raises BudgetError: when the budget fits no step and nothing was accepted.
     """
-    from tqdm import tqdm  # lazy, as elsewhere
-
     started = time.monotonic() if started is None else started
     model, metadata = load_checkpoint(init)
     trained, held = split_frames(len(frames))
     t0 = time.monotonic()
-    # The start as it runs in deployment: with the initial checkpoint's own tone
-    # correction, if it carries one.
-    tone = ToneCorrection.from_metadata(metadata)
-    prior: List[Tuple[int, GuardVerdict]] = []
-    best: Optional[Snapshot] = None
-    fit: Optional[ToneFit] = None
-    initial: Optional[GuardScore] = None
+    # The start as it runs in deployment: with the checkpoint's own tone correction.
+    state = _Start(ToneCorrection.from_metadata(metadata))
     names = ([frames[i].name for i in trained], [frames[i].name for i in held])
 
     def stopped(stop: str) -> AdaptRun:
         """Return the run as it stands before the loop: the tone alone, or nothing."""
-        result = AdaptResult(best=best, initial=initial, checks=list(prior), stop=stop)
-        return AdaptRun(model, metadata, result, *names, time.monotonic() - t0, fit, tone)
+        result = AdaptResult(best=state.best, initial=state.initial, checks=list(state.prior),
+                             stop=stop)
+        return AdaptRun(model, metadata, result, *names, time.monotonic() - t0, state.fit,
+                        state.tone)
 
     try:
-        guard_tone = tone
-        if config.tone_correction:
-            fit = fit_tone_correction(model, [frames[i] for i in trained])
-            guard_tone = fit.correction
-        # The start and the candidate are scored on the same images: the pairs
-        # through the fitted correction.
-        start = [frame_tensors(model, f, tone, guard_tone) for f in frames]
-        initial = score_frames([start[i] for i in held])
-        if fit is not None:
-            # The correction is judged on every frame, the ones it was fitted on
-            # included: 768 monotone levels cannot fit a frame's geometry, and a
-            # frame where the start fails is where it matters (docs/adaptation.md).
-            candidate = [frame_tensors(model, f, fit.correction, fit.correction)
-                         for f in frames]
-            verdict = judge(score_frames(start), score_frames(candidate), config.tolerance)
-            prior.append((0, verdict))
-            if verdict.accepted:
-                snapshot = Snapshot(0, state_copy(model), verdict, fit.correction,
-                                    held_back_score=score_frames([candidate[i]
-                                                                  for i in held]))
-                best, tone, start = snapshot, fit.correction, candidate
-            else:
-                # Refused: the rest of the run is the run without the option, its
-                # states scored on the pairs as the start sees them.
-                as_input = [as_scored_by_input(t) for t in start]
-                initial, start = score_frames([as_input[i] for i in held]), as_input
-        start_held = [start[i] for i in held]
-        tensors = [start[i] for i in trained]
+        _reference_pass(model, frames, trained, held, config, state)
+        start_held = [state.start[i] for i in held]
+        tensors = [state.start[i] for i in trained]
     except KeyboardInterrupt:
         return stopped('interrupted')
     reference_seconds = time.monotonic() - t0
+    bar, on_step, on_check = _progress_bar(config, progress)
+    for step, verdict in state.prior:
+        on_check(step, verdict)
+    try:
+        result = adapt(model, tensors, start_held, config, on_step=on_step,
+                       on_check=on_check, started=started, tone=state.tone,
+                       initial=state.initial, prior=state.prior, best=state.best)
+    except BudgetError:
+        if state.best is None:
+            raise
+        # No step fits what the tone fit left of the budget; the accepted tone stands.
+        return stopped('time')
+    finally:
+        bar.close()
+    return AdaptRun(model, metadata, result, *names, reference_seconds, state.fit, state.tone)
+
+
+@dataclass
+class _Start:
+    """What a run holds before its loop; :func:`_reference_pass` fills it in."""
+
+    tone: Optional[ToneCorrection]
+    prior: List[Tuple[int, GuardVerdict]] = field(default_factory=list)
+    best: Optional[Snapshot] = None
+    fit: Optional[ToneFit] = None
+    initial: Optional[GuardScore] = None
+    start: List[FrameTensors] = field(default_factory=list)
+
+
+def _reference_pass(model: DRStereo, frames: Sequence[StereoFrame], trained: List[int],
+                    held: List[int], config: AdaptConfig, state: _Start) -> None:
+    """
+    Fit and judge the tone correction (step 0) and score the start into ``state``.
+
+    The correction is judged on every frame against the start; accepted, it is the
+    first snapshot and the frames go through it, else the run goes on without it.
+    """
+    guard_tone = state.tone
+    if config.tone_correction:
+        state.fit = fit_tone_correction(model, [frames[i] for i in trained])
+        guard_tone = state.fit.correction
+    # The start and the candidate are scored on the same images.
+    start = [frame_tensors(model, f, state.tone, guard_tone) for f in frames]
+    state.initial = score_frames([start[i] for i in held])
+    fit = state.fit
+    if fit is not None:
+        candidate = [frame_tensors(model, f, fit.correction, fit.correction)
+                     for f in frames]
+        verdict = judge(score_frames(start), score_frames(candidate), config.tolerance)
+        state.prior.append((0, verdict))
+        if verdict.accepted:
+            snapshot = Snapshot(0, state_copy(model), verdict, fit.correction,
+                                held_back_score=score_frames([candidate[i] for i in held]))
+            state.best, state.tone, start = snapshot, fit.correction, candidate
+        else:
+            # Refused: the states are scored on the pairs as the start sees them.
+            as_input = [as_scored_by_input(t) for t in start]
+            state.initial, start = score_frames([as_input[i] for i in held]), as_input
+    state.start = start
+
+
+def _progress_bar(config: AdaptConfig, progress: bool
+                  ) -> Tuple[Any, Callable[[int, dict], None], Callable[[int, Any], None]]:
+    """Return a tqdm bar (hidden unless ``progress``) and the loop's callbacks that feed it."""
+    from tqdm import tqdm  # lazy, as elsewhere
+
     bar = tqdm(total=config.steps, disable=not progress, unit='step', desc='adapt',
                dynamic_ncols=True)
 
@@ -163,17 +186,4 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
                   f' left-right inconsistent {100 * verdict.adapted.inconsistent:.2f} % '
                   f'(start {100 * verdict.initial.inconsistent:.2f} %)', file=sys.stderr)
 
-    for step, verdict in prior:
-        on_check(step, verdict)
-    try:
-        result = adapt(model, tensors, start_held, config, on_step=on_step,
-                       on_check=on_check, started=started, tone=tone, initial=initial,
-                       prior=prior, best=best)
-    except BudgetError:
-        if best is None:
-            raise
-        # No step fits what the tone fit left of the budget; the accepted tone stands.
-        return stopped('time')
-    finally:
-        bar.close()
-    return AdaptRun(model, metadata, result, *names, reference_seconds, fit, tone)
+    return bar, on_step, on_check

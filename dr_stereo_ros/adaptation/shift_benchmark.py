@@ -1,15 +1,7 @@
 """
 Measure adaptation on synthetic domain-shifted data with ground truth.
 
-Renders one "recording" of shifted pairs (:mod:`dr_stereo_ros.data.synthetic.domain_shift`),
-adapts on its first ``--frames`` pairs exactly as ``dr-stereo-adapt`` does (its
-guard holds back one of them), and reports bad-2 and the uncertainty AUC of the
-initial and the adapted network on ``--held-back`` further pairs of the same
-recording, which the adaptation never saw::
-
-    python -m dr_stereo_ros.adaptation.shift_benchmark --frames 5 --held-back 6
-
-This is the data the method is tuned on (never the real pairs with ground truth).
+Adapts on ``--frames`` rendered pairs and reports bad-2 / AUC on ``--held-back`` more.
 """
 
 from __future__ import annotations
@@ -48,8 +40,7 @@ def score_with_ground_truth(model: DRStereo, samples: Sequence[SyntheticSample],
     """
     Return the mean bad-2 / EPE / uncertainty AUC of ``model`` over ``samples``.
 
-    :param tone: the tone correction the pairs go through first, as the estimator
-        applies a checkpoint's.
+    :param tone: the tone correction the pairs go through first.
     """
     from .frames import padded, to_tensor
 

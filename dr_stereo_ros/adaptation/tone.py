@@ -1,28 +1,8 @@
 """
 Fit the two cameras' tone difference from a recording, without ground truth.
 
-What is fitted is ``T``, the left camera's value of a surface the right camera
-records as each level; the correction then takes both views half-way along it
-(:meth:`~dr_stereo_ros.inference.ToneCorrection.meeting_halfway`). Two steps, both
-per colour channel:
-
-1. **Histogram matching, pooled over the training frames.** Both cameras see
-   mostly the same scene, so the right image's value distribution mapped onto the
-   left's is a first estimate that needs no correspondence. It is what lets the
-   network match at all when the two cameras differ a lot.
-2. **Correspondence rounds.** The network runs on the corrected pairs; where it is
-   confident (U <= ``tau``) and the match lands inside the right view, the recorded
-   left value and the recorded right value at ``x - d`` are a correspondence. The median
-   left value of every right level, made non-decreasing (weighted pool-adjacent-
-   violators: :func:`~dr_stereo_ros.evaluation.calibration_fit.isotonic`), is the
-   next table. Occlusions and view-dependent content bias the histograms; the
-   correspondences do not have that bias.
-
-The result is a :class:`~dr_stereo_ros.inference.ToneCorrection`, which the
-adapted checkpoint carries and every estimate applies. Moving the right view all the
-way to the left camera's tone was tried first; on five shifted synthetic recordings
-it lowered held-back bad-2 by 0.7 points on average, against 2.2 for meeting
-half-way, and harmed more recordings (docs/adaptation.md).
+A pooled histogram match, then rounds of confident-correspondence medians made
+monotone; both views meet half-way. See docs/adaptation.md.
 """
 
 from __future__ import annotations
@@ -50,10 +30,8 @@ class ToneFit:
     """
     A fitted correction and how it was found.
 
-    :ivar correction: the tables of both views.
-    :ivar right_to_left: the fitted (3, 256) map ``T`` from right to left values.
-    :ivar rounds: correspondence rounds run after the histogram match.
-    :ivar pixels: correspondences used by the last round (per channel).
+    :ivar correction: both views' tables; ``right_to_left``: the (3, 256) map ``T``.
+    :ivar rounds: correspondence rounds run; ``pixels``: correspondences of the last one.
     """
 
     correction: ToneCorrection
@@ -64,10 +42,7 @@ class ToneFit:
 
 def histogram_tables(pairs: Sequence[Tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
     """
-    Return (3, 256) tables mapping the right images' value distribution onto the left's.
-
-    Each right level goes to the left quantile at the middle of that level's share
-    of the pooled cumulative histogram.
+    Return (3, 256) tables matching the right images' value distribution onto the left's.
 
     :param pairs: (left, right) (H, W, 3) uint8 images.
     """
@@ -84,11 +59,8 @@ def histogram_tables(pairs: Sequence[Tuple[np.ndarray, np.ndarray]]) -> np.ndarr
 def monotone_table(right: np.ndarray, left: np.ndarray,
                    min_count: int = MIN_LEVEL_COUNT) -> Optional[np.ndarray]:
     """
-    Return the 256-entry non-decreasing table that maps ``right`` values onto ``left`` ones.
+    Return the non-decreasing 256-entry table mapping ``right`` values onto ``left`` ones.
 
-    :param right: right-image values (floats, e.g. bilinearly sampled) of the
-        correspondences.
-    :param left: the left-image values there.
     :return: the table, or None when fewer than two levels have ``min_count`` samples.
     """
     level = np.clip(np.rint(right), 0, LEVELS - 1).astype(np.int64)
@@ -107,13 +79,7 @@ def monotone_table(right: np.ndarray, left: np.ndarray,
 
 def _extend_by_power_law(table: np.ndarray, seen: np.ndarray, fitted: np.ndarray,
                          weights: np.ndarray) -> np.ndarray:
-    """
-    Continue ``table`` below and above the levels seen with a fitted ``a * x ** g``.
-
-    Few correspondences reach the darkest and brightest levels; a flat end would map
-    every brighter value to the brightest one seen. A gain and a gamma, fitted to the
-    levels seen by weighted least squares in log-log, carry the curve on from each end.
-    """
+    """Continue ``table`` past the levels seen with a fitted ``a * x ** g``."""
     usable = (seen > 0) & (fitted > 0)
     if usable.sum() < 2:
         return table
@@ -138,11 +104,7 @@ def _extend_by_power_law(table: np.ndarray, seen: np.ndarray, fitted: np.ndarray
 def correspondences(model: DRStereo, frames: Sequence[StereoFrame],
                     correction: ToneCorrection, tau: float = CONFIDENT_U
                     ) -> Tuple[np.ndarray, np.ndarray]:
-    """
-    Return (right, left) recorded values (N, 3) at the confident matches of the corrected pairs.
-
-    :param frames: the pairs as recorded (the network sees them corrected).
-    """
+    """Return (right, left) recorded values (N, 3) at confident matches of the corrected pairs."""
     model.eval()
     rights, lefts = [], []
     for frame in frames:
@@ -165,13 +127,8 @@ def correspondences(model: DRStereo, frames: Sequence[StereoFrame],
 def fit_tone_correction(model: DRStereo, frames: Sequence[StereoFrame], *, rounds: int = 2,
                         tau: float = CONFIDENT_U) -> ToneFit:
     """
-    Fit the tone correction of ``frames`` (histogram match, then correspondence rounds).
+    Fit the tone correction of raw ``frames`` (histogram match, then ``rounds`` rounds).
 
-    A round that finds too few correspondences keeps the tables it started from.
-
-    :param model: the network whose confident matches give the correspondences.
-    :param frames: the training frames (raw, as recorded).
-    :param rounds: correspondence rounds after the histogram match (0: histogram only).
     :raises ValueError: for no frames or a negative ``rounds``.
     """
     if not frames:
