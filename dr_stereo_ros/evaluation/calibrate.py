@@ -1,14 +1,7 @@
 """
 Fitting the uncertainty calibration on synthetic pairs, and scoring the fit.
 
-:func:`collect_samples` runs the network (its raw UEC output) on the calibration
-pairs of synthetic domains (:mod:`.calibration_data`; never on real pairs),
-:func:`fit_calibration` fits the monotone map from U to P(|e| > 2 px)
-(:mod:`.calibration_fit`), :func:`score_map` scores a map on pixels it was not
-fitted on (the real-scene proxy: the shifted domain's held-out pairs), and
-:func:`compare_quantiles` and :func:`leave_one_domain_out` compare fits.
-``dr-stereo-calibrate`` (:mod:`dr_stereo_ros.commands.calibrate`) runs them and
-stores the map in a checkpoint.
+Run by ``dr-stereo-calibrate`` (:mod:`dr_stereo_ros.commands.calibrate`).
 """
 
 from __future__ import annotations
@@ -43,10 +36,8 @@ def collect_samples(estimator: Any, domains: Dict[SyntheticDomain, int], *,
     """
     Run ``estimator`` on each domain's calibration (or held-out) pairs; return their pixels.
 
-    :param estimator: an estimator publishing the raw UEC output (``calibrate=False``).
-    :param domains: pairs per domain.
-    :param held_out: the held-out pairs instead (to score a map, never to fit one).
-    :param progress: receives one line per domain.
+    :param estimator: an estimator giving the raw UEC output (``calibrate=False``).
+    :param domains: pairs per domain; ``progress`` receives one line per domain.
     """
     seeds = HELD_OUT_SEEDS if held_out else CALIBRATION_SEEDS
     samples: Dict[SyntheticDomain, List[PixelSample]] = {}
@@ -73,9 +64,8 @@ def score_map(u: Sequence[float], p: Sequence[float], samples: Sequence[PixelSam
     """
     Score the map (u, p) on pixels with ground truth it was not fitted on.
 
-    :return: ``ece`` (10 equal-mass bins over all pixels) and ``gate``: one
-        ``(target, achieved bad-2 of the kept pixels, kept fraction)`` per target of
-        the per-frame error-rate gate.
+    :return: ``ece`` (10 equal-mass bins) and ``gate``: (target, achieved bad-2 of the
+        kept pixels, kept fraction) per target of the per-frame error-rate gate.
     """
     from ..inference.gating import error_rate_gate
 
@@ -110,14 +100,11 @@ def fit_calibration(samples: Dict[SyntheticDomain, List[PixelSample]], *,
                     quantile: float = DEFAULT_QUANTILE, bins: int = DEFAULT_BINS,
                     source: str = ''):
     """
-    Fit the map on all domains' pixels together and describe how.
+    Fit the map on all domains' pixels together.
 
-    :param samples: :func:`collect_samples` output.
-    :param quantile: see :func:`~.calibration_fit.fit_curve`.
-    :param bins: equal-mass bins of the fit.
-    :param source: what was run (weights, settings), kept in ``fitted_on``.
-    :return: the :class:`~dr_stereo_ros.inference.UncertaintyCalibration` and a
-        report dict (ECE before/after on the calibration pixels, per domain).
+    :param samples: :func:`collect_samples` output; ``source`` goes to ``fitted_on``.
+    :return: the :class:`~dr_stereo_ros.inference.UncertaintyCalibration` and a report
+        (per-domain ECE before/after on the fit pixels, knot count).
     """
     from ..inference.calibration import UncertaintyCalibration
 
@@ -149,12 +136,10 @@ def leave_one_domain_out(samples: Dict[SyntheticDomain, List[PixelSample]], *,
                          target: float = LODO_TARGET, bins: int = DEFAULT_BINS
                          ) -> List[Dict[str, Any]]:
     """
-    Fit on all domains but one, check on that one's pairs, for each quantile.
+    Fit on all domains but one and check on that one, for each quantile.
 
-    The left-out domain stands for a camera the fit never saw. Rows: ``quantile``,
-    ``ece`` (mean over left-out domains), ``overshoot`` (largest achieved/target of
-    the per-frame error-rate gate at ``target`` over left-out domains) and
-    ``per_domain`` (left-out domain -> (ECE, achieved, kept)).
+    :return: rows of ``quantile``, mean ``ece``, ``overshoot`` (worst achieved/``target``)
+        and ``per_domain`` (domain -> (ECE, achieved, kept)).
     """
     rows = []
     for quantile in quantiles:

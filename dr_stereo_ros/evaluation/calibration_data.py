@@ -1,29 +1,8 @@
 """
 The synthetic domains the uncertainty calibration is fitted on and checked against.
 
-Real cameras differ from the training scenes in ways nobody can enumerate, so the
-map is fitted on several synthetic domains at once (:data:`FIT_DOMAINS`), its
-conservatism chosen by leaving one domain out, and it is scored on a proxy for
-real scenes (see docs/uncertainty.md). The domains' generator settings are
-:mod:`dr_stereo_ros.data.synthetic.domains`; this module adds their seeds and pair
-counts and the shifted domain's cameras:
-
-- ``standard``: the training generator's settings;
-- ``photometric``: stronger blur, noise and left/right gain/gamma differences, more
-  textureless and repetitive surfaces;
-- ``camera``: a larger image (384x512) with the small disparities of a real rig
-  (at most 96 px, mostly below 64);
-- ``shifted``: scenes seen through two cameras unlike the training ones
-  (:mod:`~dr_stereo_ros.data.synthetic.domain_shift`: per-camera gain, gamma and blur,
-  sensor noise, other texture families, plus a sub-pixel vertical misalignment),
-  a new shift drawn for every pair. Its
-  held-out pairs are the *real-scene proxy* the method was chosen on: they are
-  drawn harsher than its calibration pairs (severity up to 1 instead of 0.7) and
-  include a texture family the calibration pairs never show (weak texture).
-
-Each domain has a calibration seed and a held-out seed, all distinct from the
-training seeds (0-7) and the validation seed's other uses. The standard domain's
-held-out set is the synthetic validation set (seed 12345).
+Adds seeds, pair counts and the shifted domain's cameras to
+:mod:`dr_stereo_ros.data.synthetic.domains`; see docs/uncertainty.md.
 """
 
 from __future__ import annotations
@@ -75,11 +54,8 @@ SHIFT_TEXTURES: Dict[bool, Tuple[TextureFamily, ...]] = {
 def domain_pairs(domain: SyntheticDomain, count: int, *, held_out: bool,
                  base: SyntheticConfig = SyntheticConfig()) -> Iterator[StereoPair]:
     """
-    Yield ``count`` pairs of ``domain``: its calibration pairs or its held-out ones.
+    Yield ``count`` pairs of ``domain``: held-out ones if ``held_out``, else calibration ones.
 
-    :param domain: the domain.
-    :param count: number of pairs.
-    :param held_out: True for the held-out seed, False for the calibration seed.
     :param base: see :func:`domain_config`.
     """
     domain = SyntheticDomain(domain)
@@ -94,13 +70,11 @@ def domain_pairs(domain: SyntheticDomain, count: int, *, held_out: bool,
 @dataclass(frozen=True)
 class CameraPairShift:
     """
-    One drawn shift of the ``shifted`` domain: a :class:`DomainShift` and what it lacks.
+    One drawn shift of the ``shifted`` domain.
 
-    :ivar cameras: gain, gamma, noise, texture family (its ``blur_sigma`` is the
-        left camera's).
-    :ivar right_blur_sigma: the right camera's blur (the two lenses focus differently).
-    :ivar vertical_offset_px: residual rectification error: the right view is moved
-        down by this many pixels (sub-pixel, bilinear); the disparity is unchanged.
+    :ivar cameras: gain, gamma, noise, textures (``blur_sigma``: the left camera's).
+    :ivar right_blur_sigma: the right camera's blur.
+    :ivar vertical_offset_px: the right view's downward shift (px; disparity unchanged).
     """
 
     cameras: DomainShift
@@ -125,13 +99,7 @@ class CameraPairShift:
 
 def random_shift(rng: np.random.Generator, severity: float,
                  textures: Tuple[TextureFamily, ...]) -> CameraPairShift:
-    """
-    Draw one pair of shifted cameras of the given ``severity`` (0 = none, 1 = harsh).
-
-    At severity 1: each camera's blur up to 2 px, noise up to 8 gray levels, each
-    camera's gains within +-20 % per channel and its gamma within exp(+-0.35), and
-    a vertical misalignment of up to 1 px either way.
-    """
+    """Draw one pair of shifted cameras of ``severity`` (0 = none, 1 = harsh)."""
     def camera() -> Tuple[Tuple[float, float, float], float, float]:
         gain = 1.0 + severity * rng.uniform(-0.2, 0.2, 3)
         return (tuple(float(g) for g in gain),

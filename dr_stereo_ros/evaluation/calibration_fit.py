@@ -1,12 +1,8 @@
 """
 Fit the monotone U -> P(|e| > 2 px) map from pixels with ground truth.
 
-The pixels of many pairs are grouped into equal-mass bins of U; the bad-pixel rate
-per bin is made monotone by weighted isotonic regression (pool adjacent
-violators). ``quantile`` > 0.5 makes the fit conservative against scene-to-scene
-variation: the bins' rates are bootstrapped over whole pairs and each knot takes
-that quantile of the bootstrapped curves (an upper confidence bound of the rate
-on a new scene, not of the mean).
+Equal-mass U bins, weighted isotonic regression; ``quantile`` > 0.5 takes that
+quantile of curves bootstrapped over whole pairs (conservative).
 """
 
 from __future__ import annotations
@@ -21,26 +17,14 @@ from ..inference.calibration import knots_from_points, MAX_KNOTS
 
 @dataclass(frozen=True)
 class PixelSample:
-    """
-    The counted pixels of one pair: raw U and whether each one is bad.
-
-    :ivar uncertainty: (N,) raw uncertainty in [0, 1].
-    :ivar bad: (N,) bool, |e| above the error threshold (holes are bad).
-    """
+    """The counted pixels of one pair: (N,) raw ``uncertainty`` in [0, 1], (N,) bool ``bad``."""
 
     uncertainty: np.ndarray
     bad: np.ndarray
 
 
 def isotonic(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """
-    Return the weighted least-squares non-decreasing fit of ``values``.
-
-    Pool adjacent violators: blocks whose means fall are merged until none does.
-
-    :param values: (N,) values in order.
-    :param weights: (N,) positive weights.
-    """
+    """Return the weighted least-squares non-decreasing fit of (N,) ``values`` (PAVA)."""
     means: List[float] = []
     totals: List[float] = []
     sizes: List[int] = []
@@ -86,12 +70,8 @@ def fit_curve(samples: Sequence[PixelSample], *, bins: int = 100, quantile: floa
     """
     Fit the monotone curve: (bin-centre U, calibrated probability), both increasing.
 
-    :param samples: the pixels of each calibration pair.
-    :param bins: equal-mass U bins.
-    :param quantile: 0.5 fits the pooled rate; above 0.5 each bin takes this
-        quantile of ``bootstrap`` resamplings of whole pairs (conservative).
-    :param bootstrap: resamplings when ``quantile`` != 0.5.
-    :param seed: resampling seed.
+    :param quantile: 0.5: the pooled rate; above: that quantile of ``bootstrap``
+        resamplings of whole pairs.
     :raises ValueError: without samples, or for a quantile outside (0, 1).
     """
     if not samples:
@@ -130,12 +110,9 @@ RANKING_MIX = 1e-3
 def fit_knots(samples: Sequence[PixelSample], *, max_knots: int = MAX_KNOTS, **kwargs
               ) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
     """
-    Return the knots (u, p) of :func:`fit_curve` thinned to ``max_knots``.
+    Return the knots (u, p) of :func:`fit_curve`, thinned to ``max_knots``.
 
-    The isotonic curve has flat runs; ``(1 - m) p + m u`` with ``m`` =
-    :data:`RANKING_MIX` rises strictly, so the map keeps the network's ranking of
-    pixels (sparsification AUC, the gate's resolution) at a cost of at most ``m`` in
-    probability.
+    ``p`` mixes in :data:`RANKING_MIX` of the identity, so the map rises strictly.
     """
     centres, rates = fit_curve(samples, **kwargs)
     centres, index = np.unique(centres, return_index=True)

@@ -1,10 +1,7 @@
 """
 Evaluate a stereo estimator and the SGBM baseline side by side on pairs with GT.
 
-:func:`evaluate_pairs` is what ``dr-stereo-eval`` and the trainer's validation
-call: it runs the estimator (anything with ``estimate(left, right)`` returning
-disparity and uncertainty, e.g. :class:`~dr_stereo_ros.inference.StereoEstimator`)
-and OpenCV SGBM on the same pairs and returns plain, JSON-ready dicts.
+:func:`evaluate_pairs` serves ``dr-stereo-eval`` and the trainer's validation.
 """
 
 from __future__ import annotations
@@ -12,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 import re
 import time
-from typing import Any, Dict, Iterable, List, Optional, Union
+from typing import Any, Dict, Iterable, List, Optional, Set, Tuple, Union
 
 import numpy as np
 
@@ -36,33 +33,20 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPair], *,
     """
     Run the estimator and SGBM on every pair and compute all metrics.
 
-    Result layout::
+    Result: ``{'count', 'settings', 'model': {'name', metric: mean, 'gating',
+    'calibration'}, 'sgbm': {'name', metric: mean} or None, 'pairs': [{'name',
+    'height', 'width', 'model', 'sgbm'[, 'files']}]}``; rates in [0, 1], means over
+    pairs, SGBM's uncertainty metrics None.
 
-        {'count': N, 'settings': {...},
-         'model': {'name': ..., 'epe': ..., 'bad1': ..., ..., 'runtime_ms': ...},
-         'sgbm': {'name': ..., 'epe': ..., ...} or None,
-         'pairs': [{'name': ..., 'height': H, 'width': W,
-                    'model': {metric: value}, 'sgbm': {metric: value} or None}, ...]}
-
-    Aggregates are means over pairs. Rates are fractions in [0, 1]. SGBM has no
-    uncertainty, so its uncertainty metrics are None. The model's ``gating`` is
-    :func:`~.metrics.gating_table` (bad = error above ``auc_threshold``): what the
-    node's ``depth_filtered`` keeps at each ``uncertainty_threshold``. See
-    :mod:`~dr_stereo_ros.evaluation.metrics` for how holes count.
-
-    :param estimator: object with ``estimate(left, right)`` returning an object with
-        ``disparity``, ``uncertainty`` and (optionally) ``timings['total']`` in ms, and
-        optionally ``describe()``.
-    :param pairs: pairs with ground truth.
-    :param sgbm: 'auto' (64 disparities, more where the GT or the dataset's ndisp
-        needs them), an explicit :class:`SGBMConfig`, or None to skip the baseline.
-    :param auc_threshold: bad-pixel threshold (px) of the sparsification AUC.
-    :param sparsification_steps: points of the sparsification curve.
+    :param estimator: has ``estimate(left, right)`` giving ``disparity``,
+        ``uncertainty`` and optionally ``timings['total']`` (ms); optionally ``describe()``.
+    :param sgbm: 'auto' (a range covering the GT or the dataset's ndisp), an
+        :class:`SGBMConfig`, or None to skip the baseline.
+    :param auc_threshold: bad-pixel threshold (px) of the AUC and the gating.
     :param warmup: run the estimator once on the first pair before timing.
     :param save_dir: when set, write colourised PNGs of every pair there.
-    :param max_error: error (px) shown with the last colour in error maps.
-    :raises ValueError: when ``pairs`` is empty, a pair has no ground truth or ``sgbm``
-        is not understood.
+    :param max_error: error (px) of the last colour in error maps.
+    :raises ValueError: for no pairs, a pair without ground truth or a bad ``sgbm``.
     """
     if not (sgbm is None or sgbm == 'auto' or isinstance(sgbm, SGBMConfig)):
         msg = f"sgbm must be 'auto', an SGBMConfig or None, got {sgbm!r}"
@@ -80,27 +64,13 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPair], *,
         t0 = time.perf_counter()
         result = estimator.estimate(pair.left, pair.right)
         wall_ms = 1e3 * (time.perf_counter() - t0)
-        model = disparity_metrics(result.disparity, pair.disparity, pair.valid)
-        model.update(uncertainty_metrics(result.disparity, pair.disparity,
-                                         result.uncertainty, pair.valid,
-                                         threshold=auc_threshold,
-                                         steps=sparsification_steps))
-        model['runtime_ms'] = float(getattr(result, 'timings', {}).get('total', wall_ms))
-        model['gating'] = gating_table(result.disparity, pair.disparity, result.uncertainty,
-                                       pair.valid, bad_threshold=auc_threshold)
+        model = _model_scores(result, pair, wall_ms, auc_threshold, sparsification_steps)
         pooled.add(result.disparity, result.uncertainty, pair)
         entry['model'] = model
         sgbm_disp = None
         if sgbm is not None:
-            matcher = SGBMBaseline(_sgbm_config(sgbm, pair))
-            matcher.compute(pair.left, pair.right)  # warm-up (allocations)
-            sgbm_disp, sgbm_ms = matcher.compute_timed(pair.left, pair.right)
-            scores: Dict[str, Any] = disparity_metrics(sgbm_disp, pair.disparity, pair.valid)
-            scores.update(dict.fromkeys(UNCERTAINTY_KEYS))
-            scores['runtime_ms'] = sgbm_ms
-            scores['num_disparities'] = matcher.config.search_range
-            entry['sgbm'] = scores
-            sgbm_names.add(matcher.describe())
+            entry['sgbm'], sgbm_disp, name = _sgbm_scores(sgbm, pair)
+            sgbm_names.add(name)
         else:
             entry['sgbm'] = None
         if save_path is not None:
@@ -110,6 +80,41 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPair], *,
     if not results:
         msg = 'no pairs to evaluate'
         raise ValueError(msg)
+    return _summary(estimator, results, pooled, sgbm is not None, sgbm_names,
+                    auc_threshold, sparsification_steps)
+
+
+def _model_scores(result: Any, pair: StereoPair, wall_ms: float, auc_threshold: float,
+                  sparsification_steps: int) -> Dict[str, Any]:
+    """Return the estimator's metrics on one pair (``wall_ms`` without its own timing)."""
+    model = disparity_metrics(result.disparity, pair.disparity, pair.valid)
+    model.update(uncertainty_metrics(result.disparity, pair.disparity,
+                                     result.uncertainty, pair.valid,
+                                     threshold=auc_threshold,
+                                     steps=sparsification_steps))
+    model['runtime_ms'] = float(getattr(result, 'timings', {}).get('total', wall_ms))
+    model['gating'] = gating_table(result.disparity, pair.disparity, result.uncertainty,
+                                   pair.valid, bad_threshold=auc_threshold)
+    return model
+
+
+def _sgbm_scores(sgbm: Union[str, SGBMConfig], pair: StereoPair
+                 ) -> Tuple[Dict[str, Any], np.ndarray, str]:
+    """Run SGBM on one pair (after a warm-up); return its metrics, disparity and name."""
+    matcher = SGBMBaseline(_sgbm_config(sgbm, pair))
+    matcher.compute(pair.left, pair.right)  # warm-up (allocations)
+    sgbm_disp, sgbm_ms = matcher.compute_timed(pair.left, pair.right)
+    scores: Dict[str, Any] = disparity_metrics(sgbm_disp, pair.disparity, pair.valid)
+    scores.update(dict.fromkeys(UNCERTAINTY_KEYS))
+    scores['runtime_ms'] = sgbm_ms
+    scores['num_disparities'] = matcher.config.search_range
+    return scores, sgbm_disp, matcher.describe()
+
+
+def _summary(estimator: Any, results: List[Dict[str, Any]], pooled: '_PooledPixels',
+             with_sgbm: bool, sgbm_names: Set[str], auc_threshold: float,
+             sparsification_steps: int) -> Dict[str, Any]:
+    """Return :func:`evaluate_pairs`' result from the per-pair ``results``."""
     describe = getattr(estimator, 'describe', None)
     summary = {
         'count': len(results),
@@ -124,7 +129,7 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPair], *,
         'sgbm': None,
         'pairs': results,
     }
-    if sgbm is not None:
+    if with_sgbm:
         name = '; '.join(sorted(sgbm_names)) if len(sgbm_names) <= 3 else \
             f'OpenCV StereoSGBM ({len(sgbm_names)} search ranges)'
         summary['sgbm'] = {'name': name, **_mean(r['sgbm'] for r in results)}
@@ -161,10 +166,10 @@ class _PooledPixels:
 
     def summary(self) -> Dict[str, Any]:
         """
-        ECE (10 equal-mass bins), reliability bins, risk-coverage and gate outcomes.
+        Return ECE (10 equal-mass bins), reliability bins, risk-coverage and gate outcomes.
 
-        ``gate`` rows: ``target`` rate, ``achieved`` bad rate of the kept pixels (None
-        when none is kept) and ``kept`` fraction, pooled over pairs.
+        ``gate`` rows: ``target``, ``achieved`` bad rate of the kept pixels (None if none
+        kept) and ``kept`` fraction, pooled over pairs.
         """
         probability = np.concatenate(self.probability)
         bad = np.concatenate(self.bad)
@@ -214,18 +219,12 @@ def save_previews(directory: Path, pair: StereoPair, disparity: np.ndarray,
                   uncertainty: np.ndarray, sgbm_disparity: Optional[np.ndarray] = None,
                   max_error: float = 8.0) -> Dict[str, str]:
     """
-    Write colourised PNGs of one pair; model and SGBM share the colour scales.
+    Write colourised PNGs of one pair (model and SGBM share colour scales) to ``directory``.
 
-    Files: ``<name>_left.png``, ``_gt.png``, ``_model_disparity.png``,
-    ``_model_error.png``, ``_model_uncertainty.png``, ``_sgbm_disparity.png``,
-    ``_sgbm_error.png`` (with SGBM) and ``_panel.png`` (all of them, labelled).
+    Kinds: left, gt, model_disparity, model_error, model_uncertainty, sgbm_disparity and
+    sgbm_error (with SGBM), panel (all, labelled); files ``<name>_<kind>.png``.
 
-    :param directory: output directory (created).
-    :param pair: the pair and its ground truth.
-    :param disparity: the model's disparity.
-    :param uncertainty: the model's uncertainty in [0, 1].
-    :param sgbm_disparity: SGBM's disparity (NaN holes), or None.
-    :param max_error: error (px) of the last error colour.
+    :param uncertainty: the model's U in [0, 1]; ``sgbm_disparity``: NaN holes, or None.
     :return: kind -> file path.
     """
     stem = re.sub(r'[^A-Za-z0-9_.-]+', '_', pair.name).strip('_') or 'pair'

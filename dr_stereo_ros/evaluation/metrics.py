@@ -1,14 +1,10 @@
 """
 Disparity and uncertainty metrics on numpy arrays.
 
-Every pixel with valid ground truth counts. A prediction that is NaN, infinite or
-otherwise missing (a *hole*) is an error for every threshold metric (bad-tau, D1),
-contributes the error of predicting disparity 0 (``|gt|``) to the EPE, and has an
-infinite error for the uncertainty metrics (its ground-truth uncertainty is 1). A
-sparse method therefore cannot look better by leaving hard pixels out; ``density``
-reports how much it left out.
-
-Ground truth is valid where it is finite and, when given, where ``valid`` is true.
+``pred``, ``gt``, ``uncertainty`` are (H, W); ground truth counts where finite and
+``valid`` (optional bool mask). A non-finite ``pred`` is a hole: an error for every
+threshold, ``|gt|`` in the EPE, U_gt = 1. Metrics raise ValueError on mismatched
+shapes or when no pixel has valid ground truth.
 """
 
 from __future__ import annotations
@@ -32,8 +28,6 @@ def valid_ground_truth(gt: np.ndarray, valid: Optional[np.ndarray] = None) -> np
     """
     Return the mask of pixels whose ground truth counts: finite and ``valid``.
 
-    :param gt: (H, W) ground-truth disparity.
-    :param valid: optional (H, W) bool mask of further restrictions.
     :raises ValueError: when the shapes differ.
     """
     gt = np.asarray(gt)
@@ -79,16 +73,7 @@ def _errors_and_uncertainty(pred: np.ndarray, gt: np.ndarray, uncertainty: np.nd
 
 def endpoint_error(pred: np.ndarray, gt: np.ndarray,
                    valid: Optional[np.ndarray] = None) -> float:
-    """
-    Return the mean absolute disparity error (EPE) over valid-GT pixels.
-
-    A hole contributes ``|gt|`` (the error of predicting disparity 0).
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity; non-finite marks no ground truth.
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
-    """
+    """Return the mean absolute disparity error (EPE) over valid-GT pixels."""
     err, g = _errors(pred, gt, valid)
     holes = ~np.isfinite(err)
     err[holes] = np.abs(g[holes])
@@ -97,58 +82,26 @@ def endpoint_error(pred: np.ndarray, gt: np.ndarray,
 
 def bad_pixel_rate(pred: np.ndarray, gt: np.ndarray, threshold: float,
                    valid: Optional[np.ndarray] = None) -> float:
-    """
-    Return the fraction of valid-GT pixels with ``|d - gt| > threshold`` or a hole.
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity.
-    :param threshold: error threshold tau in pixels.
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
-    """
+    """Return the fraction of valid-GT pixels with ``|d - gt| > threshold`` (px) or a hole."""
     err, _ = _errors(pred, gt, valid)
     return float(np.mean(err > threshold))
 
 
 def d1_error(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None) -> float:
-    """
-    Return KITTI's D1: fraction of pixels with error > 3 px and > 5 % of gt, or a hole.
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity.
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
-    """
+    """Return KITTI's D1: the fraction with error > 3 px and > 5 % of gt, or a hole."""
     err, g = _errors(pred, gt, valid)
     return float(np.mean((err > 3.0) & (err > 0.05 * np.abs(g))))
 
 
 def density(pred: np.ndarray, gt: np.ndarray, valid: Optional[np.ndarray] = None) -> float:
-    """
-    Return the fraction of valid-GT pixels that have a finite prediction.
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity.
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
-    """
+    """Return the fraction of valid-GT pixels that have a finite prediction."""
     err, _ = _errors(pred, gt, valid)
     return float(np.mean(np.isfinite(err)))
 
 
 def disparity_metrics(pred: np.ndarray, gt: np.ndarray,
                       valid: Optional[np.ndarray] = None) -> Dict[str, float]:
-    """
-    Return EPE, bad-1/2/3, D1 and density in one dict.
-
-    Keys: ``epe``, ``bad1``, ``bad2``, ``bad3``, ``d1``, ``density`` (rates are
-    fractions in [0, 1]).
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity.
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
-    """
+    """Return ``epe``, ``bad1``, ``bad2``, ``bad3``, ``d1``, ``density`` (rates in [0, 1])."""
     err, g = _errors(pred, gt, valid)
     finite = np.isfinite(err)
     epe_err = np.where(finite, err, np.abs(g))
@@ -164,13 +117,7 @@ def disparity_metrics(pred: np.ndarray, gt: np.ndarray,
 
 def ground_truth_uncertainty(abs_error: np.ndarray, slope: float = PUE_SLOPE,
                              offset: float = PUE_OFFSET) -> np.ndarray:
-    """
-    Return the paper's U_gt = sigmoid(slope * |d_gt - d| - offset) (1 for holes).
-
-    :param abs_error: absolute disparity errors (inf for holes).
-    :param slope: the paper's ``a``.
-    :param offset: the paper's ``thr``.
-    """
+    """Return U_gt = sigmoid(slope * |d_gt - d| - offset) of ``abs_error`` (1 for inf)."""
     z = slope * np.asarray(abs_error, np.float64) - offset
     with np.errstate(over='ignore'):
         return 1.0 / (1.0 + np.exp(-z))
@@ -180,19 +127,10 @@ def uncertainty_metrics(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarra
                         valid: Optional[np.ndarray] = None, *, threshold: float = 2.0,
                         steps: int = 20) -> Dict[str, float]:
     """
-    Return the sparsification AUC of the bad-``threshold`` rate and the PUE.
+    Return the sparsification AUCs of the bad-``threshold`` rate and the PUE.
 
-    Keys: ``auc`` (ordering by ``uncertainty``), ``oracle_auc`` (ordering by the
-    true error), ``random_auc`` (= the error rate), ``pue`` (mean ``|U - U_gt|``;
-    a non-finite ``U`` counts as the worst value, ``|U - U_gt| = 1``).
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity.
-    :param uncertainty: (H, W) predicted uncertainty in [0, 1].
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :param threshold: bad-pixel threshold defining an error (px).
-    :param steps: sparsification curve points.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    :return: ``auc`` (by U), ``oracle_auc`` (by error), ``random_auc`` (the rate),
+        ``pue`` (mean ``|U - U_gt|``, 1 where U is not finite).
     """
     err, _, u = _errors_and_uncertainty(pred, gt, uncertainty, valid)
     is_error = err > threshold
@@ -211,21 +149,10 @@ def gating_table(pred: np.ndarray, gt: np.ndarray, uncertainty: np.ndarray,
                  thresholds: Sequence[float] = GATING_THRESHOLDS,
                  bad_threshold: float = 2.0) -> List[Dict[str, Optional[float]]]:
     """
-    Return what ``depth_filtered`` keeps at each ``uncertainty_threshold``.
+    Return what ``depth_filtered`` keeps at each ``uncertainty_threshold`` in ``thresholds``.
 
-    One row per threshold t: ``threshold``; ``kept``, the fraction of valid-GT pixels
-    with uncertainty <= t (the node's rule; a NaN uncertainty is never kept); ``bad``,
-    the rate of errors > ``bad_threshold`` among them; ``epe``, their EPE (holes
-    count as in :func:`endpoint_error`). ``bad`` and ``epe`` are None when nothing
-    is kept.
-
-    :param pred: (H, W) predicted disparity; NaN/inf marks holes.
-    :param gt: (H, W) ground-truth disparity.
-    :param uncertainty: (H, W) predicted uncertainty in [0, 1].
-    :param valid: optional (H, W) bool mask restricting the ground truth.
-    :param thresholds: the uncertainty thresholds.
-    :param bad_threshold: error (px) above which a kept pixel is bad.
-    :raises ValueError: on shape mismatch or when no pixel has valid ground truth.
+    :return: rows of ``threshold``, ``kept`` (share with U <= t; NaN never kept), ``bad``
+        (rate of errors > ``bad_threshold`` among them) and ``epe`` (None if none kept).
     """
     err, g, u = _errors_and_uncertainty(pred, gt, uncertainty, valid)
     epe_terms = np.where(np.isfinite(err), err, np.abs(g))
@@ -249,15 +176,9 @@ GATE_TARGETS = (0.02, 0.03, 0.05, 0.1)
 def reliability_bins(probability: np.ndarray, is_error: np.ndarray,
                      bins: int = 10) -> List[Dict[str, float]]:
     """
-    Return equal-mass bins of predicted error probability with the observed rate.
+    Return ``bins`` equal-mass bins of predicted error ``probability`` against ``is_error``.
 
-    Pixels are sorted by ``probability`` and split into ``bins`` groups of (almost)
-    equal size; each row has the group's ``count``, mean ``predicted`` probability,
-    ``observed`` error rate and its ``low``/``high`` probability.
-
-    :param probability: (N,) predicted probabilities of an error (NaN-free).
-    :param is_error: (N,) bool, the pixel is in error.
-    :param bins: number of groups.
+    :return: rows of ``count``, mean ``predicted``, ``observed`` rate, ``low``, ``high``.
     :raises ValueError: on mismatched or empty inputs.
     """
     probability = np.asarray(probability, np.float64).ravel()
@@ -278,13 +199,7 @@ def reliability_bins(probability: np.ndarray, is_error: np.ndarray,
 
 def expected_calibration_error(probability: np.ndarray, is_error: np.ndarray,
                                bins: int = 10) -> float:
-    """
-    Return the ECE over equal-mass bins: sum of |predicted - observed| by bin share.
-
-    :param probability: (N,) predicted probabilities of an error.
-    :param is_error: (N,) bool, the pixel is in error.
-    :param bins: number of equal-mass bins (10 in the reports).
-    """
+    """Return the ECE over equal-mass bins (|predicted - observed| weighted by count)."""
     rows = reliability_bins(probability, is_error, bins)
     total = sum(r['count'] for r in rows)
     return float(sum(r['count'] / total * abs(r['predicted'] - r['observed']) for r in rows))
@@ -293,15 +208,9 @@ def expected_calibration_error(probability: np.ndarray, is_error: np.ndarray,
 def risk_coverage(is_error: np.ndarray, score: np.ndarray,
                   steps: int = 50) -> Dict[str, List[float]]:
     """
-    Return the error rate of the kept pixels against the kept fraction.
+    Return the error rate of the kept pixels, kept lowest ``score`` first (NaN last).
 
-    Pixels are kept lowest ``score`` first; ``coverage`` runs from 1/steps to 1.
-    ``model`` ranks by ``score``, ``oracle`` by the error itself (errors last) and
-    ``random`` is the overall rate at every coverage.
-
-    :param is_error: (N,) bool errors.
-    :param score: (N,) uncertainty (NaN counts as most uncertain).
-    :param steps: points of the curves.
+    :return: ``coverage`` (1/steps .. 1) and the ``model``, ``oracle``, ``random`` curves.
     """
     is_error = np.asarray(is_error, bool).ravel()
     score = np.nan_to_num(np.asarray(score, np.float64).ravel(), nan=np.inf)

@@ -1,8 +1,4 @@
-"""
-Small line plots drawn with OpenCV: the reliability diagram and the risk-coverage curve.
-
-Both return (H, W, 3) uint8 RGB images for :func:`~dr_stereo_ros.visualization.write_png`.
-"""
+"""OpenCV line plots (reliability diagram, risk-coverage) as (H, W, 3) uint8 RGB images."""
 
 from __future__ import annotations
 
@@ -94,9 +90,7 @@ def reliability_diagram(rows: Sequence[Dict[str, float]], title: str,
     """
     Draw predicted against observed error rate for equal-mass bins, with their counts.
 
-    :param rows: :func:`~.metrics.reliability_bins` rows.
-    :param title: the heading (weights and data).
-    :param ece: printed in the legend when given.
+    :param rows: :func:`~.metrics.reliability_bins` rows; ``ece`` is printed when given.
     :param size: plot area side in pixels.
     """
     width, height = size + 90, size + 120
@@ -130,10 +124,7 @@ def risk_coverage_plot(curves: Dict[str, List[float]], title: str,
     Draw the bad rate of the kept pixels against the kept fraction.
 
     :param curves: :func:`~.metrics.risk_coverage` output.
-    :param title: the heading (weights and data).
-    :param gate: error-rate gate outcomes (``kept``, ``achieved``, ``target``) drawn as
-        points.
-    :param size: plot area side in pixels.
+    :param gate: error-rate gate rows (``kept``, ``achieved``, ``target``) drawn as points.
     """
     width, height = size + 90, size + 120
     image = _canvas(width, height, title)

@@ -11,12 +11,9 @@ from ..data.motorcycle import load_motorcycle
 
 def motorcycle_record(weights: Path) -> Dict[str, Any]:
     """
-    Return the held-out Motorcycle metrics of ``weights`` and of SGBM, same run.
+    Return the held-out Motorcycle metrics of the checkpoint ``weights`` and of SGBM.
 
-    This is the record ``dr-stereo-train --export`` stores in the shipped weights'
-    metadata: the pair is only recorded, never used to choose anything.
-
-    :param weights: a checkpoint file.
+    This is the record ``dr-stereo-train --export`` stores in the weights' metadata.
     """
     from ..inference import StereoEstimator  # lazy: loads torch
 

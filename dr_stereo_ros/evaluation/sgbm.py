@@ -1,10 +1,7 @@
 """
-OpenCV semi-global block matching: the classical baseline.
+OpenCV semi-global block matching (stereo_image_proc's algorithm): the baseline.
 
-stereo_image_proc computes disparity with this algorithm, so it is what ROS users
-compare against. Outputs are float32 pixels with NaN where SGBM gives no answer
-(its ``minDisparity - 1`` code: left border, uniqueness / left-right check and
-speckle filter rejections).
+Disparities are float32 pixels, NaN where SGBM gives no answer.
 """
 
 from __future__ import annotations
@@ -28,18 +25,11 @@ _MODES = {
 @dataclass(frozen=True)
 class SGBMConfig:
     """
-    StereoSGBM settings (P1 = 8*cn*b^2 and P2 = 32*cn*b^2, as OpenCV suggests).
+    StereoSGBM settings (P1 = 8*cn*b^2, P2 = 32*cn*b^2); OpenCV's names, in px.
 
-    :ivar num_disparities: disparity search range; rounded up to a multiple of 16.
-    :ivar block_size: odd matching block size.
-    :ivar min_disparity: smallest disparity searched.
-    :ivar uniqueness_ratio: margin (%) by which the best cost must win.
-    :ivar speckle_window_size: largest speckle (px) removed; 0 disables the filter.
-    :ivar speckle_range: largest disparity step inside a speckle (px).
-    :ivar disp12_max_diff: left-right consistency tolerance (px); < 0 disables it.
-    :ivar pre_filter_cap: clipping of the x-derivative prefilter.
-    :ivar mode: 'sgbm' (5 directions), 'hh' (8), '3way' or 'hh4'.
-    :ivar grayscale: match on gray images (as stereo_image_proc's mono input).
+    :ivar num_disparities: search range, rounded up to a multiple of 16.
+    :ivar mode: 'sgbm', 'hh', '3way' or 'hh4'; ``grayscale``: match on gray images.
+    :raises ValueError: for a range < 1, an even block size or an unknown mode.
     """
 
     num_disparities: int = 64
@@ -72,32 +62,19 @@ class SGBMConfig:
 
 
 def round_up_disparities(value: float) -> int:
-    """
-    Return the smallest multiple of 16 that is >= ``value`` (and >= 16).
-
-    :param value: a disparity range in pixels.
-    """
+    """Return the smallest multiple of 16 that is >= ``value`` (and >= 16)."""
     return max(16, 16 * int(math.ceil(float(value) / 16.0)))
 
 
 def disparities_for(gt: np.ndarray, minimum: int = 64) -> int:
-    """
-    Return a search range that covers the finite ground truth (at least ``minimum``).
-
-    :param gt: ground-truth disparity (non-finite ignored).
-    :param minimum: smallest range returned.
-    """
+    """Return a search range covering the finite ground truth ``gt`` (>= ``minimum``)."""
     finite = np.asarray(gt)[np.isfinite(gt)]
     top = float(finite.max()) if finite.size else 0.0
     return round_up_disparities(max(float(minimum), top))
 
 
 class SGBMBaseline:
-    """
-    A configured StereoSGBM matcher.
-
-    :param config: matcher settings.
-    """
+    """A configured StereoSGBM matcher."""
 
     def __init__(self, config: SGBMConfig = SGBMConfig()) -> None:
         """Build the OpenCV matcher."""
@@ -108,8 +85,7 @@ class SGBMBaseline:
         """
         Return the left-view disparity of a rectified pair, NaN where invalid.
 
-        :param left: (H, W, 3) uint8 RGB or (H, W) uint8 image.
-        :param right: same shape and dtype as ``left``.
+        :param left: (H, W, 3) uint8 RGB or (H, W) uint8; ``right`` the same.
         :raises ValueError: on mismatched or non-uint8 inputs.
         """
         left, right = self._prepare(left), self._prepare(right)
@@ -123,12 +99,7 @@ class SGBMBaseline:
         return disparity
 
     def compute_timed(self, left: np.ndarray, right: np.ndarray) -> Tuple[np.ndarray, float]:
-        """
-        Return the disparity and the milliseconds :meth:`compute` took.
-
-        :param left: left image (see :meth:`compute`).
-        :param right: right image.
-        """
+        """Return :meth:`compute`'s disparity and the milliseconds it took."""
         t0 = time.perf_counter()
         disparity = self.compute(left, right)
         return disparity, 1e3 * (time.perf_counter() - t0)
@@ -167,24 +138,15 @@ class SGBMBaseline:
 
 def sgbm_disparity(left: np.ndarray, right: np.ndarray,
                    config: SGBMConfig = SGBMConfig()) -> np.ndarray:
-    """
-    Return SGBM's left-view disparity (float32 px, NaN invalid) for one pair.
-
-    :param left: (H, W, 3) uint8 RGB or (H, W) uint8 image.
-    :param right: same shape and dtype as ``left``.
-    :param config: matcher settings.
-    """
+    """Return SGBM's left-view disparity (float32 px, NaN invalid) for one pair."""
     return SGBMBaseline(config).compute(left, right)
 
 
 def median_runtime_ms(function: Callable[[], object], repeats: int = 5,
                       warmup: int = 1) -> float:
     """
-    Return the median wall time of ``function()`` in milliseconds.
+    Return the median wall time (ms) of ``repeats`` calls of ``function()`` after ``warmup``.
 
-    :param function: the call to time (no arguments).
-    :param repeats: timed calls.
-    :param warmup: untimed calls first.
     :raises ValueError: when ``repeats < 1``.
     """
     if repeats < 1:

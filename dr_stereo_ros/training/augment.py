@@ -1,4 +1,4 @@
-"""Training-crop augmentation for dataset items (flip-free: flips break stereo geometry)."""
+"""Training-crop augmentation for dataset items (no flips: they break stereo geometry)."""
 
 from __future__ import annotations
 
@@ -11,16 +11,12 @@ from torch.utils.data import Dataset
 
 class RandomCrop(Dataset):
     """
-    Random fixed-size crops of another dataset's items (no flips: they break stereo).
+    Random fixed-size crops of another dataset's items, deterministic per (seed, epoch, index).
 
-    Crops are deterministic per (seed, epoch, index); call :meth:`set_epoch` to get
-    new crops each epoch. Items smaller than the crop are zero-padded with
-    ``valid = False`` on the padding.
+    Items smaller than the crop are zero-padded with ``valid = False``.
 
-    :param dataset: a dataset yielding the standard dict.
-    :param size: crop (height, width).
-    :param seed: crop seed.
-    :param max_disparity: when set, ground truth above it is marked invalid.
+    :param size: crop (height, width); ``max_disparity``: GT above it is made invalid.
+    :raises ValueError: for a non-positive crop size.
     """
 
     def __init__(self, dataset: Dataset, size: Tuple[int, int], *, seed: int = 0,
@@ -36,11 +32,7 @@ class RandomCrop(Dataset):
         self.max_disparity = max_disparity
 
     def set_epoch(self, epoch: int) -> None:
-        """
-        Select the crops of ``epoch``.
-
-        :param epoch: epoch number (>= 0).
-        """
+        """Select the crops of ``epoch`` (>= 0)."""
         self.epoch = int(epoch)
 
     def __len__(self) -> int:

@@ -1,13 +1,7 @@
 """
-Population BatchNorm statistics for the network used at inference ("precise BN").
+Population BatchNorm statistics ("precise BN") for the network used at inference.
 
-During training every BatchNorm keeps running mean and variance as a moving average
-(momentum 0.1) of batches of two crops, so the last few batches dominate the
-statistics that evaluation and inference use, and they change from step to step.
-Recomputing them as plain averages over many batches, with the weights frozen,
-gives the statistics of the training distribution itself (Wu & Johnson, "Rethinking
-'Batch' in BatchNorm", 2021, §3). The weights and the training trajectory are
-untouched: in training mode BatchNorm normalises with the batch's own statistics.
+See docs/training.md (BatchNorm statistics).
 """
 
 from __future__ import annotations
@@ -30,19 +24,13 @@ def batch_norm_layers(model: nn.Module) -> List[nn.modules.batchnorm._BatchNorm]
 def recompute_batch_norm_statistics(model: nn.Module, batches: Iterable[Any],
                                     forward: Callable[[Any], Any]) -> int:
     """
-    Replace every BatchNorm's running statistics by their average over ``batches``.
+    Replace every BatchNorm's running statistics by their equal-weight average over ``batches``.
 
-    Runs ``forward(batch)`` for each batch with the model in training mode and no
-    gradients, each BatchNorm averaging the batch means and (unbiased) variances
-    with equal weights (``momentum=None``). Momentum and the model's mode are
-    restored afterwards.
+    Runs ``forward(batch)`` in training mode without gradients; parameters, momentum and
+    the model's mode are unchanged afterwards (the statistics too, on an error).
 
-    :param model: the network; its parameters are not changed.
-    :param batches: the batches to average over (at least one).
-    :param forward: runs the model on one batch (with whatever autocast or device
-        placement the caller trains with).
     :return: the number of batches used.
-    :raises ValueError: when ``batches`` is empty (the statistics would be reset).
+    :raises ValueError: when ``batches`` is empty.
     """
     layers = batch_norm_layers(model)
     saved = [(layer, layer.momentum, layer.running_mean.clone(), layer.running_var.clone(),

@@ -1,14 +1,8 @@
 """
-Warm start of a network whose feature encoder was replaced: least-squares adapters.
+Warm start after an encoder swap: least-squares 1x1 adapters from the new encoder.
 
-A network trained with the MobileNetV2 encoder is moved to the frozen ImageNet
-EfficientNet-Lite0 encoder (:class:`~dr_stereo_ros.model.backbone.FeatureEncoder`).
-Everything after the encoder keeps its shape and its trained weights, but it was
-trained on MobileNetV2's features. The 1x1 adapters between the new encoder and the
-decoder are therefore set to the linear map that best reproduces the old encoder's
-features from the new encoder's, per level, by ridge regression over training images.
-The warm-started network then starts close to the function it was trained to be, and
-fine-tuning begins from there instead of from random adapters.
+The adapters reproduce the old encoder's features per level (ridge regression);
+see docs/network.md.
 """
 
 from __future__ import annotations
@@ -27,9 +21,8 @@ class AdapterFit:
     """
     Result of :func:`fit_encoder_adapters`.
 
-    :ivar r_squared: per level (1/4, 1/8, 1/16, 1/32), the fraction of the old
-        features' variance the fitted adapters reproduce on the fitting images.
-    :ivar images: how many images the fit used.
+    :ivar r_squared: per level (1/4 .. 1/32), the share of the old features' variance
+        reproduced on the fitting images; ``images``: how many were used.
     """
 
     r_squared: Tuple[float, ...]
@@ -40,12 +33,10 @@ class AdapterFit:
 def fit_encoder_adapters(target: FeatureNetwork, source: FeatureNetwork,
                          images: Iterable[torch.Tensor], ridge: float = 1e-3) -> AdapterFit:
     """
-    Set ``target``'s adapters to the ridge-regression map onto ``source``'s encoder.
+    Set ``target``'s adapters (in place) to the ridge-regression map onto ``source``'s features.
 
-    :param target: a feature network with the EfficientNet-Lite0 encoder (changed in
-        place: only its adapters' weights and biases).
-    :param source: the feature network it replaces (any encoder).
-    :param images: batches (B, 3, H, W) scaled to [-1, 1], H and W multiples of 32.
+    :param target: a feature network with the EfficientNet-Lite0 encoder.
+    :param images: batches (B, 3, H, W) in [-1, 1], H and W multiples of 32.
     :param ridge: Tikhonov regularisation, relative to the mean feature energy.
     :raises ValueError: when ``target`` has no adapters or ``images`` is empty.
     """

@@ -1,10 +1,8 @@
 """
 The DR loss of DR-Stereo (paper §3.3-3.4).
 
-``w_DR(d) = exp(-alpha |d - d_gt|) + beta`` weights every disparity term towards
-pixels that are already nearly right; ``L_total = L_init + L_UDR + L_UDC +
-sum_i L_UEC(d_UDC^i)``, plus, where the config asks for it, ``L_UEC`` at the two
-UDR probes ``d_0 -/+ s``.
+``L_total = L_init + L_UDR + L_UDC + sum_i L_UEC(d_UDC^i)`` (plus ``L_UEC`` at the UDR
+probes when asked), disparity terms weighted by ``w_DR = exp(-alpha |d - d_gt|) + beta``.
 """
 
 from __future__ import annotations
@@ -23,18 +21,10 @@ class DRLossConfig:
     """
     Constants of the DR loss; the defaults are the paper's.
 
-    :ivar alpha: decay of the rectification weight with the error (1/8).
-    :ivar beta: floor of the rectification weight (1/10).
-    :ivar gamma: sequence weight base for the GRU iterations (0.9). As in the paper,
-        iteration i of T is weighted ``gamma ** (T - i)``; IGEV-Stereo's code instead
-        rescales the base to ``0.9 ** (15 / (T - 1))``.
-    :ivar uncertainty_slope: a of U_gt = sigmoid(a |d_gt - d| - thr) (1.5).
-    :ivar uncertainty_threshold: thr of U_gt (3.0).
-    :ivar uncertainty_weight: weight of the UEC term in the total (1, the paper's
-        sum). The reported ``'uec'`` stays unweighted.
-    :ivar max_disparity: GT disparities at or above this are ignored.
-    :ivar probe_weight: weight of the UEC term at the UDR probes (0: the paper's loss,
-        which supervises UEC only at the updates' disparities).
+    :ivar gamma: iteration i of T is weighted ``gamma ** (T - i)``.
+    :ivar uncertainty_slope: a, ``uncertainty_threshold``: thr of U_gt = sigmoid(a e - thr).
+    :ivar uncertainty_weight: weight of the UEC term (the reported ``'uec'`` is unweighted).
+    :ivar max_disparity: GT at or above it is ignored; ``probe_weight``: UEC at the probes.
     """
 
     alpha: float = 1.0 / 8.0
@@ -69,11 +59,8 @@ def dr_loss(output: DRStereoOutput, gt: torch.Tensor, valid: torch.Tensor,
     """
     Compute the DR loss and its parts for one training forward pass.
 
-    :param output: the network's training-mode output (all intermediates present).
-    :param gt: ground-truth disparity (B, 1, H, W).
-    :param valid: (B, 1, H, W) mask of pixels with ground truth.
-    :return: dict with 'total', 'init', 'udr', 'udc', 'uec' (probes included) and 'epe'
-        (final-disparity end-point error on the masked pixels, for logging).
+    :param output: the training-mode output; ``gt``, ``valid``: (B, 1, H, W).
+    :return: 'total', 'init', 'udr', 'udc', 'uec' (probes included) and 'epe' (logging).
     :raises ValueError: if the output lacks the training intermediates.
     """
     if output.disparity_init is None or output.disparity_udr is None:

@@ -1,9 +1,8 @@
 """
-What a run trains: the whole network or its uncertainty head, and at which rates.
+What a run trains (the whole network or a part), and at which rates.
 
-The optimiser's parameter groups (a pretrained encoder may learn slower, or not at
-all), the modules that stay frozen, and the training mode that keeps a frozen
-module's BatchNorm on its running statistics.
+Parameter groups, frozen modules, and a training mode that keeps frozen modules'
+BatchNorm on running statistics.
 """
 
 from __future__ import annotations
@@ -21,19 +20,11 @@ from ..model.layers import FrozenBatchNorm2d
 
 class TrainedPart(Enum):
     """
-    The part of the network a run trains.
+    The part of the network a run trains; the rest is frozen and runs as at inference.
 
-    :cvar WHOLE: every trainable parameter (a pretrained encoder as
-        ``encoder_lr_scale`` says).
-    :cvar UNCERTAINTY: only the UEC head (:attr:`DRStereo.uec`, with its image cue
-        :attr:`DRStereo.uec_image` where the network has one). Everything else is
-        frozen and runs as at inference (BatchNorm on its running statistics), so
-        the head learns the features, disparities and GRU updates it will be shown.
-        The disparity still moves with the head, through UDR and UDC.
-    :cvar REFINEMENT: what refines the initial disparity: UEC (hence UDR), the
-        context encoder, the GRU update block and its upsampling weights. The feature
-        encoder, cost volume and initial regression are frozen and run as at
-        inference, so a step back-propagates through the updates only.
+    :cvar WHOLE: every trainable parameter (a pretrained encoder per ``encoder_lr_scale``).
+    :cvar UNCERTAINTY: only the UEC head (with its image cue, if any).
+    :cvar REFINEMENT: UEC, context encoder, GRU update block and upsampling weights.
     """
 
     WHOLE = 'whole'
@@ -50,13 +41,7 @@ PART_MODULES = {
 
 
 def trained_modules(model: DRStereo, part: TrainedPart) -> nn.Module:
-    """
-    Return the modules ``part`` trains, as one module.
-
-    The network itself for the whole; for another part a
-    :class:`~torch.nn.ModuleList` of the network's own modules in
-    :data:`PART_MODULES` (those the network has).
-    """
+    """Return the modules ``part`` trains: the model, or a ModuleList of its own modules."""
     if part is TrainedPart.WHOLE:
         return model
     modules = (getattr(model, name) for name in PART_MODULES[part])
@@ -67,12 +52,8 @@ def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
     """
     Put ``model`` in training mode with only ``part`` training.
 
-    The network's own flag is set (its forward returns the training outputs the
-    loss needs); for a partial part every submodule outside it is then set back
-    to evaluation mode, so its BatchNorms neither use batch
-    statistics nor update their running ones. :attr:`TrainedPart.REFINEMENT` also
-    keeps the BatchNorms inside it on their running statistics (their scale and
-    shift still train).
+    Submodules outside the part go back to eval mode; ``REFINEMENT`` also keeps its own
+    BatchNorms on their running statistics.
     """
     model.train()
     trained = trained_modules(model, part)
@@ -87,12 +68,7 @@ def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
 
 
 def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:
-    """
-    Return the convolution weights of ``model``'s pretrained encoder (none for others).
-
-    The encoder's BatchNorms (:class:`FrozenBatchNorm2d`) are left out: their scale,
-    shift and statistics stay ImageNet's.
-    """
+    """Return the conv weights of ``model``'s pretrained encoder (FrozenBatchNorm2d excluded)."""
     if model.config.feature_encoder is not FeatureEncoder.EFFICIENTNET_LITE0:
         return []
     return [p for m in model.feature.encoder.modules()
@@ -103,16 +79,12 @@ def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:
 def parameter_groups(model: DRStereo, lr: float, encoder_lr_scale: float = 0.0,
                      part: TrainedPart = TrainedPart.WHOLE) -> List[Dict[str, Any]]:
     """
-    Return AdamW parameter groups: every trainable parameter at ``lr``.
+    Return AdamW parameter groups: every trainable parameter at ``lr``, and freeze the rest.
 
-    With ``encoder_lr_scale`` > 0, a pretrained encoder's convolutions are made
-    trainable and form a second group at ``encoder_lr_scale * lr``; at 0 they stay
-    frozen (``requires_grad`` False, as the network is built). For
-    :attr:`TrainedPart.UNCERTAINTY` only the UEC head's parameters train; every other
-    one is frozen; likewise for :attr:`TrainedPart.REFINEMENT`.
+    ``encoder_lr_scale`` > 0 trains a pretrained encoder as a second group at that
+    scale of ``lr`` (0: frozen); a partial ``part`` trains only its modules.
 
-    :raises ValueError: for a scale > 0 on a network without a pretrained encoder,
-        or with a part other than the whole network.
+    :raises ValueError: for a scale > 0 without a pretrained encoder or with a part.
     """
     if part is not TrainedPart.WHOLE:
         if encoder_lr_scale:
