@@ -127,29 +127,8 @@ class DRStereo(nn.Module):
         self._check_inputs(left, right)
         cfg = self.config
         iters = iters or (cfg.train_iters if self.training else cfg.valid_iters)
-        image1 = 2.0 * (left / 255.0) - 1.0
-        image2 = 2.0 * (right / 255.0) - 1.0
-
-        # Both views through the shared encoders in one batch.
-        both = torch.cat((image1, image2), dim=0)
-        feats = self.feature(both)
-        stem_2 = self.stem_2(both)
-        stem_4 = self.stem_4(stem_2)
-        b = left.shape[0]
-        feats[0] = torch.cat((feats[0], stem_4), dim=1)
-        features_left = [f[:b] for f in feats]
-        stem_2x = stem_2[:b]
-        match = self.desc(self.conv(feats[0]))
-        match_left, match_right = match[:b], match[b:]
-
-        volume = groupwise_correlation_volume(match_left, match_right,
-                                              cfg.disparity_bins, cfg.gwc_groups)
-        volume = self.corr_stem(volume)
-        volume = self.corr_feature_att(volume, features_left[0])
-        geo_volume = self.cost_agg(volume, features_left)
-        prob = F.softmax(self.classifier(geo_volume).squeeze(1).float(), dim=1)
-        disp = disparity_regression(prob)
-        del prob, volume
+        features_left, stem_2x, match_left, match_right = self._encode(left, right)
+        disp, geo_volume = self._initial_disparity(match_left, match_right, features_left)
 
         # Training (also its BatchNorm recompute, without gradients) samples fp32.
         geo = GeometryLookup(match_left, match_right, geo_volume,
@@ -210,6 +189,33 @@ class DRStereo(nn.Module):
         out.disparity = out.disparity_iterations[-1]
         out.uncertainty = out.uncertainty_iterations[-1]
         return out
+
+    def _encode(self, left: torch.Tensor, right: torch.Tensor):
+        """Return (left features per level, left 1/2 stem, left and right matching features)."""
+        image1 = 2.0 * (left / 255.0) - 1.0
+        image2 = 2.0 * (right / 255.0) - 1.0
+        # Both views through the shared encoders in one batch.
+        both = torch.cat((image1, image2), dim=0)
+        feats = self.feature(both)
+        stem_2 = self.stem_2(both)
+        stem_4 = self.stem_4(stem_2)
+        b = left.shape[0]
+        feats[0] = torch.cat((feats[0], stem_4), dim=1)
+        match = self.desc(self.conv(feats[0]))
+        return [f[:b] for f in feats], stem_2[:b], match[:b], match[b:]
+
+    def _initial_disparity(self, match_left: torch.Tensor, match_right: torch.Tensor,
+                           features_left: List[torch.Tensor]):
+        """Return (d_0 at 1/4 resolution, the aggregated geometry volume)."""
+        cfg = self.config
+        volume = groupwise_correlation_volume(match_left, match_right,
+                                              cfg.disparity_bins, cfg.gwc_groups)
+        volume = self.corr_stem(volume)
+        volume = self.corr_feature_att(volume, features_left[0])
+        geo_volume = self.cost_agg(volume, features_left)
+        del volume
+        prob = F.softmax(self.classifier(geo_volume).squeeze(1).float(), dim=1)
+        return disparity_regression(prob), geo_volume
 
     def _context(self, left: torch.Tensor):
         """Return the initial hidden states and (z, r, q) context biases per level."""
