@@ -1,5 +1,1 @@
-"""
-Self-supervised adaptation of DR-Stereo to unlabeled recordings (``dr-stereo-adapt``).
-
-See docs/adaptation.md.
-"""
+"""Self-supervised adaptation to unlabeled recordings (``dr-stereo-adapt``; docs/adaptation.md)."""

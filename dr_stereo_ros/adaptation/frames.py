@@ -15,12 +15,7 @@ MULTIPLE = 32
 
 @dataclass(frozen=True)
 class StereoFrame:
-    """
-    One rectified pair of the adaptation input.
-
-    :ivar left: (H, W, 3) uint8 RGB; ``right`` the same.
-    :ivar source: the bag or folder it came from; ``name`` its place there.
-    """
+    """One rectified pair: (H, W, 3) uint8 RGB ``left``/``right``, its ``source`` and ``name``."""
 
     left: np.ndarray
     right: np.ndarray
@@ -48,11 +43,7 @@ def padded(image: torch.Tensor) -> torch.Tensor:
 
 
 def fit_crop(crop: Tuple[int, int], size: Tuple[int, int]) -> Tuple[int, int]:
-    """
-    Return ``crop`` shrunk to the frames ``size``, in multiples of 32.
-
-    :raises ValueError: when the frames or the crop are under 32x32.
-    """
+    """Return ``crop`` shrunk to ``size`` in multiples of 32; ValueError under 32x32."""
     if crop[0] < MULTIPLE or crop[1] < MULTIPLE:
         msg = f'the crop must be at least {MULTIPLE}x{MULTIPLE}, got {crop[0]}x{crop[1]}'
         raise ValueError(msg)

@@ -1,9 +1,4 @@
-"""
-The GT-free guard: does an adapted network look worse than the one it started from.
-
-Scores: census photometric error, left-right inconsistency (> 2 px) and how well U
-ranks the inconsistent pixels, on held-back frames. See docs/adaptation.md.
-"""
+"""The GT-free guard: does an adapted network look worse than its start on held-back frames."""
 
 from __future__ import annotations
 
@@ -69,11 +64,7 @@ class GuardVerdict:
 
 
 def score_frames(frames: Sequence[FrameTensors]) -> GuardScore:
-    """
-    Score the network whose outputs ``frames`` hold (their ``reference`` maps).
-
-    :raises ValueError: when ``frames`` is empty.
-    """
+    """Score the network whose outputs ``frames`` hold; ValueError when there are none."""
     if not frames:
         msg = 'the guard needs at least one held-back frame'
         raise ValueError(msg)

@@ -28,12 +28,7 @@ IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.ppm', '.pgm', '.bmp', '.tif', '.tif
 
 @dataclass(frozen=True)
 class InputSource:
-    """
-    One input as the checkpoint metadata records it.
-
-    :ivar kind: 'bag' or 'folder'; ``sha256``: of its sorted file names and contents.
-    :ivar frames: pairs taken from it.
-    """
+    """One input as the metadata records it: ``path``, ``kind``, ``sha256``, ``frames`` taken."""
 
     path: str
     kind: str
@@ -65,11 +60,7 @@ def is_pair_folder(path: PathLike) -> bool:
 
 
 def folder_pairs(path: PathLike) -> Iterator[StereoFrame]:
-    """
-    Yield the pairs of a folder: ``left/NAME`` with ``right/NAME`` (any image suffix).
-
-    :raises AdaptInputError: for an unmatched, unreadable or mis-sized image.
-    """
+    """Yield ``left/NAME`` + ``right/NAME`` pairs; AdaptInputError for a bad or unmatched image."""
     path = Path(path)
 
     def images(side: str) -> Dict[str, Path]:
@@ -99,11 +90,7 @@ def _rgb(image: np.ndarray) -> np.ndarray:
 
 
 def bag_pairs(path: PathLike, choice: TopicChoice = TopicChoice()) -> Iterator[StereoFrame]:
-    """
-    Yield a bag's left and right images with equal header stamps as pairs.
-
-    :raises AdaptInputError: for an unreadable bag, bad topics or an undecodable image.
-    """
+    """Yield a bag's left/right images of equal stamps; AdaptInputError for unusable input."""
     try:
         reader = open_reader(path)
     except ReplayError as exc:
@@ -160,7 +147,6 @@ def load_frames(inputs: Sequence[PathLike], choice: TopicChoice = TopicChoice(),
     Read every input and return up to ``max_frames`` pairs, evenly spread over them.
 
     :param inputs: bags (directories, .mcap/.db3 files) and pair folders.
-    :param choice: explicit stereo topics (bags only).
     :return: the pairs (one size) and a record of each input.
     :raises AdaptInputError: for a missing, unknown or empty input, or mixed sizes.
     """

@@ -1,10 +1,4 @@
-"""
-The adaptation loop: random crops, GT-free loss, a time budget and guarded snapshots.
-
-Only the chosen parameter group is updated (Adam, eval mode); every ``check_every``
-steps and at the end the guard judges the held-back frames and the best accepted
-snapshot is kept.
-"""
+"""The adaptation loop: random crops, GT-free loss, a time budget and guarded snapshots."""
 
 from __future__ import annotations
 
@@ -39,8 +33,7 @@ class AdaptConfig:
     :ivar check_every: steps between guard checks (the end is always checked).
     :ivar refresh_batch_norm: first recompute BatchNorm statistics on the frames (AdaBN).
     :ivar tone_correction: first fit and judge a tone correction of both views.
-    :raises BudgetError: for ``steps`` < 1 or ``minutes`` <= 0.
-    :raises ValueError: for ``lr`` <= 0 or ``check_every`` < 1.
+    :raises BudgetError: for no steps or minutes; ValueError: for a bad lr or check_every.
     """
 
     steps: int = 150
@@ -263,11 +256,7 @@ def _require_time_left(config: AdaptConfig, spent: float) -> None:
 
 def _require_final_check(config: AdaptConfig, elapsed: float, step: float,
                          check: float) -> None:
-    """
-    Check that the final guard check fits the budget after the first step.
-
-    :raises BudgetError: when ``elapsed + check`` seconds exceed it.
-    """
+    """Raise :class:`BudgetError` unless ``elapsed + check`` seconds fit the budget."""
     if elapsed + check > 60.0 * config.minutes:
         msg = (f'a budget of {config.minutes:g} min is too small: one step took '
                f'{step:.1f} s and the final guard check takes about '
@@ -301,11 +290,7 @@ def _check(model: DRStereo, frames: List[FrameTensors], held_back: Sequence[Fram
 
 def _replaces(best: Optional[Snapshot], adapted: GuardScore,
               tolerance: GuardTolerance) -> bool:
-    """
-    Whether an accepted state scoring ``adapted`` replaces ``best``.
-
-    It must beat a step's photometric error, or clearly beat a tone correction alone.
-    """
+    """Whether ``adapted`` beats ``best``: a step's photometric error, or clearly a tone alone."""
     if best is None:
         return True
     if best.held_back_score is not None:

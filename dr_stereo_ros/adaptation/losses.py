@@ -1,9 +1,4 @@
-"""
-GT-free losses of the adaptation: photometric, smoothness, self-distillation, UEC.
-
-Maps are (B, 1, H, W), images (B, 3, H, W) in [0, 255]; left pixel ``x`` sees right
-pixel ``x - d(x)``.
-"""
+"""GT-free adaptation losses; maps (B, 1, H, W), images (B, 3, H, W) in [0, 255]."""
 
 from __future__ import annotations
 

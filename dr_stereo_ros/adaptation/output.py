@@ -1,9 +1,4 @@
-"""
-Write the adapted network as a checkpoint, atomically, with its provenance.
-
-The kept tone correction is stored in the metadata; the initial uncertainty
-calibration is dropped (``uncertainty_calibration_dropped``).
-"""
+"""Write the adapted checkpoint atomically, with its provenance and tone correction."""
 
 from __future__ import annotations
 

@@ -35,11 +35,7 @@ def batch_norm_parameters(model: nn.Module) -> List[nn.Parameter]:
 
 
 def select_parameters(model: DRStereo, which: AdaptedParameters) -> List[nn.Parameter]:
-    """
-    Freeze ``model`` except the ``which`` group and return that group.
-
-    :raises ValueError: when the group is empty for this network.
-    """
+    """Freeze all of ``model`` but the ``which`` group and return it; ValueError if it is empty."""
     if which is AdaptedParameters.ALL:
         chosen = list(model.parameters())
     else:

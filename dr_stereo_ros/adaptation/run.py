@@ -51,11 +51,7 @@ class AdaptRun:
 
 
 def split_frames(count: int) -> Tuple[List[int], List[int]]:
-    """
-    Return (trained, held-back) frame indices, about 20 % held back, spread over the input.
-
-    :raises ValueError: when ``count`` < 1; one frame is both trained and held back.
-    """
+    """Return (trained, held-back) indices, ~20 % held back (1 frame: both); ValueError for 0."""
     if count < 1:
         msg = 'no frames to adapt on'
         raise ValueError(msg)
@@ -71,13 +67,11 @@ def run_adaptation(init: Union[str, Path], frames: Sequence[StereoFrame],
                    config: AdaptConfig = AdaptConfig(), *, progress: bool = False,
                    started: float = None) -> AdaptRun:
     """
-    Load ``init``, fit and judge a tone correction, score the start, and adapt.
+    Load ``init``, fit and judge a tone correction, score the start, and adapt ``frames``.
 
     Ctrl-C before the loop, or a budget with no room for a step after an accepted
     tone correction, ends the run with what was accepted so far (or nothing).
 
-    :param init: the checkpoint to start from.
-    :param frames: the input pairs (one size).
     :param progress: show a tqdm progress bar on stderr.
     :param started: when the time budget started (default: now).
     :raises BudgetError: when the budget fits no step and nothing was accepted.
@@ -135,12 +129,7 @@ class _Start:
 
 def _reference_pass(model: DRStereo, frames: Sequence[StereoFrame], trained: List[int],
                     held: List[int], config: AdaptConfig, state: _Start) -> None:
-    """
-    Fit and judge the tone correction (step 0) and score the start into ``state``.
-
-    The correction is judged on every frame against the start; accepted, it is the
-    first snapshot and the frames go through it, else the run goes on without it.
-    """
+    """Fit and judge the tone correction (step 0) and score the start, into ``state``."""
     guard_tone = state.tone
     if config.tone_correction:
         state.fit = fit_tone_correction(model, [frames[i] for i in trained])

@@ -1,8 +1,4 @@
-"""
-Measure adaptation on synthetic domain-shifted data with ground truth.
-
-Adapts on ``--frames`` rendered pairs and reports bad-2 / AUC on ``--held-back`` more.
-"""
+"""Measure adaptation on synthetic domain-shifted pairs with ground truth."""
 
 from __future__ import annotations
 
@@ -37,11 +33,7 @@ def shifted_recording(shift: DomainShift, seed: int, count: int, height: int,
 @torch.no_grad()
 def score_with_ground_truth(model: DRStereo, samples: Sequence[SyntheticSample],
                             tone: Optional[ToneCorrection] = None) -> Dict[str, float]:
-    """
-    Return the mean bad-2 / EPE / uncertainty AUC of ``model`` over ``samples``.
-
-    :param tone: the tone correction the pairs go through first.
-    """
+    """Return mean bad-2 / EPE / AUC of ``model`` on ``samples`` (through ``tone`` first)."""
     from .frames import padded, to_tensor
 
     model.eval()

@@ -1,9 +1,4 @@
-"""
-Fit the two cameras' tone difference from a recording, without ground truth.
-
-A pooled histogram match, then rounds of confident-correspondence medians made
-monotone; both views meet half-way. See docs/adaptation.md.
-"""
+"""Fit the cameras' tone difference without ground truth (see docs/adaptation.md)."""
 
 from __future__ import annotations
 
@@ -41,11 +36,7 @@ class ToneFit:
 
 
 def histogram_tables(pairs: Sequence[Tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """
-    Return (3, 256) tables matching the right images' value distribution onto the left's.
-
-    :param pairs: (left, right) (H, W, 3) uint8 images.
-    """
+    """Return (3, 256) tables histogram-matching right onto left over uint8 ``pairs``."""
     tables = np.zeros((3, LEVELS))
     for channel in range(3):
         right = np.concatenate([r[..., channel].ravel() for _, r in pairs])

@@ -1,15 +1,8 @@
 """
 Batch throughput against the worker count: ``python -m dr_stereo_ros.benchmark.bench_batch``.
 
-Copies bags/synthetic ``--copies`` times (5 sets each), then runs
-``dr-stereo-batch``'s code (:class:`~dr_stereo_ros.batch.runner.BatchRun`) on
-them with the real weights at the bag's parameters, one configuration after the
-other in this one process: local workers x torch threads (default ``1x1,2x1,1x2``:
-one worker, two workers, and one worker with two threads as a replay with
-``--threads 2`` runs) and, with ``--ray``, the same worker counts as Ray actors.
-Wall time includes starting the workers and loading the model, as a user sees
-it; ``sets/s`` is processed sets over that wall time. Each configuration's
-outputs are checked against the first one's (bit-identical at equal threads).
+Runs ``dr-stereo-batch``'s code on ``--copies`` copies of bags/synthetic for each
+WORKERSxTHREADS configuration (optionally on Ray) and checks outputs agree.
 """
 
 from __future__ import annotations

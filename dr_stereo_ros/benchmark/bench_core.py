@@ -1,11 +1,4 @@
-"""
-The benchmark run: every variant and OpenCV SGBM timed side by side, round-robin.
-
-Machines here are shared and noisy, so no variant runs its repeats back to back:
-each round calls every row once (starting one row later each round), and a row
-with fewer repeats (the slow random-init ``paper`` network) is spread evenly
-over the rounds. Drifts in the machine's speed then hit every row alike.
-"""
+"""The benchmark run: every variant and OpenCV SGBM timed side by side, round-robin."""
 
 from __future__ import annotations
 
@@ -32,20 +25,14 @@ from ..inference.graph_fusion import eager_subnetworks
 
 SCHEMA = 'dr_stereo_bench/1'
 ACCURACY_KEYS = ('epe', 'bad1', 'bad2', 'bad3', 'd1', 'density')
-#: The issue's targets for the default settings (issue 6).
+#: Targets for the default settings (:func:`summarize_targets`).
 TARGET_TIME_RATIO = 3.0
 TARGET_BAD2_POINTS = 2.0
 
 
 @dataclass(frozen=True)
 class ModelPlan:
-    """
-    The variants of one network.
-
-    :ivar source: weights and architecture.
-    :ivar variants: settings timed for it.
-    :ivar repeats: timed calls per row, or None for :attr:`BenchSettings.repeats`.
-    """
+    """The variants of one network, with ``repeats`` per row (None: the settings')."""
 
     source: ModelSource
     variants: Tuple[Variant, ...]
@@ -57,16 +44,11 @@ class BenchSettings:
     """
     What one benchmark run measures.
 
-    :ivar plans: the networks and their variants.
     :ivar sizes: image size specs (see :mod:`.bench_data`).
-    :ivar repeats: timed calls per row (SGBM included).
-    :ivar warmup: untimed calls per row first (a compiled row always gets one).
+    :ivar repeats: timed calls per row (SGBM included); ``warmup``: untimed calls first.
     :ivar device: torch device, or None for the estimator's default ('auto').
-    :ivar sgbm: the baseline's settings.
     :ivar gemm_size: side of the square matrix product that measures the peak.
-    :ivar count_flops: count the network's FLOPs (fp32 runs at 1 and 2 updates per
-        size and downscale, and one at the default's settings for the breakdown by
-        part).
+    :raises ValueError: for no plan or size, a repeat count < 1 or a negative warm-up.
     """
 
     plans: Tuple[ModelPlan, ...]
@@ -109,18 +91,11 @@ class _Row:
 def run_benchmark(settings: BenchSettings,
                   log: Callable[[str], None] = lambda line: None) -> Dict[str, Any]:
     """
-    Run the whole benchmark and return its JSON-ready result.
+    Run the whole benchmark and return its JSON-ready result; ``log`` gets progress lines.
 
-    Layout: ``schema``, ``settings``, ``machine``, ``peak_gflops`` (best matmul
-    GFLOP/s per precision, measured before and after the timed rounds),
-    ``images``, ``rows`` (one per network variant and size, and one SGBM row per
-    size), ``unavailable`` (variants that could not run, with the reason) and
-    ``summary`` (the default settings against the issue's targets, or None) and
-    ``flops_by_module`` (where the default's FLOPs go at the judged size; None
-    without FLOP counts).
-
-    :param settings: what to measure.
-    :param log: receives progress lines.
+    :return: ``schema``, ``settings``, ``machine``, ``peak_gflops`` (before and after),
+        ``images``, ``rows`` (per variant and size, plus SGBM per size), ``unavailable``,
+        ``summary`` (:func:`summarize_targets`) and ``flops_by_module`` (or None).
     :raises FileNotFoundError: when bundled weights or a checkpoint are missing.
     """
     pair = load_motorcycle()
@@ -179,13 +154,7 @@ def run_benchmark(settings: BenchSettings,
 
 
 def measure_peak(size: int, device: torch.device) -> Dict[str, GemmRate]:
-    """
-    Return the best matmul GFLOP/s per precision on ``device``, with the side used.
-
-    :param size: matrix side (a precision too slow for it is measured smaller; see
-        :func:`~.bench_stats.gemm_gflops`).
-    :param device: where the products run.
-    """
+    """Return the best matmul GFLOP/s per precision on ``device`` (see :func:`gemm_gflops`)."""
     peak = {'fp32': gemm_gflops(size, torch.float32, device),
             'bf16': gemm_gflops(size, torch.bfloat16, device)}
     if device.type == 'cuda':
@@ -297,19 +266,7 @@ class _FlopCache:
 
 def count_gflops_per_update(source: ModelSource, image: BenchImage, downscale: float,
                             device: Optional[str] = None) -> Tuple[float, float]:
-    """
-    Return (GFLOPs without updates, GFLOPs per GRU update) of one pair.
-
-    ``FlopCounterMode`` counts the convolutions and matrix products (2 FLOPs per
-    multiply-add; elementwise work is not counted) of a run with 1 and with 2
-    updates; every update runs the same layers on the same sizes, so the cost of
-    N updates is ``base + N * per_update``.
-
-    :param source: the network.
-    :param image: the input pair.
-    :param downscale: the network's input scale.
-    :param device: torch device, or None for the default.
-    """
+    """Return (GFLOPs without updates, GFLOPs per update) of one pair, counted at 1 and 2."""
     estimator = build_estimator(source, Variant(precision='fp32', iterations=1,
                                                 downscale=downscale), device)
     counts = []
@@ -321,28 +278,12 @@ def count_gflops_per_update(source: ModelSource, image: BenchImage, downscale: f
 
 
 def count_gflops(estimator: StereoEstimator, image: BenchImage) -> float:
-    """
-    Return the GFLOPs ``FlopCounterMode`` counts in one :meth:`estimate` call.
-
-    :param estimator: an estimator (a compiled network is counted uncompiled).
-    :param image: the input pair.
-    """
+    """Return the GFLOPs ``FlopCounterMode`` counts in one (uncompiled) estimate call."""
     return _count_estimate(estimator, image).get_total_flops() / 1e9
 
 
 def count_gflops_by_module(estimator: StereoEstimator, image: BenchImage) -> Dict[str, float]:
-    """
-    Return the GFLOPs of one :meth:`estimate` call per top-level part of the network.
-
-    Keys are the network's child modules (``feature``, ``cost_agg``, ``uec``,
-    ``update_block``, ...) in their order, plus ``'(outside modules)'`` for products
-    computed in the network's own forward; the values add up to
-    :func:`count_gflops`. Parts called more than once (the UEC, the update block)
-    are summed over their calls.
-
-    :param estimator: an estimator (a compiled network is counted uncompiled).
-    :param image: the input pair.
-    """
+    """Return one estimate's GFLOPs per top-level module (plus ``'(outside modules)'``)."""
     counter = _count_estimate(estimator, image)
     network = uncompiled(estimator.model)
     per_module = counter.get_flop_counts()
@@ -436,16 +377,12 @@ def _row_result(row: _Row, rows: Sequence[_Row], peak: Dict[str, float],
 def summarize_targets(rows: Sequence[Dict[str, Any]], preset: str = 'lite',
                       size: Optional[str] = None) -> Optional[Dict[str, Any]]:
     """
-    Compare the default settings with SGBM and the most accurate variant.
+    Judge ``preset``'s default variant against SGBM and the most accurate variant.
 
-    The issue's targets: the default ``from_pretrained()`` settings within
-    :data:`TARGET_TIME_RATIO` x SGBM's time, with a bad-2 below SGBM's and within
-    :data:`TARGET_BAD2_POINTS` percentage points of the most accurate variant.
+    Targets: time <= :data:`TARGET_TIME_RATIO` x SGBM's; bad-2 below SGBM's and within
+    :data:`TARGET_BAD2_POINTS` points of the best variant's.
 
-    :param rows: the result rows.
-    :param preset: the network whose default is judged.
-    :param size: the image size it is judged on (default: 'motorcycle' when
-        measured, else the first size with ground truth, else the first size).
+    :param size: judged size (default: 'motorcycle', else the first with GT, else the first).
     :return: None when the rows lack the default variant or SGBM at ``size``.
     """
     if size is None:

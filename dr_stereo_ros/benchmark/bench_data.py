@@ -1,12 +1,8 @@
 """
 The benchmark's images: the Motorcycle pair at full size, cropped or resized.
 
-A size is ``motorcycle`` (741x500, the held-out pair) or ``WxH`` (width first,
-as in "640x480"). A ``WxH`` that fits inside the pair is a crop of it, anchored
-at the left edge (so that every kept left pixel keeps its match, which lies to
-its left in the right view) and centred vertically; the ground truth is cropped
-with it. A larger size is a resize, without ground truth (resampled
-disparities would not be ground truth).
+``WxH`` inside the pair is a crop (left-anchored, centred vertically, with GT);
+a larger size is a resize without ground truth.
 """
 
 from __future__ import annotations
@@ -29,12 +25,9 @@ class BenchImage:
     """
     One input pair of the benchmark.
 
-    :ivar name: the size spec it was made from ('motorcycle', '640x480').
-    :ivar method: 'full', 'crop' or 'resize'.
-    :ivar left: (H, W, 3) uint8 RGB.
-    :ivar right: (H, W, 3) uint8 RGB.
-    :ivar disparity: (H, W) float32 ground truth (NaN invalid), or None.
-    :ivar valid: (H, W) bool ground-truth mask, or None.
+    :ivar name: its size spec; ``method``: 'full', 'crop' or 'resize'.
+    :ivar left: (H, W, 3) uint8 RGB; ``right`` the same.
+    :ivar disparity: (H, W) float32 GT (NaN invalid) and ``valid`` its mask, or None.
     :ivar calibration: the pinhole calibration of these pixels.
     """
 
@@ -58,12 +51,7 @@ class BenchImage:
 
 
 def parse_size(spec: str) -> Optional[Tuple[int, int]]:
-    """
-    Return (height, width) of a ``WxH`` spec, or None for ``motorcycle``.
-
-    :param spec: 'motorcycle' or 'WxH', e.g. '640x480'.
-    :raises ValueError: for anything else or a non-positive size.
-    """
+    """Return (height, width) of a ``WxH`` spec, None for 'motorcycle'; else ValueError."""
     spec = spec.strip().lower()
     if spec == FULL:
         return None
@@ -79,13 +67,7 @@ def parse_size(spec: str) -> Optional[Tuple[int, int]]:
 
 
 def bench_image(spec: str, pair: Optional[StereoPair] = None) -> BenchImage:
-    """
-    Return the Motorcycle pair at the size ``spec`` names.
-
-    :param spec: 'motorcycle' or 'WxH'.
-    :param pair: the loaded Motorcycle pair (loaded here when None).
-    :raises ValueError: for a bad spec.
-    """
+    """Return the Motorcycle ``pair`` (None: loaded) at the size ``spec`` names."""
     size = parse_size(spec)
     pair = load_motorcycle() if pair is None else pair
     calibration = pair.calibration

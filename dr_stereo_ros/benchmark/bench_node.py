@@ -1,14 +1,4 @@
-"""
-Node throughput: pairs at a fixed rate into an in-process ``dr_stereo_node``.
-
-The node and a harness node (four input publishers, subscribers on ``disparity``
-and ``depth/image_rect``) spin in one process over DDS restricted to this machine
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a random ``ROS_DOMAIN_ID`` and a
-namespace of their own; the variables are set just before ``rclpy.init`` (import
-this module only for the node benchmark: it imports rclpy). The stamp of each
-pair is the ROS clock when it is published, so a received output's age is its
-stamp-to-publish latency plus the (loopback) delivery.
-"""
+"""Node throughput: pairs at a fixed rate into an in-process ``dr_stereo_node`` (imports rclpy)."""
 
 from __future__ import annotations
 
@@ -50,15 +40,11 @@ class NodeBenchSettings:
     """
     One node throughput measurement.
 
-    :ivar seconds: how long pairs are published (after one warm-up pair).
-    :ivar rate_hz: publishing rate.
-    :ivar size: image size spec (see :mod:`.bench_data`).
-    :ivar variant: precision / iterations / downscale as node parameters
-        (cl/nocl and compile are not node options: the node runs the
-        estimator's auto memory format).
-    :ivar checkpoint: the node's ``checkpoint`` parameter ('' = bundled weights).
-    :ivar device: the node's ``device`` parameter.
+    :ivar seconds: how long pairs are published (after a warm-up pair), at ``rate_hz``.
+    :ivar variant: precision / iterations / downscale only (as node parameters).
+    :ivar checkpoint: the node's ``checkpoint`` ('' = bundled); ``device``: its ``device``.
     :ivar timeout: seconds allowed for discovery, the warm-up pair and the drain.
+    :raises ValueError: for non-positive times or a variant the node cannot take.
     """
 
     seconds: float = 20.0
@@ -83,11 +69,7 @@ class NodeBenchSettings:
 
 
 def node_parameters(settings: NodeBenchSettings) -> Dict[str, Any]:
-    """
-    Return the node parameter values of ``settings`` (unset ones keep the defaults).
-
-    :param settings: the measurement.
-    """
+    """Return the node parameter values ``settings`` sets (others keep the defaults)."""
     values: Dict[str, Any] = {'checkpoint': settings.checkpoint, 'device': settings.device}
     variant = settings.variant
     if variant.precision is not None:
@@ -100,14 +82,7 @@ def node_parameters(settings: NodeBenchSettings) -> Dict[str, Any]:
 
 
 def isolate_ros_traffic() -> Dict[str, str]:
-    """
-    Keep this process's DDS traffic on this machine, in a random domain.
-
-    Call before the first ``rclpy.init`` of the process (the middleware reads the
-    variables then).
-
-    :return: the values set.
-    """
+    """Keep DDS traffic local, in a random domain (call before ``rclpy.init``); return the env."""
     values = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
               'ROS_DOMAIN_ID': str(random.SystemRandom().randint(1, 100))}
     os.environ.update(values)
@@ -117,12 +92,10 @@ def isolate_ros_traffic() -> Dict[str, str]:
 def run_node_benchmark(settings: NodeBenchSettings,
                        image: Optional[BenchImage] = None) -> Dict[str, Any]:
     """
-    Publish pairs at ``settings.rate_hz`` into an in-process node and measure it.
+    Publish ``image`` (default: ``settings.size``) at ``settings.rate_hz`` into a node.
 
-    :param settings: the measurement.
-    :param image: the pair to publish (default: ``bench_image(settings.size)``).
-    :return: JSON-ready rates, latencies and counts; ``error`` is set (and the
-        rest may be missing) when discovery or the warm-up pair timed out.
+    :return: JSON-ready rates, latencies and counts; ``error`` is set (the rest may be
+        missing) when discovery or the warm-up pair timed out.
     """
     environment = isolate_ros_traffic()
     image = bench_image(settings.size) if image is None else image

@@ -59,11 +59,7 @@ COLUMNS: Tuple[Tuple[str, Formatter], ...] = (
 
 
 def table_cells(result: Dict[str, Any]) -> Tuple[List[str], List[List[str]]]:
-    """
-    Return the table's header and its rows of cells (SGBM first within each size).
-
-    :param result: a :func:`~.bench_core.run_benchmark` result.
-    """
+    """Return the header and rows of cells of a :func:`~.bench_core.run_benchmark` result."""
     sizes = [image['name'] for image in result['images']]
     ordered = sorted(result['rows'], key=lambda r: (sizes.index(r['size']),
                                                     r['kind'] != 'sgbm'))
@@ -73,11 +69,7 @@ def table_cells(result: Dict[str, Any]) -> Tuple[List[str], List[List[str]]]:
 
 
 def format_table(result: Dict[str, Any]) -> str:
-    """
-    Return the result as an aligned plain-text table with its context lines.
-
-    :param result: a :func:`~.bench_core.run_benchmark` result.
-    """
+    """Return a benchmark result as an aligned plain-text table with its context lines."""
     header, cells = table_cells(result)
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(header)]
     lines = [context_line(result), '']
@@ -91,11 +83,7 @@ def format_table(result: Dict[str, Any]) -> str:
 
 
 def format_markdown(result: Dict[str, Any]) -> str:
-    """
-    Return the result as a Markdown table (for docs/performance.md) with its context lines.
-
-    :param result: a :func:`~.bench_core.run_benchmark` result.
-    """
+    """Return a benchmark result as a Markdown table with its context lines."""
     header, cells = table_cells(result)
     lines = [context_line(result), '']
     lines.append('| ' + ' | '.join(header) + ' |')
@@ -108,11 +96,7 @@ def format_markdown(result: Dict[str, Any]) -> str:
 
 
 def format_flops_by_module(parts: Dict[str, Any]) -> str:
-    """
-    Return one line listing where the default's FLOPs go, largest part first.
-
-    :param parts: the result's ``flops_by_module`` entry.
-    """
+    """Return one line of where the default's FLOPs go (``flops_by_module``)."""
     gflops = parts['gflops']
     total = sum(gflops.values())
     shares = ', '.join(f'{name} {value:.1f} ({100.0 * value / total:.0f} %)'
@@ -127,11 +111,7 @@ def _flops_lines(parts: Optional[Dict[str, Any]]) -> List[str]:
 
 
 def context_line(result: Dict[str, Any]) -> str:
-    """
-    Return one line naming the machine, the peak and how the times were taken.
-
-    :param result: a :func:`~.bench_core.run_benchmark` result.
-    """
+    """Return one line naming the machine, the peak and how the times were taken."""
     machine, peak = result['machine'], result['peak_gflops']
     sizes = peak.get('matrix_sizes', {})
 
@@ -156,11 +136,7 @@ def context_line(result: Dict[str, Any]) -> str:
 
 
 def verdict(summary: Optional[Dict[str, Any]]) -> str:
-    """
-    Return the sentence judging the default settings against the issue's targets.
-
-    :param summary: :func:`~.bench_core.summarize_targets` output, or None.
-    """
+    """Return the sentence judging :func:`~.bench_core.summarize_targets` output (or None)."""
     if summary is None:
         return ('Default settings: not measured (needs the lite "default" variant and '
                 'SGBM in the same run).')
@@ -187,11 +163,7 @@ def verdict(summary: Optional[Dict[str, Any]]) -> str:
 
 
 def format_node(node: Dict[str, Any]) -> str:
-    """
-    Return the node throughput section as text.
-
-    :param node: :func:`~.bench_node.run_node_benchmark` output.
-    """
+    """Return :func:`~.bench_node.run_node_benchmark` output as text."""
     if node.get('error'):
         return f"Node throughput: {node['error']}"
     lat = node['stamp_to_receive_ms']

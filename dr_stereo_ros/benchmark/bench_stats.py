@@ -12,16 +12,7 @@ import torch
 
 @dataclass(frozen=True)
 class LatencyStats:
-    """
-    Summary of repeated wall times.
-
-    :ivar count: number of timed calls.
-    :ivar median_ms: median wall time.
-    :ivar p90_ms: 90th percentile (linear interpolation between samples).
-    :ivar mean_ms: mean wall time.
-    :ivar min_ms: fastest call.
-    :ivar pairs_per_s: sequential throughput, ``count / total seconds``.
-    """
+    """Summary of repeated wall times (ms), with ``pairs_per_s`` the sequential throughput."""
 
     count: int
     median_ms: float
@@ -36,23 +27,12 @@ class LatencyStats:
 
 
 def median(values: Sequence[float]) -> float:
-    """
-    Return the median of ``values``.
-
-    :param values: at least one number.
-    :raises ValueError: when ``values`` is empty.
-    """
+    """Return the median of ``values``, which must not be empty (ValueError)."""
     return percentile(values, 50.0)
 
 
 def percentile(values: Sequence[float], q: float) -> float:
-    """
-    Return the ``q``-th percentile of ``values`` (linear interpolation, as numpy).
-
-    :param values: at least one number.
-    :param q: percentile in [0, 100].
-    :raises ValueError: when ``values`` is empty or ``q`` is out of range.
-    """
+    """Return the ``q``-th (0-100) percentile of ``values`` as numpy does; ValueError if empty."""
     data = np.asarray(values, dtype=np.float64)
     if data.size == 0:
         msg = 'need at least one value'
@@ -64,12 +44,7 @@ def percentile(values: Sequence[float], q: float) -> float:
 
 
 def latency_stats(times_ms: Sequence[float]) -> LatencyStats:
-    """
-    Summarise wall times in milliseconds.
-
-    :param times_ms: one wall time per timed call.
-    :raises ValueError: when ``times_ms`` is empty or holds a non-positive time.
-    """
+    """Summarise positive wall times (ms), one per call; ValueError if none or not positive."""
     data = np.asarray(times_ms, dtype=np.float64)
     if data.size == 0:
         msg = 'need at least one time'
@@ -92,21 +67,10 @@ class GemmRate(NamedTuple):
 def gemm_gflops(size: int, dtype: torch.dtype, device: torch.device, *,
                 repeats: int = 5, warmup: int = 2, max_seconds: float = 10.0) -> GemmRate:
     """
-    Return the best GFLOP/s of a square matrix product in ``dtype``, and its side.
+    Return the best GFLOP/s of a square ``dtype`` matrix product on ``device``, and its side.
 
-    The best of ``repeats`` calls is the machine's attainable peak for this shape
-    (2 * side^3 floating-point operations per call). The side is ``size``, unless a
-    product that large would make the measurement take longer than ``max_seconds``
-    (bf16 emulated on a CPU without bf16 units runs at a few GFLOP/s): then it is
-    halved, from a 128-side probe's rate, until it fits, and the smaller side is
-    returned with the rate. A smaller product can only make a peak look lower.
+    The side is ``size``, halved (from a 128-side probe) until all calls fit ``max_seconds``.
 
-    :param size: matrix side asked for.
-    :param dtype: element type (torch.float32, torch.bfloat16, torch.float16).
-    :param device: where the product runs.
-    :param repeats: timed calls.
-    :param warmup: untimed calls first.
-    :param max_seconds: time budget of all calls together (estimated beforehand).
     :raises ValueError: for a size or repeats below 1 or a non-positive budget.
     """
     if size < 1 or repeats < 1 or not max_seconds > 0:

@@ -1,25 +1,4 @@
-"""
-Benchmark variants: how a :class:`StereoEstimator` is configured for one timed row.
-
-A variant is written as tokens joined by ``+``:
-
-- ``default``: nothing overridden (exactly ``StereoEstimator.from_pretrained()``);
-- ``fp32`` / ``bf16`` / ``fp16`` / ``auto``: the estimator's precision (on the CPU,
-  bf16 casts the whole network; on CUDA it is autocast);
-- ``itN``: N GRU updates instead of the config's ``valid_iters``;
-- ``dsX``: run the network on the images resized by X (outputs at input size);
-- ``cl`` / ``nocl``: force channels-last memory for the (de)convolutions on or off
-  (the estimator's auto setting uses it on the CPU);
-- ``fuse`` / ``nofuse``: force the fused oneDNN graphs of the 2-D convolution stacks
-  on or off (auto: on for bf16 on the CPU);
-- ``compile``: ``torch.compile`` of the network (inductor; may be unavailable), with
-  the graph fusion off unless ``fuse`` is given;
-- ``ort`` / ``ov``: the ONNX Runtime / OpenVINO backend (an ONNX export, made in the
-  warm-up on a cache miss), fp32 unless ``int8`` (OpenVINO only: quantized on
-  synthetic pairs, also in the warm-up) is given.
-
-e.g. ``bf16+ds0.5+it6``. Tokens not given keep the estimator's defaults.
-"""
+"""Benchmark variants (``bf16+ds0.5+it6``): how a StereoEstimator is set for one timed row."""
 
 from __future__ import annotations
 
@@ -54,18 +33,14 @@ _TOKEN_BACKENDS = {token: name for name, token in _BACKEND_TOKENS.items()}
 @dataclass(frozen=True)
 class Variant:
     """
-    One estimator configuration.
+    One estimator configuration; None fields keep the estimator's defaults.
 
-    :ivar precision: 'auto', 'fp32', 'bf16', 'fp16', or None for the default.
-    :ivar iterations: GRU updates, or None for the config's ``valid_iters``.
-    :ivar downscale: network input scale in :data:`~dr_stereo_ros.ranges.DOWNSCALE`, or
-        None for the default (1).
-    :ivar channels_last: force channels-last convolutions on (True) or off
-        (False), or None for the estimator's auto setting.
-    :ivar graph_fusion: force the fused graphs on (True) or off (False), or None for
-        the estimator's auto setting.
+    :ivar precision: 'auto', 'fp32', 'bf16', 'fp16' (or 'int8' with OpenVINO).
+    :ivar iterations: GRU updates; ``downscale``: in :data:`~dr_stereo_ros.ranges.DOWNSCALE`.
+    :ivar channels_last: force on (True) or off (False); ``graph_fusion`` the same.
     :ivar compiled: wrap the network in ``torch.compile``.
-    :ivar backend: 'onnxruntime' or 'openvino', or None for torch.
+    :ivar backend: 'onnxruntime' or 'openvino' (None: torch).
+    :raises ValueError: for a combination the estimator would refuse.
     """
 
     precision: Optional[str] = None
@@ -150,7 +125,9 @@ def parse_variant(spec: str) -> Variant:
     """
     Return the :class:`Variant` of a spec such as ``'bf16+ds0.5+it6'``.
 
-    :param spec: tokens joined by '+' (see the module docstring).
+    Tokens: ``default``, a precision, ``itN``, ``dsX``, ``cl``/``nocl``,
+    ``fuse``/``nofuse``, ``compile``, ``ort``/``ov`` (``ov+int8``).
+
     :raises ValueError: for an unknown, repeated or malformed token.
     """
     spec = spec.strip()
@@ -186,12 +163,7 @@ def parse_variant(spec: str) -> Variant:
 
 
 def parse_variants(specs: str) -> Tuple[Variant, ...]:
-    """
-    Return the variants of a comma-separated list, duplicates removed, order kept.
-
-    :param specs: e.g. ``'default,bf16,bf16+ds0.5'``.
-    :raises ValueError: for an empty list or a bad spec.
-    """
+    """Return the variants of a comma-separated list, deduplicated; ValueError if none or bad."""
     variants: Dict[str, Variant] = {}
     for spec in specs.split(','):
         if spec.strip():
@@ -216,11 +188,8 @@ class ModelSource:
     """
     Which network a benchmark row runs.
 
-    :ivar preset: architecture name ('lite' or 'paper').
-    :ivar checkpoint: a checkpoint file; None with ``bundled`` False is a random
-        initialisation (seeded, so every variant gets the same weights).
-    :ivar bundled: the weights shipped in the package (``from_pretrained``).
-    :ivar seed: torch seed of a random initialisation.
+    :ivar checkpoint: a checkpoint file, or ``bundled`` weights; neither: a random
+        initialisation seeded by ``seed``.
     """
 
     preset: str
@@ -255,13 +224,11 @@ def build_estimator(source: ModelSource, variant: Variant,
     """
     Return a fresh estimator of ``source`` configured as ``variant``.
 
-    ``compile`` wraps the network lazily: a failing compiler raises on the first
-    :meth:`~StereoEstimator.estimate`, not here.
+    A compile failure raises on the first estimate, not here.
 
-    :param source: weights and architecture.
-    :param variant: settings.
     :param device: torch device, or None for the estimator's default ('auto').
     :raises FileNotFoundError: when the bundled weights or the checkpoint are missing.
+    :raises ValueError: when the checkpoint is not a ``source.preset`` network.
     """
     kwargs = variant.estimator_kwargs()
     if device is not None:

@@ -1,8 +1,4 @@
-"""
-Fitting the uncertainty calibration on synthetic pairs, and scoring the fit.
-
-Run by ``dr-stereo-calibrate`` (:mod:`dr_stereo_ros.commands.calibrate`).
-"""
+"""Fit the uncertainty calibration on synthetic pairs and score fits (``dr-stereo-calibrate``)."""
 
 from __future__ import annotations
 
@@ -34,9 +30,8 @@ def collect_samples(estimator: Any, domains: Dict[SyntheticDomain, int], *,
                     progress: Callable[[str], None] = lambda line: None
                     ) -> Dict[SyntheticDomain, List[PixelSample]]:
     """
-    Run ``estimator`` on each domain's calibration (or held-out) pairs; return their pixels.
+    Run ``estimator`` (raw U) on each domain's calibration or held-out pairs; return their pixels.
 
-    :param estimator: an estimator giving the raw UEC output (``calibrate=False``).
     :param domains: pairs per domain; ``progress`` receives one line per domain.
     """
     seeds = HELD_OUT_SEEDS if held_out else CALIBRATION_SEEDS
@@ -138,7 +133,7 @@ def leave_one_domain_out(samples: Dict[SyntheticDomain, List[PixelSample]], *,
     """
     Fit on all domains but one and check on that one, for each quantile.
 
-    :return: rows of ``quantile``, mean ``ece``, ``overshoot`` (worst achieved/``target``)
+    :return: rows of ``quantile``, mean ``ece``, worst achieved/``target`` ``overshoot``
         and ``per_domain`` (domain -> (ECE, achieved, kept)).
     """
     rows = []

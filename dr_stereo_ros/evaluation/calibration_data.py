@@ -1,9 +1,4 @@
-"""
-The synthetic domains the uncertainty calibration is fitted on and checked against.
-
-Adds seeds, pair counts and the shifted domain's cameras to
-:mod:`dr_stereo_ros.data.synthetic.domains`; see docs/uncertainty.md.
-"""
+"""Seeds, pair counts and cameras of the calibration's synthetic domains (docs/uncertainty.md)."""
 
 from __future__ import annotations
 
@@ -53,11 +48,7 @@ SHIFT_TEXTURES: Dict[bool, Tuple[TextureFamily, ...]] = {
 
 def domain_pairs(domain: SyntheticDomain, count: int, *, held_out: bool,
                  base: SyntheticConfig = SyntheticConfig()) -> Iterator[StereoPair]:
-    """
-    Yield ``count`` pairs of ``domain``: held-out ones if ``held_out``, else calibration ones.
-
-    :param base: see :func:`domain_config`.
-    """
+    """Yield ``count`` held-out (``held_out``) or calibration pairs of ``domain``."""
     domain = SyntheticDomain(domain)
     seeds = HELD_OUT_SEEDS if held_out else CALIBRATION_SEEDS
     if domain is SyntheticDomain.SHIFTED:

@@ -1,9 +1,4 @@
-"""
-Fit the monotone U -> P(|e| > 2 px) map from pixels with ground truth.
-
-Equal-mass U bins, weighted isotonic regression; ``quantile`` > 0.5 takes that
-quantile of curves bootstrapped over whole pairs (conservative).
-"""
+"""Fit the monotone U -> P(|e| > 2 px) map: equal-mass bins, isotonic, pair bootstrap."""
 
 from __future__ import annotations
 
@@ -109,11 +104,7 @@ RANKING_MIX = 1e-3
 
 def fit_knots(samples: Sequence[PixelSample], *, max_knots: int = MAX_KNOTS, **kwargs
               ) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
-    """
-    Return the knots (u, p) of :func:`fit_curve`, thinned to ``max_knots``.
-
-    ``p`` mixes in :data:`RANKING_MIX` of the identity, so the map rises strictly.
-    """
+    """Return :func:`fit_curve`'s thinned knots (u, p), mixed with the identity (rising)."""
     centres, rates = fit_curve(samples, **kwargs)
     centres, index = np.unique(centres, return_index=True)
     u, p = knots_from_points(centres, rates[index], max_knots)

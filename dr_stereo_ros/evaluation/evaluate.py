@@ -1,8 +1,4 @@
-"""
-Evaluate a stereo estimator and the SGBM baseline side by side on pairs with GT.
-
-:func:`evaluate_pairs` serves ``dr-stereo-eval`` and the trainer's validation.
-"""
+"""Evaluate an estimator and the SGBM baseline side by side on pairs with ground truth."""
 
 from __future__ import annotations
 
@@ -33,19 +29,14 @@ def evaluate_pairs(estimator: Any, pairs: Iterable[StereoPair], *,
     """
     Run the estimator and SGBM on every pair and compute all metrics.
 
-    Result: ``{'count', 'settings', 'model': {'name', metric: mean, 'gating',
-    'calibration'}, 'sgbm': {'name', metric: mean} or None, 'pairs': [{'name',
-    'height', 'width', 'model', 'sgbm'[, 'files']}]}``; rates in [0, 1], means over
-    pairs, SGBM's uncertainty metrics None.
-
     :param estimator: has ``estimate(left, right)`` giving ``disparity``,
         ``uncertainty`` and optionally ``timings['total']`` (ms); optionally ``describe()``.
     :param sgbm: 'auto' (a range covering the GT or the dataset's ndisp), an
         :class:`SGBMConfig`, or None to skip the baseline.
     :param auc_threshold: bad-pixel threshold (px) of the AUC and the gating.
-    :param warmup: run the estimator once on the first pair before timing.
     :param save_dir: when set, write colourised PNGs of every pair there.
-    :param max_error: error (px) of the last colour in error maps.
+    :return: ``count``, ``settings``, ``model`` and ``sgbm`` (means over pairs, or None)
+        and per-pair ``pairs``; rates in [0, 1].
     :raises ValueError: for no pairs, a pair without ground truth or a bad ``sgbm``.
     """
     if not (sgbm is None or sgbm == 'auto' or isinstance(sgbm, SGBMConfig)):
@@ -219,10 +210,7 @@ def save_previews(directory: Path, pair: StereoPair, disparity: np.ndarray,
                   uncertainty: np.ndarray, sgbm_disparity: Optional[np.ndarray] = None,
                   max_error: float = 8.0) -> Dict[str, str]:
     """
-    Write colourised PNGs of one pair (model and SGBM share colour scales) to ``directory``.
-
-    Kinds: left, gt, model_disparity, model_error, model_uncertainty, sgbm_disparity and
-    sgbm_error (with SGBM), panel (all, labelled); files ``<name>_<kind>.png``.
+    Write colourised PNGs ``<name>_<kind>.png`` of one pair to ``directory``, panel included.
 
     :param uncertainty: the model's U in [0, 1]; ``sgbm_disparity``: NaN holes, or None.
     :return: kind -> file path.

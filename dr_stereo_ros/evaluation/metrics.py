@@ -1,9 +1,8 @@
 """
-Disparity and uncertainty metrics on numpy arrays.
+Disparity and uncertainty metrics on (H, W) numpy arrays.
 
-``pred``, ``gt``, ``uncertainty`` are (H, W); ground truth counts where finite and
-``valid`` (optional bool mask). A non-finite ``pred`` is a hole: an error for every
-threshold, ``|gt|`` in the EPE, U_gt = 1. Metrics raise ValueError on mismatched
+GT counts where finite and ``valid``; a non-finite prediction (a hole) is an error
+for every threshold, ``|gt|`` in the EPE. Metrics raise ValueError on mismatched
 shapes or when no pixel has valid ground truth.
 """
 
@@ -25,11 +24,7 @@ GATING_THRESHOLDS = (0.1, 0.2, 0.3, 0.5, 0.7, 0.9)
 
 
 def valid_ground_truth(gt: np.ndarray, valid: Optional[np.ndarray] = None) -> np.ndarray:
-    """
-    Return the mask of pixels whose ground truth counts: finite and ``valid``.
-
-    :raises ValueError: when the shapes differ.
-    """
+    """Return where ground truth counts: finite and ``valid``; ValueError if shapes differ."""
     gt = np.asarray(gt)
     mask = np.isfinite(gt)
     if valid is not None:
@@ -207,11 +202,7 @@ def expected_calibration_error(probability: np.ndarray, is_error: np.ndarray,
 
 def risk_coverage(is_error: np.ndarray, score: np.ndarray,
                   steps: int = 50) -> Dict[str, List[float]]:
-    """
-    Return the error rate of the kept pixels, kept lowest ``score`` first (NaN last).
-
-    :return: ``coverage`` (1/steps .. 1) and the ``model``, ``oracle``, ``random`` curves.
-    """
+    """Return ``coverage`` and ``model``/``oracle``/``random`` kept bad rates, lowest U first."""
     is_error = np.asarray(is_error, bool).ravel()
     score = np.nan_to_num(np.asarray(score, np.float64).ravel(), nan=np.inf)
     coverage = np.arange(1, steps + 1) / steps

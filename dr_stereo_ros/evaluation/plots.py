@@ -87,12 +87,7 @@ def _count(n: int) -> str:
 
 def reliability_diagram(rows: Sequence[Dict[str, float]], title: str,
                         ece: Optional[float] = None, size: int = 460) -> np.ndarray:
-    """
-    Draw predicted against observed error rate for equal-mass bins, with their counts.
-
-    :param rows: :func:`~.metrics.reliability_bins` rows; ``ece`` is printed when given.
-    :param size: plot area side in pixels.
-    """
+    """Draw :func:`~.metrics.reliability_bins` ``rows``: predicted against observed rate."""
     width, height = size + 90, size + 120
     image = _canvas(width, height, title)
     top = max([r['predicted'] for r in rows] + [r['observed'] for r in rows] + [0.1])
@@ -120,12 +115,7 @@ def reliability_diagram(rows: Sequence[Dict[str, float]], title: str,
 
 def risk_coverage_plot(curves: Dict[str, List[float]], title: str,
                        gate: Sequence[Dict[str, Any]] = (), size: int = 460) -> np.ndarray:
-    """
-    Draw the bad rate of the kept pixels against the kept fraction.
-
-    :param curves: :func:`~.metrics.risk_coverage` output.
-    :param gate: error-rate gate rows (``kept``, ``achieved``, ``target``) drawn as points.
-    """
+    """Draw :func:`~.metrics.risk_coverage` ``curves`` and the error-rate ``gate`` points."""
     width, height = size + 90, size + 120
     image = _canvas(width, height, title)
     top = max(curves['random'][0], max(curves['model']), 0.02)

@@ -10,11 +10,7 @@ from ..data.motorcycle import load_motorcycle
 
 
 def motorcycle_record(weights: Path) -> Dict[str, Any]:
-    """
-    Return the held-out Motorcycle metrics of the checkpoint ``weights`` and of SGBM.
-
-    This is the record ``dr-stereo-train --export`` stores in the weights' metadata.
-    """
+    """Return the held-out Motorcycle metrics of checkpoint ``weights`` and of SGBM."""
     from ..inference import StereoEstimator  # lazy: loads torch
 
     estimator = StereoEstimator(weights, device='cpu', precision='fp32')  # reference path

@@ -1,8 +1,4 @@
-"""
-OpenCV semi-global block matching (stereo_image_proc's algorithm): the baseline.
-
-Disparities are float32 pixels, NaN where SGBM gives no answer.
-"""
+"""OpenCV SGBM, the baseline: float32 disparities in px, NaN where it gives no answer."""
 
 from __future__ import annotations
 
@@ -144,11 +140,7 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray,
 
 def median_runtime_ms(function: Callable[[], object], repeats: int = 5,
                       warmup: int = 1) -> float:
-    """
-    Return the median wall time (ms) of ``repeats`` calls of ``function()`` after ``warmup``.
-
-    :raises ValueError: when ``repeats < 1``.
-    """
+    """Return the median ms of ``repeats`` (>= 1) calls of ``function()`` after ``warmup``."""
     if repeats < 1:
         msg = f'repeats must be >= 1, got {repeats}'
         raise ValueError(msg)

@@ -13,10 +13,8 @@ class RandomCrop(Dataset):
     """
     Random fixed-size crops of another dataset's items, deterministic per (seed, epoch, index).
 
-    Items smaller than the crop are zero-padded with ``valid = False``.
-
-    :param size: crop (height, width); ``max_disparity``: GT above it is made invalid.
-    :raises ValueError: for a non-positive crop size.
+    :param size: crop (height, width); smaller items are zero-padded, ``valid`` False.
+    :param max_disparity: GT above it is made invalid.
     """
 
     def __init__(self, dataset: Dataset, size: Tuple[int, int], *, seed: int = 0,

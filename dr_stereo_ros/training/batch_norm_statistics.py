@@ -1,8 +1,4 @@
-"""
-Population BatchNorm statistics ("precise BN") for the network used at inference.
-
-See docs/training.md (BatchNorm statistics).
-"""
+"""Population BatchNorm statistics ("precise BN"; docs/training.md)."""
 
 from __future__ import annotations
 
@@ -24,10 +20,10 @@ def batch_norm_layers(model: nn.Module) -> List[nn.modules.batchnorm._BatchNorm]
 def recompute_batch_norm_statistics(model: nn.Module, batches: Iterable[Any],
                                     forward: Callable[[Any], Any]) -> int:
     """
-    Replace every BatchNorm's running statistics by their equal-weight average over ``batches``.
+    Set every BatchNorm's running statistics to their equal-weight average over ``batches``.
 
-    Runs ``forward(batch)`` in training mode without gradients; parameters, momentum and
-    the model's mode are unchanged afterwards (the statistics too, on an error).
+    Runs ``forward(batch)`` in training mode without gradients; weights, momentum and
+    mode are kept (and the statistics, on an error).
 
     :return: the number of batches used.
     :raises ValueError: when ``batches`` is empty.

@@ -1,9 +1,4 @@
-"""
-Warm start after an encoder swap: least-squares 1x1 adapters from the new encoder.
-
-The adapters reproduce the old encoder's features per level (ridge regression);
-see docs/network.md.
-"""
+"""Warm start after an encoder swap: 1x1 adapters fitted by ridge regression (docs/network.md)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """
 The DR loss of DR-Stereo (paper §3.3-3.4).
 
-``L_total = L_init + L_UDR + L_UDC + sum_i L_UEC(d_UDC^i)`` (plus ``L_UEC`` at the UDR
-probes when asked), disparity terms weighted by ``w_DR = exp(-alpha |d - d_gt|) + beta``.
+``L_init + L_UDR + L_UDC + sum_i L_UEC(d_UDC^i)``, disparity terms weighted by
+``w_DR = exp(-alpha |d - d_gt|) + beta``.
 """
 
 from __future__ import annotations

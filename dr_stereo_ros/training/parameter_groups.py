@@ -1,9 +1,4 @@
-"""
-What a run trains (the whole network or a part), and at which rates.
-
-Parameter groups, frozen modules, and a training mode that keeps frozen modules'
-BatchNorm on running statistics.
-"""
+"""What a run trains (the whole network or a part), at which rates; the rest stays frozen."""
 
 from __future__ import annotations
 
@@ -52,8 +47,7 @@ def set_training_mode(model: DRStereo, part: TrainedPart) -> None:
     """
     Put ``model`` in training mode with only ``part`` training.
 
-    Submodules outside the part go back to eval mode; ``REFINEMENT`` also keeps its own
-    BatchNorms on their running statistics.
+    The rest goes back to eval mode; ``REFINEMENT`` keeps its BatchNorms in eval mode too.
     """
     model.train()
     trained = trained_modules(model, part)
