@@ -12,7 +12,20 @@ TINY = SyntheticConfig(height=40, width=64, min_objects=1, max_objects=3)
 @pytest.mark.parametrize('domain', list(SyntheticDomain))
 def test_every_domain_has_settings(domain):
     config = domain_config(domain)
-    assert config.height >= 256 and config.max_disparity >= 64
+    assert config.height >= 256
+    if domain is SyntheticDomain.SMALL:  # 1-30 px, like distant outdoor and driving scenes
+        assert config.max_disparity == 30.0 and config.large_disparity_prob == 0.0
+    else:
+        assert config.max_disparity >= 64
+
+
+def test_the_small_domain_renders_small_disparities_only():
+    config = domain_config(SyntheticDomain.SMALL, TINY, keep_size=True)
+    pairs = SyntheticStereo(config, length=4, seed=3)
+    for i in range(len(pairs)):
+        disparity = pairs[i]['disparity'].numpy()
+        finite = disparity[np.isfinite(disparity)]
+        assert finite.size and 0.0 <= finite.min() and 1.0 < finite.max() <= 30.0
 
 
 def test_the_camera_domain_has_its_own_size_unless_asked_to_keep_the_crop():
