@@ -73,7 +73,8 @@ def main() -> int:
                 10)]
     executor = SingleThreadedExecutor()
     executor.add_node(harness)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     deadline = time.monotonic() + args.timeout
     while not all(p.get_subscription_count() for p in pubs.values()) or not all(
             harness.count_publishers(f'{namespace}/{t}') for t in ('disparity',
@@ -118,6 +119,8 @@ def main() -> int:
     for sub in subs:
         harness.destroy_subscription(sub)
     executor.shutdown()
+    spinner.join(5.0)
+    harness.destroy_node()
     rclpy.try_shutdown()
     return 0 if ok and all(size == (width, height) for size in got.values()) else 1
 
