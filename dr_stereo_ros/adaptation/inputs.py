@@ -16,8 +16,8 @@ from ..inference.export import file_sha256
 from ..processing.errors import InputError
 from ..processing.image_codec import decode_image
 from ..processing.network_input import network_pair
-from ..replay.bag import (bag_storage, deserialize, jazzy_typestore, open_reader,
-                          read_messages, topic_types)
+from ..processing.stamps import header_stamp_ns
+from ..replay.bag import bag_messages, bag_storage, jazzy_typestore, open_reader, topic_types
 from ..replay.errors import ReplayError
 from ..replay.topics import find_stereo_topics, TopicChoice
 
@@ -104,17 +104,12 @@ def bag_pairs(path: PathLike, choice: TopicChoice = TopicChoice()) -> Iterator[S
         except ReplayError as exc:
             raise AdaptInputError(f'{path}: {exc}') from exc
         sides = {topics.left_image: 0, topics.right_image: 1}
-        connections = [c for c in reader.connections if c.topic in sides]
-        typestore = jazzy_typestore()
         pending: Dict[int, List[Optional[object]]] = {}
         try:
-            for connection, log_time, data in read_messages(reader, connections):
-                msg = deserialize(typestore, data, connection.msgtype, connection.topic,
-                                  log_time)
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + \
-                    int(msg.header.stamp.nanosec)
+            for topic, _, msg in bag_messages(reader, sides, jazzy_typestore()):
+                stamp = header_stamp_ns(msg)
                 slot = pending.setdefault(stamp, [None, None])
-                slot[sides[connection.topic]] = msg
+                slot[sides[topic]] = msg
                 if slot[0] is not None and slot[1] is not None:
                     del pending[stamp]
                     yield _frame(path, stamp, slot[0], slot[1])

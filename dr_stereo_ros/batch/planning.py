@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 from typing import Iterable, List, Optional, Tuple
 
-from ..replay.bag import open_reader
+from ..replay.bag import open_reader, topic_types
 from ..replay.errors import ReplayError
 from ..replay.offline import SetRange
 from ..replay.topics import find_stereo_topics, TopicChoice
@@ -132,7 +132,7 @@ def max_sets(bag: Path, topics: TopicChoice = TopicChoice()) -> int:
     """Return the fewer of a bag's left and right images; ReplayError if unreadable."""
     reader = open_reader(bag)
     try:
-        stereo = find_stereo_topics({n: i.msgtype for n, i in reader.topics.items()}, topics)
+        stereo = find_stereo_topics(topic_types(reader), topics)
         counts = {name: info.msgcount for name, info in reader.topics.items()}
         return min(counts[stereo.left_image], counts[stereo.right_image])
     finally:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 import sqlite3
 import struct
-from typing import Any, Dict, Iterator, Optional, Tuple, Union
+from typing import Any, Collection, Dict, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.serde import SerdeError
@@ -91,6 +91,28 @@ def deserialize(typestore: Any, data: bytes, msgtype: str, topic: str, timestamp
         msg = (f'corrupt message on {topic} at log time {timestamp} ns: cannot deserialize '
                f'{len(data)} bytes as {msgtype} ({type(exc).__name__}: {exc})')
         raise ReplayError(msg) from exc
+
+
+class BagMessage(NamedTuple):
+    """One deserialized message of :func:`bag_messages`: ``topic``, ``log_time`` ns, ``msg``."""
+
+    topic: str
+    log_time: int
+    msg: Any
+
+
+def topic_connections(reader: Reader, topics: Collection[str]) -> List[Any]:
+    """Return the reader's connections of ``topics``."""
+    return [c for c in reader.connections if c.topic in topics]
+
+
+def bag_messages(reader: Reader, topics: Collection[str],
+                 typestore: Any) -> Iterator[BagMessage]:
+    """Yield the messages of ``topics`` deserialized, in log-time order; ReplayError if corrupt."""
+    for connection, log_time, data in read_messages(reader, topic_connections(reader, topics)):
+        topic = connection.topic
+        yield BagMessage(topic, log_time,
+                         deserialize(typestore, data, connection.msgtype, topic, log_time))
 
 
 class BagWriter:

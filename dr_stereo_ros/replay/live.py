@@ -12,7 +12,7 @@ from pathlib import Path
 import time
 from typing import Any, Callable, Dict, Optional, Union
 
-from .bag import open_reader, read_messages, topic_types
+from .bag import open_reader, read_messages, topic_connections, topic_types
 from .errors import ReplayError
 from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
 from .. import ranges
@@ -110,12 +110,12 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
 
     reader = open_reader(path)
     try:
-        stereo = find_stereo_topics(topic_types(reader), topics)
         types = topic_types(reader)
+        stereo = find_stereo_topics(types, topics)
         slots = stereo.slots()
         remap = {topic: node_topic(slot, str(types[topic]), settings.namespace)
                  for topic, slot in slots.items()}
-        connections = [c for c in reader.connections if c.topic in slots]
+        connections = topic_connections(reader, slots)
         context = rclpy.Context()
         rclpy.init(args=args, context=context)
         published = [0]  # counted as they go: an interrupt keeps the count

@@ -12,8 +12,8 @@ from typing import Any, Callable, Dict, Optional, Union
 import numpy as np
 from tqdm import tqdm
 
-from .bag import (bag_storage, BagWriter, deserialize, jazzy_typestore, open_reader,
-                  read_messages, topic_types)
+from .bag import (bag_messages, bag_storage, BagWriter, jazzy_typestore, open_reader,
+                  topic_connections, topic_types)
 from .errors import ReplayError
 from .report import ReplayReport
 from .topics import find_stereo_topics, output_topic, StereoTopics, TopicChoice
@@ -237,8 +237,7 @@ def _feed(reader: Any, slots: Dict[str, Slot], typestore: Any, replay: _Replay,
     report = replay.report
     sync = StereoSynchronizer(config.sync, on_time_jump=lambda *_: replay.count_skip(
         Reason.TIME_JUMP_BACKWARDS))
-    connections = [c for c in reader.connections if c.topic in slots]
-    total = sum(c.msgcount for c in connections)
+    total = sum(c.msgcount for c in topic_connections(reader, slots))
     emitted = 0
 
     def room() -> bool:
@@ -253,11 +252,7 @@ def _feed(reader: Any, slots: Dict[str, Slot], typestore: Any, replay: _Replay,
         emitted += 1
 
     with tqdm(total=total, disable=not progress, unit='msg', desc='replay') as bar:
-        for connection, log_time, data in read_messages(reader, connections):
-            if not room():
-                break
-            topic = connection.topic
-            msg = deserialize(typestore, data, connection.msgtype, topic, log_time)
+        for topic, log_time, msg in bag_messages(reader, slots, typestore):
             report.messages_read[topic] = report.messages_read.get(topic, 0) + 1
             slot = slots[topic]
             if slot is Slot.LEFT_IMAGE:
@@ -267,6 +262,8 @@ def _feed(reader: Any, slots: Dict[str, Slot], typestore: Any, replay: _Replay,
                     handle(synced)
             bar.update(1)
             bar.set_postfix(pairs=report.pairs)
+            if not room():
+                break
         for synced in sync.flush() if room() else ():
             if room():
                 handle(synced)

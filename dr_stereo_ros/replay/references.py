@@ -9,7 +9,7 @@ from typing import Any, Dict, Mapping, Sequence, Union
 
 import numpy as np
 
-from .bag import deserialize, jazzy_typestore, open_reader, read_messages
+from .bag import bag_messages, jazzy_typestore, open_reader
 from .errors import ReplayError
 from .topics import output_topic
 from ..processing.image_codec import decode_image
@@ -62,10 +62,8 @@ def read_output_images(bag: Union[str, Path], namespace: str) -> Dict[str, Dict[
     frames: Dict[str, Dict[int, np.ndarray]] = {name: {} for name in REFERENCE_OUTPUTS}
     reader = open_reader(bag)
     try:
-        connections = [c for c in reader.connections if c.topic in topics]
-        for connection, log_time, data in read_messages(reader, connections):
-            msg = deserialize(typestore, data, connection.msgtype, connection.topic, log_time)
-            name = topics[connection.topic]
+        for topic, _, msg in bag_messages(reader, topics, typestore):
+            name = topics[topic]
             image = msg.image if REFERENCE_OUTPUTS[name] is Output.DISPARITY else msg
             stamp = header_stamp_ns(msg)
             frames[name][stamp] = np.array(decode_image(image).pixels, np.float32)
