@@ -71,19 +71,17 @@ def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAU
     :raises ValueError: for a size below one pixel or an unknown precision.
     """
     peak = _fitted_peak(height, width, disparity_bins, precision, fused, backend)
-    if not fused and maps_large_blocks(height, width, disparity_bins=disparity_bins,
-                                       precision=precision, backend=backend):
+    if not fused and backend is Backend.TORCH and peak >= LARGE_INFERENCE_BYTES:
         fitted_precision = 'fp32' if precision == 'int8' else precision
         peak *= MAPPED_PEAK_FACTOR.get(fitted_precision, 1.0)
     return int(peak * RUNTIME_FACTOR[backend])
 
 
-def maps_large_blocks(height: int, width: int, **mode) -> bool:
-    """Return whether a torch inference of this size maps its large blocks (mode as below)."""
-    backend = mode.get('backend', Backend.TORCH)
-    peak = _fitted_peak(height, width, mode.get('disparity_bins', DEFAULT_BINS),
-                        mode.get('precision', 'bf16'), False, backend)
-    return backend is Backend.TORCH and peak >= LARGE_INFERENCE_BYTES
+def maps_large_blocks(height: int, width: int, *, disparity_bins: int = DEFAULT_BINS,
+                      precision: str = 'bf16', backend: Backend = Backend.TORCH) -> bool:
+    """Return whether a torch inference of this size maps its large blocks (eager peak)."""
+    return backend is Backend.TORCH and _fitted_peak(
+        height, width, disparity_bins, precision, False, backend) >= LARGE_INFERENCE_BYTES
 
 
 def _fitted_peak(height: int, width: int, disparity_bins: int, precision: str,
