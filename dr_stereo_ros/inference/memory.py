@@ -47,7 +47,7 @@ class PeakCoefficients:
 COEFFICIENTS: Dict[Tuple[str, bool], PeakCoefficients] = {
     ('bf16', False): PeakCoefficients(33.4, 704.8, 8.73, 2),
     ('bf16', True): PeakCoefficients(43.1, 2438.7, 8.73, 2),
-    ('fp32', False): PeakCoefficients(163.1, 1050.1, 17.46, 4),
+    ('fp32', False): PeakCoefficients(123.1, 1050.1, 17.46, 4),
     ('fp16', False): PeakCoefficients(33.4, 704.8, 8.73, 2),
 }
 

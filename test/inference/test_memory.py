@@ -11,9 +11,6 @@ import pytest
 import torch
 
 MIB = memory.MIB
-# Run-to-run spread of the measured peak at small sizes (glibc's moving mmap threshold;
-# docs/memory.md): below about 500 MiB the check is absolute.
-HEAP_JITTER = 128 * MIB
 
 # One process per size: the peak resident memory (VmHWM, reset once the estimator is
 # loaded) of three estimates above the loaded estimator (eager graphs, the precision
@@ -98,7 +95,7 @@ def test_the_automatic_budget_is_a_capped_quarter_of_the_available_memory():
         memory.resolve_budget_bytes(-1)
 
 
-@pytest.mark.parametrize('height, width', [(256, 320), (480, 640), (720, 1280)])
+@pytest.mark.parametrize('height, width', [(480, 640), (720, 1280), (1080, 1920)])
 def test_the_prediction_is_within_a_quarter_of_the_measured_peak(height, width):
     run = subprocess.run([sys.executable, '-c', _MEASURE, str(height), str(width)],
                          capture_output=True, text=True, timeout=300, check=True)
@@ -106,7 +103,6 @@ def test_the_prediction_is_within_a_quarter_of_the_measured_peak(height, width):
     precision = resolve_precision('auto', torch.device('cpu'))
     assert measured['precision'] == precision
     predicted = memory.inference_peak_bytes(height, width, precision=precision)
-    tolerance = max(0.25 * measured['used'], HEAP_JITTER)
-    assert abs(predicted - measured['used']) <= tolerance, (
+    assert abs(predicted - measured['used']) <= 0.25 * measured['used'], (
         f'{width}x{height} {precision}: predicted {predicted / MIB:.0f} MiB, measured '
         f"{measured['used'] / MIB:.0f} MiB")
