@@ -12,7 +12,7 @@ from .. import ranges
 from ..inference.threads import torch_threads, usable_cores
 from ..processing import StereoConfig
 from ..replay.errors import ReplayError
-from ..replay.live import LiveSettings as LiveDefaults
+from ..replay.live import LivePacing, LiveSettings as LiveDefaults
 from ..replay.topics import TopicChoice
 from ..transport import apply_bundled_profile
 
@@ -34,6 +34,8 @@ LIVE_ONLY: Dict[str, str] = {
     'loop': 'offline replay reads the bag once',
     'namespace': 'offline, --output-namespace names the output topics',
     'wait_for_subscribers': 'offline replay publishes nothing',
+    'pace': 'offline replay processes every set in turn',
+    'output_timeout': 'offline replay waits for no node',
 }
 
 
@@ -60,6 +62,16 @@ def build_parser() -> argparse.ArgumentParser:
                       help='wait up to this long for the node to subscribe before playing '
                       f'(default {LiveDefaults.wait_for_subscribers:g}; 0: play at once, '
                       'losing what is sent before the subscriptions match)')
+    live.add_argument('--pace', choices=[p.value for p in LivePacing],
+                      default=LiveDefaults.pace.value,
+                      help="node (default): send each set after the node's disparity for "
+                      "the one before, so that every set is processed; clock: the bag's "
+                      'clock only, like ros2 bag play (a slower node keeps the newest set)')
+    live.add_argument('--output-timeout', default=LiveDefaults.output_timeout,
+                      metavar='SECONDS',
+                      type=ranges.argument(ranges.OUTPUT_TIMEOUT_SECONDS, float),
+                      help="--pace node: wait at most this long for one set's output "
+                      f'(default {LiveDefaults.output_timeout:g})')
     return parser
 
 
@@ -125,7 +137,8 @@ def _live(args: argparse.Namespace, choice: TopicChoice, ros_args: List[str]) ->
         print(message, file=sys.stderr, flush=True)
 
     settings = LiveSettings(rate=args.rate, loop=args.loop, namespace=args.namespace,
-                            wait_for_subscribers=args.wait_for_subscribers)
+                            wait_for_subscribers=args.wait_for_subscribers,
+                            pace=LivePacing(args.pace), output_timeout=args.output_timeout)
     # A sender's transport decides whether full-size images arrive: before rclpy.init.
     log(f'transport: {apply_bundled_profile().describe()}')
     try:

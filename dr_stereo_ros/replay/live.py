@@ -7,6 +7,7 @@ The only module of :mod:`dr_stereo_ros.replay` that needs rclpy.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import enum
 import importlib
 from pathlib import Path
 import time
@@ -18,11 +19,25 @@ from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
 from .. import ranges
 from ..processing.parameters import load_parameters_file
 from ..processing.sync import Slot
-from ..processing.topics import input_topic
+from ..processing.topics import input_topic, Output, output_topic
 
 #: After every topic has a subscriber (this side's view), how long the subscribers'
 #: side may take to match ours: a best-effort reader drops what comes sooner.
 MATCH_SETTLE_SECONDS = 0.5
+
+
+class LivePacing(str, enum.Enum):
+    """
+    What decides when the next set goes out.
+
+    :cvar NODE: the bag's clock, and each set after the node's disparity for the one
+        before (bounded by ``output_timeout``): every set is processed.
+    :cvar CLOCK: the bag's clock only, like ``ros2 bag play``; a node slower than the
+        bag keeps the newest set, as with a live camera.
+    """
+
+    NODE = 'node'
+    CLOCK = 'clock'
 
 
 @dataclass(frozen=True)
@@ -34,6 +49,7 @@ class LiveSettings:
     :ivar namespace: where the node's input names resolve (e.g. '/stereo').
     :ivar wait_for_subscribers: seconds to wait at most; ``qos_depth``: publisher history.
     :ivar subscriber_check: seconds after an unwaited start to warn (0: no check).
+    :ivar pace: :class:`LivePacing`; ``output_timeout``: seconds to wait for one output.
     :raises ValueError: for values out of range.
     """
 
@@ -43,10 +59,14 @@ class LiveSettings:
     wait_for_subscribers: float = 10.0
     qos_depth: int = 10
     subscriber_check: float = 2.0
+    pace: LivePacing = LivePacing.NODE
+    output_timeout: float = 60.0
 
     def __post_init__(self) -> None:
         ranges.PLAYBACK_RATE.check(self.rate, 'rate')
         ranges.WAIT_SECONDS.check(self.wait_for_subscribers, 'wait_for_subscribers')
+        ranges.OUTPUT_TIMEOUT_SECONDS.check(self.output_timeout, 'output_timeout')
+        object.__setattr__(self, 'pace', LivePacing(self.pace))
         ranges.SUBSCRIBER_CHECK_SECONDS.check(self.subscriber_check)
         ranges.QOS_DEPTH.check(self.qos_depth)
 
@@ -135,11 +155,14 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
             log(transport_note({slot: str(types[topic]) for topic, slot in slots.items()
                                 if slot in (Slot.LEFT_IMAGE, Slot.RIGHT_IMAGE)},
                                bag_params_file(path)))
+            pacer = (_OutputPacer(node, context, settings, log)
+                     if settings.pace is LivePacing.NODE else None)
             _wait_for_subscribers(publishers, settings.wait_for_subscribers, log)
             check = _SubscriberCheck(publishers, 0.0 if settings.wait_for_subscribers
                                      else settings.subscriber_check, log)
+            set_topic = next(t for t, slot in slots.items() if slot is Slot.LEFT_IMAGE)
             play_messages(reader, connections, publishers, settings, context.ok,
-                          after_publish)
+                          after_publish, wait_for_output=pacer, set_topic=set_topic)
             check(final=True)
             for publisher in publishers.values():
                 publisher.wait_for_all_acked(Duration(seconds=5))
@@ -175,6 +198,54 @@ def _wait_for_subscribers(publishers: Dict[str, Any], timeout: float,
         time.sleep(0.02)
 
 
+class _OutputPacer:
+    """Count the node's disparity outputs; wait (bounded) until they reach a number of sets."""
+
+    def __init__(self, node: Any, context: Any, settings: LiveSettings,
+                 log: Callable[[str], None]) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from stereo_msgs.msg import DisparityImage
+        self.topic = output_topic(settings.namespace, Output.DISPARITY.value)
+        self.timeout = settings.output_timeout
+        self.log = log
+        self.received = 0
+        self.unpaced = False
+        qos = QoSProfile(depth=settings.qos_depth, reliability=ReliabilityPolicy.RELIABLE)
+        self.subscription = node.create_subscription(
+            DisparityImage, self.topic, self._count, qos, raw=True)
+        self.node = node
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        log(f"pacing: each set after the node's {self.topic} for the one before "
+            f"(--pace node, at most {self.timeout:g} s each; --pace clock: the bag's clock "
+            'only)')
+
+    def _count(self, _message: Any) -> None:
+        self.received += 1
+
+    def __call__(self, sets_sent: int) -> float:
+        """Wait until ``sets_sent`` outputs arrived (or the timeout); return the seconds waited."""
+        start = time.monotonic()
+        if self.unpaced:
+            return 0.0
+        if not self.node.count_publishers(self.topic):
+            self.unpaced = True
+            self.log(f"warning: nothing publishes {self.topic}: playing by the bag's clock "
+                     '(is dr_stereo_node running in that namespace?)')
+            return 0.0
+        deadline = start + self.timeout
+        while self.received < sets_sent and self.executor.context.ok():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.log(f'warning: no {self.topic} for set {sets_sent} within '
+                         f'{self.timeout:g} s (--output-timeout); sending the next set')
+                self.received = sets_sent  # a set the node rejected: do not wait again
+                break
+            self.executor.spin_once(timeout_sec=min(remaining, 0.05))
+        return time.monotonic() - start
+
+
 class _SubscriberCheck:
     """Warn once about topics without a subscriber ``after`` seconds from the start."""
 
@@ -203,15 +274,20 @@ class _SubscriberCheck:
 def play_messages(reader: Any, connections: Any, publishers: Dict[str, Any],
                   settings: LiveSettings, running: Callable[[], bool],
                   after_publish: Callable[[], None] = lambda: None, *,
+                  wait_for_output: Optional[Callable[[int], float]] = None,
+                  set_topic: Optional[str] = None,
                   clock: Callable[[], float] = time.monotonic,
                   sleep: Callable[[float], None] = time.sleep) -> int:
     """
     Publish messages at ``(t_k - t_0) / rate`` into each pass; return how many.
 
     :param publishers: topic -> ``publish(bytes)``; ``running``: False stops.
+    :param wait_for_output: called with the sets sent so far before each ``set_topic``
+        message after the first and at the end; returns the seconds it waited, by which
+        later messages move.
     :raises ReplayError: when the stereo topics hold no messages.
     """
-    published = 0
+    published = sets = 0
     while True:
         count = 0
         first_log: Optional[int] = None
@@ -221,6 +297,10 @@ def play_messages(reader: Any, connections: Any, publishers: Dict[str, Any],
                 return published
             if first_log is None:
                 first_log = log_time
+            if connection.topic == set_topic:
+                if sets and wait_for_output is not None:
+                    start += wait_for_output(sets)
+                sets += 1
             delay = start + (log_time - first_log) * 1e-9 / settings.rate - clock()
             if delay > 0:
                 sleep(delay)
@@ -232,4 +312,6 @@ def play_messages(reader: Any, connections: Any, publishers: Dict[str, Any],
             msg = f'{reader.path}: the stereo topics hold no messages'
             raise ReplayError(msg)
         if not settings.loop or not running():
+            if sets and wait_for_output is not None and running():
+                wait_for_output(sets)  # the last set's output, before saying it is done
             return published

@@ -21,7 +21,7 @@ from dr_stereo_ros.processing import load_parameters_file, settings_from_paramet
 from dr_stereo_ros.processing.image_codec import decode_image
 from dr_stereo_ros.replay import replay_bag
 from dr_stereo_ros.replay.bag import open_reader, read_messages
-from dr_stereo_ros.replay.live import LiveSettings, play_bag, play_messages
+from dr_stereo_ros.replay.live import LivePacing, LiveSettings, play_bag, play_messages
 from dr_stereo_ros.replay.references import read_output_images, TOLERANCES
 from make_sample_bags import SYNTHETIC
 import numpy as np
@@ -37,9 +37,6 @@ ROOT = Path(__file__).resolve().parents[2]
 BAGS = ROOT / 'bags'
 NAMESPACE = '/stereo'
 TIMEOUT = 90.0
-#: Playback speed: 5 Hz recorded -> one set every 1.3 s, slower than inference here,
-#: so the node's newest-wins worker drops nothing.
-RATE = 0.15
 INPUTS = ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info')
 
 
@@ -101,7 +98,12 @@ def stop(proc):
 
 
 def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
-    """Every frame of the synthetic bag, played live at the defaults, equals offline replay."""
+    """
+    Every frame of the synthetic bag, played live at the defaults, equals offline replay.
+
+    The bag's sets are 0.2 s apart, closer than one inference: the player's default
+    pacing (each set after the node's output for the one before) loses none.
+    """
     params_file = SYNTHETIC.params(BAGS)
     params = load_parameters_file(params_file)
     extra = []
@@ -142,8 +144,8 @@ def test_live_replay_through_the_node_matches_offline_replay(tmp_path):
         time.sleep(1.0)  # let the node see our subscriptions too (its outputs are lazy)
         player, player_log = start(
             [sys.executable, '-m', 'dr_stereo_ros.commands.replay', '--live',
-             str(SYNTHETIC.path(BAGS)), '--namespace', NAMESPACE, '--rate', str(RATE)],
-            env)  # at its defaults: it waits for the node's subscriptions itself
+             str(SYNTHETIC.path(BAGS)), '--namespace', NAMESPACE],
+            env)  # at its defaults: it waits for the subscriptions and paces to the node
         assert player.wait(timeout=TIMEOUT) == 0, ''.join(player_log)
         assert 'published 20 messages' in ''.join(player_log), ''.join(player_log)
         assert collector.wait_for(stamps, TIMEOUT), (
@@ -175,6 +177,10 @@ def test_live_player_notes_the_transport_and_warns_without_subscribers():
     assert len(warnings) == 1, lines
     for topic in INPUTS:
         assert f'/nobody_listens/{topic}' in warnings[0]
+    # No node publishes the disparity either: node pacing falls back to the clock, once.
+    assert [line for line in lines if line.startswith('warning: nothing publishes')] == [
+        "warning: nothing publishes /nobody_listens/disparity: playing by the bag's clock "
+        '(is dr_stereo_node running in that namespace?)'], lines
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -190,7 +196,8 @@ def test_live_player_notes_the_transport_and_warns_without_subscribers():
     spinner.start()
     try:
         lines = []
-        play_bag(bag, LiveSettings(namespace='/listened', rate=0.3), log=lines.append)
+        play_bag(bag, LiveSettings(namespace='/listened', rate=0.3, pace=LivePacing.CLOCK),
+                 log=lines.append)
     finally:
         executor.shutdown(timeout_sec=5)
         for sub in subs:
@@ -240,15 +247,17 @@ def _stereo_bag_messages():
     return reader, connections, log_times
 
 
-def _play(settings, stop_after=None, work=0.0):
+def _play(settings, stop_after=None, work=0.0, **pacing):
     """Play the synthetic sample bag; ``running`` turns False after ``stop_after`` messages."""
     reader, connections, log_times = _stereo_bag_messages()
     clock, sent = FakeClock(), []
     publishers = {c.topic: Recorder(c.topic, clock, sent, work) for c in connections}
+    if 'wait_for_output' in pacing:
+        pacing['wait_for_output'] = pacing['wait_for_output'](clock)
     try:
         count = play_messages(reader, connections, publishers, settings,
                               lambda: stop_after is None or len(sent) < stop_after,
-                              clock=clock, sleep=clock.sleep)
+                              clock=clock, sleep=clock.sleep, **pacing)
     finally:
         reader.close()
     return count, sent, log_times, clock
@@ -263,6 +272,28 @@ def test_player_paces_messages_by_log_time_over_rate(rate):
     np.testing.assert_allclose([s[0] for s in sent], expected, atol=1e-9)
     # 5 sets at 5 Hz (the four messages of a set are logged within 2 ms)
     assert expected[-1] - expected[0] == pytest.approx(0.8 / rate, abs=0.002 / rate)
+
+
+def test_node_pacing_sends_each_set_after_the_output_of_the_one_before():
+    """Each left image after the first waits for the outputs so far; later messages move."""
+    calls = []
+
+    def slow_node(clock):
+        def wait(sets_sent):
+            calls.append((clock(), sets_sent))
+            clock.now += 2.0  # the node's inference
+            return 2.0
+        return wait
+
+    left = '/stereo/left/image_rect'
+    count, sent, log_times, _ = _play(LiveSettings(rate=1.0), wait_for_output=slow_node,
+                                      set_topic=left)
+    assert count == 20
+    assert [n for _, n in calls] == [1, 2, 3, 4, 5]  # before sets 2..5, then the last output
+    lefts = [t for t, topic, _ in sent if topic == left]
+    # 0.2 s apart in the bag, 2 s of inference each: 2.2 s apart, none sent early.
+    np.testing.assert_allclose(np.diff(lefts), 2.2, atol=1e-9)
+    assert calls[-1][0] >= sent[-1][0]
 
 
 def test_slow_publishing_catches_up_instead_of_drifting():
