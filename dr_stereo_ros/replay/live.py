@@ -8,10 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
-import importlib
 from pathlib import Path
 import time
-from typing import Any, Callable, Dict, Optional, Union
+from typing import Any, Callable, Dict, Optional, TYPE_CHECKING, Union
 
 from .bag import open_reader, read_messages, topic_connections, topic_types
 from .errors import ReplayError
@@ -19,11 +18,10 @@ from .topics import COMPRESSED_IMAGE_TYPE, find_stereo_topics, TopicChoice
 from .. import ranges
 from ..processing.parameters import load_parameters_file
 from ..processing.sync import Slot
-from ..processing.topics import input_topic, Output, output_topic
+from ..processing.topics import Output, output_topic
 
-#: After every topic has a subscriber (this side's view), how long the subscribers'
-#: side may take to match ours: a best-effort reader drops what comes sooner.
-MATCH_SETTLE_SECONDS = 0.5
+if TYPE_CHECKING:
+    from ..ros.sender import StereoSender
 
 
 class LivePacing(str, enum.Enum):
@@ -71,11 +69,6 @@ class LiveSettings:
         ranges.QOS_DEPTH.check(self.qos_depth)
 
 
-def node_topic(slot: Slot, msgtype: str, namespace: str) -> str:
-    """Return the node input topic a bag topic of ``slot`` and ``msgtype`` maps to."""
-    return input_topic(slot, msgtype == COMPRESSED_IMAGE_TYPE, namespace)
-
-
 def bag_params_file(path: Union[str, Path]) -> Optional[Path]:
     """Return ``<bags>/params/<bag name>.yaml`` of a bag directory or file, or None."""
     bag = Path(path)
@@ -109,11 +102,6 @@ def transport_note(image_types: Dict[Slot, str], params_file: Optional[Path] = N
             '-p image_transport:=compressed' + (f' or {suggestion}' if suggestion else ''))
 
 
-def _message_class(msgtype: str) -> Any:
-    package, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
-
-
 def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
              topics: TopicChoice = TopicChoice(), *, args: Any = None,
              log: Callable[[str], None] = print) -> int:
@@ -124,17 +112,16 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
     :raises ReplayError: for an unusable bag or topics.
     """
     import rclpy  # lazy: offline replay must work without a ROS middleware
-    from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from ..ros.sender import StereoSender
 
     reader = open_reader(path)
     try:
         types = topic_types(reader)
         stereo = find_stereo_topics(types, topics)
         slots = stereo.slots()
-        remap = {topic: node_topic(slot, str(types[topic]), settings.namespace)
-                 for topic, slot in slots.items()}
+        compressed = [slot for topic, slot in slots.items()
+                      if types[topic] == COMPRESSED_IMAGE_TYPE]
         connections = topic_connections(reader, slots)
         context = rclpy.Context()
         rclpy.init(args=args, context=context)
@@ -146,10 +133,9 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
 
         try:
             node = rclpy.create_node('dr_stereo_replay', context=context)
-            qos = QoSProfile(depth=settings.qos_depth, reliability=ReliabilityPolicy.RELIABLE)
-            publishers = {topic: node.create_publisher(_message_class(str(types[topic])),
-                                                       remap[topic], qos)
-                          for topic in slots}
+            sender = StereoSender(node, settings.namespace, compressed=compressed,
+                                  depth=settings.qos_depth)
+            publishers = {topic: sender.publishers[slot] for topic, slot in slots.items()}
             log('publishing ' + ', '.join(f'{t} -> {p.topic_name}'
                                           for t, p in publishers.items()))
             log(transport_note({slot: str(types[topic]) for topic, slot in slots.items()
@@ -157,15 +143,14 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
                                bag_params_file(path)))
             pacer = (_OutputPacer(node, context, settings, log)
                      if settings.pace is LivePacing.NODE else None)
-            _wait_for_subscribers(publishers, settings.wait_for_subscribers, log)
-            check = _SubscriberCheck(publishers, 0.0 if settings.wait_for_subscribers
+            _wait_for_subscribers(sender, settings.wait_for_subscribers, log)
+            check = _SubscriberCheck(sender, 0.0 if settings.wait_for_subscribers
                                      else settings.subscriber_check, log)
             set_topic = next(t for t, slot in slots.items() if slot is Slot.LEFT_IMAGE)
             play_messages(reader, connections, publishers, settings, context.ok,
                           after_publish, wait_for_output=pacer, set_topic=set_topic)
             check(final=True)
-            for publisher in publishers.values():
-                publisher.wait_for_all_acked(Duration(seconds=5))
+            sender.wait_for_acks(5.0)
             node.destroy_node()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
@@ -177,25 +162,13 @@ def play_bag(path: Union[str, Path], settings: LiveSettings = LiveSettings(),
         reader.close()
 
 
-def _wait_for_subscribers(publishers: Dict[str, Any], timeout: float,
+def _wait_for_subscribers(sender: StereoSender, timeout: float,
                           log: Callable[[str], None]) -> None:
-    deadline = time.monotonic() + timeout
-    announced = False
-    while timeout > 0:
-        waiting = [p.topic_name for p in publishers.values() if not p.get_subscription_count()]
-        if not waiting:
-            time.sleep(MATCH_SETTLE_SECONDS)
-            return
-        if not announced:
-            log(f'waiting up to {timeout:g} s for the node to subscribe to '
-                f'{", ".join(waiting)} (--wait-for-subscribers)')
-            announced = True
-        if time.monotonic() > deadline:
-            log(f'warning: no subscriber on {", ".join(waiting)} after {timeout:g} s: is '
-                'dr_stereo_node running in that namespace, with the matching '
-                'image_transport and ROS_DOMAIN_ID? Starting anyway')
-            return
-        time.sleep(0.02)
+    waiting = sender.wait_for_subscribers(timeout, log, hint='--wait-for-subscribers')
+    if waiting and timeout > 0:
+        log(f'warning: no subscriber on {", ".join(waiting)} after {timeout:g} s: is '
+            'dr_stereo_node running in that namespace, with the matching '
+            'image_transport and ROS_DOMAIN_ID? Starting anyway')
 
 
 class _OutputPacer:
@@ -204,16 +177,15 @@ class _OutputPacer:
     def __init__(self, node: Any, context: Any, settings: LiveSettings,
                  log: Callable[[str], None]) -> None:
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from stereo_msgs.msg import DisparityImage
+        from ..ros.sender import reliable_qos
         self.topic = output_topic(settings.namespace, Output.DISPARITY.value)
         self.timeout = settings.output_timeout
         self.log = log
         self.received = 0
         self.unpaced = False
-        qos = QoSProfile(depth=settings.qos_depth, reliability=ReliabilityPolicy.RELIABLE)
         self.subscription = node.create_subscription(
-            DisparityImage, self.topic, self._count, qos, raw=True)
+            DisparityImage, self.topic, self._count, reliable_qos(settings.qos_depth), raw=True)
         self.node = node
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(node)
@@ -249,9 +221,9 @@ class _OutputPacer:
 class _SubscriberCheck:
     """Warn once about topics without a subscriber ``after`` seconds from the start."""
 
-    def __init__(self, publishers: Dict[str, Any], after: float,
+    def __init__(self, sender: StereoSender, after: float,
                  log: Callable[[str], None]) -> None:
-        self.publishers = publishers
+        self.sender = sender
         self.start = time.monotonic()
         self.due = self.start + after
         self.done = not after > 0
@@ -262,8 +234,7 @@ class _SubscriberCheck:
         if self.done or (now < self.due and not final):
             return
         self.done = True
-        waiting = [p.topic_name for p in self.publishers.values()
-                   if not p.get_subscription_count()]
+        waiting = self.sender.unmatched()
         if waiting:
             self.log(f'warning: no subscriber on {", ".join(waiting)} {now - self.start:.1f} s '
                      'after the start: is dr_stereo_node running in that namespace, with the '

@@ -19,6 +19,7 @@ from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import save_checkpoint
 from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
 from dr_stereo_ros.processing.image_codec import decode_image
+from dr_stereo_ros.processing.topics import INPUT_TOPICS
 from dr_stereo_ros.replay import replay_bag
 from dr_stereo_ros.replay.bag import open_reader, read_messages
 from dr_stereo_ros.replay.live import LivePacing, LiveSettings, play_bag, play_messages
@@ -37,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[2]
 BAGS = ROOT / 'bags'
 NAMESPACE = '/stereo'
 TIMEOUT = 90.0
-INPUTS = ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info')
+INPUTS = tuple(INPUT_TOPICS.values())
 
 
 class Collector:

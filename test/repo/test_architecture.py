@@ -42,7 +42,7 @@ ALLOWED: Dict[str, FrozenSet[str]] = {
     # The ROS-free processing core, and its drivers.
     'processing': _PROCESSING,
     'ros': frozenset({'processing', 'transport'}),
-    'replay': frozenset({'processing', 'visualization'}),
+    'replay': frozenset({'processing', 'ros', 'visualization'}),  # ros: the live sender
     'batch': frozenset({'replay', 'processing', 'inference', 'transport'}),
     # Offline work on pairs: neither imports the other.
     'training': frozenset({'data', 'model', 'inference', 'geometry'}),
