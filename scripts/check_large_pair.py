@@ -36,10 +36,11 @@ def main() -> int:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import CameraInfo, Image
     from stereo_msgs.msg import DisparityImage
+    from dr_stereo_ros.processing.topics import CAMERAS
+    from dr_stereo_ros.ros.sender import reliable_qos, StereoSender
 
     namespace = '/large'
     params = sum((['-p', p] for p in args.param), [])
@@ -47,11 +48,8 @@ def main() -> int:
                              '-r', f'__ns:={namespace}'] + params, env=dict(os.environ))
     rclpy.init()
     harness = rclpy.create_node('large_pair_sender')
-    reliable = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
-    pubs = {name: harness.create_publisher(kind, f'{namespace}/{name}', reliable)
-            for name, kind in (('left/image_rect', Image), ('right/image_rect', Image),
-                               ('left/camera_info', CameraInfo),
-                               ('right/camera_info', CameraInfo))}
+    reliable = reliable_qos(2)
+    sender = StereoSender(harness, namespace, depth=2)
     got, diagnostics = {}, {}
     done = threading.Event()
 
@@ -76,7 +74,7 @@ def main() -> int:
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     deadline = time.monotonic() + args.timeout
-    while not all(p.get_subscription_count() for p in pubs.values()) or not all(
+    while sender.unmatched() or not all(
             harness.count_publishers(f'{namespace}/{t}') for t in ('disparity',
                                                                    'depth/image_rect')):
         if time.monotonic() > deadline or node.poll() is not None:
@@ -89,7 +87,8 @@ def main() -> int:
     wide = np.repeat(np.repeat(small, 8, 0), 8, 1)[:height]
     left, right = wide[:, 16:width + 16], wide[:, :width]
     stamp = harness.get_clock().now().to_msg()
-    for side, pixels in (('left', left), ('right', right)):
+    infos, images = {}, {}
+    for side, pixels, (image_slot, info_slot) in zip(('left', 'right'), (left, right), CAMERAS):
         info = CameraInfo(width=width, height=height)
         info.header.stamp, info.header.frame_id = stamp, f'{side}_optical'
         fx = 0.8 * width
@@ -97,13 +96,14 @@ def main() -> int:
         info.k = [fx, 0.0, width / 2, 0.0, fx, height / 2, 0.0, 0.0, 1.0]
         info.p = [fx, 0.0, width / 2, tx, 0.0, fx, height / 2, 0.0, 0.0, 0.0, 1.0, 0.0]
         info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-        pubs[f'{side}/camera_info'].publish(info)
-    time.sleep(35.0)  # the node warms up at the first CameraInfo
-    for side, pixels in (('left', left), ('right', right)):
+        infos[info_slot] = info
         image = Image(width=width, height=height, encoding='rgb8', step=3 * width,
                       data=np.ascontiguousarray(pixels).tobytes())
         image.header.stamp, image.header.frame_id = stamp, f'{side}_optical'
-        pubs[f'{side}/image_rect'].publish(image)
+        images[image_slot] = image
+    sender.publish(infos)
+    time.sleep(35.0)  # the node warms up at the first CameraInfo
+    sender.publish(images)
     sent = time.monotonic()
     ok = done.wait(max(1.0, deadline - time.monotonic()))
     took = time.monotonic() - sent

@@ -12,11 +12,11 @@ import argparse
 import sys
 import time
 
+from dr_stereo_ros.processing.sync import Slot
 from dr_stereo_ros.ros.messages import rclpy_message_classes
+from dr_stereo_ros.ros.sender import StereoSender
 import numpy as np
 import rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image
 from stereo_messages import image_msg, motorcycle_infos
 
 
@@ -37,26 +37,19 @@ def main():
     right = np.roll(left, -8, axis=1)
     rclpy.init()
     node = rclpy.create_node('stereo_sender')
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    ns = args.namespace.rstrip('/')
-    pubs = [node.create_publisher(kind, f'{ns}/{side}/{topic}', qos)
-            for side in ('left', 'right')
-            for kind, topic in ((CameraInfo, 'camera_info'), (Image, 'image_rect'))]
-    deadline = time.monotonic() + args.wait
-    while not all(p.get_subscription_count() for p in pubs):
-        if time.monotonic() > deadline:
-            print('no subscriber', flush=True)
-            return 1
-        time.sleep(0.05)
-    time.sleep(0.5)  # let the subscribers match this side too
+    sender = StereoSender(node, args.namespace, depth=10)
+    if sender.wait_for_subscribers(args.wait):
+        print('no subscriber', flush=True)
+        return 1
     start = time.monotonic()
     for k in range(args.count):
         stamp = (args.first_stamp + k) * 1_000_000_000
         li, ri = motorcycle_infos(classes, args.height, args.width, stamp)
-        messages = (li, image_msg(classes, left, 'rgb8', stamp, 'left_optical'),
-                    ri, image_msg(classes, right, 'rgb8', stamp, 'right_optical'))
-        for pub, msg in zip(pubs, messages):
-            pub.publish(msg)
+        sender.publish({
+            Slot.LEFT_INFO: li,
+            Slot.LEFT_IMAGE: image_msg(classes, left, 'rgb8', stamp, 'left_optical'),
+            Slot.RIGHT_INFO: ri,
+            Slot.RIGHT_IMAGE: image_msg(classes, right, 'rgb8', stamp, 'right_optical')})
         time.sleep(max(0.0, start + (k + 1) / args.rate - time.monotonic()))
     time.sleep(1.0)  # best-effort readers have no acknowledgements to wait for
     print(f'sent {args.count}', flush=True)

@@ -13,8 +13,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import Image
 from stereo_msgs.msg import DisparityImage
 
 from .bench_data import bench_image, BenchImage
@@ -23,10 +22,10 @@ from .bench_variants import Variant
 from ..processing import HeaderData, Output
 from ..processing.messages import calibration_info_message, image_message
 from ..processing.stamps import header_stamp_ns, ns_to_stamp
-from ..processing.sync import Slot
-from ..processing.topics import INPUT_TOPICS
+from ..processing.topics import CAMERAS, INPUT_TOPICS
 from ..ros.messages import rclpy_message_classes
 from ..ros.node import DrStereoNode
+from ..ros.sender import reliable_qos, StereoSender
 
 NAMESPACE = 'dr_stereo_bench'
 #: Outputs subscribed to: the node computes only outputs that have subscribers.
@@ -201,15 +200,8 @@ class _Harness:
         self.node = Node('dr_stereo_bench_harness', namespace=NAMESPACE, context=context)
         self._image = image
         self._classes = rclpy_message_classes()
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.publishers = {
-            'left': self.node.create_publisher(Image, INPUT_TOPICS[Slot.LEFT_IMAGE], qos),
-            'right': self.node.create_publisher(Image, INPUT_TOPICS[Slot.RIGHT_IMAGE], qos),
-            'left_info': self.node.create_publisher(CameraInfo, INPUT_TOPICS[Slot.LEFT_INFO],
-                                                    qos),
-            'right_info': self.node.create_publisher(CameraInfo,
-                                                     INPUT_TOPICS[Slot.RIGHT_INFO], qos),
-        }
+        qos = reliable_qos(10)
+        self.sender = StereoSender(self.node, depth=10)
         self._cond = threading.Condition()
         self._received: Dict[str, Dict[int, float]] = {out: {} for out in NODE_OUTPUTS}
         types = {Output.DISPARITY.value: DisparityImage, Output.DEPTH.value: Image}
@@ -221,21 +213,20 @@ class _Harness:
     def connected(self, node: Any) -> bool:
         """Return True when every input and output topic is matched."""
         outputs = {out.value: n for out, n in node.output_subscribers().items()}
-        return all(p.get_subscription_count() for p in self.publishers.values()) and \
-            all(outputs.get(out, 0) for out in NODE_OUTPUTS)
+        return not self.sender.unmatched() and all(outputs.get(out, 0) for out in NODE_OUTPUTS)
 
     def publish(self) -> int:
         """Publish the pair and both camera infos stamped now; return the stamp (ns)."""
         stamp = self.node.get_clock().now().nanoseconds
         sec, nanosec = ns_to_stamp(stamp)
-        for side in ('left', 'right'):
+        infos, images = {}, {}
+        for (image_slot, info_slot), side in zip(CAMERAS, ('left', 'right')):
             header = HeaderData(sec, nanosec, f'bench_{side}_optical')
-            self.publishers[f'{side}_info'].publish(
-                calibration_info_message(self._classes, self._image.calibration, side, header))
-        for side, pixels in (('left', self._image.left), ('right', self._image.right)):
-            header = HeaderData(sec, nanosec, f'bench_{side}_optical')
-            self.publishers[side].publish(
-                image_message(self._classes, header, pixels, 'rgb8'))
+            infos[info_slot] = calibration_info_message(self._classes, self._image.calibration,
+                                                        side, header)
+            images[image_slot] = image_message(self._classes, header, getattr(self._image, side),
+                                               'rgb8')
+        self.sender.publish({**infos, **images})
         return stamp
 
     def _store(self, output: str, msg: Any) -> None:

@@ -21,8 +21,10 @@ from dr_stereo_ros.processing.errors import PROCESSING_ERROR, Reason
 from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
 from dr_stereo_ros.processing.processor import Output
 from dr_stereo_ros.processing.sync import Slot
+from dr_stereo_ros.processing.topics import input_topic, INPUT_TOPICS
 from dr_stereo_ros.ros.messages import rclpy_message_classes
 from dr_stereo_ros.ros.node import DrStereoNode, OUTPUT_TYPES
+from dr_stereo_ros.ros.sender import reliable_qos, StereoSender
 import numpy as np
 import pytest
 import rclpy
@@ -31,8 +33,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from sensor_msgs.msg import CompressedImage
 from stereo_messages import (camera_info, image_msg, MOTORCYCLE_B, MOTORCYCLE_DOFFS,
                              MOTORCYCLE_F, motorcycle_infos, textured_pair)
 
@@ -40,8 +41,8 @@ H, W = 48, 64
 TIMEOUT = 30.0
 CLASSES = rclpy_message_classes()
 STAMPS = itertools.count(100)
-RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-INPUTS = ('left/image_rect', 'right/image_rect', 'left/camera_info', 'right/camera_info')
+RELIABLE = reliable_qos(50)
+INPUTS = tuple(INPUT_TOPICS.values())
 
 
 def next_stamp():
@@ -64,14 +65,7 @@ class Harness(Node):
     def __init__(self, context, namespace, compressed=False):
         """Create input publishers and output subscriptions in ``namespace``."""
         super().__init__(f'harness_{namespace}', namespace=namespace, context=context)
-        image_type = CompressedImage if compressed else Image
-        suffix = '/compressed' if compressed else ''
-        self.pubs = {
-            'left': self.create_publisher(image_type, 'left/image_rect' + suffix, RELIABLE),
-            'right': self.create_publisher(image_type, 'right/image_rect' + suffix, RELIABLE),
-            'left_info': self.create_publisher(CameraInfo, 'left/camera_info', RELIABLE),
-            'right_info': self.create_publisher(CameraInfo, 'right/camera_info', RELIABLE),
-        }
+        self.sender = StereoSender(self, compressed=compressed, depth=50)
         self.cond = threading.Condition()
         self.received = {out: {} for out in Output}
         self.diagnostics = []
@@ -122,11 +116,8 @@ class Harness(Node):
             li, _ = motorcycle_infos(CLASSES, H, W, stamp)
             _, ri = motorcycle_infos(CLASSES, H, W, right_stamp)
             infos = (li, ri)
-        if infos is not None:
-            self.pubs['left_info'].publish(infos[0])
-            self.pubs['right_info'].publish(infos[1])
-        self.pubs['left'].publish(left)
-        self.pubs['right'].publish(right)
+        messages = {} if infos is None else {Slot.LEFT_INFO: infos[0], Slot.RIGHT_INFO: infos[1]}
+        self.sender.publish({**messages, Slot.LEFT_IMAGE: left, Slot.RIGHT_IMAGE: right})
 
 
 def reliable_overrides(namespace, topics):
@@ -157,7 +148,7 @@ def ros():
             executor.add_node(n)
         thread = threading.Thread(target=executor.spin, daemon=True)
         thread.start()
-        wait_until(lambda: all(p.get_subscription_count() for p in harness.pubs.values())
+        wait_until(lambda: not harness.sender.unmatched()
                    and all(node.output_subscribers().values()),
                    what='discovery')
         yield context, executor, node, harness
@@ -343,8 +334,7 @@ def test_the_first_camera_info_of_a_size_warms_the_network_up(ros):
     size = (H + 32, W + 32)
     synced = node.counts.sets
     left, right = motorcycle_infos(CLASSES, size[0], size[1], next_stamp())
-    harness.pubs['left_info'].publish(left)
-    harness.pubs['right_info'].publish(right)
+    harness.sender.publish({Slot.LEFT_INFO: left, Slot.RIGHT_INFO: right})
     wait_until(lambda: size in node.warmed_up_sizes, what='warm-up')
     values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
     assert values['state'] == 'ready'
@@ -383,8 +373,7 @@ def test_missing_camera_info_and_time_jump(ros):
     stamp, good = next_stamp(), next_stamp()
     harness.publish(stamp, infos=None)
     li, ri = motorcycle_infos(CLASSES, H, W, good)
-    harness.pubs['left_info'].publish(li)
-    harness.pubs['right_info'].publish(ri)
+    harness.sender.publish({Slot.LEFT_INFO: li, Slot.RIGHT_INFO: ri})
     # Later infos on both topics: those of `stamp` are lost, and its pair goes out.
     harness.wait_for([Output.UNCERTAINTY], stamp)
     assert node.bad_input_counts()[missing] == before + 1
@@ -517,16 +506,14 @@ def test_compressed_transport_and_lazy_outputs(ros):
     node = DrStereoNode(context=context, namespace='packed', parameter_overrides=[
         Parameter('device', value='cpu'), Parameter('iterations', value=1),
         Parameter('image_transport', value='compressed')] + reliable_overrides(
-        'packed', ('left/image_rect/compressed', 'right/image_rect/compressed',
-                   'left/camera_info', 'right/camera_info')))
+        'packed', [input_topic(slot, compressed=True) for slot in INPUT_TOPICS]))
     harness = Harness(context, 'packed', compressed=True)
     for sub in harness.subs[:-1]:
         harness.destroy_subscription(sub)
     executor.add_node(node)
     executor.add_node(harness)
     try:
-        wait_until(lambda: all(p.get_subscription_count() for p in harness.pubs.values()),
-                   what='discovery')
+        wait_until(lambda: not harness.sender.unmatched(), what='discovery')
         l_px, r_px = textured_pair(H, W)
 
         def packed(px, stamp, fmt='png'):
