@@ -16,7 +16,7 @@ from ..inference.export import file_sha256
 from ..processing.errors import InputError
 from ..processing.image_codec import decode_image
 from ..processing.network_input import network_pair
-from ..processing.stamps import header_stamp_ns
+from ..processing.sync import header_stamp_ns
 from ..replay.bag import bag_messages, bag_storage, jazzy_typestore, open_reader, topic_types
 from ..replay.errors import ReplayError
 from ..replay.topics import find_stereo_topics, TopicChoice

@@ -15,7 +15,7 @@ from .errors import InputError, Issue, Reason
 from .image_codec import decode_image
 from .network_input import network_pair, NetworkPair
 from .settings import GateMode, ProcessingSettings
-from .stamps import stamp_to_ns
+from .sync import stamp_to_ns
 from .topics import ALL_OUTPUTS, Output
 from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration
 from ..inference.gating import error_rate_threshold

@@ -1,22 +1,5 @@
-"""Message stamps as integer nanoseconds, and back (the one conversion of the package)."""
+"""The stamp conversions at their former path (they live in :mod:`.sync`)."""
 
-from __future__ import annotations
+from .sync import header_stamp_ns, NANOSECONDS_PER_SECOND, ns_to_stamp, stamp_to_ns
 
-from typing import Any, Tuple
-
-NANOSECONDS_PER_SECOND = 1_000_000_000
-
-
-def stamp_to_ns(stamp: Any) -> int:
-    """Return a builtin_interfaces/Time-like ``stamp`` (``sec``, ``nanosec``) in nanoseconds."""
-    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
-
-
-def ns_to_stamp(stamp_ns: int) -> Tuple[int, int]:
-    """Return ``(sec, nanosec)`` of a stamp in nanoseconds (nanosec in [0, 1e9))."""
-    return divmod(int(stamp_ns), NANOSECONDS_PER_SECOND)
-
-
-def header_stamp_ns(msg: Any) -> int:
-    """Return ``msg.header.stamp`` in nanoseconds."""
-    return stamp_to_ns(msg.header.stamp)
+__all__ = ['NANOSECONDS_PER_SECOND', 'header_stamp_ns', 'ns_to_stamp', 'stamp_to_ns']

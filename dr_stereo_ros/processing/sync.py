@@ -1,4 +1,4 @@
-"""Time synchronisation of the two images and two CameraInfos (ns stamps; docs/node.md)."""
+"""Message stamps in nanoseconds, and the synchronisation of images and CameraInfos."""
 
 from __future__ import annotations
 
@@ -6,7 +6,22 @@ from dataclasses import dataclass
 import enum
 from typing import Any, Callable, Dict, List, Optional, Tuple
 
-from .stamps import header_stamp_ns
+NANOSECONDS_PER_SECOND = 1_000_000_000
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """Return a builtin_interfaces/Time-like ``stamp`` (``sec``, ``nanosec``) in nanoseconds."""
+    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
+
+
+def ns_to_stamp(stamp_ns: int) -> Tuple[int, int]:
+    """Return ``(sec, nanosec)`` of a stamp in nanoseconds (nanosec in [0, 1e9))."""
+    return divmod(int(stamp_ns), NANOSECONDS_PER_SECOND)
+
+
+def header_stamp_ns(msg: Any) -> int:
+    """Return ``msg.header.stamp`` in nanoseconds."""
+    return stamp_to_ns(msg.header.stamp)
 
 
 class Slot(str, enum.Enum):

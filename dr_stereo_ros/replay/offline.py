@@ -21,8 +21,8 @@ from ..processing import (create_estimator, MessageClasses, ProcessingResult, Sl
                           StereoConfig, StereoProcessor, StereoSynchronizer, SyncedSet)
 from ..processing.errors import Reason
 from ..processing.pipeline import SetOutcome, SetPipeline
-from ..processing.stamps import header_stamp_ns
 from ..processing.stats import PipelineStats
+from ..processing.sync import header_stamp_ns
 from ..visualization import colourize_depth, colourize_disparity, colourize_uncertainty, \
     write_png
 

@@ -13,7 +13,7 @@ from .bag import bag_messages, jazzy_typestore, open_reader
 from .errors import ReplayError
 from .topics import output_topic
 from ..processing.image_codec import decode_image
-from ..processing.stamps import header_stamp_ns
+from ..processing.sync import header_stamp_ns
 from ..processing.topics import Output
 
 #: The outputs stored in references, by their names in a reference file.
