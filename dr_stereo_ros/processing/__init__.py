@@ -1,7 +1,6 @@
 """The ROS-free processing core shared by the node and bag replay."""
 
 from .camera import stereo_calibration
-from .counters import ReasonCounter, WindowStats
 from .depth import gate_by_uncertainty
 from .errors import InputError, Issue, Reason
 from .image_codec import decode_image, DecodedImage, encode_compressed, image_fields
@@ -9,6 +8,7 @@ from .loading import create_estimator
 from .messages import build_output_messages, MessageClasses
 from .parameters import (load_parameters_file, PARAMETERS, ParameterSpec,
                          settings_from_parameters, StereoConfig)
+from .pipeline import ReasonCounter, WindowStats
 from .processor import ALL_OUTPUTS, HeaderData, Output, ProcessingResult, StereoProcessor
 from .settings import GateMode, ModelSettings, ProcessingSettings
 from .sync import Slot, StereoSynchronizer, SyncedSet, SyncSettings, SyncStats

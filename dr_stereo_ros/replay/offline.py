@@ -20,8 +20,7 @@ from .topics import find_stereo_topics, output_topic, StereoTopics, TopicChoice
 from ..processing import (create_estimator, MessageClasses, ProcessingResult, Slot,
                           StereoConfig, StereoProcessor, StereoSynchronizer, SyncedSet)
 from ..processing.errors import Reason
-from ..processing.pipeline import SetOutcome, SetPipeline
-from ..processing.stats import PipelineStats
+from ..processing.pipeline import PipelineStats, SetOutcome, SetPipeline
 from ..processing.sync import header_stamp_ns
 from ..visualization import colourize_depth, colourize_disparity, colourize_uncertainty, \
     write_png

@@ -26,8 +26,8 @@ from ..processing import (create_estimator, Output, PARAMETERS, ParameterSpec, R
                           StereoSynchronizer, SyncedSet, SyncStats)
 from ..processing.health import assess, Level
 from ..processing.parameters import NODE_NAME
-from ..processing.pipeline import SetPipeline
-from ..processing.stats import LogLine, PipelineStats, SetCounts, STATS_WINDOW_SECONDS
+from ..processing.pipeline import (LogLine, PipelineStats, SetCounts, SetPipeline,
+                                   STATS_WINDOW_SECONDS)
 from ..processing.topics import COMPRESSED_SUFFIX, DIAGNOSTICS_TOPIC, IMAGE_SLOTS, INPUT_TOPICS
 from ..transport import transport_in_force, TransportSettings
 
@@ -344,7 +344,7 @@ class DrStereoNode(Node):
 
     @property
     def counts(self) -> SetCounts:
-        """Return the set counters (:class:`~dr_stereo_ros.processing.stats.SetCounts`)."""
+        """Return the set counters (:class:`~dr_stereo_ros.processing.pipeline.SetCounts`)."""
         return self._stats.counts
 
     @property
