@@ -1,6 +1,6 @@
 """Helpers shared by the tests: stereo images and camera infos as messages."""
 
-from dr_stereo_ros.processing.image_codec import image_fields
+from dr_stereo_ros.processing.messages import image_fields
 import numpy as np
 from scipy.ndimage import gaussian_filter
 

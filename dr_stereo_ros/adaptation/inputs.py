@@ -14,7 +14,7 @@ from .frames import StereoFrame
 from ..data.formats import read_image
 from ..inference.export import file_sha256
 from ..processing.errors import InputError
-from ..processing.image_codec import decode_image
+from ..processing.messages import decode_image
 from ..processing.network_input import network_pair
 from ..processing.sync import header_stamp_ns
 from ..replay.bag import bag_messages, bag_storage, jazzy_typestore, open_reader, topic_types

@@ -1,15 +1,14 @@
 """The ROS-free processing core shared by the node and bag replay."""
 
-from .camera import stereo_calibration
 from .depth import gate_by_uncertainty
 from .errors import InputError, Issue, Reason
-from .image_codec import decode_image, DecodedImage, encode_compressed, image_fields
 from .loading import create_estimator
-from .messages import build_output_messages, MessageClasses
+from .messages import (build_output_messages, decode_image, DecodedImage, encode_compressed,
+                       HeaderData, image_fields, MessageClasses, stereo_calibration)
 from .parameters import (load_parameters_file, PARAMETERS, ParameterSpec,
                          settings_from_parameters, StereoConfig)
 from .pipeline import ReasonCounter, WindowStats
-from .processor import ALL_OUTPUTS, HeaderData, Output, ProcessingResult, StereoProcessor
+from .processor import ALL_OUTPUTS, Output, ProcessingResult, StereoProcessor
 from .settings import GateMode, ModelSettings, ProcessingSettings
 from .sync import Slot, StereoSynchronizer, SyncedSet, SyncSettings, SyncStats
 # Part of this package's public API (docs/api.md), defined in the geometry layer.

@@ -8,7 +8,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import InputError, Issue, Reason
-from .image_codec import DecodedImage
+from .messages import DecodedImage
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,11 @@ from typing import Any, Dict, FrozenSet, Iterable, Optional, Tuple
 
 import numpy as np
 
-from .camera import stereo_calibration
 from .depth import gate_by_uncertainty, pack_rgb
 from .errors import InputError, Issue, Reason
-from .image_codec import decode_image
+from .messages import decode_image, HeaderData, stereo_calibration
 from .network_input import network_pair, NetworkPair
 from .settings import GateMode, ProcessingSettings
-from .sync import stamp_to_ns
 from .topics import ALL_OUTPUTS, Output
 from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration
 from ..inference.gating import error_rate_threshold
@@ -30,25 +28,6 @@ NETWORK_OUTPUTS: FrozenSet[Output] = ALL_OUTPUTS - INFO_OUTPUTS
 #: stereo_image_proc likewise publishes nothing without both CameraInfos.
 CALIBRATED_OUTPUTS: FrozenSet[Output] = frozenset(
     {Output.DISPARITY, Output.DEPTH, Output.DEPTH_FILTERED, Output.POINTS} | INFO_OUTPUTS)
-
-
-@dataclass(frozen=True)
-class HeaderData:
-    """The left image's stamp (``sec``, ``nanosec``) and ``frame_id``, copied to every output."""
-
-    sec: int
-    nanosec: int
-    frame_id: str
-
-    @classmethod
-    def from_message(cls, header: Any) -> 'HeaderData':
-        """Copy the stamp and frame of a Header-like object."""
-        return cls(int(header.stamp.sec), int(header.stamp.nanosec), str(header.frame_id))
-
-    @property
-    def stamp_ns(self) -> int:
-        """Return the stamp in nanoseconds."""
-        return stamp_to_ns(self)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import numpy as np
 from .bag import bag_messages, jazzy_typestore, open_reader
 from .errors import ReplayError
 from .topics import output_topic
-from ..processing.image_codec import decode_image
+from ..processing.messages import decode_image
 from ..processing.sync import header_stamp_ns
 from ..processing.topics import Output
 

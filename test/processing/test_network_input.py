@@ -1,7 +1,7 @@
 """The decoded pair -> uint8 network images conversion (processing.network_input)."""
 
 from dr_stereo_ros.processing.errors import InputError, Reason
-from dr_stereo_ros.processing.image_codec import DecodedImage
+from dr_stereo_ros.processing.messages import DecodedImage
 from dr_stereo_ros.processing.network_input import network_pair
 import numpy as np
 import pytest

@@ -6,7 +6,7 @@ from dr_stereo_ros.inference import StereoEstimator, StereoResult
 from dr_stereo_ros.processing import (build_output_messages, GateMode, InputError,
                                       MessageClasses, Output, ProcessingSettings, Reason,
                                       StereoProcessor)
-from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
+from dr_stereo_ros.processing.messages import decode_image, encode_compressed
 import numpy as np
 import pytest
 from rosbags.typesys import get_typestore, Stores

@@ -18,7 +18,7 @@ from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import save_checkpoint
 from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
-from dr_stereo_ros.processing.image_codec import decode_image
+from dr_stereo_ros.processing.messages import decode_image
 from dr_stereo_ros.replay import replay_bag
 from dr_stereo_ros.replay.bag import open_reader, read_messages
 from dr_stereo_ros.replay.live import LivePacing, LiveSettings, play_bag, play_messages

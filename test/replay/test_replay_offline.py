@@ -6,7 +6,7 @@ from dr_stereo_ros.commands.replay import main
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.processing import StereoProcessor
-from dr_stereo_ros.processing.image_codec import decode_image
+from dr_stereo_ros.processing.messages import decode_image
 from dr_stereo_ros.replay import replay_bag, ReplayError
 from dr_stereo_ros.replay.references import read_output_images
 import numpy as np

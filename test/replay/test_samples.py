@@ -13,7 +13,7 @@ from pathlib import Path
 from dr_stereo_ros.data.motorcycle import load_motorcycle, MOTORCYCLE_CALIBRATION
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.processing import load_parameters_file, settings_from_parameters
-from dr_stereo_ros.processing.image_codec import decode_image
+from dr_stereo_ros.processing.messages import decode_image
 from dr_stereo_ros.replay import replay_bag
 from dr_stereo_ros.replay.bag import jazzy_typestore
 from dr_stereo_ros.replay.references import (compare_to_reference, load_reference,

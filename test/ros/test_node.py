@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
 from dr_stereo_ros.processing.errors import PROCESSING_ERROR, Reason
-from dr_stereo_ros.processing.image_codec import decode_image, encode_compressed
+from dr_stereo_ros.processing.messages import decode_image, encode_compressed
 from dr_stereo_ros.processing.processor import Output
 from dr_stereo_ros.processing.sync import Slot
 from dr_stereo_ros.ros.messages import rclpy_message_classes
