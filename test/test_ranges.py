@@ -5,7 +5,7 @@ import argparse
 from dr_stereo_ros import ranges
 from dr_stereo_ros.inference.devices import Device, DeviceChoice, Precision, TORCH_PRECISIONS
 from dr_stereo_ros.processing import PARAMETERS, ProcessingSettings
-from dr_stereo_ros.processing.settings import ModelSettings
+from dr_stereo_ros.processing.loading import ModelSettings
 import pytest
 
 

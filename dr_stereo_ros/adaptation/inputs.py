@@ -15,7 +15,7 @@ from ..data.formats import read_image
 from ..inference.export import file_sha256
 from ..processing.errors import InputError
 from ..processing.messages import decode_image
-from ..processing.network_input import network_pair
+from ..processing.processor import network_pair
 from ..processing.sync import header_stamp_ns
 from ..replay.bag import bag_messages, bag_storage, jazzy_typestore, open_reader, topic_types
 from ..replay.errors import ReplayError

@@ -1,15 +1,14 @@
 """The ROS-free processing core shared by the node and bag replay."""
 
-from .depth import gate_by_uncertainty
 from .errors import InputError, Issue, Reason
-from .loading import create_estimator
+from .loading import create_estimator, ModelSettings
 from .messages import (build_output_messages, decode_image, DecodedImage, encode_compressed,
                        HeaderData, image_fields, MessageClasses, stereo_calibration)
 from .parameters import (load_parameters_file, PARAMETERS, ParameterSpec,
                          settings_from_parameters, StereoConfig)
 from .pipeline import ReasonCounter, WindowStats
-from .processor import ALL_OUTPUTS, Output, ProcessingResult, StereoProcessor
-from .settings import GateMode, ModelSettings, ProcessingSettings
+from .processor import (ALL_OUTPUTS, gate_by_uncertainty, GateMode, Output, ProcessingResult,
+                        ProcessingSettings, StereoProcessor)
 from .sync import Slot, StereoSynchronizer, SyncedSet, SyncSettings, SyncStats
 # Part of this package's public API (docs/api.md), defined in the geometry layer.
 from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration

@@ -1,12 +1,15 @@
-"""Create the :class:`StereoEstimator` of a :class:`ModelSettings`."""
+"""Which network to load (:class:`ModelSettings`) and the :class:`StereoEstimator` of it."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
-from .settings import ModelSettings, ProcessingSettings
+from .processor import ProcessingSettings
 from ..inference import StereoEstimator, Weights
+from ..inference.backends import BACKENDS
+from ..inference.devices import DeviceChoice, Precision
 from ..model import DRStereoConfig
 
 RANDOM_WEIGHTS_WARNING = (
@@ -14,6 +17,31 @@ RANDOM_WEIGHTS_WARNING = (
     'installed, so a RANDOMLY INITIALISED lite network is running. Its disparity, '
     'uncertainty and depth are meaningless; this only exercises the plumbing. Set the '
     'checkpoint parameter to a trained dr_stereo_ros checkpoint.')
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """
+    Which network to load and where; a change needs a reload.
+
+    :ivar checkpoint: a checkpoint file; empty: the bundled weights.
+    :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'; ``backend``: torch, onnxruntime, openvino.
+    :ivar precision: a :class:`~dr_stereo_ros.inference.devices.Precision` or its name.
+    :raises ValueError: for an unknown precision, device or backend name.
+    """
+
+    checkpoint: str = ''
+    device: str = 'auto'
+    precision: Precision = Precision.AUTO
+    backend: str = 'torch'
+
+    def __post_init__(self) -> None:
+        """Parse the precision; check the device and backend names (not availability)."""
+        object.__setattr__(self, 'precision', Precision.parse(self.precision))
+        object.__setattr__(self, 'device', str(DeviceChoice.parse(self.device)))
+        if self.backend not in BACKENDS:
+            msg = f'backend must be one of {BACKENDS}, got {self.backend!r}'
+            raise ValueError(msg)
 
 
 def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettings] = None,

@@ -9,7 +9,8 @@ from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 import yaml
 
-from .settings import GateMode, ModelSettings, ProcessingSettings
+from .loading import ModelSettings
+from .processor import GateMode, ProcessingSettings
 from .sync import SyncSettings
 from .. import ranges
 from ..inference.backends import BACKENDS

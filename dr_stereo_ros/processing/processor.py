@@ -1,23 +1,22 @@
-"""``StereoProcessor``: the one processing path of the node and bag replay (numpy out)."""
+"""``StereoProcessor``, the one processing path of node and bag replay, and its settings."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import enum
+import math
 import threading
 import time
 from typing import Any, Dict, FrozenSet, Iterable, Optional, Tuple
 
 import numpy as np
 
-from .depth import gate_by_uncertainty, pack_rgb
 from .errors import InputError, Issue, Reason
-from .messages import decode_image, HeaderData, stereo_calibration
-from .network_input import network_pair, NetworkPair
-from .settings import GateMode, ProcessingSettings
+from .messages import decode_image, DecodedImage, HeaderData, stereo_calibration
 from .topics import ALL_OUTPUTS, Output
+from .. import ranges
 from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration
 from ..inference.gating import error_rate_threshold
-
 
 #: The CameraInfo outputs (the left camera's, restamped): no network needed.
 INFO_OUTPUTS: FrozenSet[Output] = frozenset({Output.DEPTH_INFO, Output.DEPTH_FILTERED_INFO})
@@ -28,6 +27,61 @@ NETWORK_OUTPUTS: FrozenSet[Output] = ALL_OUTPUTS - INFO_OUTPUTS
 #: stereo_image_proc likewise publishes nothing without both CameraInfos.
 CALIBRATED_OUTPUTS: FrozenSet[Output] = frozenset(
     {Output.DISPARITY, Output.DEPTH, Output.DEPTH_FILTERED, Output.POINTS} | INFO_OUTPUTS)
+
+
+class GateMode(str, enum.Enum):
+    """How ``depth_filtered`` gates: on ``uncertainty_threshold`` or ``max_error_rate``."""
+
+    THRESHOLD = 'threshold'
+    ERROR_RATE = 'error_rate'
+
+
+@dataclass(frozen=True)
+class ProcessingSettings:
+    """
+    Settings of :class:`~.processor.StereoProcessor`, all changeable between sets.
+
+    :ivar iterations: GRU updates per pair (0: default); ``downscale``: network input scale.
+    :ivar max_disparity: input pixels, larger is invalid (0: the network's range).
+    :ivar gate_mode: with ``uncertainty_threshold`` (1 keeps all) or ``max_error_rate``.
+    :ivar min_depth: metres, nearer is -Inf; ``max_depth``: farther is +Inf; 0: off.
+    :ivar max_memory_mb: MiB per inference; 0: automatic.
+    """
+
+    iterations: int = 0
+    downscale: float = 1.0
+    max_disparity: float = 0.0
+    gate_mode: GateMode = GateMode.ERROR_RATE
+    uncertainty_threshold: float = 0.5
+    max_error_rate: float = 0.03
+    min_depth: float = 0.0
+    max_depth: float = 0.0
+    publish_points: bool = False
+    max_memory_mb: int = 0
+
+    def __post_init__(self) -> None:
+        """Reject values the processor cannot use, saying which and why."""
+        ranges.ITERATIONS.check(self.iterations)
+        ranges.DOWNSCALE.check(self.downscale)
+        ranges.MAX_DISPARITY.check(self.max_disparity)
+        ranges.UNCERTAINTY_THRESHOLD.check(self.uncertainty_threshold)
+        if not isinstance(self.gate_mode, GateMode):
+            msg = (f'gate_mode must be a GateMode ({", ".join(m.value for m in GateMode)}), '
+                   f'got {self.gate_mode!r}')
+            raise ValueError(msg)
+        ranges.MAX_ERROR_RATE.check(self.max_error_rate)
+        ranges.MIN_DEPTH.check(self.min_depth)
+        ranges.MAX_DEPTH.check(self.max_depth)
+        ranges.MAX_MEMORY_MB.check(self.max_memory_mb)
+        if self.max_depth and self.max_depth <= self.min_depth:
+            msg = (f'max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth}); '
+                   'use 0 for no limit')
+            raise ValueError(msg)
+
+    @property
+    def depth_limits(self):
+        """Return (min_depth, max_depth) with 0 mapped to 'no limit'."""
+        return self.min_depth, self.max_depth if self.max_depth > 0 else math.inf
 
 
 @dataclass(frozen=True)
@@ -272,3 +326,111 @@ def _mask_invalid(disparity: np.ndarray, uncertainty: np.ndarray, pair: NetworkP
     raw[invalid] = np.nan
     unc = np.where(invalid | ~inside, np.float32(1.0), uncertainty).astype(np.float32)
     return raw, unc
+
+
+# --- the pair the network takes ----------------------------------------------
+@dataclass(frozen=True)
+class NetworkPair:
+    """
+    A validated pair for ``estimate``: ``left``, ``right`` (H, W) or (H, W, 3) uint8.
+
+    ``left_invalid``, ``right_invalid``: (H, W) bool non-finite input pixels, or None.
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    left_invalid: Optional[np.ndarray] = None
+    right_invalid: Optional[np.ndarray] = None
+    issue: Optional[Issue] = None
+
+    @property
+    def shape(self):
+        """Return (height, width) of the pair."""
+        return self.left.shape[:2]
+
+    def left_rgb(self) -> np.ndarray:
+        """Return the left image as (H, W, 3) uint8 RGB (mono replicated)."""
+        if self.left.ndim == 2:
+            return np.repeat(self.left[..., None], 3, axis=2)
+        return self.left
+
+
+def network_pair(left: DecodedImage, right: DecodedImage) -> NetworkPair:
+    """
+    Check two decoded images form a pair; return them as uint8 (one scale for both).
+
+    :raises InputError: encoding_mismatch, size_mismatch, empty_image, non_finite_pixels.
+    """
+    if left.encoding != right.encoding:
+        msg = (f'left image is {left.encoding} but right image is {right.encoding}; '
+               'both cameras must publish the same encoding')
+        raise InputError(Reason.ENCODING_MISMATCH, msg)
+    if left.pixels.shape[:2] != right.pixels.shape[:2]:
+        (lh, lw), (rh, rw) = left.pixels.shape[:2], right.pixels.shape[:2]
+        msg = f'left image is {lw}x{lh} but right image is {rw}x{rh}'
+        raise InputError(Reason.SIZE_MISMATCH, msg)
+    if left.pixels.size == 0:
+        raise InputError(Reason.EMPTY_IMAGE, 'images are empty')
+    encoding = left.encoding
+    if encoding == '32FC1':
+        return _float_pair(left.pixels, right.pixels)
+    if encoding == 'mono16':
+        peak = max(int(left.pixels.max()), int(right.pixels.max()), 1)
+        scale = 255.0 / peak
+        return NetworkPair(_to_uint8(left.pixels * scale), _to_uint8(right.pixels * scale))
+    return NetworkPair(_to_rgb_or_mono(left.pixels, encoding),
+                       _to_rgb_or_mono(right.pixels, encoding))
+
+
+def _to_rgb_or_mono(pixels: np.ndarray, encoding: str) -> np.ndarray:
+    if encoding == 'mono8':
+        return pixels
+    if encoding in ('bgr8', 'bgra8'):
+        return np.ascontiguousarray(pixels[..., 2::-1])
+    return np.ascontiguousarray(pixels[..., :3])
+
+
+def _to_uint8(values: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(values), 0, 255).astype(np.uint8)
+
+
+def _float_pair(left: np.ndarray, right: np.ndarray) -> NetworkPair:
+    left_bad = ~np.isfinite(left)
+    right_bad = ~np.isfinite(right)
+    for name, bad in (('left', left_bad), ('right', right_bad)):
+        if bad.all():
+            msg = f'{name} image has no finite pixel (all NaN/Inf)'
+            raise InputError(Reason.NON_FINITE_PIXELS, msg)
+    finite = np.concatenate([left[~left_bad], right[~right_bad]])
+    low, high = float(finite.min()), float(finite.max())
+    scale = 255.0 / (high - low) if high > low else 0.0
+    left8 = _to_uint8(np.where(left_bad, low, left).astype(np.float64) * scale - low * scale)
+    right8 = _to_uint8(np.where(right_bad, low, right).astype(np.float64) * scale
+                       - low * scale)
+    count_l, count_r = int(left_bad.sum()), int(right_bad.sum())
+    if count_l == 0 and count_r == 0:
+        return NetworkPair(left8, right8)
+    msg = (f'{count_l} left and {count_r} right pixels are NaN/Inf; their disparities '
+           'are published as invalid')
+    return NetworkPair(left8, right8, left_bad if count_l else None,
+                       right_bad if count_r else None,
+                       Issue(Reason.NON_FINITE_PIXELS, msg))
+
+
+# --- depth gating and point colours ----------------------------------------
+def gate_by_uncertainty(depth: np.ndarray, uncertainty: np.ndarray,
+                        threshold: float) -> np.ndarray:
+    """Return a copy of ``depth``: NaN where uncertainty > ``threshold`` or non-finite."""
+    if depth.shape != uncertainty.shape:
+        msg = f'depth {depth.shape} and uncertainty {uncertainty.shape} differ in shape'
+        raise ValueError(msg)
+    with np.errstate(invalid='ignore'):
+        keep = uncertainty <= threshold
+    return np.where(keep, depth, np.float32(np.nan)).astype(np.float32)
+
+
+def pack_rgb(rgb: np.ndarray) -> np.ndarray:
+    """Pack (H, W, 3) uint8 RGB into PCL's float32 'rgb' field (0x00RRGGBB bits)."""
+    rgb = rgb.astype(np.uint32)
+    packed = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+    return packed.astype(np.uint32).view(np.float32)

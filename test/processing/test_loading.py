@@ -5,7 +5,8 @@ from pathlib import Path
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator
 from dr_stereo_ros.inference import weights as weights_module
 from dr_stereo_ros.processing import loading
-from dr_stereo_ros.processing.settings import ModelSettings, ProcessingSettings
+from dr_stereo_ros.processing.loading import ModelSettings
+from dr_stereo_ros.processing.processor import ProcessingSettings
 import pytest
 
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from dr_stereo_ros.processing.parameters import (defaults, load_parameters_file, PARAMETERS,
                                                  settings_from_parameters, SPECS)
-from dr_stereo_ros.processing.settings import ProcessingSettings
+from dr_stereo_ros.processing.processor import ProcessingSettings
 from dr_stereo_ros.processing.sync import SyncSettings
 import pytest
 

@@ -1,17 +1,20 @@
-"""Tests of StereoProcessor and the output messages it leads to."""
+"""Tests of StereoProcessor: the network pair, depth, gating and the messages they lead to."""
 
+import math
 from types import SimpleNamespace
 
+from dr_stereo_ros.geometry import depth_from_disparity, points_from_depth
 from dr_stereo_ros.inference import StereoEstimator, StereoResult
-from dr_stereo_ros.processing import (build_output_messages, GateMode, InputError,
-                                      MessageClasses, Output, ProcessingSettings, Reason,
-                                      StereoProcessor)
-from dr_stereo_ros.processing.messages import decode_image, encode_compressed
+from dr_stereo_ros.processing import (build_output_messages, GateMode, InputError, MessageClasses,
+                                      Output, ProcessingSettings, Reason, StereoProcessor)
+from dr_stereo_ros.processing.messages import decode_image, DecodedImage, encode_compressed
+from dr_stereo_ros.processing.processor import gate_by_uncertainty, network_pair, pack_rgb
 import numpy as np
 import pytest
 from rosbags.typesys import get_typestore, Stores
-from stereo_messages import (camera_info, image_msg, MOTORCYCLE_B, MOTORCYCLE_DOFFS,
-                             MOTORCYCLE_F, motorcycle_infos, textured_pair)
+from stereo_messages import (camera_info, image_msg, MOTORCYCLE_B, MOTORCYCLE_DOFFS, MOTORCYCLE_F,
+                             motorcycle_infos, textured_pair)
+
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 CLASSES = MessageClasses.from_typestore(TYPESTORE)
@@ -326,3 +329,158 @@ def test_no_network_run_when_nothing_can_be_published():
     assert proc.estimator.calls == []
     assert result.outputs == frozenset()
     assert set(result.skipped) == {Output.DISPARITY, Output.DEPTH}
+
+
+RNG = np.random.default_rng(7)
+
+
+def _pair(left, right, encoding):
+    return network_pair(DecodedImage(left, encoding), DecodedImage(right, encoding))
+
+
+@pytest.mark.parametrize('encoding, channels', [('bgr8', 3), ('bgra8', 4)])
+def test_bgr_encodings_become_rgb(encoding, channels):
+    rgb = RNG.integers(0, 256, (4, 5, 3), dtype=np.uint8)
+    pixels = rgb[..., ::-1]
+    if channels == 4:
+        pixels = np.concatenate([pixels, np.full((4, 5, 1), 9, np.uint8)], axis=2)
+    pair = _pair(pixels, pixels.copy(), encoding)
+    assert pair.left.shape == (4, 5, 3) and pair.left.dtype == np.uint8
+    np.testing.assert_array_equal(pair.left, rgb)
+    np.testing.assert_array_equal(pair.right, rgb)
+    assert pair.issue is None and pair.left_invalid is None
+
+
+def test_rgba_drops_alpha_and_mono8_stays_mono():
+    rgba = RNG.integers(0, 256, (3, 4, 4), dtype=np.uint8)
+    np.testing.assert_array_equal(_pair(rgba, rgba, 'rgba8').left, rgba[..., :3])
+    mono = RNG.integers(0, 256, (3, 4), dtype=np.uint8)
+    pair = _pair(mono, mono, 'mono8')
+    np.testing.assert_array_equal(pair.left, mono)
+    np.testing.assert_array_equal(pair.left_rgb(), np.repeat(mono[..., None], 3, axis=2))
+
+
+def test_mono16_uses_one_scale_for_both_images():
+    """The pair's peak maps to 255 in both images, so matching intensities stay equal."""
+    left = np.array([[0, 500, 1000]], np.uint16)
+    right = np.array([[0, 1000, 2000]], np.uint16)
+    pair = _pair(left, right, 'mono16')
+    np.testing.assert_array_equal(pair.left, [[0, 64, 128]])  # 500/2000 * 255 = 63.75
+    np.testing.assert_array_equal(pair.right, [[0, 128, 255]])
+    dark = _pair(np.zeros((1, 2), np.uint16), np.zeros((1, 2), np.uint16), 'mono16')
+    np.testing.assert_array_equal(dark.left, [[0, 0]])  # no division by a zero peak
+
+
+def test_32fc1_scales_the_pairs_finite_range_and_masks_nan():
+    left = np.array([[-1.0, 1.0, np.nan]], np.float32)
+    right = np.array([[3.0, np.inf, 0.0]], np.float32)
+    pair = _pair(left, right, '32FC1')
+    # finite range [-1, 3] -> [0, 255]; 1.0 -> 127.5 -> 128; 0.0 -> 63.75 -> 64
+    np.testing.assert_array_equal(pair.left, [[0, 128, 0]])
+    np.testing.assert_array_equal(pair.right, [[255, 0, 64]])
+    np.testing.assert_array_equal(pair.left_invalid, [[False, False, True]])
+    np.testing.assert_array_equal(pair.right_invalid, [[False, True, False]])
+    assert pair.issue.reason is Reason.NON_FINITE_PIXELS
+    assert '1 left and 1 right' in pair.issue.message
+
+
+def test_32fc1_constant_pair_is_black_and_finite_pair_has_no_issue():
+    flat = np.full((2, 2), 0.5, np.float32)
+    pair = _pair(flat, flat, '32FC1')
+    np.testing.assert_array_equal(pair.left, np.zeros((2, 2), np.uint8))
+    assert pair.issue is None and pair.left_invalid is None and pair.right_invalid is None
+
+
+@pytest.mark.parametrize('side', ['left', 'right'])
+def test_32fc1_without_a_finite_pixel_is_refused(side):
+    bad = np.full((2, 2), np.nan, np.float32)
+    good = np.ones((2, 2), np.float32)
+    left, right = (bad, good) if side == 'left' else (good, bad)
+    with pytest.raises(InputError, match=f'{side} image has no finite pixel') as error:
+        _pair(left, right, '32FC1')
+    assert error.value.reason is Reason.NON_FINITE_PIXELS
+
+
+def test_mismatched_pairs_are_refused_with_their_reason():
+    mono = np.zeros((2, 3), np.uint8)
+    with pytest.raises(InputError, match='left image is mono8 but right image is rgb8') as e:
+        network_pair(DecodedImage(mono, 'mono8'),
+                     DecodedImage(np.zeros((2, 3, 3), np.uint8), 'rgb8'))
+    assert e.value.reason is Reason.ENCODING_MISMATCH
+    with pytest.raises(InputError, match='left image is 3x2 but right image is 4x2') as e:
+        _pair(mono, np.zeros((2, 4), np.uint8), 'mono8')
+    assert e.value.reason is Reason.SIZE_MISMATCH
+    with pytest.raises(InputError) as e:
+        _pair(np.zeros((0, 3), np.uint8), np.zeros((0, 3), np.uint8), 'mono8')
+    assert e.value.reason is Reason.EMPTY_IMAGE
+
+
+def test_motorcycle_depth_uses_principal_offset():
+    """Z = f*B/(d - (cx_l - cx_r)) = f*B/(d + doffs), not f*B/d."""
+    d = np.array([[0.0, 10.0, 50.5, 120.0]], np.float32)
+    depth = depth_from_disparity(d, MOTORCYCLE_F, MOTORCYCLE_B,
+                                 principal_offset=-MOTORCYCLE_DOFFS)
+    expected = MOTORCYCLE_F * MOTORCYCLE_B / (d.astype(np.float64) + MOTORCYCLE_DOFFS)
+    np.testing.assert_allclose(depth, expected, rtol=1e-6)
+    assert depth.dtype == np.float32
+    assert depth[0, 0] == pytest.approx(6.1773, abs=1e-3)
+
+
+def test_rep117_special_values():
+    """Give NaN for invalid or beyond infinity, +Inf at infinity or too far, -Inf too close."""
+    d = np.array([np.nan, np.inf, -1.0, 0.0, 2.0, 20.0, 200.0], np.float32)
+    depth = depth_from_disparity(d, 100.0, 0.1, min_depth=0.1, max_depth=4.0)
+    # f*B = 10: d=2 -> 5 m (> max), d=20 -> 0.5 m, d=200 -> 0.05 m (< min)
+    assert math.isnan(depth[0]) and math.isnan(depth[1])
+    # A negative parallax is a failed match, never "free space".
+    assert math.isnan(depth[2]) and depth[3] == np.inf
+    assert depth[4] == np.inf
+    assert depth[5] == pytest.approx(0.5)
+    assert depth[6] == -np.inf
+
+
+def test_offset_decides_infinity_and_failed_matches():
+    """With cx_l > cx_r, d == offset is at infinity and d < offset is invalid."""
+    d = np.array([3.0, 5.0, 7.0], np.float32)
+    depth = depth_from_disparity(d, 100.0, 0.1, principal_offset=5.0)
+    assert math.isnan(depth[0]) and depth[1] == np.inf
+    assert depth[2] == pytest.approx(5.0)
+
+
+def test_bad_arguments():
+    """Non-positive f*B and inverted limits are errors."""
+    d = np.ones((2, 2), np.float32)
+    with pytest.raises(ValueError):
+        depth_from_disparity(d, 0.0, 0.1)
+    with pytest.raises(ValueError):
+        depth_from_disparity(d, 100.0, 0.1, min_depth=5.0, max_depth=1.0)
+
+
+def test_gating():
+    """Pixels above the threshold (or with NaN uncertainty) become NaN."""
+    depth = np.array([1.0, 2.0, np.inf, 4.0], np.float32)
+    unc = np.array([0.1, 0.6, 0.2, np.nan], np.float32)
+    out = gate_by_uncertainty(depth, unc, 0.5)
+    assert out[0] == 1.0 and out[2] == np.inf
+    assert np.isnan(out[1]) and np.isnan(out[3])
+    np.testing.assert_array_equal(gate_by_uncertainty(depth[:3], unc[:3], 1.0), depth[:3])
+    # A pixel exactly at the threshold is kept (<=), as the gating table counts it.
+    at = gate_by_uncertainty(depth[:2], np.array([0.5, 0.5000001], np.float32), 0.5)
+    assert at[0] == 1.0 and np.isnan(at[1])
+
+
+def test_points_geometry():
+    """X = (u - cx) Z / fx, Y = (v - cy) Z / fy; non-finite depth gives NaN points."""
+    depth = np.full((3, 4), 2.0, np.float32)
+    depth[0, 0], depth[1, 1] = np.nan, np.inf
+    pts = points_from_depth(depth, fx=100.0, fy=50.0, cx=1.0, cy=1.0)
+    assert pts.shape == (3, 4, 3)
+    np.testing.assert_allclose(pts[2, 3], [(3 - 1) * 2 / 100, (2 - 1) * 2 / 50, 2.0])
+    assert np.isnan(pts[0, 0]).all() and np.isnan(pts[1, 1]).all()
+
+
+def test_pack_rgb():
+    """PCL packing puts R in bits 16-23, G in 8-15, B in 0-7."""
+    packed = pack_rgb(np.array([[[1, 2, 3]]], np.uint8))
+    assert packed.dtype == np.float32
+    assert int(packed.view(np.uint32)[0, 0]) == 0x010203
