@@ -11,9 +11,9 @@ import torch
 from .inputs import InputSource
 from .loop import AdaptConfig
 from .run import AdaptRun
-from ..inference.calibration import METADATA_KEY
 from ..inference.export import file_sha256
 from ..inference.tone_correction import METADATA_KEY as TONE_KEY
+from ..inference.uncertainty_map import METADATA_KEY
 from ..model import DRStereo
 from ..model.checkpoint import save_checkpoint
 

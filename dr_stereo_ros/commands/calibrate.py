@@ -87,7 +87,7 @@ def run(args: argparse.Namespace, progress: Callable[[str], None] = print
     :raises FileNotFoundError: when the checkpoint does not exist.
     """
     from ..inference import StereoEstimator
-    from ..inference.calibration import METADATA_KEY
+    from ..inference.uncertainty_map import METADATA_KEY
     from ..model.checkpoint import update_metadata
 
     if not 0.0 < args.quantile < 1.0:

@@ -62,7 +62,7 @@ def score_map(u: Sequence[float], p: Sequence[float], samples: Sequence[PixelSam
     :return: ``ece`` (10 equal-mass bins) and ``gate``: (target, achieved bad-2 of the
         kept pixels, kept fraction) per target of the per-frame error-rate gate.
     """
-    from ..inference.gating import error_rate_gate
+    from ..inference.uncertainty_map import error_rate_gate
 
     gate = []
     for target in targets:
@@ -101,7 +101,7 @@ def fit_calibration(samples: Dict[SyntheticDomain, List[PixelSample]], *,
     :return: the :class:`~dr_stereo_ros.inference.UncertaintyCalibration` and a report
         (per-domain ECE before/after on the fit pixels, knot count).
     """
-    from ..inference.calibration import UncertaintyCalibration
+    from ..inference.uncertainty_map import UncertaintyCalibration
 
     pooled = [s for rows in samples.values() for s in rows]
     u, p = fit_knots(pooled, quantile=quantile, bins=bins)

@@ -7,7 +7,7 @@ from typing import List, Sequence, Tuple
 
 import numpy as np
 
-from ..inference.calibration import knots_from_points, MAX_KNOTS
+from ..inference.uncertainty_map import knots_from_points, MAX_KNOTS
 
 
 @dataclass(frozen=True)

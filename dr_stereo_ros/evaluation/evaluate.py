@@ -140,7 +140,7 @@ class _PooledPixels:
             pair: StereoPair) -> None:
         # Here, not at the top: importing the inference package loads torch, which
         # dr-stereo-eval --help should not wait for.
-        from ..inference.gating import error_rate_gate
+        from ..inference.uncertainty_map import error_rate_gate
 
         err, _, u = _errors_and_uncertainty(disparity, pair.disparity, uncertainty,
                                             pair.valid)

@@ -17,13 +17,13 @@ from . import allocator, memory
 from .backends import (Backend, backend_precision, onnxruntime_runner, openvino_runner,
                        Runner)
 from .batch_norm_folding import fold_batch_norms
-from .calibration import UncertaintyCalibration
 from .devices import resolve_device, resolve_precision
 from .export import cached_export, ExportSpec, file_sha256, state_sha256
 from .graph_fusion import (eager_subnetworks, fuse_graphs, fusion_fallbacks,
                            resolve_graph_fusion)
 from .memory_format import resolve_channels_last, to_channels_last
 from .tone_correction import ToneCorrection
+from .uncertainty_map import UncertaintyCalibration
 from .weights import Weights
 from .. import ranges
 from ..model import DRStereo, DRStereoConfig

@@ -16,7 +16,7 @@ from .messages import decode_image, DecodedImage, HeaderData, stereo_calibration
 from .topics import ALL_OUTPUTS, Output
 from .. import ranges
 from ..geometry import depth_from_disparity, points_from_depth, StereoCalibration
-from ..inference.gating import error_rate_threshold
+from ..inference.uncertainty_map import error_rate_threshold
 
 #: The CameraInfo outputs (the left camera's, restamped): no network needed.
 INFO_OUTPUTS: FrozenSet[Output] = frozenset({Output.DEPTH_INFO, Output.DEPTH_FILTERED_INFO})

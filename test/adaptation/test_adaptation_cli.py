@@ -11,8 +11,8 @@ from dr_stereo_ros.commands.adapt import main
 from dr_stereo_ros.data.synthetic.domain_shift import (DomainShift, render_shifted,
                                                        write_shifted_folder)
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS, StereoEstimator, ToneCorrection
-from dr_stereo_ros.inference.calibration import METADATA_KEY
 from dr_stereo_ros.inference.tone_correction import METADATA_KEY as TONE_KEY
+from dr_stereo_ros.inference.uncertainty_map import METADATA_KEY
 from dr_stereo_ros.model.checkpoint import load_checkpoint, read_checkpoint
 from dr_stereo_ros.processing import MessageClasses, StereoCalibration
 from dr_stereo_ros.processing.messages import header_message, HeaderData, image_message

@@ -11,7 +11,7 @@ from dr_stereo_ros.evaluation.calibration_data import (CALIBRATION_SEEDS, FIT_DO
                                                        SyntheticDomain)
 from dr_stereo_ros.evaluation.calibration_fit import fit_curve, fit_knots, isotonic, PixelSample
 from dr_stereo_ros.inference import StereoEstimator, UncertaintyCalibration
-from dr_stereo_ros.inference.calibration import METADATA_KEY
+from dr_stereo_ros.inference.uncertainty_map import METADATA_KEY
 from dr_stereo_ros.model import DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import read_checkpoint, save_checkpoint
 import numpy as np

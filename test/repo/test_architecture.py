@@ -160,5 +160,5 @@ def test_the_checker_sees_relative_lazy_and_package_imports():
     module = PACKAGE / 'evaluation' / 'evaluate.py'
     found = {m for _, m in _imports(module)}
     assert 'dr_stereo_ros.visualization' in found  # from .. import visualization
-    assert 'dr_stereo_ros.inference.gating' in found  # lazy, inside a method
+    assert 'dr_stereo_ros.inference.uncertainty_map' in found  # lazy, inside a method
     assert 'dr_stereo_ros.data.pair' in found
