@@ -20,7 +20,7 @@ from .bench_variants import build_estimator, ModelSource, uncompiled, Variant
 from ..data.motorcycle import load_motorcycle
 from ..evaluation.metrics import disparity_metrics
 from ..evaluation.sgbm import SGBMBaseline, SGBMConfig
-from ..inference import allocator, StereoEstimator
+from ..inference import memory, StereoEstimator
 from ..inference.graph_fusion import eager_subnetworks
 
 SCHEMA = 'dr_stereo_bench/1'
@@ -184,7 +184,7 @@ def machine_info(device: torch.device) -> Dict[str, Any]:
         'torch': torch.__version__, 'opencv': cv2.__version__, 'numpy': np.__version__,
         'python': sys.version.split()[0], 'device': str(device),
         'mkldnn': bool(torch.backends.mkldnn.is_available()),
-        'malloc_reuses_freed_memory': allocator.freed_memory_reused(),
+        'malloc_reuses_freed_memory': memory.freed_memory_reused(),
     }
     if device.type == 'cuda':
         info['gpu'] = torch.cuda.get_device_name(device)

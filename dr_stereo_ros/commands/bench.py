@@ -35,8 +35,7 @@ from ..benchmark.bench_variants import (BACKEND_VARIANTS, checkpoint_preset,
 from ..data.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
-from ..inference import allocator
-from ..inference import BUNDLED_WEIGHTS
+from ..inference import BUNDLED_WEIGHTS, memory
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -183,7 +182,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         cv2.setNumThreads(args.threads)
     if args.malloc == 'default':
         try:
-            allocator.keep_default_malloc()
+            memory.keep_default_malloc()
         except RuntimeError as exc:  # only in a process that ran an estimator already
             parser.error(f'--malloc default: {exc}')
     try:

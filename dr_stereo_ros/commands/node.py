@@ -9,7 +9,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from ..inference import allocator
+from ..inference import memory
 from ..processing.parameters import NODE_NAME
 from ..ros.node import DrStereoNode
 from ..transport import apply_bundled_profile
@@ -18,8 +18,8 @@ from ..transport import apply_bundled_profile
 def main(args: Any = None) -> int:
     """Run the node until shutdown; return 0 after a normal shutdown, 1 when it cannot start."""
     # Before any thread exists (DDS's, the worker), so that all share the heap that
-    # keeps freed memory (inference/allocator.py; DR_STEREO_MALLOC=default opts out).
-    allocator.reuse_freed_memory()
+    # keeps freed memory (inference/memory.py; DR_STEREO_MALLOC=default opts out).
+    memory.reuse_freed_memory()
     # Before the participant exists: Fast DDS reads its profile once (docs/transport.md).
     transport = apply_bundled_profile()
     rclpy.init(args=args)

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-from . import allocator, memory
+from . import memory
 from .backends import (Backend, backend_precision, onnxruntime_runner, openvino_runner,
                        Runner)
 from .batch_norm_folding import fold_batch_norms
@@ -58,7 +58,7 @@ class StereoEstimator:
     :param config: architecture; with a checkpoint it must match, and its run settings win.
     :param precision: 'auto' (:func:`~.devices.resolve_precision`), 'fp32', 'bf16', 'fp16'.
     :param downscale: factor in (0, 1] for the network input; outputs stay at input size.
-    :param reuse_freed_memory: tune the process-wide ``malloc`` for good (:mod:`~.allocator`).
+    :param reuse_freed_memory: tune the process-wide ``malloc`` for good (:mod:`.memory`).
     :param backend: :class:`~.backends.Backend`; the ONNX ones run a cached export on the CPU.
     :param max_memory_mb: budget of one estimate in MiB (:mod:`.memory`); 0 = automatic.
     :raises ValueError: for bad settings, e.g. an ONNX backend off the CPU.
@@ -86,7 +86,7 @@ class StereoEstimator:
                    'ONNX Runtime picks its CUDA/TensorRT providers itself)')
             raise ValueError(msg)
         if reuse_freed_memory or (reuse_freed_memory is None and self.device.type == 'cpu'):
-            allocator.reuse_freed_memory()
+            memory.reuse_freed_memory()
         if checkpoint is not None:
             model, self.metadata = load_checkpoint(checkpoint, config=config)
         else:
@@ -307,7 +307,7 @@ class StereoEstimator:
         """Return the network's (disparity, uncertainty) for padded (1, 3, H, W) images."""
         if self._backend is Backend.TORCH:
             if self.device.type == 'cpu':
-                allocator.map_large_blocks(memory.maps_large_blocks(
+                memory.map_large_blocks(memory.maps_large_blocks(
                     left.shape[-2], left.shape[-1], **self._memory_mode()))
             with torch.inference_mode(), self._autocast():
                 out = self.model(left, right, iters=self.iterations)
