@@ -187,7 +187,8 @@ class StereoEstimator:
     @iterations.setter
     def iterations(self, value: Optional[int]) -> None:
         value = self.model.config.valid_iters if value is None else int(value)
-        self._iterations = ranges.GRU_UPDATES.check(value)
+        if value != getattr(self, '_iterations', None):  # an unchanged value was checked
+            self._iterations = ranges.GRU_UPDATES.check(value)
 
     @property
     def max_memory_mb(self) -> int:
@@ -224,7 +225,7 @@ class StereoEstimator:
 
     def fusion_fallbacks(self) -> Dict[str, str]:
         """Return ``{sub-network: reason}`` for fused graphs this CPU runs eagerly."""
-        return fusion_fallbacks(self.model)
+        return fusion_fallbacks(self.model) if self._graph_fusion else {}
 
     def warm_up(self, height: int, width: int) -> StereoResult:
         """Run and return one estimate on a textured pair of this size (traces graphs, exports)."""
@@ -242,7 +243,9 @@ class StereoEstimator:
 
     @downscale.setter
     def downscale(self, value: float) -> None:
-        self._downscale = ranges.DOWNSCALE.check(float(value))
+        value = float(value)
+        if value != getattr(self, '_downscale', None):  # an unchanged value was checked
+            self._downscale = ranges.DOWNSCALE.check(value)
 
     def estimate(self, left: np.ndarray, right: np.ndarray) -> StereoResult:
         """
