@@ -8,6 +8,7 @@ publishes inputs and records outputs; every wait is a condition with a deadline.
 import itertools
 import math
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import dr_stereo_ros
 from dr_stereo_ros.inference import BUNDLED_WEIGHTS
 from dr_stereo_ros.inference.devices import cpu_has_fast_bf16
 from dr_stereo_ros.processing.errors import PROCESSING_ERROR, Reason
@@ -609,6 +611,62 @@ def test_unusable_configuration_fails_at_start(ros):
     with pytest.raises(InvalidParameterValueException, match='downscale'):
         DrStereoNode(context=context, namespace='broken2', parameter_overrides=[
             Parameter('downscale', value=3.0)])
+
+
+def _listed_pair_path():
+    """Return the files docs/architecture.md lists under 'One pair through the node'."""
+    text = (Path(__file__).resolve().parents[2] / 'docs' / 'architecture.md').read_text()
+    section = text.split('## One pair through the node', 1)[1].split('\n## ', 1)[0]
+    return re.findall(r'^\d+\. `([\w/]+\.py)`', section, flags=re.MULTILINE)
+
+
+def test_one_pair_runs_only_the_listed_files(ros):
+    """From the subscription callback to publishing, a pair runs only the listed files."""
+    listed = _listed_pair_path()
+    package = Path(dr_stereo_ros.__file__).resolve().parent
+    assert 0 < len(listed) <= 10 and all((package / name).is_file() for name in listed)
+    ran, recording = set(), threading.Event()
+
+    def profile(frame, event, arg):
+        if event == 'call' and recording.is_set():
+            ran.add(frame.f_code.co_filename)
+
+    threading.setprofile(profile)  # the node's worker thread inherits it
+    try:
+        node = DrStereoNode(context=ros[0], namespace='traced', parameter_overrides=[
+            Parameter('device', value='cpu'), Parameter('precision', value='fp32'),
+            Parameter('iterations', value=1), Parameter('publish_points', value=True)])
+    finally:
+        threading.setprofile(None)
+    harness = Harness(ros[0], 'traced')
+    try:
+        wait_until(lambda: all(node.output_subscribers().values()), what='discovery')
+        for traced in (False, True):  # the first set also warms the network up
+            stamp = next_stamp()
+            l_px, r_px = textured_pair(H, W)
+            infos = motorcycle_infos(CLASSES, H, W, stamp)
+            images = [image_msg(CLASSES, px, 'rgb8', stamp, frame)
+                      for px, frame in ((l_px, 'left_optical'), (r_px, 'right_optical'))]
+            if traced:
+                recording.set()
+                sys.setprofile(profile)
+            try:
+                for slot, msg in zip((Slot.LEFT_INFO, Slot.RIGHT_INFO, Slot.LEFT_IMAGE,
+                                      Slot.RIGHT_IMAGE), (*infos, *images)):
+                    node._on_message(slot, msg)
+                wait_until(lambda: node.idle, what='the set')
+            finally:
+                sys.setprofile(None)
+                recording.clear()
+        assert node.counts.processed == 2
+    finally:
+        node.destroy_node()
+        harness.destroy_node()
+    files = {Path(name).resolve() for name in ran}
+    used = {p.relative_to(package).as_posix() for p in files if package in p.parents}
+    used = {name for name in used if not name.startswith('model/')}
+    assert used <= set(listed), f'not in docs/architecture.md: {sorted(used - set(listed))}'
+    assert set(listed) <= used, f'listed but not run: {sorted(set(listed) - used)}'
 
 
 # --- the newest-item-wins worker thread ----------------------------------------
