@@ -21,7 +21,7 @@ from .bench_stats import median, percentile
 from .bench_variants import Variant
 from ..processing import HeaderData, Output
 from ..processing.messages import calibration_info_message, image_message
-from ..processing.stamps import header_stamp_ns, ns_to_stamp
+from ..processing.sync import header_stamp_ns, ns_to_stamp
 from ..processing.topics import CAMERAS, INPUT_TOPICS
 from ..ros.messages import rclpy_message_classes
 from ..ros.node import DrStereoNode

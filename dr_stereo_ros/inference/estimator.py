@@ -13,18 +13,17 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-from . import allocator, memory
+from . import memory
 from .backends import (Backend, backend_precision, onnxruntime_runner, openvino_runner,
                        Runner)
 from .batch_norm_folding import fold_batch_norms
-from .calibration import UncertaintyCalibration
 from .devices import resolve_device, resolve_precision
 from .export import cached_export, ExportSpec, file_sha256, state_sha256
 from .graph_fusion import (eager_subnetworks, fuse_graphs, fusion_fallbacks,
                            resolve_graph_fusion)
-from .inputs import to_network_tensor, validate_pair
 from .memory_format import resolve_channels_last, to_channels_last
 from .tone_correction import ToneCorrection
+from .uncertainty_map import UncertaintyCalibration
 from .weights import Weights
 from .. import ranges
 from ..model import DRStereo, DRStereoConfig
@@ -59,7 +58,7 @@ class StereoEstimator:
     :param config: architecture; with a checkpoint it must match, and its run settings win.
     :param precision: 'auto' (:func:`~.devices.resolve_precision`), 'fp32', 'bf16', 'fp16'.
     :param downscale: factor in (0, 1] for the network input; outputs stay at input size.
-    :param reuse_freed_memory: tune the process-wide ``malloc`` for good (:mod:`~.allocator`).
+    :param reuse_freed_memory: tune the process-wide ``malloc`` for good (:mod:`.memory`).
     :param backend: :class:`~.backends.Backend`; the ONNX ones run a cached export on the CPU.
     :param max_memory_mb: budget of one estimate in MiB (:mod:`.memory`); 0 = automatic.
     :raises ValueError: for bad settings, e.g. an ONNX backend off the CPU.
@@ -87,7 +86,7 @@ class StereoEstimator:
                    'ONNX Runtime picks its CUDA/TensorRT providers itself)')
             raise ValueError(msg)
         if reuse_freed_memory or (reuse_freed_memory is None and self.device.type == 'cpu'):
-            allocator.reuse_freed_memory()
+            memory.reuse_freed_memory()
         if checkpoint is not None:
             model, self.metadata = load_checkpoint(checkpoint, config=config)
         else:
@@ -188,7 +187,8 @@ class StereoEstimator:
     @iterations.setter
     def iterations(self, value: Optional[int]) -> None:
         value = self.model.config.valid_iters if value is None else int(value)
-        self._iterations = ranges.GRU_UPDATES.check(value)
+        if value != getattr(self, '_iterations', None):  # an unchanged value was checked
+            self._iterations = ranges.GRU_UPDATES.check(value)
 
     @property
     def max_memory_mb(self) -> int:
@@ -225,7 +225,7 @@ class StereoEstimator:
 
     def fusion_fallbacks(self) -> Dict[str, str]:
         """Return ``{sub-network: reason}`` for fused graphs this CPU runs eagerly."""
-        return fusion_fallbacks(self.model)
+        return fusion_fallbacks(self.model) if self._graph_fusion else {}
 
     def warm_up(self, height: int, width: int) -> StereoResult:
         """Run and return one estimate on a textured pair of this size (traces graphs, exports)."""
@@ -243,7 +243,9 @@ class StereoEstimator:
 
     @downscale.setter
     def downscale(self, value: float) -> None:
-        self._downscale = ranges.DOWNSCALE.check(float(value))
+        value = float(value)
+        if value != getattr(self, '_downscale', None):  # an unchanged value was checked
+            self._downscale = ranges.DOWNSCALE.check(value)
 
     def estimate(self, left: np.ndarray, right: np.ndarray) -> StereoResult:
         """
@@ -308,7 +310,7 @@ class StereoEstimator:
         """Return the network's (disparity, uncertainty) for padded (1, 3, H, W) images."""
         if self._backend is Backend.TORCH:
             if self.device.type == 'cpu':
-                allocator.map_large_blocks(memory.maps_large_blocks(
+                memory.map_large_blocks(memory.maps_large_blocks(
                     left.shape[-2], left.shape[-1], **self._memory_mode()))
             with torch.inference_mode(), self._autocast():
                 out = self.model(left, right, iters=self.iterations)
@@ -373,3 +375,42 @@ def _pad_to_multiple(left: torch.Tensor, right: torch.Tensor, multiple: int):
         left = F.pad(left, (0, pw, 0, ph), mode='replicate')
         right = F.pad(right, (0, pw, 0, ph), mode='replicate')
     return left, right, (h, w)
+
+
+def validate_pair(left: np.ndarray, right: np.ndarray) -> None:
+    """Raise ValueError unless both are non-empty, equal-shape (H, W[, 1 or 3]) uint8 arrays."""
+    for name, img in (('left', left), ('right', right)):
+        if not isinstance(img, np.ndarray):
+            msg = f'{name} image must be a numpy array, got {type(img).__name__}'
+            raise ValueError(msg)
+        if img.size == 0:
+            msg = f'{name} image is empty (shape {img.shape})'
+            raise ValueError(msg)
+        if img.dtype != np.uint8:
+            msg = (f'{name} image has dtype {img.dtype}; expected uint8 (convert 16-bit '
+                   'or float images to 8-bit first)')
+            raise ValueError(msg)
+        if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] in (1, 3))):
+            msg = (f'{name} image has shape {img.shape}; expected (H, W), (H, W, 1) or '
+                   '(H, W, 3)')
+            raise ValueError(msg)
+    if left.shape != right.shape:
+        msg = f'left {left.shape} and right {right.shape} images differ in shape'
+        raise ValueError(msg)
+
+
+def to_network_tensor(image: np.ndarray, size: Tuple[int, int],
+                      device: torch.device) -> torch.Tensor:
+    """(H, W[, C]) uint8 -> (1, 3, h, w) float32 in [0, 255], resized to ``size``."""
+    arr = image if image.ndim == 3 else image[..., None]
+    if arr.shape[2] == 1:
+        arr = np.repeat(arr, 3, axis=2)
+    arr = np.ascontiguousarray(arr)
+    if not arr.flags.writeable:  # e.g. a decoded message's buffer (torch warns on those)
+        arr = arr.copy()
+    tensor = torch.from_numpy(arr).to(device)
+    tensor = tensor.permute(2, 0, 1).unsqueeze(0).float()
+    if tuple(tensor.shape[-2:]) != tuple(size):
+        tensor = F.interpolate(tensor, size, mode='bilinear', align_corners=False,
+                               antialias=True)
+    return tensor
