@@ -189,11 +189,14 @@ class StereoProcessor:
         if warm_up is None:
             return None
         with self._lock:
-            settings = self._settings
-            self.estimator.iterations = settings.iterations or None
-            self.estimator.downscale = settings.downscale
-            self.estimator.max_memory_mb = settings.max_memory_mb
+            self._configure_estimator(self._settings)
             return warm_up(height, width).downscale
+
+    def _configure_estimator(self, settings: ProcessingSettings) -> None:
+        """Give the estimator the settings' updates, scale and memory budget."""
+        self.estimator.iterations = settings.iterations or None
+        self.estimator.downscale = settings.downscale
+        self.estimator.max_memory_mb = settings.max_memory_mb
 
     def process_set(self, synced: Any, *,
                     outputs: Iterable[Output] = ALL_OUTPUTS) -> ProcessingResult:
@@ -241,9 +244,7 @@ class StereoProcessor:
         producible = wanted if calibration is not None else wanted - CALIBRATED_OUTPUTS
         estimate = None
         if producible & NETWORK_OUTPUTS:
-            self.estimator.iterations = settings.iterations or None
-            self.estimator.downscale = settings.downscale
-            self.estimator.max_memory_mb = settings.max_memory_mb
+            self._configure_estimator(settings)
             try:
                 estimate = self.estimator.estimate(pair.left, pair.right)
             except MemoryError as exc:
