@@ -4,7 +4,8 @@
 /**/dr_stereo_node:  # in any namespace (a bare "dr_stereo_node:" only matches /dr_stereo_node)
   ros__parameters:
     # --- model (read-only: a change needs a restart) ---
-    checkpoint: ''          # empty = bundled weights (random lite network + warning if none)
+    checkpoint: ''          # empty = the shipped network that weights names
+    weights: default        # default (accurate) | fast (several times faster on a CPU); used when checkpoint is empty
     device: auto            # auto | cpu | cuda | cuda:N
     precision: auto         # auto (bf16 on AMX/AVX512-BF16 CPUs and CUDA) | fp32 | bf16 | fp16 | int8 (openvino)
     backend: torch          # torch | onnxruntime | openvino (ONNX export, cached per size)

@@ -35,7 +35,7 @@ from ..benchmark.bench_variants import (BACKEND_VARIANTS, checkpoint_preset,
 from ..data.motorcycle import load_motorcycle
 from ..evaluation.sgbm import disparities_for, SGBMConfig
 from ..help_text import doc_description, plain_text
-from ..inference import BUNDLED_WEIGHTS, memory
+from ..inference import BUNDLED_WEIGHTS, memory, Weights
 
 #: What --quick changes, unless the option is given explicitly.
 QUICK = {'repeats': 1, 'paper_repeats': 1, 'warmup': 0, 'sizes': '128x96',
@@ -51,10 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=plain_text(__doc__.split('\n\n', 1)[1]))
     parser.add_argument('--presets', default='lite,paper',
-                        help='networks: lite (bundled weights) and/or paper (random init, '
-                        'speed only)')
+                        help='networks: lite (bundled weights), fast (the shipped fast '
+                        'weights) and/or paper (random init, speed only)')
     parser.add_argument('--variants', default=','.join(DEFAULT_VARIANTS),
-                        help='variants of the lite network (default: %(default)s)')
+                        help='variants of the lite and fast networks (default: %(default)s)')
     parser.add_argument('--paper-variants', default=','.join(PAPER_VARIANTS),
                         help='variants of the paper network (default: %(default)s)')
     parser.add_argument('--compile', action='store_true',
@@ -127,18 +127,21 @@ def build_settings(args: argparse.Namespace) -> BenchSettings:
     """Return the :class:`BenchSettings` of ``args``; raise ValueError for bad options."""
     options = resolve_options(args)
     presets = [p.strip() for p in args.presets.split(',') if p.strip()]
-    unknown = sorted(set(presets) - {'lite', 'paper'})
+    unknown = sorted(set(presets) - {'lite', 'fast', 'paper'})
     if unknown or not presets:
-        msg = f'--presets takes lite and/or paper, got {args.presets!r}'
+        msg = f'--presets takes lite, fast and/or paper, got {args.presets!r}'
         raise ValueError(msg)
     plans: List[ModelPlan] = []
+    variants = parse_variants(args.variants)
+    extra = (list(COMPILE_VARIANTS) if args.compile else []) + (
+        list(BACKEND_VARIANTS) if args.backends else [])
+    if extra:
+        variants = parse_variants(','.join([v.name for v in variants] + extra))
     for preset in dict.fromkeys(presets):
-        if preset == 'lite':
-            variants = parse_variants(args.variants)
-            extra = (list(COMPILE_VARIANTS) if args.compile else []) + (
-                list(BACKEND_VARIANTS) if args.backends else [])
-            if extra:
-                variants = parse_variants(','.join([v.name for v in variants] + extra))
+        if preset == 'fast':
+            plans.append(ModelPlan(ModelSource('fast', checkpoint=Weights.FAST.info.path),
+                                   variants))
+        elif preset == 'lite':
             if args.checkpoint is not None:
                 source = ModelSource(checkpoint_preset(args.checkpoint),
                                      checkpoint=args.checkpoint)

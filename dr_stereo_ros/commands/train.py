@@ -99,8 +99,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hidden channels of UEC's image cue, which lets the uncertainty "
                         "head see the left view (default: the preset's; 0: none). A "
                         'warm start from weights without it starts the cue at zero')
+    _add_distillation_options(p)
     p.add_argument('--no-progress', action='store_true')
     return p
+
+
+def _add_distillation_options(p: argparse.ArgumentParser) -> None:
+    """Add the options of distilling from a teacher network."""
+    p.add_argument('--teacher', default=None,
+                   help="distil from this checkpoint's inference output as well as the "
+                        "ground truth ('default': the bundled weights)")
+    p.add_argument('--distill-weight', type=float, default=TrainConfig.distill_weight,
+                   help='weight of the distillation loss (with --teacher; default: '
+                        f'{TrainConfig.distill_weight:g})')
+    p.add_argument('--distill-uncertainty-weight', type=float,
+                   default=TrainConfig.distill_uncertainty_weight,
+                   help="share of the teacher's uncertainty in the distillation loss "
+                        f'(default: {TrainConfig.distill_uncertainty_weight:g})')
+    p.add_argument('--distill-every', type=int, default=TrainConfig.distill_every,
+                   help='distil on every n-th step only (the teacher runs on those; '
+                        'default: 1)')
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -147,7 +165,18 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         uncertainty_loss_weight=args.uncertainty_loss_weight,
         uec_image_channels=args.uec_image_channels,
         val_small_samples=args.val_small_samples, probe_loss_weight=args.probe_loss_weight,
+        teacher=_teacher_path(args.teacher), distill_weight=args.distill_weight,
+        distill_uncertainty_weight=args.distill_uncertainty_weight,
+        distill_every=args.distill_every,
         bn_batches=TrainConfig.bn_batches if args.bn_batches is None else args.bn_batches)
+
+
+def _teacher_path(name: Optional[str]) -> Optional[str]:
+    """Return the teacher's checkpoint path: a file, or a shipped weights name."""
+    if name is None or Path(name).is_file():
+        return name
+    from ..inference.weights import Weights
+    return str(Weights.parse(name).info.path)
 
 
 def _synthetic_data(config: TrainConfig):

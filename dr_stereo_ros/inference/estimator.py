@@ -26,7 +26,7 @@ from .tone_correction import ToneCorrection
 from .uncertainty_map import UncertaintyCalibration
 from .weights import Weights
 from .. import ranges
-from ..model import DRStereo, DRStereoConfig
+from ..model import Architecture, build_network, DRStereoConfig
 from ..model.checkpoint import CheckpointError, load_checkpoint
 from ..model.efficientnet_lite import inline_same_padding
 
@@ -90,7 +90,7 @@ class StereoEstimator:
         if checkpoint is not None:
             model, self.metadata = load_checkpoint(checkpoint, config=config)
         else:
-            model = DRStereo(config or DRStereoConfig.lite())
+            model = build_network(config or DRStereoConfig.lite())
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
         try:
             stored = UncertaintyCalibration.from_metadata(self.metadata)
@@ -220,8 +220,9 @@ class StereoEstimator:
         """Return the memory model's keyword arguments for this estimator."""
         config = getattr(self.model, 'config', None)
         bins = config.disparity_bins if config is not None else memory.DEFAULT_BINS
+        architecture = config.architecture if config is not None else Architecture.IGEV
         return {'disparity_bins': bins, 'precision': self.precision,
-                'backend': self._backend}
+                'backend': self._backend, 'architecture': architecture}
 
     def fusion_fallbacks(self) -> Dict[str, str]:
         """Return ``{sub-network: reason}`` for fused graphs this CPU runs eagerly."""

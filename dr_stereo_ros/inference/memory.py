@@ -13,6 +13,7 @@ from typing import Dict, Optional, Sequence, Tuple
 import warnings
 
 from .backends import Backend
+from ..model.config import Architecture
 
 MIB = 1 << 20
 
@@ -57,6 +58,9 @@ COEFFICIENTS: Dict[Tuple[str, bool], PeakCoefficients] = {
     ('fp16', False): PeakCoefficients(33.4, 704.8, 8.73, 2),
 }
 
+#: The fast network's terms (no 3-D volume; fitted in fp32, used for every precision).
+FAST_COEFFICIENTS = PeakCoefficients(20.0, 350.0, 0.0, 4)
+
 #: Factor on the fp32 torch model for each runtime (the ONNX ones plan their own buffers).
 RUNTIME_FACTOR = {Backend.TORCH: 1.0, Backend.ONNXRUNTIME: 1.5, Backend.OPENVINO: 1.5}
 
@@ -68,14 +72,18 @@ def padded_size(height: int, width: int, multiple: int = 32) -> Tuple[int, int]:
 
 def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAULT_BINS,
                          precision: str = 'bf16', fused: bool = False,
-                         backend: Backend = Backend.TORCH) -> int:
+                         backend: Backend = Backend.TORCH,
+                         architecture: Architecture = Architecture.IGEV) -> int:
     """
     Predict the peak bytes of one inference above the loaded estimator.
 
     :param disparity_bins: cost-volume bins (``max_disp / 4``).
     :param precision: 'bf16', 'fp16', 'fp32' or 'int8' (counted as fp32).
+    :param architecture: the network's; ``FAST`` has its own terms.
     :raises ValueError: for a size below one pixel or an unknown precision.
     """
+    if architecture is Architecture.FAST:
+        return int(_fast_peak(height, width) * RUNTIME_FACTOR[backend])
     peak = _fitted_peak(height, width, disparity_bins, precision, fused, backend)
     if not fused and backend is Backend.TORCH and peak >= LARGE_INFERENCE_BYTES:
         fitted_precision = 'fp32' if precision == 'int8' else precision
@@ -84,10 +92,22 @@ def inference_peak_bytes(height: int, width: int, *, disparity_bins: int = DEFAU
 
 
 def maps_large_blocks(height: int, width: int, *, disparity_bins: int = DEFAULT_BINS,
-                      precision: str = 'bf16', backend: Backend = Backend.TORCH) -> bool:
+                      precision: str = 'bf16', backend: Backend = Backend.TORCH,
+                      architecture: Architecture = Architecture.IGEV) -> bool:
     """Return whether a torch inference of this size maps its large blocks (eager peak)."""
+    if architecture is Architecture.FAST:
+        return backend is Backend.TORCH and _fast_peak(height, width) >= LARGE_INFERENCE_BYTES
     return backend is Backend.TORCH and _fitted_peak(
         height, width, disparity_bins, precision, False, backend) >= LARGE_INFERENCE_BYTES
+
+
+def _fast_peak(height: int, width: int) -> float:
+    """Return the fast network's fitted peak in bytes."""
+    if height < 1 or width < 1:
+        msg = f'image size must be positive, got {height}x{width}'
+        raise ValueError(msg)
+    h, w = padded_size(height, width)
+    return FAST_COEFFICIENTS.fixed_mb * MIB + FAST_COEFFICIENTS.per_pixel * h * w
 
 
 def _fitted_peak(height: int, width: int, disparity_bins: int, precision: str,

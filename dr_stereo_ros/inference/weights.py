@@ -93,9 +93,41 @@ class Weights(enum.Enum):
             motorcycle_auc=0.0385, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.114,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
-                             milliseconds=1351, sgbm_milliseconds=39),
+                             milliseconds=1765, sgbm_milliseconds=61),
+    )
+    FAST = WeightsInfo(
+        file_name='dr_stereo_fast.pt',
+        preset='fast',
+        title='DR-Stereo `fast` (preview)',
+        training_data='procedural synthetic scenes only (no real images), with the '
+                      'bundled network as teacher; trained from scratch',
+        recipe=(
+            'dr-stereo-train --run-dir FAST1 --preset fast --steps 7000 --teacher default '
+            '--distill-every 3 --validate-every 500 --val-samples 48 --val-small-samples 16 '
+            '--threads 2 --workers 1 --lr 8e-4 --seed 41 '
+            '--train-domains standard,photometric,small   # stopped after step 2,000',
+            'dr-stereo-train --run-dir FAST2 --preset fast --steps 3000 --teacher default '
+            '--distill-every 3 --validate-every 500 --val-samples 48 --val-small-samples 16 '
+            '--threads 2 --workers 1 --lr 5e-4 --seed 42 '
+            '--train-domains standard,photometric,small --init-weights FAST1/best.pt',
+            'dr-stereo-train --run-dir FAST2 --export dr_stereo_ros/weights/dr_stereo_fast.pt '
+            '--bn-batches 50',
+            'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_fast.pt '
+            '--precision fp32',
+        ),
+        metrics=WeightsMetrics(
+            synthetic_bad2=0.3263, synthetic_epe=5.23,
+            motorcycle_bad2=0.1828, motorcycle_epe=2.38, motorcycle_density=1.0,
+            motorcycle_auc=0.1021, motorcycle_oracle_auc=0.023, motorcycle_random_auc=0.183,
+            sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
+        timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
+                             milliseconds=182, sgbm_milliseconds=61),
     )
     DEFAULT = LITE_IMAGENET
+
+    def __repr__(self) -> str:
+        """Return ``Weights.NAME`` (not the whole record)."""
+        return f'Weights.{self.name}'
 
     @property
     def info(self) -> WeightsInfo:
@@ -120,8 +152,9 @@ def _percent(fraction: float) -> str:
     return f'{100 * fraction:.1f} %'
 
 
-def results_table(members: Tuple[Weights, ...] = (Weights.DEFAULT,)) -> str:
-    """Render the README's results table: ``members``, then SGBM from the first one's run."""
+def results_table(members: Optional[Tuple[Weights, ...]] = None) -> str:
+    """Render the README's results table: ``members`` (default: all), SGBM from the first's run."""
+    members = tuple(Weights) if members is None else members
     rows = ['| method | bad-2 | EPE (px) | density | uncertainty AUC, lower is better '
             '(oracle / random) | time (ms) |',
             '| --- | ---: | ---: | ---: | --- | ---: |']

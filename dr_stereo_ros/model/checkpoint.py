@@ -10,6 +10,7 @@ import torch
 
 from .config import DRStereoConfig, PRESETS
 from .dr_stereo import DRStereo, UNCERTAINTY_HEAD
+from .network import build_network, StereoNetwork
 
 CHECKPOINT_FORMAT = 'dr_stereo_ros/checkpoint'
 CHECKPOINT_VERSION = 1
@@ -28,7 +29,7 @@ class LoadReport:
     unexpected: Tuple[str, ...]
 
 
-def save_checkpoint(path: PathLike, model: DRStereo, *,
+def save_checkpoint(path: PathLike, model: StereoNetwork, *,
                     metadata: Optional[Mapping[str, Any]] = None,
                     extra: Optional[Mapping[str, Any]] = None,
                     half_precision: bool = False) -> Path:
@@ -121,7 +122,7 @@ def preset_name(config: DRStereoConfig) -> str:
 
 
 def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
-                    ) -> Tuple[DRStereo, Dict[str, Any]]:
+                    ) -> Tuple[StereoNetwork, Dict[str, Any]]:
     """
     Return ``(model, metadata)`` of the checkpoint at ``path``, in eval mode on the CPU.
 
@@ -142,13 +143,13 @@ def load_checkpoint(path: PathLike, *, config: Optional[DRStereoConfig] = None
             msg = f'{path}: checkpoint architecture differs from the requested config in {diff}'
             raise CheckpointError(msg)
         stored = stored.with_overrides(**{k: getattr(config, k) for k in RUN_SETTINGS})
-    model = DRStereo(stored)
+    model = build_network(stored)
     load_weights_strict(model, payload['state_dict'], str(path))
     model.eval()
     return model, dict(payload.get('metadata', {}))
 
 
-def load_weights_strict(model: DRStereo, state: Mapping[str, torch.Tensor],
+def load_weights_strict(model: StereoNetwork, state: Mapping[str, torch.Tensor],
                         source: str) -> None:
     """Load ``state`` into ``model``; CheckpointError for missing, unexpected or misshapen keys."""
     own = model.state_dict()
@@ -215,7 +216,7 @@ def load_igev_checkpoint(path: PathLike, config: Optional[DRStereoConfig] = None
     return model, report
 
 
-def warm_start_state_dict(model: DRStereo, state: Mapping[str, torch.Tensor]
+def warm_start_state_dict(model: StereoNetwork, state: Mapping[str, torch.Tensor]
                           ) -> LoadReport:
     """Copy the tensors of ``state`` fitting ``model`` by name and shape; none: CheckpointError."""
     own = model.state_dict()

@@ -14,6 +14,13 @@ class FeatureEncoder(str, Enum):
     EFFICIENTNET_LITE0 = 'efficientnet_lite0'
 
 
+class Architecture(str, Enum):
+    """The network a config builds: IGEV-Stereo's, or the CPU-budget ``fast`` one."""
+
+    IGEV = 'igev'
+    FAST = 'fast'
+
+
 @dataclass(frozen=True)
 class DRStereoConfig:
     """
@@ -36,6 +43,9 @@ class DRStereoConfig:
     :ivar train_iters: GRU updates in training.
     :ivar valid_iters: GRU updates at inference.
     :ivar feature_encoder: :class:`FeatureEncoder` (stored by its value).
+    :ivar architecture: :class:`Architecture`; ``FAST`` (:mod:`.fast_stereo`) reads only
+        ``max_disp``, ``hidden_dims[0]``, ``corr_radius``, ``uec_dims``, ``udr_step``,
+        ``udc_modulation`` and the update counts.
     :raises ValueError: for invalid settings.
     """
 
@@ -56,15 +66,17 @@ class DRStereoConfig:
     train_iters: int = 22
     valid_iters: int = 32
     feature_encoder: FeatureEncoder = FeatureEncoder.MOBILENETV2
+    architecture: Architecture = Architecture.IGEV
 
     def __post_init__(self) -> None:
         """Validate the settings so that a bad config fails at construction."""
-        try:
-            object.__setattr__(self, 'feature_encoder', FeatureEncoder(self.feature_encoder))
-        except ValueError:
-            choices = [e.value for e in FeatureEncoder]
-            msg = f'feature_encoder must be one of {choices}, got {self.feature_encoder!r}'
-            raise ValueError(msg) from None
+        for name, kind in (('feature_encoder', FeatureEncoder), ('architecture', Architecture)):
+            try:
+                object.__setattr__(self, name, kind(getattr(self, name)))
+            except ValueError:
+                choices = [e.value for e in kind]
+                msg = f'{name} must be one of {choices}, got {getattr(self, name)!r}'
+                raise ValueError(msg) from None
         if self.max_disp < 32 or self.max_disp % 32 != 0:
             # max_disp / 4 bins are halved three times by the 3-D hourglass.
             msg = f'max_disp must be a positive multiple of 32, got {self.max_disp}'
@@ -131,20 +143,30 @@ class DRStereoConfig:
         return cls.lite().with_overrides(feature_encoder=FeatureEncoder.EFFICIENTNET_LITE0)
 
     @classmethod
+    def fast(cls) -> 'DRStereoConfig':
+        """Return the CPU-budget network: 1/8 cost volume, 2-D aggregation, one refinement."""
+        return cls(architecture=Architecture.FAST, hidden_dims=(48, 48, 48), corr_radius=3,
+                   uec_dims=(24, 16), udr_step=0.0, train_iters=1, valid_iters=1)
+
+    @classmethod
     def preset(cls, name: str) -> 'DRStereoConfig':
         """Return the preset called ``name`` (one of :data:`PRESETS`)."""
-        presets = {'paper': cls.paper, 'lite': cls.lite, 'lite-imagenet': cls.lite_imagenet}
+        presets = {'paper': cls.paper, 'lite': cls.lite, 'lite-imagenet': cls.lite_imagenet,
+                   'fast': cls.fast}
         if name not in presets:
             msg = f'unknown preset {name!r}; choose one of {sorted(presets)}'
             raise ValueError(msg)
         return presets[name]()
 
     def to_dict(self) -> Dict[str, Any]:
-        """Return the plain dict for checkpoints and JSON (no ``uec_image_channels`` when 0)."""
+        """Return the plain dict for checkpoints and JSON (defaults of newer keys left out)."""
         data = asdict(self)
         data['feature_encoder'] = self.feature_encoder.value
+        data['architecture'] = self.architecture.value
         if not self.uec_image_channels:
             del data['uec_image_channels']
+        if self.architecture is Architecture.IGEV:
+            del data['architecture']
         return data
 
     @classmethod
@@ -164,4 +186,4 @@ class DRStereoConfig:
 
 
 #: Names accepted by :meth:`DRStereoConfig.preset`.
-PRESETS: Tuple[str, ...] = ('lite', 'lite-imagenet', 'paper')
+PRESETS: Tuple[str, ...] = ('lite', 'lite-imagenet', 'paper', 'fast')

@@ -24,20 +24,24 @@ class ModelSettings:
     """
     Which network to load and where; a change needs a reload.
 
-    :ivar checkpoint: a checkpoint file; empty: the bundled weights.
+    :ivar checkpoint: a checkpoint file; empty: the shipped ``weights``.
+    :ivar weights: a :class:`~dr_stereo_ros.inference.weights.Weights` member or its name.
     :ivar device: 'auto', 'cpu', 'cuda' or 'cuda:N'; ``backend``: torch, onnxruntime, openvino.
     :ivar precision: a :class:`~dr_stereo_ros.inference.devices.Precision` or its name.
     :raises ValueError: for an unknown precision, device or backend name.
     """
 
     checkpoint: str = ''
+    weights: Weights = Weights.DEFAULT
     device: str = 'auto'
     precision: Precision = Precision.AUTO
     backend: str = 'torch'
 
     def __post_init__(self) -> None:
-        """Parse the precision; check the device and backend names (not availability)."""
+        """Parse the precision and weights; check the device and backend names."""
         object.__setattr__(self, 'precision', Precision.parse(self.precision))
+        if not isinstance(self.weights, Weights):
+            object.__setattr__(self, 'weights', Weights.parse(str(self.weights)))
         object.__setattr__(self, 'device', str(DeviceChoice.parse(self.device)))
         if self.backend not in BACKENDS:
             msg = f'backend must be one of {BACKENDS}, got {self.backend!r}'
@@ -47,7 +51,7 @@ class ModelSettings:
 def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettings] = None,
                      *, warn: Callable[[str], None] = print) -> StereoEstimator:
     """
-    Load ``model``'s network; an empty checkpoint: bundled weights (else random + ``warn``).
+    Load ``model``'s network; an empty checkpoint: its shipped weights (else random + ``warn``).
 
     :raises FileNotFoundError: when a non-empty checkpoint does not exist.
     :raises ValueError: for an unusable device, precision or checkpoint.
@@ -65,7 +69,8 @@ def create_estimator(model: ModelSettings, processing: Optional[ProcessingSettin
             raise FileNotFoundError(msg)
         return StereoEstimator(model.checkpoint, **kwargs)
     try:
-        return StereoEstimator.from_pretrained(**kwargs)
+        return StereoEstimator.from_pretrained(model.weights, **kwargs)
     except FileNotFoundError:
-        warn(RANDOM_WEIGHTS_WARNING.format(path=Weights.DEFAULT.info.path))
-        return StereoEstimator(None, DRStereoConfig.lite(), **kwargs)
+        warn(RANDOM_WEIGHTS_WARNING.format(path=model.weights.info.path))
+        return StereoEstimator(None, DRStereoConfig.preset(model.weights.info.preset),
+                               **kwargs)

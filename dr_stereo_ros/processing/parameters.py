@@ -15,10 +15,13 @@ from .sync import SyncSettings
 from .. import ranges
 from ..inference.backends import BACKENDS
 from ..inference.devices import Precision
+from ..inference.weights import Weights
 from ..ranges import Range
 
 NODE_NAME = 'dr_stereo_node'
 IMAGE_TRANSPORTS = ('raw', 'compressed')
+#: Values of the ``weights`` parameter: the shipped weights' names, lower case.
+WEIGHTS_CHOICES = tuple(name.lower() for name in Weights.__members__)
 #: Parameters ROS itself adds or reads (ignored by :func:`settings_from_parameters`).
 ROS_PARAMETER_PREFIXES = ('qos_overrides.', 'use_sim_time', 'start_type_description_service')
 
@@ -71,9 +74,10 @@ class ParameterSpec:
 
 
 PARAMETERS: Tuple[ParameterSpec, ...] = (
-    ParameterSpec('checkpoint', '', 'DR-Stereo checkpoint file; empty = the bundled weights '
-                  '(a randomly initialised lite network, with a warning, if none are '
-                  'installed)', read_only=True),
+    ParameterSpec('checkpoint', '', 'DR-Stereo checkpoint file; empty = the shipped '
+                  '`weights` (random, with a warning, if not installed)', read_only=True),
+    ParameterSpec('weights', 'default', "shipped network for an empty checkpoint: 'default' "
+                  "or 'fast' (docs/fast.md)", read_only=True, choices=WEIGHTS_CHOICES),
     ParameterSpec('device', 'auto', "torch device: 'auto' (CUDA if available), 'cpu', "
                   "'cuda' or 'cuda:N'", read_only=True),
     ParameterSpec('precision', 'auto', "'auto' (bf16 on CPUs with AMX/AVX512-BF16, else "
@@ -153,7 +157,8 @@ def settings_from_parameters(values: Mapping[str, Any]) -> StereoConfig:
     v.update({name: SPECS[name].validate(value) for name, value in values.items()
               if name in SPECS})
     return StereoConfig(
-        model=ModelSettings(checkpoint=v['checkpoint'], device=v['device'],
+        model=ModelSettings(checkpoint=v['checkpoint'], weights=v['weights'],
+                            device=v['device'],
                             precision=v['precision'], backend=v['backend']),
         processing=ProcessingSettings(
             iterations=v['iterations'], downscale=v['downscale'],

@@ -103,3 +103,30 @@ def dr_loss(output: DRStereoOutput, gt: torch.Tensor, valid: torch.Tensor,
         epe = _masked_mean((output.disparity - gt).abs(), mask)
     return {'total': total, 'init': loss_init, 'udr': loss_udr, 'udc': loss_udc,
             'uec': loss_uec, 'epe': epe}
+
+
+def distillation_loss(output: DRStereoOutput, teacher: DRStereoOutput, *,
+                      max_disparity: float = 192.0,
+                      uncertainty_weight: float = 0.5) -> Dict[str, torch.Tensor]:
+    """
+    Compute the loss of a student against a teacher's inference output on the same pair.
+
+    Smooth L1 of the student's final and initial disparities against the teacher's
+    disparity, plus ``uncertainty_weight`` x smooth L1 of the uncertainties, over every
+    pixel where the teacher's disparity is finite and below ``max_disparity``.
+
+    :return: 'distill' (weighted sum), 'distill_disparity' and 'distill_uncertainty'.
+    """
+    target = teacher.disparity.detach().float()
+    mask = (torch.isfinite(target) & (target < max_disparity) & (target >= 0)).float()
+    target = torch.where(mask.bool(), target, torch.zeros_like(target))
+    disparity = _masked_mean(F.smooth_l1_loss(output.disparity, target, reduction='none'),
+                             mask)
+    if output.disparity_init is not None:
+        init = F.smooth_l1_loss(output.disparity_init, target, reduction='none')
+        disparity = disparity + 0.5 * _masked_mean(init, mask)
+    uncertainty = _masked_mean(F.smooth_l1_loss(output.uncertainty,
+                                                teacher.uncertainty.detach().float(),
+                                                reduction='none'), mask)
+    return {'distill': disparity + uncertainty_weight * uncertainty,
+            'distill_disparity': disparity, 'distill_uncertainty': uncertainty}

@@ -19,17 +19,17 @@ import torch
 from torch.utils.data import DataLoader, Dataset, default_collate, Sampler
 
 from .batch_norm_statistics import recompute_batch_norm_statistics
-from .loss import dr_loss, DRLossConfig
+from .loss import distillation_loss, dr_loss, DRLossConfig
 from .parameter_groups import (parameter_groups, set_training_mode, trained_modules,
                                TrainedPart)
 from ..data.synthetic.domains import SyntheticDomain, trainable_domains
 from ..inference.devices import cpu_has_fast_bf16, cuda_has_native_bf16, resolve_device
 from ..inference.memory_format import resolve_channels_last, to_channels_last
-from ..model import DRStereo, DRStereoConfig
+from ..model import build_network, DRStereo, DRStereoConfig
 from ..model.checkpoint import (architecture_of, load_checkpoint, load_igev_checkpoint,
                                 load_weights_strict, read_checkpoint, save_checkpoint,
                                 warm_start_state_dict)
-from ..model.config import FeatureEncoder
+from ..model.config import Architecture, FeatureEncoder
 from ..sparsification import sparsification_auc
 from ..stage_errors import StageErrors, StageScore
 
@@ -52,6 +52,10 @@ class TrainConfig:
     :ivar encoder_lr_scale: a pretrained encoder's lr as a share of ``lr`` (0: frozen).
     :ivar trained_part: a :class:`~.parameter_groups.TrainedPart` or its name.
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
+    :ivar teacher: a checkpoint whose inference output each training pair is also
+        distilled from (None: ground truth only), ``distill_weight`` times
+        :func:`~.loss.distillation_loss` (its uncertainty share ``distill_uncertainty_weight``)
+        on every ``distill_every``-th step.
     :raises ValueError: for settings no run can use.
     """
 
@@ -82,6 +86,10 @@ class TrainConfig:
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
     uec_image_channels: Optional[int] = None
+    teacher: Optional[str] = None
+    distill_weight: float = 1.0
+    distill_uncertainty_weight: float = 0.5
+    distill_every: int = 1
 
     def __post_init__(self) -> None:
         """Reject settings no run can use; read a part given by name."""
@@ -137,6 +145,18 @@ class TrainConfig:
             raise ValueError(msg)
         if self.precision not in TRAIN_PRECISIONS:
             msg = f'precision must be one of {TRAIN_PRECISIONS}, got {self.precision!r}'
+            raise ValueError(msg)
+        if not (self.distill_weight >= 0 and self.distill_uncertainty_weight >= 0):
+            msg = ('distill_weight and distill_uncertainty_weight must be >= 0, got '
+                   f'{self.distill_weight} and {self.distill_uncertainty_weight}')
+            raise ValueError(msg)
+        if self.distill_every < 1:
+            msg = f'distill_every must be >= 1 (1: every step), got {self.distill_every}'
+            raise ValueError(msg)
+        if (self.model_config().architecture is Architecture.FAST
+                and self.trained_part is not TrainedPart.WHOLE):
+            msg = (f'the fast network trains as a whole; trained_part '
+                   f'{self.trained_part.value!r} names parts of the IGEV network')
             raise ValueError(msg)
 
     def model_config(self) -> DRStereoConfig:
@@ -229,13 +249,20 @@ class Trainer:
         self.device = resolve_device(device)
         self.autocast_bf16 = training_uses_bf16(config.precision, self.device)
         _seed_everything(config.seed)
-        self.model = DRStereo(config.model_config()).to(self.device)
+        self.model = build_network(config.model_config()).to(self.device)
         self.channels_last = resolve_channels_last(config.channels_last, self.device)
         if self.channels_last:
             to_channels_last(self.model)
         self.loss_config = DRLossConfig(max_disparity=float(config.max_disparity),
                                         uncertainty_weight=config.uncertainty_loss_weight,
                                         probe_weight=config.probe_loss_weight)
+        self.teacher = None
+        if config.teacher is not None:
+            self.teacher, _ = load_checkpoint(config.teacher)
+            self.teacher.requires_grad_(False)
+            self.teacher.to(self.device).eval()
+            if self.channels_last:
+                to_channels_last(self.teacher)
         groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale,
                                   config.trained_part)
         self.optimizer = torch.optim.AdamW(groups, lr=config.lr,
@@ -428,13 +455,13 @@ class Trainer:
         self.save()
         return self.state
 
-    def _forward(self, batch: Dict[str, torch.Tensor]):
-        """Run the model on a batch's 'left' and 'right' as training does."""
+    def _forward(self, batch: Dict[str, torch.Tensor], model: Optional[torch.nn.Module] = None):
+        """Run ``model`` (default: the trained one) on a batch's 'left' and 'right'."""
         left, right = (batch[key].to(self.device, non_blocking=True)
                        for key in ('left', 'right'))
         with torch.autocast(self.device.type, dtype=torch.bfloat16,
                             enabled=self.autocast_bf16):
-            return self.model(left, right)
+            return (self.model if model is None else model)(left, right)
 
     def recompute_batch_norm(self, batches: Optional[int] = None) -> int:
         """Recompute BatchNorm statistics over ``batches`` (None: config); return the count."""
@@ -464,6 +491,13 @@ class Trainer:
                      for key in ('disparity', 'valid'))
         output = self._forward(batch)
         losses = dr_loss(output, gt, valid, self.loss_config)
+        if self.teacher is not None and self.state.step % cfg.distill_every == 0:
+            with torch.no_grad():
+                taught = self._forward(batch, self.teacher)
+            parts = distillation_loss(output, taught, max_disparity=float(cfg.max_disparity),
+                                      uncertainty_weight=cfg.distill_uncertainty_weight)
+            losses.update(parts)
+            losses['total'] = losses['total'] + cfg.distill_weight * parts['distill']
         self.optimizer.zero_grad(set_to_none=True)
         losses['total'].backward()
         torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)

@@ -10,6 +10,7 @@ from typing import Optional
 from dr_stereo_ros.inference import memory
 from dr_stereo_ros.inference.backends import Backend
 from dr_stereo_ros.inference.devices import resolve_precision
+from dr_stereo_ros.model import Architecture
 import pytest
 import torch
 
@@ -110,6 +111,26 @@ def test_the_prediction_is_within_a_quarter_of_the_measured_peak(height, width):
     assert abs(predicted - measured['used']) <= 0.25 * measured['used'], (
         f'{width}x{height} {precision}: predicted {predicted / MIB:.0f} MiB, measured '
         f"{measured['used'] / MIB:.0f} MiB")
+
+
+@pytest.mark.parametrize('height, width', [(720, 1280), (1080, 1920)])
+def test_the_fast_network_has_its_own_smaller_prediction_within_a_quarter(height, width):
+    code = _MEASURE.replace(
+        "StereoEstimator.from_pretrained(device='cpu', graph_fusion=False)",
+        "StereoEstimator(None, DRStereoConfig.fast(), device='cpu', graph_fusion=False)"
+    ).replace('from dr_stereo_ros.inference import StereoEstimator',
+              'from dr_stereo_ros.inference import StereoEstimator\n'
+              'from dr_stereo_ros.model import DRStereoConfig')
+    run = subprocess.run([sys.executable, '-c', code, str(height), str(width)],
+                         capture_output=True, text=True, timeout=300, check=True)
+    measured = json.loads(run.stdout.strip().splitlines()[-1])
+    fast = memory.inference_peak_bytes(height, width, precision=measured['precision'],
+                                       architecture=Architecture.FAST)
+    assert abs(fast - measured['used']) <= 0.25 * measured['used'], (
+        f'{width}x{height}: predicted {fast / MIB:.0f} MiB, measured '
+        f"{measured['used'] / MIB:.0f} MiB")
+    igev = memory.inference_peak_bytes(height, width, precision=measured['precision'])
+    assert fast < 0.5 * igev
 
 
 glibc_only = pytest.mark.skipif(

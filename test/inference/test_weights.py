@@ -51,7 +51,13 @@ def test_parse_names_the_choices():
 def test_results_table_rows():
     """The table has one row per entry plus SGBM, with the values as percentages."""
     lines = results_table().splitlines()
-    assert len(lines) == 4
+    members = list(Weights)
+    assert members[0] is Weights.DEFAULT and Weights.FAST in members
+    assert len(lines) == 3 + len(members)
+    for line, member in zip(lines[2:], members):
+        assert line.startswith(f'| {member.info.title} |')
+        assert f'**{100 * member.info.metrics.motorcycle_bad2:.1f} %**' in line
+        assert f'| {member.info.timing.milliseconds:.0f} |' in line
     metrics = Weights.DEFAULT.info.metrics
-    assert f'**{100 * metrics.motorcycle_bad2:.1f} %**' in lines[2]
-    assert lines[3].startswith('| OpenCV SGBM') and f'{100 * metrics.sgbm_bad2:.1f} %' in lines[3]
+    assert lines[-1].startswith('| OpenCV SGBM')
+    assert f'{100 * metrics.sgbm_bad2:.1f} %' in lines[-1]

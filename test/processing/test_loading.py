@@ -48,3 +48,15 @@ def test_the_backend_setting_reaches_the_estimator():
     assert estimator.exported_path is None and not estimator.channels_last
     with pytest.raises(ValueError, match='backend must be one of'):
         ModelSettings(backend='tensorrt')
+
+
+def test_the_weights_setting_picks_a_shipped_network_and_names_the_choices():
+    from dr_stereo_ros.inference import Weights
+    from dr_stereo_ros.model import Architecture
+    estimator = loading.create_estimator(ModelSettings(weights='fast', device='cpu',
+                                                       precision='fp32'))
+    assert estimator.checkpoint == Weights.FAST.info.path
+    assert estimator.config.architecture is Architecture.FAST
+    assert ModelSettings(weights='default').weights is Weights.DEFAULT
+    with pytest.raises(ValueError, match='choose one of: lite_imagenet, fast, default'):
+        ModelSettings(weights='tiny')

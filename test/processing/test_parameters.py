@@ -26,7 +26,8 @@ def test_config_file_holds_exactly_the_defaults():
 def test_read_only_parameters_are_the_reload_ones():
     """Exactly the parameters that need a reload are read-only."""
     read_only = {spec.name for spec in PARAMETERS if spec.read_only}
-    assert read_only == {'checkpoint', 'device', 'precision', 'backend', 'image_transport'}
+    assert read_only == {'checkpoint', 'weights', 'device', 'precision', 'backend',
+                         'image_transport'}
     assert all(spec.description for spec in PARAMETERS)
 
 

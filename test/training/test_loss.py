@@ -148,3 +148,20 @@ def test_the_probe_term_supervises_uec_at_both_udr_probes():
     assert float(with_probes['uec'] - without['uec']) == pytest.approx(0.5 * probes, rel=1e-5)
     difference = float(with_probes['total'] - without['total'])
     assert difference == pytest.approx(0.5 * probes, rel=1e-5)
+
+
+def test_distillation_loss_is_zero_on_the_teacher_and_smooth_l1_off_it():
+    from dr_stereo_ros.training.loss import distillation_loss
+    teacher = DRStereoOutput(disparity=torch.tensor([[[[10.0, 20.0, 300.0]]]]),
+                             uncertainty=torch.tensor([[[[0.2, 0.4, 0.9]]]]))
+    same = distillation_loss(teacher, teacher)
+    assert float(same['distill']) == 0.0
+    # Off by 0.5 px and 3 px; the teacher's 300 px pixel is past max_disparity: ignored.
+    student = DRStereoOutput(disparity=torch.tensor([[[[10.5, 23.0, 0.0]]]]),
+                             uncertainty=torch.tensor([[[[0.2, 0.8, 0.0]]]]))
+    parts = distillation_loss(student, teacher, uncertainty_weight=0.5)
+    disparity = (_smooth_l1(0.5) + _smooth_l1(3.0)) / 2
+    uncertainty = (0.0 + _smooth_l1(0.4)) / 2
+    assert math.isclose(float(parts['distill_disparity']), disparity, rel_tol=1e-6)
+    assert math.isclose(float(parts['distill_uncertainty']), uncertainty, rel_tol=1e-5)
+    assert math.isclose(float(parts['distill']), disparity + 0.5 * uncertainty, rel_tol=1e-5)

@@ -337,3 +337,22 @@ def test_validation_scores_every_update_count_and_the_small_disparity_pairs(tmp_
                     tmp_path, data, val_set=data)
     trainer.save()
     assert again.resume() and again.state.best_val == float('inf')
+
+
+def test_a_fast_run_distils_from_a_teacher_on_every_nth_step(tmp_path):
+    from dr_stereo_ros.model import build_network
+    from dr_stereo_ros.model.checkpoint import save_checkpoint
+    torch.manual_seed(0)
+    teacher = save_checkpoint(tmp_path / 'teacher.pt',
+                              build_network(DRStereoConfig.fast()).eval())
+    config = _config(preset='fast', train_iters=1, teacher=str(teacher), distill_every=2)
+    trainer = Trainer(config, tmp_path / 'run', ShiftedTextures())
+    steps = []
+    trainer.train(max_steps=4, progress=False, on_step=lambda step, m: steps.append(m))
+    assert [('distill' in m) for m in steps] == [True, False, True, False]
+    assert all(m['distill'] > 0 for m in steps[::2])
+    assert not any(p.requires_grad for p in trainer.teacher.parameters())
+    with pytest.raises(ValueError, match='trains as a whole'):
+        _config(preset='fast', trained_part=TrainedPart.UNCERTAINTY)
+    with pytest.raises(ValueError, match='distill_every'):
+        _config(distill_every=0)
