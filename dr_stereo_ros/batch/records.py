@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import enum
 import json
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple, Union
@@ -20,7 +21,14 @@ def settings_fingerprint(settings: BatchSettings, weights: str) -> Dict[str, Any
     values = dataclasses.asdict(settings)
     values.pop('preview')
     values['weights'] = weights
-    return json.loads(json.dumps(values, sort_keys=True))
+    return json.loads(json.dumps(values, sort_keys=True, default=_enum_name))
+
+
+def _enum_name(value: Any) -> str:
+    """Write an enum member that is not a plain string (the shipped weights) by its name."""
+    if isinstance(value, enum.Enum):
+        return value.name.lower()
+    raise TypeError(f'{type(value).__name__} is not JSON serializable')
 
 
 def read_record(output_bag: Union[str, Path]) -> Optional[Dict[str, Any]]:

@@ -303,7 +303,7 @@ def test_cli_writes_json(tmp_path, capsys):
     assert result['machine']['malloc_reuses_freed_memory'] is True
     assert 'malloc reusing freed memory' in printed
     with pytest.raises(SystemExit):
-        bench.main(['--presets', 'fast'])
+        bench.main(['--presets', 'tiny'])
     with pytest.raises(SystemExit):  # too late to keep the default in this process
         bench.main(argv + ['--malloc', 'default'])
     assert 'cannot be undone' in capsys.readouterr().err
@@ -363,3 +363,14 @@ def test_a_baseline_checkpoint_of_another_preset_runs_side_by_side(tmp_path):
         ['--presets', 'lite', '--checkpoint', str(old), '--baseline', str(old)])
     with pytest.raises(ValueError, match='different presets'):
         bench.build_settings(same)
+
+
+def test_the_fast_preset_benches_the_shipped_fast_weights_with_the_lite_variants():
+    from dr_stereo_ros.inference import Weights
+    args = bench.build_parser().parse_args(['--presets', 'lite,fast', '--variants',
+                                            'default,fp32+ds0.5', '--quick'])
+    plans = bench.build_settings(args).plans
+    assert [plan.source.preset for plan in plans] == ['lite-imagenet', 'fast']
+    assert plans[1].source.checkpoint == Weights.FAST.info.path
+    assert [v.name for v in plans[1].variants] == [v.name for v in plans[0].variants]
+    assert [v.name for v in plans[1].variants] == ['default', 'fp32+ds0.5']
