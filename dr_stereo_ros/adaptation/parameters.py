@@ -7,13 +7,17 @@ from typing import List
 
 from torch import nn
 
-from ..model import DRStereo
+from ..model import Architecture, StereoNetwork
 from ..model.dr_stereo import UNCERTAINTY_HEAD
 
-#: Modules of the iterative refinement: the GRUs, their context biases, the
-#: upsampling weights and the UEC head (with its image cue, where the network has one).
-_REFINEMENT = ('update_block', 'context_zqr_convs', *UNCERTAINTY_HEAD, 'spx_2_gru',
-               'spx_gru')
+#: Modules of the refinement per architecture: the GRUs (or the fast network's
+#: refinement), their context biases, the upsampling weights and the UEC head (with its
+#: image cue, where the network has one).
+_REFINEMENT = {
+    Architecture.IGEV: ('update_block', 'context_zqr_convs', *UNCERTAINTY_HEAD,
+                        'spx_2_gru', 'spx_gru'),
+    Architecture.FAST: ('uec', 'refine_in', 'refine', 'delta', 'mask'),
+}
 
 
 class AdaptedParameters(enum.Enum):
@@ -34,7 +38,7 @@ def batch_norm_parameters(model: nn.Module) -> List[nn.Parameter]:
     return params
 
 
-def select_parameters(model: DRStereo, which: AdaptedParameters) -> List[nn.Parameter]:
+def select_parameters(model: StereoNetwork, which: AdaptedParameters) -> List[nn.Parameter]:
     """Freeze all of ``model`` but the ``which`` group and return it; ValueError if it is empty."""
     if which is AdaptedParameters.ALL:
         chosen = list(model.parameters())
@@ -43,7 +47,7 @@ def select_parameters(model: DRStereo, which: AdaptedParameters) -> List[nn.Para
         if which in (AdaptedParameters.NORM, AdaptedParameters.NORM_REFINEMENT):
             chosen.extend(batch_norm_parameters(model))
         if which in (AdaptedParameters.REFINEMENT, AdaptedParameters.NORM_REFINEMENT):
-            for name in _REFINEMENT:
+            for name in _REFINEMENT[model.config.architecture]:
                 module = getattr(model, name)
                 if module is not None:
                     chosen.extend(module.parameters())

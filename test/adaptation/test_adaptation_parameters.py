@@ -51,3 +51,14 @@ def test_an_empty_group_is_an_error():
             module.affine = False
     with pytest.raises(ValueError, match="no parameters in the group 'norm'"):
         select_parameters(model, AdaptedParameters.NORM)
+
+
+def test_the_fast_networks_refinement_is_its_own_update_upsampling_and_head():
+    from dr_stereo_ros.model import build_network
+    model = build_network(DRStereoConfig.fast())
+    chosen = _ids(select_parameters(model, AdaptedParameters.REFINEMENT))
+    want = _ids(p for name in ('uec', 'refine_in', 'refine', 'delta', 'mask')
+                for p in getattr(model, name).parameters())
+    assert chosen == want
+    assert not chosen & _ids(model.feature.parameters())
+    assert not chosen & _ids(model.aggregate.parameters())
