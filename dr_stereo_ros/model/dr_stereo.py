@@ -60,6 +60,20 @@ class DRStereoOutput:
         return out
 
 
+def check_pair_inputs(left: torch.Tensor, right: torch.Tensor) -> None:
+    """Raise ValueError unless both are (B, 3, H, W) of one shape, H and W multiples of 32."""
+    if left.dim() != 4 or left.shape[1] != 3:
+        msg = f'expected (B, 3, H, W) images, got {tuple(left.shape)}'
+        raise ValueError(msg)
+    if left.shape != right.shape:
+        msg = f'left {tuple(left.shape)} and right {tuple(right.shape)} differ'
+        raise ValueError(msg)
+    if left.shape[-2] % 32 or left.shape[-1] % 32:
+        msg = (f'image size {tuple(left.shape[-2:])} must be a multiple of 32; '
+               'pad it (StereoEstimator does this for you)')
+        raise ValueError(msg)
+
+
 def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
     """Stem/spx block: conv-IN-LeakyReLU then conv-IN-ReLU (IGEV's ``stem_*``)."""
     return nn.Sequential(
@@ -124,7 +138,7 @@ class DRStereo(nn.Module):
         :param stages: keep every stage at inference, as training does.
         :raises ValueError: for images of the wrong shape.
         """
-        self._check_inputs(left, right)
+        check_pair_inputs(left, right)
         cfg = self.config
         iters = iters or (cfg.train_iters if self.training else cfg.valid_iters)
         features_left, stem_2x, match_left, match_right = self._encode(left, right)
@@ -231,16 +245,3 @@ class DRStereo(nn.Module):
                           stem_2x: torch.Tensor) -> torch.Tensor:
         """Convex-upsampling weights (B, 9, H, W) from the GRU's mask features."""
         return F.softmax(self.spx_gru(self.spx_2_gru(mask_feat, stem_2x)).float(), dim=1)
-
-    @staticmethod
-    def _check_inputs(left: torch.Tensor, right: torch.Tensor) -> None:
-        if left.dim() != 4 or left.shape[1] != 3:
-            msg = f'expected (B, 3, H, W) images, got {tuple(left.shape)}'
-            raise ValueError(msg)
-        if left.shape != right.shape:
-            msg = f'left {tuple(left.shape)} and right {tuple(right.shape)} differ'
-            raise ValueError(msg)
-        if left.shape[-2] % 32 or left.shape[-1] % 32:
-            msg = (f'image size {tuple(left.shape[-2:])} must be a multiple of 32; '
-                   'pad it (StereoEstimator does this for you)')
-            raise ValueError(msg)

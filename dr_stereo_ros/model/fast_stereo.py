@@ -10,7 +10,7 @@ import torch.nn.functional as F
 
 from .config import DRStereoConfig
 from .cost_volume import disparity_regression, groupwise_correlation_volume
-from .dr_stereo import DRStereoOutput
+from .dr_stereo import check_pair_inputs, DRStereoOutput
 from .uncertainty import udc_update, udr_probes, UncertaintyEstimator
 
 #: Channels of :class:`FastFeatures` at 1/2, 1/4, 1/8 and 1/16.
@@ -149,7 +149,7 @@ class FastDRStereo(nn.Module):
         :param left: (B, 3, H, W) RGB in [0, 255], H and W multiples of 32.
         :raises ValueError: for images of the wrong shape.
         """
-        _check_inputs(left, right)
+        check_pair_inputs(left, right)
         cfg = self.config
         iters = iters or (cfg.train_iters if self.training else cfg.valid_iters)
         b = left.shape[0]
@@ -186,13 +186,13 @@ class FastDRStereo(nn.Module):
             out.disparity_udr = 4.0 * F.interpolate(disp, scale_factor=4.0, mode='bilinear',
                                                     align_corners=False)
         weights: Optional[torch.Tensor] = None
+        scale = 1.0 / max(cfg.max_disp / 4.0, 1.0)  # d at 1/4 resolution, about [0, 1]
         for k in range(iters):
             disp = disp.detach() if self.training else disp
             corr = volume_lookup(volume, disp, radius)
             unc = self.uec(corr).float()
             if weights is not None:
                 out.uncertainty_iterations.append(upsample4(unc, weights.detach()))
-            scale = 1.0 / max(cfg.max_disp / 4.0, 1.0)
             x = self.refine(self.refine_in(torch.cat((corr, f4l, disp * scale, unc), 1)))
             disp = udc_update(disp, self.delta(x).float(), unc, cfg.udc_modulation)
             if every_stage or k == iters - 1:
@@ -205,13 +205,3 @@ class FastDRStereo(nn.Module):
         out.disparity = out.disparity_iterations[-1]
         out.uncertainty = out.uncertainty_iterations[-1]
         return out
-
-
-def _check_inputs(left: torch.Tensor, right: torch.Tensor) -> None:
-    if left.dim() != 4 or left.shape[1] != 3:
-        raise ValueError(f'expected (B, 3, H, W) images, got {tuple(left.shape)}')
-    if left.shape != right.shape:
-        raise ValueError(f'left {tuple(left.shape)} and right {tuple(right.shape)} differ')
-    if left.shape[-2] % 32 or left.shape[-1] % 32:
-        raise ValueError(f'image size {tuple(left.shape[-2:])} must be a multiple of 32; '
-                         'pad it (StereoEstimator does this for you)')
