@@ -65,6 +65,11 @@ class UncertaintyCalibration:
         out[np.isnan(values)] = np.nan
         return out
 
+    @property
+    def lowest_probability(self) -> float:
+        """Return the smallest probability the map gives (its value at U = 0)."""
+        return self.p[0]
+
     def describe(self) -> str:
         """Return a short phrase naming the map, for the estimator's one-line summary."""
         method = self.fitted_on.get('method', 'fitted')

@@ -179,6 +179,27 @@ class StereoProcessor:
             return float(settings.max_disparity)
         return float(self.estimator.config.max_disp) / (downscale or settings.downscale)
 
+    def gate_warning(self, settings: Optional[ProcessingSettings] = None) -> Optional[str]:
+        """
+        Return why ``depth_filtered`` keeps no pixel at ``settings`` (default: the current).
+
+        :return: a message naming the parameter to change, or None when pixels can pass.
+        """
+        settings = settings or self._settings
+        calibration = getattr(self.estimator, 'calibration', None)
+        if calibration is None:
+            return None
+        floor = calibration.lowest_probability
+        if settings.gate_mode is GateMode.ERROR_RATE:
+            name, value = 'max_error_rate', settings.max_error_rate
+        else:
+            name, value = 'uncertainty_threshold', settings.uncertainty_threshold
+        if floor <= value:
+            return None
+        return (f'depth_filtered will keep no pixel: with these weights the calibrated error '
+                f'probability is never below {floor:.3f}, and {name} is {value:g}; set {name} '
+                f'to {math.ceil(floor * 100 - 1e-6) / 100:g} or more (docs/uncertainty.md)')
+
     def warm_up(self, height: int, width: int) -> Optional[float]:
         """
         Run one estimate on a generated pair; return its internal downscale (None: no warm_up).

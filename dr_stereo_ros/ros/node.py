@@ -175,6 +175,7 @@ class DrStereoNode(Node):
         self._transport = transport or transport_in_force(os.environ)
         self.get_logger().info(f'transport: {self._transport.describe()}')
         self._log_unbounded_sync(self._config.sync)
+        self._log_gate_warning()
 
     # --- wiring -------------------------------------------------------------
     def _input_topic(self, slot: Slot) -> str:
@@ -219,6 +220,12 @@ class DrStereoNode(Node):
         self._config = config
         names = ', '.join(f'{p.name}={p.value!r}' for p in params)
         self.get_logger().info(f'parameters changed: {names}')
+        self._log_gate_warning()
+
+    def _log_gate_warning(self) -> None:
+        warning = self._processor.gate_warning()
+        if warning is not None:
+            self.get_logger().warning(warning)
 
     def _log_unbounded_sync(self, sync) -> None:
         if sync.unbounded:

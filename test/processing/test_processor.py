@@ -100,6 +100,29 @@ def test_error_rate_gate_keeps_the_most_certain_pixels_per_frame():
         ProcessingSettings(max_error_rate=1.5)
 
 
+def test_gate_warning_names_the_parameter_when_the_calibration_floor_keeps_nothing():
+    """A map whose lowest probability exceeds the target: nothing passes, and it says so."""
+    from dr_stereo_ros.inference.uncertainty_map import UncertaintyCalibration
+    raw, unc = ramp()
+    calibration = UncertaintyCalibration(u=(0.0, 1.0), p=(0.11, 1.0))
+    estimator = FakeEstimator(raw, calibration(unc))
+    proc = StereoProcessor(estimator, ProcessingSettings())
+    assert proc.gate_warning() is None  # no calibration map: raw U, nothing to judge
+    estimator.calibration = calibration
+    warning = proc.gate_warning()
+    assert 'never below 0.110' in warning and 'max_error_rate is 0.03' in warning
+    assert 'set max_error_rate to 0.11 or more' in warning
+    assert proc.process(*stereo_set()).kept_fraction == 0.0  # the warning is true
+    proc.settings = ProcessingSettings(max_error_rate=0.15)
+    assert proc.gate_warning() is None
+    assert proc.process(*stereo_set()).kept_fraction > 0.0
+    threshold = ProcessingSettings(gate_mode=GateMode.THRESHOLD, uncertainty_threshold=0.1)
+    assert 'uncertainty_threshold is 0.1;' in proc.gate_warning(threshold)
+    proc.settings = threshold
+    assert proc.process(*stereo_set()).kept_fraction == 0.0
+    assert proc.gate_warning(ProcessingSettings(gate_mode=GateMode.THRESHOLD)) is None
+
+
 def test_messages_fields_headers_and_serialisation():
     """Every message carries the left header; DisparityImage fields are consistent."""
     result = processor(publish_points=True).process(*stereo_set())

@@ -141,3 +141,17 @@ def test_processing_errors_are_logged_first_n_and_counted_in_the_cli_json(
     captured = capsys.readouterr()
     assert 'none of the 6 synchronised sets could be processed: processing_error x6' \
         in captured.err
+
+
+def test_a_gate_that_can_keep_nothing_is_warned_about_before_the_first_set(tmp_path, estimator):
+    """Weights whose calibrated floor is above max_error_rate: one warning, in the report."""
+    from dr_stereo_ros.inference.uncertainty_map import UncertaintyCalibration
+    write_bag(tmp_path / 'in', frames=1)
+    floored = FailingEstimator(estimator, set())
+    floored.calibration = UncertaintyCalibration(u=(0.0, 1.0), p=(0.2, 1.0))
+    warnings = []
+    report = replay_bag(tmp_path / 'in', tmp_path / 'out', estimator=floored,
+                        warn=warnings.append)
+    assert report.processed == 1 and report.warnings == warnings
+    assert len(warnings) == 1 and warnings[0].startswith('depth_filtered will keep no pixel')
+    assert 'set max_error_rate to 0.2 or more' in warnings[0]
