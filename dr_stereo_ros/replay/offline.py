@@ -186,8 +186,9 @@ def replay_bag(input_bag: Union[str, Path], output_bag: Union[str, Path], *,
         typestore = jazzy_typestore()
         writer = BagWriter(output_bag, report.storage, typestore)
         processor = StereoProcessor(estimator, config.processing)
-        if processor.gate_warning() is not None:
-            _warn(report, warn, processor.gate_warning())
+        gate_warning = processor.gate_warning()
+        if gate_warning is not None:
+            _warn(report, warn, gate_warning)
         pipeline = SetPipeline(processor, MessageClasses.from_typestore(typestore))
         replay = _Replay(pipeline, writer, report, report.output_namespace,
                          Path(preview_dir) if preview_dir else None, on_result, warn)
