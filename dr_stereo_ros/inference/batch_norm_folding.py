@@ -12,6 +12,7 @@ from ..model.backbone import DepthwiseSeparable, FeatureNetwork, InvertedResidua
 from ..model.config import FeatureEncoder
 from ..model.context import ContextEncoder
 from ..model.efficientnet_lite import EfficientNetLite0, EfficientNetLite0Trunk, MBConv
+from ..model.fast_stereo import ResidualConv
 from ..model.layers import ConvBnAct, ResidualBlock
 
 _BATCH_NORMS = (nn.BatchNorm2d, nn.BatchNorm3d)
@@ -33,6 +34,7 @@ _PAIRS: Dict[Type[nn.Module], Callable[[nn.Module], Tuple[Tuple[str, str], ...]]
     ContextEncoder: lambda m: (('conv1', 'norm1'),),
     ResidualBlock: lambda m: (('conv1', 'norm1'), ('conv2', 'norm2')),
     ConvBnAct: lambda m: (('conv', 'bn'),) if m.use_bn else (),
+    ResidualConv: lambda m: (('conv', 'norm'),),
 }
 
 

@@ -93,7 +93,7 @@ class Weights(enum.Enum):
             motorcycle_auc=0.0385, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.114,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
-                             milliseconds=1838, sgbm_milliseconds=59),
+                             milliseconds=1385, sgbm_milliseconds=37),
     )
     FAST = WeightsInfo(
         file_name='dr_stereo_fast.pt',
@@ -114,18 +114,23 @@ class Weights(enum.Enum):
             '--distill-every 3 --validate-every 500 --val-samples 48 --val-small-samples 16 '
             '--threads 2 --workers 1 --lr 4e-4 --seed 43 '
             '--train-domains standard,photometric,camera,small --init-weights FAST2/best.pt',
-            'dr-stereo-train --run-dir FAST3 --export dr_stereo_ros/weights/dr_stereo_fast.pt '
-            '--bn-batches 50',
+            'dr-stereo-train --run-dir FAST5 --preset fast --steps 5000 --teacher default '
+            '--distill-every 3 --validate-every 500 --val-samples 48 --val-small-samples 16 '
+            '--threads 2 --workers 1 --lr 3e-4 --seed 45 '
+            '--train-domains standard,photometric,camera,small --train-iters 2 '
+            '--valid-iters 2 --init-weights FAST3/best.pt',
+            'dr-stereo-train --run-dir FAST5 --export dr_stereo_ros/weights/dr_stereo_fast.pt '
+            '--bn-batches 50 --valid-iters 2',
             'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_fast.pt '
             '--precision fp32',
         ),
         metrics=WeightsMetrics(
-            synthetic_bad2=0.2901, synthetic_epe=4.58,
-            motorcycle_bad2=0.1519, motorcycle_epe=2.01, motorcycle_density=1.0,
-            motorcycle_auc=0.0743, motorcycle_oracle_auc=0.016, motorcycle_random_auc=0.152,
+            synthetic_bad2=0.2869, synthetic_epe=4.84,
+            motorcycle_bad2=0.1398, motorcycle_epe=1.96, motorcycle_density=1.0,
+            motorcycle_auc=0.0666, motorcycle_oracle_auc=0.014, motorcycle_random_auc=0.140,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
-                             milliseconds=138, sgbm_milliseconds=59),
+                             milliseconds=168, sgbm_milliseconds=37),
     )
     DEFAULT = LITE_IMAGENET
 

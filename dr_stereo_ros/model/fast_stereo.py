@@ -30,7 +30,7 @@ def _upsample2(x: torch.Tensor) -> torch.Tensor:
     return F.interpolate(x, scale_factor=2.0, mode='bilinear', align_corners=False)
 
 
-class _Residual(nn.Module):
+class ResidualConv(nn.Module):
     """A 3x3 convolution (dilated) and BatchNorm with an identity shortcut, then ReLU."""
 
     def __init__(self, channels: int, dilation: int) -> None:
@@ -90,11 +90,11 @@ class FastFeatures(nn.Module):
         super().__init__()
         c2, c4, c8, c16 = widths
         self.down2 = _conv_relu(3, c2, stride=2)
-        self.down4 = nn.Sequential(_conv_relu(c2, c4, stride=2), _Residual(c4, 1))
-        self.down8 = nn.Sequential(_conv_relu(c4, c8, stride=2), _Residual(c8, 1),
-                                   _Residual(c8, 1))
-        self.down16 = nn.Sequential(_conv_relu(c8, c16, stride=2), _Residual(c16, 1),
-                                    _Residual(c16, 1))
+        self.down4 = nn.Sequential(_conv_relu(c2, c4, stride=2), ResidualConv(c4, 1))
+        self.down8 = nn.Sequential(_conv_relu(c4, c8, stride=2), ResidualConv(c8, 1),
+                                   ResidualConv(c8, 1))
+        self.down16 = nn.Sequential(_conv_relu(c8, c16, stride=2), ResidualConv(c16, 1),
+                                    ResidualConv(c16, 1))
         self.up8 = _conv_relu(c16 + c8, c8)
         self.up4 = _conv_relu(c8 + c4, c4)
         self.out8 = nn.Conv2d(c8, c8, 3, padding=1)
@@ -130,14 +130,14 @@ class FastDRStereo(nn.Module):
         self.feature = FastFeatures(FEATURE_WIDTHS)
         c4, c8 = FEATURE_WIDTHS[1:3]
         self.aggregate = nn.Sequential(
-            _conv_relu(bins + c8, agg), _Residual(agg, 1), _Residual(agg, 2),
-            _Residual(agg, 4), _Residual(agg, 1), nn.Conv2d(agg, bins, 3, padding=1))
+            _conv_relu(bins + c8, agg), ResidualConv(agg, 1), ResidualConv(agg, 2),
+            ResidualConv(agg, 4), ResidualConv(agg, 1), nn.Conv2d(agg, bins, 3, padding=1))
         # The raw correlation, scaled, is added to the aggregation's logits.
         self.correlation_gain = nn.Parameter(torch.tensor(4.0))
         taps = 2 * config.corr_radius + 1
         self.uec = UncertaintyEstimator(taps, config.uec_dims)
         self.refine_in = _conv_relu(taps + c4 + 2, width)
-        self.refine = nn.Sequential(_Residual(width, 1), _Residual(width, 2))
+        self.refine = nn.Sequential(ResidualConv(width, 1), ResidualConv(width, 2))
         self.delta = nn.Conv2d(width, 1, 3, padding=1)
         self.mask = nn.Conv2d(width, 9 * 16, 1)
 

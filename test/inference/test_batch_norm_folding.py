@@ -3,7 +3,7 @@
 from dr_stereo_ros.inference import estimator as estimator_module
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.batch_norm_folding import fold_batch_norms
-from dr_stereo_ros.model import DRStereo, DRStereoConfig
+from dr_stereo_ros.model import build_network, DRStereo, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import save_checkpoint
 import numpy as np
 import pytest
@@ -15,7 +15,7 @@ def _network_with_trained_statistics(seed: int = 0, preset: str = 'lite',
                                      **overrides) -> DRStereo:
     """Return a network whose BatchNorms are far from the identity."""
     torch.manual_seed(seed)
-    model = DRStereo(DRStereoConfig.preset(preset).with_overrides(**overrides))
+    model = build_network(DRStereoConfig.preset(preset).with_overrides(**overrides))
     gen = torch.Generator().manual_seed(seed + 1)
     for module in model.modules():
         if isinstance(module, nn.modules.batchnorm._BatchNorm):
@@ -45,25 +45,26 @@ def _batch_norms_called(model: nn.Module, run) -> int:
     return len(calls)
 
 
-@pytest.mark.parametrize('preset', ['lite', 'lite-imagenet'])
-def test_folding_removes_every_applied_batch_norm_and_keeps_the_output(preset):
+@pytest.mark.parametrize('preset, applied', [('lite', 80), ('lite-imagenet', 80), ('fast', 25)])
+def test_folding_removes_every_applied_batch_norm_and_keeps_the_output(preset, applied):
     model = _network_with_trained_statistics(preset=preset)
     left, right = _pair()
 
     def run():
         return model(left, right, iters=2)
-    assert _batch_norms_called(model, run) > 80
+    assert _batch_norms_called(model, run) >= applied
     with torch.no_grad():
         before = model(left, right, iters=2)
     folded = fold_batch_norms(model)
-    assert folded > 80
+    assert folded >= applied
     assert _batch_norms_called(model, run) == 0
     with torch.no_grad():
         after = model(left, right, iters=2)
     assert torch.allclose(after.disparity, before.disparity, atol=1e-3)
     assert torch.allclose(after.uncertainty, before.uncertainty, atol=1e-4)
-    # The BatchNorm IGEV owns but never applies stays, untouched and unused.
-    assert isinstance(model.cost_agg.conv1_up.bn, nn.BatchNorm3d)
+    if preset != 'fast':
+        # The BatchNorm IGEV owns but never applies stays, untouched and unused.
+        assert isinstance(model.cost_agg.conv1_up.bn, nn.BatchNorm3d)
     assert fold_batch_norms(model) == 0  # nothing left to fold
 
 
