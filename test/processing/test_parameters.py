@@ -71,3 +71,17 @@ def test_ros_parameters_are_ignored():
     """use_sim_time and qos_overrides.* are ROS's, not errors."""
     config = settings_from_parameters({'use_sim_time': True, 'qos_overrides./a.depth': 1})
     assert config.processing == ProcessingSettings()
+
+
+def test_fast_params_file_picks_the_fast_weights_with_a_gate_that_keeps_pixels():
+    """config/dr_stereo_fast.yaml: the default 3 % gate keeps nothing with these weights."""
+    from dr_stereo_ros.inference import StereoEstimator, Weights
+    from dr_stereo_ros.processing.processor import StereoProcessor
+    values = load_parameters_file(CONFIG.with_name('dr_stereo_fast.yaml'))
+    assert values == {'weights': 'fast', 'max_error_rate': 0.10}
+    config = settings_from_parameters(values)
+    assert config.processing == ProcessingSettings(max_error_rate=0.10)
+    assert config.model.weights is Weights.FAST
+    estimator = StereoEstimator.from_pretrained(Weights.FAST, device='cpu', precision='fp32')
+    assert StereoProcessor(estimator, config.processing).gate_warning() is None
+    assert 'keep no pixel' in StereoProcessor(estimator, ProcessingSettings()).gate_warning()
