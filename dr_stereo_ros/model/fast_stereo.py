@@ -31,15 +31,22 @@ def _upsample2(x: torch.Tensor) -> torch.Tensor:
 
 
 class ResidualConv(nn.Module):
-    """A 3x3 convolution (dilated) and BatchNorm with an identity shortcut, then ReLU."""
+    """
+    A 3x3 convolution (dilated) and BatchNorm with an identity shortcut, then ReLU.
+
+    ``conv`` feeds ``norm`` directly, so inference folds the BatchNorm into it
+    (:func:`~dr_stereo_ros.inference.batch_norm_folding.fold_batch_norms`).
+    """
 
     def __init__(self, channels: int, dilation: int) -> None:
+        """Create the block for ``channels`` in and out, the convolution at ``dilation``."""
         super().__init__()
         self.conv = nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation,
                               bias=False)
         self.norm = nn.BatchNorm2d(channels)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return ``relu(x + norm(conv(x)))``, the shape of ``x``."""
         return F.relu(x + self.norm(self.conv(x)))
 
 
