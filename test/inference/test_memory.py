@@ -100,11 +100,21 @@ def test_the_automatic_budget_is_a_capped_quarter_of_the_available_memory():
         memory.resolve_budget_bytes(-1)
 
 
-@pytest.mark.parametrize('height, width', [(480, 640), (720, 1280), (1080, 1920)])
-def test_the_prediction_is_within_a_quarter_of_the_measured_peak(height, width):
-    run = subprocess.run([sys.executable, '-c', _MEASURE, str(height), str(width)],
-                         capture_output=True, text=True, timeout=300, check=True)
-    measured = json.loads(run.stdout.strip().splitlines()[-1])
+def _measured_peak(code: str, height: int, width: int, runs: int = 1) -> dict:
+    """Run ``code`` in ``runs`` fresh interpreters; return the record of median 'used'."""
+    records = []
+    for _ in range(runs):
+        run = subprocess.run([sys.executable, '-c', code, str(height), str(width)],
+                             capture_output=True, text=True, timeout=300, check=True)
+        records.append(json.loads(run.stdout.strip().splitlines()[-1]))
+    return sorted(records, key=lambda record: record['used'])[len(records) // 2]
+
+
+# Small sizes take the median of three processes, whose peaks vary most (docs/memory.md).
+@pytest.mark.parametrize('height, width, runs', [(480, 640, 3), (720, 1280, 3),
+                                                 (1080, 1920, 1)])
+def test_the_prediction_is_within_a_quarter_of_the_measured_peak(height, width, runs):
+    measured = _measured_peak(_MEASURE, height, width, runs)
     precision = resolve_precision('auto', torch.device('cpu'))
     assert measured['precision'] == precision
     predicted = memory.inference_peak_bytes(height, width, precision=precision)
@@ -121,9 +131,7 @@ def test_the_fast_network_has_its_own_smaller_prediction_within_a_quarter(height
     ).replace('from dr_stereo_ros.inference import StereoEstimator',
               'from dr_stereo_ros.inference import StereoEstimator\n'
               'from dr_stereo_ros.model import DRStereoConfig')
-    run = subprocess.run([sys.executable, '-c', code, str(height), str(width)],
-                         capture_output=True, text=True, timeout=300, check=True)
-    measured = json.loads(run.stdout.strip().splitlines()[-1])
+    measured = _measured_peak(code, height, width)
     fast = memory.inference_peak_bytes(height, width, precision=measured['precision'],
                                        architecture=Architecture.FAST)
     assert abs(fast - measured['used']) <= 0.25 * measured['used'], (
