@@ -3,7 +3,7 @@
 from dr_stereo_ros.inference import estimator as estimator_module
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.batch_norm_folding import fold_batch_norms
-from dr_stereo_ros.model import build_network, DRStereo, DRStereoConfig
+from dr_stereo_ros.model import build_network, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import save_checkpoint
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ from torch import nn
 
 
 def _network_with_trained_statistics(seed: int = 0, preset: str = 'lite',
-                                     **overrides) -> DRStereo:
+                                     **overrides) -> nn.Module:
     """Return a network whose BatchNorms are far from the identity."""
     torch.manual_seed(seed)
     model = build_network(DRStereoConfig.preset(preset).with_overrides(**overrides))

@@ -2,9 +2,10 @@
 
 from pathlib import Path
 
+from dr_stereo_ros.inference import StereoEstimator, Weights
 from dr_stereo_ros.processing.parameters import (defaults, load_parameters_file, PARAMETERS,
                                                  settings_from_parameters, SPECS)
-from dr_stereo_ros.processing.processor import ProcessingSettings
+from dr_stereo_ros.processing.processor import ProcessingSettings, StereoProcessor
 from dr_stereo_ros.processing.sync import SyncSettings
 import pytest
 
@@ -75,8 +76,6 @@ def test_ros_parameters_are_ignored():
 
 def test_fast_params_file_picks_the_fast_weights_with_a_gate_that_keeps_pixels():
     """config/dr_stereo_fast.yaml: the default 3 % gate keeps nothing with these weights."""
-    from dr_stereo_ros.inference import StereoEstimator, Weights
-    from dr_stereo_ros.processing.processor import StereoProcessor
     values = load_parameters_file(CONFIG.with_name('dr_stereo_fast.yaml'))
     assert values == {'weights': 'fast', 'max_error_rate': 0.10}
     config = settings_from_parameters(values)
