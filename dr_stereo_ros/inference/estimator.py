@@ -29,6 +29,7 @@ from .. import ranges
 from ..model import Architecture, build_network, DRStereoConfig
 from ..model.checkpoint import CheckpointError, load_checkpoint
 from ..model.efficientnet_lite import inline_same_padding
+from ..model.pointwise_fusion import fuse_pointwise
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,8 @@ class StereoEstimator:
             graph_fusion, self.device, self._precision))
         if self._graph_fusion:
             fuse_graphs(self.model)  # last: graphs freeze the weights at first use
+        elif not exported and self.device.type == 'cpu' and self._precision == 'fp32':
+            fuse_pointwise(self.model)
         self.iterations = iterations
         self.downscale = downscale
         self.max_memory_mb = max_memory_mb
@@ -370,12 +373,23 @@ def _scaled_size(height: int, width: int, factor: float) -> Tuple[int, int]:
 def _pad_to_multiple(left: torch.Tensor, right: torch.Tensor, multiple: int):
     """Edge-pad right/bottom to a multiple; return tensors and the crop (H, W)."""
     h, w = left.shape[-2:]
-    ph = (-h) % multiple
-    pw = (-w) % multiple
-    if ph or pw:
-        left = F.pad(left, (0, pw, 0, ph), mode='replicate')
-        right = F.pad(right, (0, pw, 0, ph), mode='replicate')
+    size = (h + (-h) % multiple, w + (-w) % multiple)
+    if size != (h, w):
+        left, right = _edge_padded(left, size), _edge_padded(right, size)
     return left, right, (h, w)
+
+
+def _edge_padded(image: torch.Tensor, size: Tuple[int, int]) -> torch.Tensor:
+    """Return (B, C, h, w) ``image`` at ``size``: last row and column repeated, same layout."""
+    h, w = image.shape[-2:]
+    layout = (torch.channels_last if image.is_contiguous(memory_format=torch.channels_last)
+              else torch.contiguous_format)
+    out = torch.empty((*image.shape[:-2], *size), dtype=image.dtype, device=image.device,
+                      memory_format=layout)
+    out[..., :h, :w] = image
+    out[..., :h, w:] = image[..., w - 1:]
+    out[..., h:, :] = out[..., h - 1:h, :]
+    return out
 
 
 def validate_pair(left: np.ndarray, right: np.ndarray) -> None:

@@ -13,6 +13,8 @@ import warnings
 import torch
 from torch import nn
 
+from ..model.pointwise_fusion import PointwiseFused
+
 LOGGER = logging.getLogger(__name__)
 
 #: Sub-networks of :class:`~dr_stereo_ros.model.DRStereo` fused with bf16-cast inputs.
@@ -223,8 +225,8 @@ def fusion_fallbacks(model: nn.Module) -> Dict[str, str]:
 
 @contextmanager
 def eager_subnetworks(model: nn.Module) -> Iterator[None]:
-    """Run every :class:`FusedGraph` of ``model`` eagerly inside the block (e.g. FLOP counting)."""
-    wrappers = [m for m in model.modules() if isinstance(m, FusedGraph)]
+    """Run ``model``'s :class:`FusedGraph` and :class:`PointwiseFused` unfused in the block."""
+    wrappers = [m for m in model.modules() if isinstance(m, (FusedGraph, PointwiseFused))]
     before = [w.bypass for w in wrappers]
     for wrapper in wrappers:
         wrapper.bypass = True

@@ -93,7 +93,7 @@ class Weights(enum.Enum):
             motorcycle_auc=0.0385, motorcycle_oracle_auc=0.010, motorcycle_random_auc=0.114,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
-                             milliseconds=1385, sgbm_milliseconds=37),
+                             milliseconds=1250, sgbm_milliseconds=37),
     )
     FAST = WeightsInfo(
         file_name='dr_stereo_fast.pt',
@@ -130,7 +130,7 @@ class Weights(enum.Enum):
             motorcycle_auc=0.0666, motorcycle_oracle_auc=0.014, motorcycle_random_auc=0.140,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
-                             milliseconds=168, sgbm_milliseconds=37),
+                             milliseconds=137, sgbm_milliseconds=37),
     )
     DEFAULT = LITE_IMAGENET
 

@@ -56,22 +56,21 @@ def volume_lookup(volume: torch.Tensor, disp: torch.Tensor, radius: int) -> torc
 
     :param volume: (B, D, H, W) correlation, bin ``i`` at disparity ``i``.
     :param disp: (B, 1, H, W) disparity in the volume's pixels.
-    :return: (B, 2r + 1, H, W); positions outside [0, D - 1] read 0.
+    :return: (B, 2r + 1, H, W), channels-last; positions outside [0, D - 1] read 0.
     """
     bins = volume.shape[1]
-    offsets = torch.arange(-radius, radius + 1, device=disp.device, dtype=torch.float32)
-    position = disp.float() + offsets.view(1, -1, 1, 1)
+    # Every tap has d's fractional part: 2r + 2 bins from floor(d) - r serve them all,
+    # read in (B, H, W, bins) order so that each pixel's reads are adjacent.
+    position = disp.float().permute(0, 2, 3, 1)
     low = torch.floor(position)
     frac = position - low
-    low = low.long()
-    volume = volume.float()
-
-    def read(index: torch.Tensor) -> torch.Tensor:
-        inside = (index >= 0) & (index < bins)
-        values = torch.gather(volume, 1, index.clamp(0, bins - 1))
-        return values * inside
-
-    return read(low) * (1.0 - frac) + read(low + 1) * frac
+    offsets = torch.arange(-radius, radius + 2, device=disp.device)
+    index = low.long() + offsets
+    inside = (index >= 0) & (index < bins)
+    values = torch.gather(volume.float().permute(0, 2, 3, 1), 3, index.clamp(0, bins - 1))
+    values = values * inside
+    taps = values[..., :-1] * (1.0 - frac) + values[..., 1:] * frac
+    return taps.permute(0, 3, 1, 2)
 
 
 def upsample4(low: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -160,7 +159,7 @@ class FastDRStereo(nn.Module):
         cfg = self.config
         iters = iters or (cfg.train_iters if self.training else cfg.valid_iters)
         b = left.shape[0]
-        both = torch.cat((left, right), dim=0) * (2.0 / 255.0) - 1.0
+        both = torch.cat((left, right), dim=0).mul_(2.0 / 255.0).sub_(1.0)
         f4, f8 = self.feature(both)
         f4l = f4[:b]
         corr8 = groupwise_correlation_volume(f8[:b], f8[b:], cfg.max_disp // 8, 1).squeeze(1)

@@ -76,6 +76,9 @@ def test_padding_is_edge_replicated_and_cropped_away():
         left.astype(np.float32)).permute(2, 0, 1)[None])
     torch.testing.assert_close(seen[..., 40, :45], seen[..., 36, :45])  # bottom rows repeat
     torch.testing.assert_close(seen[..., :37, 60], seen[..., :37, 44])  # right columns too
+    torch.testing.assert_close(seen[..., 50, 60], seen[..., 36, 44])  # and the corner
+    # The padded copy keeps the image's own pixel-interleaved layout.
+    assert seen.is_contiguous(memory_format=torch.channels_last)
     np.testing.assert_allclose(result.disparity, np.arange(45) + 10.0 + np.zeros((37, 1)))
     np.testing.assert_allclose(result.uncertainty, np.arange(37)[:, None] / 100.0
                                + np.zeros((1, 45)), atol=1e-6)

@@ -29,6 +29,16 @@ def test_volume_lookup_reads_bins_interpolates_between_them_and_zero_outside():
     assert torch.allclose(taps[0, :, 1, 2], torch.tensor([0.0, 1.0, 11.0]))
 
 
+def test_volume_lookup_is_channels_last_and_its_gradient_in_d_is_the_slope_between_bins():
+    volume = (10.0 * torch.arange(6.0) + 1.0).view(1, 6, 1, 1).repeat(1, 1, 2, 3)
+    disp = torch.full((1, 1, 2, 3), 2.25, requires_grad=True)
+    taps = volume_lookup(volume, disp, radius=1)
+    assert taps.is_contiguous(memory_format=torch.channels_last)
+    taps.sum().backward()
+    # Each of the 3 taps rises 10 per bin inside the volume: d(sum)/dd = 30 per pixel.
+    assert torch.allclose(disp.grad, torch.full_like(disp, 30.0))
+
+
 def test_the_coarse_disparity_is_the_soft_argmin_of_the_aggregated_volume_in_full_px():
     model = _fast()
     final = model.aggregate[-1]
