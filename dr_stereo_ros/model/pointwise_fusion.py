@@ -81,11 +81,10 @@ class FusedResidualBlock(PointwiseFused, ResidualBlock):
 
     def fused(self, x: torch.Tensor) -> torch.Tensor:
         """Return ``relu(shortcut(x) + relu(conv2(relu(conv1(x)))))``."""
-        block = self
-        y = _convolve(block.conv2, _convolve(block.conv1, x))
-        if block.downsample is None:
+        y = _convolve(self.conv2, _convolve(self.conv1, x))
+        if self.downsample is None:
             return torch.relu_(x + y)
-        return _convolve(block.downsample[0], x, y)
+        return _convolve(self.downsample[0], x, y)
 
 
 def _is_plain(conv: nn.Module) -> bool:
