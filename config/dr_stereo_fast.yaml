@@ -5,4 +5,4 @@
 /**/dr_stereo_node:
   ros__parameters:
     weights: fast           # the shipped fast weights, 2 refinement updates
-    max_error_rate: 0.10    # their calibrated error probability is never below 0.039
+    max_error_rate: 0.10    # their calibrated error probability is never below 0.045

@@ -119,15 +119,20 @@ class Weights(enum.Enum):
             '--threads 2 --workers 1 --lr 3e-4 --seed 45 '
             '--train-domains standard,photometric,camera,small --train-iters 2 '
             '--valid-iters 2 --init-weights FAST3/best.pt',
-            'dr-stereo-train --run-dir FAST5 --export dr_stereo_ros/weights/dr_stereo_fast.pt '
+            'dr-stereo-train --run-dir FAST7 --preset fast --steps 5000 --teacher default '
+            '--distill-every 3 --validate-every 500 --val-samples 48 --val-small-samples 16 '
+            '--threads 2 --workers 1 --lr 1.5e-4 --seed 47 '
+            '--train-domains standard,photometric,camera,small --train-iters 2 '
+            '--valid-iters 2 --init-weights FAST5/best.pt',
+            'dr-stereo-train --run-dir FAST7 --export dr_stereo_ros/weights/dr_stereo_fast.pt '
             '--bn-batches 50 --valid-iters 2',
             'dr-stereo-calibrate --checkpoint dr_stereo_ros/weights/dr_stereo_fast.pt '
             '--precision fp32',
         ),
         metrics=WeightsMetrics(
-            synthetic_bad2=0.2869, synthetic_epe=4.84,
-            motorcycle_bad2=0.1398, motorcycle_epe=1.96, motorcycle_density=1.0,
-            motorcycle_auc=0.0666, motorcycle_oracle_auc=0.014, motorcycle_random_auc=0.140,
+            synthetic_bad2=0.2751, synthetic_epe=4.26,
+            motorcycle_bad2=0.1383, motorcycle_epe=1.92, motorcycle_density=1.0,
+            motorcycle_auc=0.0627, motorcycle_oracle_auc=0.0137, motorcycle_random_auc=0.1383,
             sgbm_bad2=0.1867, sgbm_epe=4.15, sgbm_density=0.868),
         timing=WeightsTiming(cpu='2-core AMD EPYC (AVX2)', precision='fp32',
                              milliseconds=137, sgbm_milliseconds=37),
