@@ -94,9 +94,7 @@ def _is_plain(conv: nn.Module) -> bool:
 
 
 def _fused_class(module: nn.Module) -> Optional[type]:
-    """Return the fused class for ``module``'s pattern, None if it has none."""
-    if isinstance(module, PointwiseFused):
-        return None
+    """Return the fused class for ``module``'s exact type and pattern, None if none."""
     if type(module) is ResidualConv:
         ok = _is_plain(module.conv) and isinstance(module.norm, nn.Identity)
         return FusedResidualConv if ok else None

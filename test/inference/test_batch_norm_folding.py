@@ -3,28 +3,12 @@
 from dr_stereo_ros.inference import estimator as estimator_module
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.batch_norm_folding import fold_batch_norms
-from dr_stereo_ros.model import build_network, DRStereoConfig
 from dr_stereo_ros.model.checkpoint import save_checkpoint
+from networks import network_with_trained_statistics
 import numpy as np
 import pytest
 import torch
 from torch import nn
-
-
-def _network_with_trained_statistics(seed: int = 0, preset: str = 'lite',
-                                     **overrides) -> nn.Module:
-    """Return a network whose BatchNorms are far from the identity."""
-    torch.manual_seed(seed)
-    model = build_network(DRStereoConfig.preset(preset).with_overrides(**overrides))
-    gen = torch.Generator().manual_seed(seed + 1)
-    for module in model.modules():
-        if isinstance(module, nn.modules.batchnorm._BatchNorm):
-            n = module.num_features
-            module.weight.data = 0.5 + torch.rand(n, generator=gen)
-            module.bias.data = 0.2 * torch.randn(n, generator=gen)
-            module.running_mean = 0.2 * torch.randn(n, generator=gen)
-            module.running_var = 0.5 + torch.rand(n, generator=gen)
-    return model.eval()
 
 
 def _pair(seed: int = 2):
@@ -47,7 +31,7 @@ def _batch_norms_called(model: nn.Module, run) -> int:
 
 @pytest.mark.parametrize('preset, applied', [('lite', 80), ('lite-imagenet', 80), ('fast', 25)])
 def test_folding_removes_every_applied_batch_norm_and_keeps_the_output(preset, applied):
-    model = _network_with_trained_statistics(preset=preset)
+    model = network_with_trained_statistics(preset=preset)
     left, right = _pair()
 
     def run():
@@ -70,7 +54,7 @@ def test_folding_removes_every_applied_batch_norm_and_keeps_the_output(preset, a
 
 def test_folding_keeps_the_image_cues_term_after_the_folded_batch_norm():
     """The cue's term enters UEC's first block after its BatchNorm, so folding keeps it."""
-    model = _network_with_trained_statistics(uec_image_channels=8)
+    model = network_with_trained_statistics(uec_image_channels=8)
     nn.init.normal_(model.uec_image.expand.weight, std=0.5)
     left, right = _pair()
     with torch.no_grad():
@@ -86,7 +70,7 @@ def test_folding_keeps_the_image_cues_term_after_the_folded_batch_norm():
 
 
 def test_folding_the_shared_downsample_norm_replaces_both_names():
-    model = _network_with_trained_statistics()
+    model = network_with_trained_statistics()
     fold_batch_norms(model)
     blocks = [m for m in model.modules() if getattr(m, 'downsample', None) is not None]
     assert blocks
@@ -96,7 +80,7 @@ def test_folding_the_shared_downsample_norm_replaces_both_names():
 
 
 def test_folding_refuses_a_training_model():
-    model = _network_with_trained_statistics().train()
+    model = network_with_trained_statistics().train()
     with pytest.raises(ValueError, match='eval-mode'):
         fold_batch_norms(model)
 
@@ -104,7 +88,7 @@ def test_folding_refuses_a_training_model():
 @pytest.mark.parametrize('precision', ['fp32', 'bf16'])
 def test_estimator_folds_and_matches_the_unfolded_network(tmp_path, monkeypatch, precision):
     """Folded and unfolded estimators of the same weights and precision agree."""
-    path = save_checkpoint(tmp_path / 'w.pt', _network_with_trained_statistics())
+    path = save_checkpoint(tmp_path / 'w.pt', network_with_trained_statistics())
     left = np.random.default_rng(3).integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
     folded = StereoEstimator(path, device='cpu', precision=precision, iterations=2)

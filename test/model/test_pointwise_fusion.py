@@ -3,10 +3,11 @@
 from dr_stereo_ros.inference import StereoEstimator
 from dr_stereo_ros.inference.batch_norm_folding import fold_batch_norms
 from dr_stereo_ros.inference.graph_fusion import eager_subnetworks
-from dr_stereo_ros.model import build_network, DRStereoConfig
+from dr_stereo_ros.model import DRStereoConfig
 from dr_stereo_ros.model.pointwise_fusion import (fuse_pointwise,
                                                   fused_convolutions_available,
                                                   PointwiseFused)
+from networks import network_with_trained_statistics
 import numpy as np
 import pytest
 import torch
@@ -17,18 +18,9 @@ pytestmark = pytest.mark.skipif(not fused_convolutions_available(),
                                 reason='this torch build has no oneDNN fused convolutions')
 
 
-def _folded(preset: str, seed: int = 0) -> nn.Module:
+def _folded(preset: str) -> nn.Module:
     """Return an eval-mode network with BatchNorms far from the identity, folded."""
-    torch.manual_seed(seed)
-    model = build_network(DRStereoConfig.preset(preset)).eval()
-    gen = torch.Generator().manual_seed(seed + 1)
-    for module in model.modules():
-        if isinstance(module, nn.BatchNorm2d):
-            n = module.num_features
-            module.weight.data = 0.5 + torch.rand(n, generator=gen)
-            module.bias.data = 0.2 * torch.randn(n, generator=gen)
-            module.running_mean = 0.2 * torch.randn(n, generator=gen)
-            module.running_var = 0.5 + torch.rand(n, generator=gen)
+    model = network_with_trained_statistics(preset=preset)
     fold_batch_norms(model)
     return model
 
