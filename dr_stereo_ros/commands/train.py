@@ -81,6 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "'refinement' trains UEC, the context encoder and the GRU updates, "
                    'the encoder and cost volume frozen, and keeps best.pt by bad-1 '
                    "(default: 'whole')")
+    p.add_argument('--update-lr-scale', type=float, default=TrainConfig.update_lr_scale,
+                   help='refinement runs: the disparity head and motion encoder train at '
+                        'this multiple of --lr (default: 1)')
+    p.add_argument('--restart-disparity-head', action='store_true',
+                   help='refinement runs warm-started with --init-weights: re-initialise '
+                        'the disparity head (seeded by --seed) with a zero output, so '
+                        'updates start as no-ops and its ReLUs are alive')
     p.add_argument('--val-small-samples', type=int, default=TrainConfig.val_small_samples,
                    help='small-disparity validation pairs (domain small, held-out seed) '
                         'scored with the standard ones (default: 0)')
@@ -161,6 +168,8 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         validate_every=args.validate_every, val_samples=args.val_samples, seed=args.seed,
         num_workers=args.workers, max_disparity=args.max_disparity,
         encoder_lr_scale=args.encoder_lr_scale, trained_part=TrainedPart(args.trained_part),
+        update_lr_scale=args.update_lr_scale,
+        restart_disparity_head=args.restart_disparity_head,
         train_domains=args.train_domains,
         uncertainty_loss_weight=args.uncertainty_loss_weight,
         uec_image_channels=args.uec_image_channels,

@@ -66,6 +66,19 @@ class DisparityHead(nn.Module):
         self.conv1 = nn.Conv2d(hidden, mid, 3, padding=1)
         self.conv2 = nn.Conv2d(mid, 1, 3, padding=1)
 
+    def restart(self, seed: int) -> None:
+        """
+        Re-initialise the head so that it is trainable and its updates start as no-ops.
+
+        ``conv1`` gets PyTorch's default initialisation drawn from ``seed`` (live ReLUs),
+        ``conv2`` zeros (Delta d = 0 until training moves it).
+        """
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.conv1.reset_parameters()
+        nn.init.zeros_(self.conv2.weight)
+        nn.init.zeros_(self.conv2.bias)
+
     def forward(self, h: torch.Tensor) -> torch.Tensor:
         """Return the raw update Delta d (B, 1, H, W)."""
         return self.conv2(F.relu(self.conv1(h.to(compute_dtype(h, self.conv1)))))

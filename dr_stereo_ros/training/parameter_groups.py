@@ -35,6 +35,10 @@ PART_MODULES = {
 }
 
 
+#: The modules that turn the GRU state into a disparity step (``update_lr_scale``).
+UPDATE_HEAD = ('disp_head', 'encoder')
+
+
 def trained_modules(model: DRStereo, part: TrainedPart) -> nn.Module:
     """Return the modules ``part`` trains: the model, or a ModuleList of its own modules."""
     if part is TrainedPart.WHOLE:
@@ -71,15 +75,26 @@ def pretrained_encoder_weights(model: DRStereo) -> List[nn.Parameter]:
 
 
 def parameter_groups(model: DRStereo, lr: float, encoder_lr_scale: float = 0.0,
-                     part: TrainedPart = TrainedPart.WHOLE) -> List[Dict[str, Any]]:
+                     part: TrainedPart = TrainedPart.WHOLE,
+                     update_lr_scale: float = 1.0) -> List[Dict[str, Any]]:
     """
     Return AdamW parameter groups: every trainable parameter at ``lr``, and freeze the rest.
 
     ``encoder_lr_scale`` > 0 trains a pretrained encoder as a second group at that
-    scale of ``lr`` (0: frozen); a partial ``part`` trains only its modules.
+    scale of ``lr`` (0: frozen); a partial ``part`` trains only its modules. A refinement
+    run with ``update_lr_scale`` != 1 trains :data:`UPDATE_HEAD` (disparity head and
+    motion encoder) as a second group at that multiple of ``lr``.
 
-    :raises ValueError: for a scale > 0 without a pretrained encoder or with a part.
+    :raises ValueError: for a scale > 0 without a pretrained encoder or with a part, or
+        an ``update_lr_scale`` that is not positive or not for a refinement run.
     """
+    if not update_lr_scale > 0:
+        msg = f'update_lr_scale must be > 0 (1: the same rate), got {update_lr_scale}'
+        raise ValueError(msg)
+    if update_lr_scale != 1.0 and part is not TrainedPart.REFINEMENT:
+        msg = (f'update_lr_scale {update_lr_scale} applies to refinement runs; this run '
+               f'trains the {part.value} part')
+        raise ValueError(msg)
     if part is not TrainedPart.WHOLE:
         if encoder_lr_scale:
             msg = (f'encoder_lr_scale {encoder_lr_scale} trains the encoder, but the run '
@@ -90,7 +105,13 @@ def parameter_groups(model: DRStereo, lr: float, encoder_lr_scale: float = 0.0,
             p.requires_grad_(False)
         for p in head.parameters():
             p.requires_grad_(True)
-        return [{'params': list(head.parameters()), 'lr': lr}]
+        if update_lr_scale == 1.0:
+            return [{'params': list(head.parameters()), 'lr': lr}]
+        fast = {id(p) for name in UPDATE_HEAD
+                for p in getattr(model.update_block, name).parameters()}
+        return [{'params': [p for p in head.parameters() if id(p) not in fast], 'lr': lr},
+                {'params': [p for p in head.parameters() if id(p) in fast],
+                 'lr': lr * update_lr_scale}]
     encoder = pretrained_encoder_weights(model)
     if encoder_lr_scale and not encoder:
         msg = (f'encoder_lr_scale {encoder_lr_scale} needs a pretrained encoder; the '

@@ -51,6 +51,9 @@ class TrainConfig:
     :ivar bn_batches: batches BatchNorm statistics are averaged over before validating (0: none).
     :ivar encoder_lr_scale: a pretrained encoder's lr as a share of ``lr`` (0: frozen).
     :ivar trained_part: a :class:`~.parameter_groups.TrainedPart` or its name.
+    :ivar update_lr_scale: a refinement run's disparity-head and motion-encoder lr as a
+        multiple of ``lr``; ``restart_disparity_head``: re-initialise that head (zero
+        output) after warm-starting, with ``seed``.
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
     :ivar teacher: a checkpoint whose inference output each training pair is also
         distilled from (None: ground truth only), ``distill_weight`` times
@@ -83,6 +86,8 @@ class TrainConfig:
     max_disparity: int = 192
     encoder_lr_scale: float = 0.0
     trained_part: TrainedPart = TrainedPart.WHOLE
+    update_lr_scale: float = 1.0
+    restart_disparity_head: bool = False
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
     uec_image_channels: Optional[int] = None
@@ -103,6 +108,14 @@ class TrainConfig:
         if self.encoder_lr_scale and self.trained_part is not TrainedPart.WHOLE:
             msg = (f'encoder_lr_scale {self.encoder_lr_scale} trains the encoder; a '
                    f'{self.trained_part.value}-only run must leave it at 0')
+            raise ValueError(msg)
+        if (self.update_lr_scale != 1.0 or self.restart_disparity_head) and \
+                self.trained_part is not TrainedPart.REFINEMENT:
+            msg = ('update_lr_scale and restart_disparity_head are for refinement runs '
+                   f'(trained_part refinement), not {self.trained_part.value}')
+            raise ValueError(msg)
+        if not self.update_lr_scale > 0:
+            msg = f'update_lr_scale must be > 0 (1: the same rate), got {self.update_lr_scale}'
             raise ValueError(msg)
         if self.val_samples < 1:
             msg = (f'val_samples must be >= 1 (validate_every=0 turns validation off), '
@@ -264,7 +277,7 @@ class Trainer:
             if self.channels_last:
                 to_channels_last(self.teacher)
         groups = parameter_groups(self.model, config.lr, config.encoder_lr_scale,
-                                  config.trained_part)
+                                  config.trained_part, config.update_lr_scale)
         self.optimizer = torch.optim.AdamW(groups, lr=config.lr,
                                            weight_decay=config.weight_decay, eps=1e-8)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
@@ -314,6 +327,10 @@ class Trainer:
                 self._log(f'encoder adapters fitted by least squares over {fit.images} '
                           'training images; R^2 per level (1/4..1/32) '
                           f'{", ".join(f"{r:.3f}" for r in fit.r_squared)}')
+        if self.config.restart_disparity_head:
+            self.model.update_block.disp_head.restart(self.config.seed)
+            record['disparity_head'] = f'restarted (seed {self.config.seed}, zero output)'
+            self._log('disparity head re-initialised: live ReLUs, zero output')
         self.metadata['initialised_from'] = record
 
     def init_pretrained_encoder(self) -> None:

@@ -141,3 +141,24 @@ def test_a_refinement_run_trains_the_updates_and_uec_and_freezes_the_cost_volume
     # The initial disparity comes from frozen modules alone: no graph behind it.
     assert not out.disparity_init.requires_grad
     assert out.disparity.requires_grad
+
+
+def test_a_refinement_run_can_train_the_disparity_head_and_motion_encoder_faster():
+    model = _model('lite')
+    groups = parameter_groups(model, 1e-4, part=TrainedPart.REFINEMENT, update_lr_scale=4.0)
+    assert [g['lr'] for g in groups] == [1e-4, pytest.approx(4e-4)]
+    fast = {id(p) for p in groups[1]['params']}
+    block = model.update_block
+    assert fast == {id(p) for m in (block.disp_head, block.encoder) for p in m.parameters()}
+    slow = {id(p) for p in groups[0]['params']}
+    assert not slow & fast
+    assert {id(p) for p in block.gru04.parameters()} <= slow
+    assert {id(p) for p in model.uec.parameters()} <= slow
+    with pytest.raises(ValueError, match='refinement runs'):
+        parameter_groups(model, 1e-4, part=TrainedPart.UNCERTAINTY, update_lr_scale=4.0)
+    with pytest.raises(ValueError, match='> 0'):
+        parameter_groups(model, 1e-4, part=TrainedPart.REFINEMENT, update_lr_scale=0.0)
+    with pytest.raises(ValueError, match='refinement runs'):
+        TrainConfig(preset='lite', update_lr_scale=2.0)
+    with pytest.raises(ValueError, match='refinement runs'):
+        TrainConfig(preset='lite', restart_disparity_head=True)
