@@ -106,6 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hidden channels of UEC's image cue, which lets the uncertainty "
                         "head see the left view (default: the preset's; 0: none). A "
                         'warm start from weights without it starts the cue at zero')
+    p.add_argument('--disp-head-leak', type=float, default=None,
+                   help="negative slope of the disparity head's activation (default: the "
+                        "preset's, 0: ReLU); > 0 keeps a restarted head's units from dying")
     _add_distillation_options(p)
     p.add_argument('--no-progress', action='store_true')
     return p
@@ -172,7 +175,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         restart_disparity_head=args.restart_disparity_head,
         train_domains=args.train_domains,
         uncertainty_loss_weight=args.uncertainty_loss_weight,
-        uec_image_channels=args.uec_image_channels,
+        uec_image_channels=args.uec_image_channels, disp_head_leak=args.disp_head_leak,
         val_small_samples=args.val_small_samples, probe_loss_weight=args.probe_loss_weight,
         teacher=_teacher_path(args.teacher), distill_weight=args.distill_weight,
         distill_uncertainty_weight=args.distill_uncertainty_weight,

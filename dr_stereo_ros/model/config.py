@@ -36,6 +36,8 @@ class DRStereoConfig:
     :ivar context_stem_stride: stride (1 or 2) of the context encoder's 7x7 stem.
     :ivar motion_dims: motion encoder channels: cost branch, disparity branch, output.
     :ivar disp_head_dim: hidden channels of the disparity head.
+    :ivar disp_head_leak: negative slope of the disparity head's activation, in [0, 1)
+        (0: ReLU; > 0: a leaky ReLU, whose units cannot die in training).
     :ivar uec_dims: channels of UEC's two residual blocks.
     :ivar uec_image_channels: hidden channels of UEC's :class:`~.uncertainty.ImageCue`; 0: none.
     :ivar udr_step: UDR step s, in 1/4-resolution px.
@@ -59,6 +61,7 @@ class DRStereoConfig:
     context_stem_stride: int = 1
     motion_dims: Tuple[int, int, int] = (64, 64, 128)
     disp_head_dim: int = 256
+    disp_head_leak: float = 0.0
     uec_dims: Tuple[int, int] = (64, 32)
     uec_image_channels: int = 0
     udr_step: float = 2.0
@@ -99,6 +102,9 @@ class DRStereoConfig:
         if self.uec_image_channels < 0:
             msg = ('uec_image_channels must be >= 0 (0: no image cue), got '
                    f'{self.uec_image_channels}')
+            raise ValueError(msg)
+        if not 0.0 <= self.disp_head_leak < 1.0:
+            msg = f'disp_head_leak must be in [0, 1) (0: ReLU), got {self.disp_head_leak}'
             raise ValueError(msg)
         if self.udr_step < 0 or self.udc_modulation <= 0:
             msg = 'udr_step must be >= 0 and udc_modulation > 0'
@@ -165,6 +171,8 @@ class DRStereoConfig:
         data['architecture'] = self.architecture.value
         if not self.uec_image_channels:
             del data['uec_image_channels']
+        if not self.disp_head_leak:
+            del data['disp_head_leak']
         if self.architecture is Architecture.IGEV:
             del data['architecture']
         return data

@@ -112,7 +112,8 @@ class DRStereo(nn.Module):
         geo_ch = cfg.geo_channels
         self.update_block = MultiLevelUpdate(
             geo_channels=geo_ch, hidden_dims=hidden, levels=levels,
-            motion_dims=cfg.motion_dims, head_dim=cfg.disp_head_dim)
+            motion_dims=cfg.motion_dims, head_dim=cfg.disp_head_dim,
+            head_leak=cfg.disp_head_leak)
         self.uec = UncertaintyEstimator(geo_ch, cfg.uec_dims)
         # The cue reads the matching features' input at 1/4: feature[0] and stem_4.
         self.uec_image: Optional[ImageCue] = (

@@ -60,9 +60,10 @@ class MotionEncoder(nn.Module):
 class DisparityHead(nn.Module):
     """Two 3x3 convolutions from the 1/4 hidden state to a disparity update."""
 
-    def __init__(self, hidden: int, mid: int) -> None:
-        """Create the head."""
+    def __init__(self, hidden: int, mid: int, leak: float = 0.0) -> None:
+        """Create the head; ``leak`` is its activation's negative slope (0: ReLU)."""
         super().__init__()
+        self.leak = leak
         self.conv1 = nn.Conv2d(hidden, mid, 3, padding=1)
         self.conv2 = nn.Conv2d(mid, 1, 3, padding=1)
 
@@ -81,7 +82,8 @@ class DisparityHead(nn.Module):
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
         """Return the raw update Delta d (B, 1, H, W)."""
-        return self.conv2(F.relu(self.conv1(h.to(compute_dtype(h, self.conv1)))))
+        x = self.conv1(h.to(compute_dtype(h, self.conv1)))
+        return self.conv2(F.leaky_relu(x, self.leak) if self.leak else F.relu(x))
 
 
 def _pool2x(x: torch.Tensor) -> torch.Tensor:
@@ -97,8 +99,9 @@ class MultiLevelUpdate(nn.Module):
     """ConvGRUs at 1/16, 1/8 and 1/4 exchanging state coarse-to-fine and back."""
 
     def __init__(self, *, geo_channels: int, hidden_dims: Sequence[int], levels: int,
-                 motion_dims: Tuple[int, int, int], head_dim: int) -> None:
-        """Create the operator for ``levels`` GRU levels (1..3)."""
+                 motion_dims: Tuple[int, int, int], head_dim: int,
+                 head_leak: float = 0.0) -> None:
+        """Create the operator for ``levels`` GRU levels (1..3); ``head_leak``: see the head."""
         super().__init__()
         self.levels = levels
         h4, h8, h16 = hidden_dims
@@ -109,7 +112,7 @@ class MultiLevelUpdate(nn.Module):
             self.gru08 = ConvGRU(h8, h4 + (h16 if levels == 3 else 0))
         if levels > 2:
             self.gru16 = ConvGRU(h16, h8)
-        self.disp_head = DisparityHead(h4, head_dim)
+        self.disp_head = DisparityHead(h4, head_dim, head_leak)
         self.mask_feat_4 = nn.Sequential(nn.Conv2d(h4, 32, 3, padding=1), nn.ReLU())
 
     def forward(self, hidden: List[torch.Tensor], context: List[Sequence[torch.Tensor]],

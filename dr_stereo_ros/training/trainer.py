@@ -54,6 +54,7 @@ class TrainConfig:
     :ivar update_lr_scale: a refinement run's disparity-head and motion-encoder lr as a
         multiple of ``lr``; ``restart_disparity_head``: re-initialise that head (zero
         output) after warm-starting, with ``seed``.
+    :ivar disp_head_leak: the disparity head's negative slope (None: the preset's, 0: ReLU).
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
     :ivar teacher: a checkpoint whose inference output each training pair is also
         distilled from (None: ground truth only), ``distill_weight`` times
@@ -91,6 +92,7 @@ class TrainConfig:
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
     uec_image_channels: Optional[int] = None
+    disp_head_leak: Optional[float] = None
     teacher: Optional[str] = None
     distill_weight: float = 1.0
     distill_uncertainty_weight: float = 0.5
@@ -144,6 +146,9 @@ class TrainConfig:
             msg = ('uec_image_channels must be >= 0 (0: no image cue; None: the '
                    f"preset's), got {self.uec_image_channels}")
             raise ValueError(msg)
+        if self.disp_head_leak is not None and not 0.0 <= self.disp_head_leak < 1.0:
+            msg = f'disp_head_leak must be in [0, 1) (0: ReLU), got {self.disp_head_leak}'
+            raise ValueError(msg)
         if self.bn_batches < 0:
             msg = f'bn_batches must be >= 0 (0 keeps the moving averages), got {self.bn_batches}'
             raise ValueError(msg)
@@ -183,6 +188,8 @@ class TrainConfig:
             cfg = cfg.with_overrides(udr_step=self.udr_step)
         if self.uec_image_channels is not None:
             cfg = cfg.with_overrides(uec_image_channels=self.uec_image_channels)
+        if self.disp_head_leak is not None:
+            cfg = cfg.with_overrides(disp_head_leak=self.disp_head_leak)
         return cfg
 
 

@@ -1,6 +1,9 @@
-"""The GRU update block's disparity head: restarting it for refinement training."""
+"""The GRU update block's disparity head: restarting it, and its leaky activation."""
 
+from dr_stereo_ros.model.config import DRStereoConfig
+from dr_stereo_ros.model.dr_stereo import DRStereo
 from dr_stereo_ros.model.update import DisparityHead
+import pytest
 import torch
 
 
@@ -27,3 +30,24 @@ def test_a_restarted_head_learns_from_its_first_step():
     h = torch.rand(1, 8, 6, 6)
     head(h).sub(1.0).abs().mean().backward()
     assert head.conv2.weight.grad.abs().sum() > 0
+
+
+def test_a_leaky_head_passes_gradient_through_units_a_relu_head_has_lost():
+    grads = {}
+    for leak in (0.0, 0.1):
+        head = DisparityHead(8, 12, leak)
+        with torch.no_grad():
+            head.conv1.bias.fill_(-10.0)  # every pre-activation negative
+        head(torch.rand(1, 8, 6, 6)).sum().backward()
+        grads[leak] = float(head.conv1.weight.grad.abs().sum())
+    assert grads[0.0] == 0.0
+    assert grads[0.1] > 0.0
+
+
+def test_the_head_leak_is_part_of_the_architecture_only_when_set():
+    assert 'disp_head_leak' not in DRStereoConfig.lite().to_dict()
+    leaky = DRStereoConfig.lite().with_overrides(disp_head_leak=0.1)
+    assert DRStereoConfig.from_dict(leaky.to_dict()) == leaky
+    assert DRStereo(leaky).update_block.disp_head.leak == 0.1
+    with pytest.raises(ValueError, match=r'disp_head_leak must be in \[0, 1\)'):
+        DRStereoConfig.lite().with_overrides(disp_head_leak=1.0)
