@@ -81,19 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "'refinement' trains UEC, the context encoder and the GRU updates, "
                    'the encoder and cost volume frozen, and keeps best.pt by bad-1 '
                    "(default: 'whole')")
-    p.add_argument('--update-lr-scale', type=float, default=TrainConfig.update_lr_scale,
-                   help='refinement runs: the disparity head and motion encoder train at '
-                        'this multiple of --lr (default: 1)')
-    p.add_argument('--restart-disparity-head', action='store_true',
-                   help='refinement runs warm-started with --init-weights: re-initialise '
-                        'the disparity head (seeded by --seed) with a zero output, so '
-                        'updates start as no-ops and its ReLUs are alive')
     p.add_argument('--val-small-samples', type=int, default=TrainConfig.val_small_samples,
                    help='small-disparity validation pairs (domain small, held-out seed) '
                         'scored with the standard ones (default: 0)')
-    p.add_argument('--probe-loss-weight', type=float, default=TrainConfig.probe_loss_weight,
-                   help='weight of the UEC loss at the two UDR probes d0 -/+ s '
-                        "(default: 0, the paper's loss)")
     p.add_argument('--train-domains', default=SyntheticDomain.STANDARD.value,
                    help='synthetic domains the training pairs come from, in turn, as a '
                         'comma list of ' + ', '.join(d.value for d in TRAINABLE_DOMAINS)
@@ -106,12 +96,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hidden channels of UEC's image cue, which lets the uncertainty "
                         "head see the left view (default: the preset's; 0: none). A "
                         'warm start from weights without it starts the cue at zero')
-    p.add_argument('--disp-head-leak', type=float, default=None,
-                   help="negative slope of the disparity head's activation (default: the "
-                        "preset's, 0: ReLU); > 0 keeps a restarted head's units from dying")
+    _add_refinement_options(p)
     _add_distillation_options(p)
     p.add_argument('--no-progress', action='store_true')
     return p
+
+
+def _add_refinement_options(p: argparse.ArgumentParser) -> None:
+    """Add the options of a refinement run: UDR's probe loss and the disparity head."""
+    p.add_argument('--probe-loss-weight', type=float, default=TrainConfig.probe_loss_weight,
+                   help='weight of the UEC loss at the two UDR probes d0 -/+ s '
+                        "(default: 0, the paper's loss)")
+    p.add_argument('--update-lr-scale', type=float, default=TrainConfig.update_lr_scale,
+                   help='refinement runs: the disparity head and motion encoder train at '
+                        'this multiple of --lr (default: 1)')
+    p.add_argument('--restart-disparity-head', action='store_true',
+                   help='refinement runs warm-started with --init-weights: re-initialise '
+                        'the disparity head (seeded by --seed) with a zero output, so '
+                        'updates start as no-ops and its ReLUs are alive')
+    p.add_argument('--disp-head-leak', type=float, default=None,
+                   help="negative slope of the disparity head's activation (default: the "
+                        "preset's, 0: ReLU); > 0 keeps a restarted head's units from dying")
 
 
 def _add_distillation_options(p: argparse.ArgumentParser) -> None:
