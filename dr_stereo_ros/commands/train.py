@@ -114,6 +114,11 @@ def _add_refinement_options(p: argparse.ArgumentParser) -> None:
                    help='refinement runs warm-started with --init-weights: re-initialise '
                         'the disparity head (seeded by --seed) with a zero output, so '
                         'updates start as no-ops and its ReLUs are alive')
+    p.add_argument('--motion-feature-scale', type=float,
+                   default=TrainConfig.motion_feature_scale,
+                   help='refinement runs warm-started with --init-weights: multiply the '
+                        "motion encoder's features by this, to bring the GRU's inputs "
+                        'out of saturation (default: 1)')
     p.add_argument('--disp-head-leak', type=float, default=None,
                    help="negative slope of the disparity head's activation (default: the "
                         "preset's, 0: ReLU); > 0 keeps a restarted head's units from dying")
@@ -178,6 +183,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         encoder_lr_scale=args.encoder_lr_scale, trained_part=TrainedPart(args.trained_part),
         update_lr_scale=args.update_lr_scale,
         restart_disparity_head=args.restart_disparity_head,
+        motion_feature_scale=args.motion_feature_scale,
         train_domains=args.train_domains,
         uncertainty_loss_weight=args.uncertainty_loss_weight,
         uec_image_channels=args.uec_image_channels, disp_head_leak=args.disp_head_leak,

@@ -48,6 +48,16 @@ class MotionEncoder(nn.Module):
         self.conv = nn.Conv2d(c_dim + d_dim, out_dim - 1, 3, padding=1)
         self.out_channels = out_dim
 
+    def rescale_output(self, factor: float) -> None:
+        """
+        Multiply the encoded features (all but the appended disparity) by ``factor`` > 0.
+
+        The last convolution's weight and bias are scaled; its ReLU keeps the result exact.
+        """
+        with torch.no_grad():
+            self.conv.weight.mul_(factor)
+            self.conv.bias.mul_(factor)
+
     def forward(self, disp: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
         """Return (B, out_dim, H, W) features, disparity appended, in the convolutions' dtype."""
         dtype = compute_dtype(geo, self.convc1)

@@ -53,7 +53,8 @@ class TrainConfig:
     :ivar trained_part: a :class:`~.parameter_groups.TrainedPart` or its name.
     :ivar update_lr_scale: a refinement run's disparity-head and motion-encoder lr as a
         multiple of ``lr``; ``restart_disparity_head``: re-initialise that head (zero
-        output) after warm-starting, with ``seed``.
+        output) after warm-starting, with ``seed``; ``motion_feature_scale``: multiply
+        the warm-started motion encoder's features by this (1: unchanged).
     :ivar disp_head_leak: the disparity head's negative slope (None: the preset's, 0: ReLU).
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
     :ivar teacher: a checkpoint whose inference output each training pair is also
@@ -89,6 +90,7 @@ class TrainConfig:
     trained_part: TrainedPart = TrainedPart.WHOLE
     update_lr_scale: float = 1.0
     restart_disparity_head: bool = False
+    motion_feature_scale: float = 1.0
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
     uec_image_channels: Optional[int] = None
@@ -111,10 +113,15 @@ class TrainConfig:
             msg = (f'encoder_lr_scale {self.encoder_lr_scale} trains the encoder; a '
                    f'{self.trained_part.value}-only run must leave it at 0')
             raise ValueError(msg)
-        if (self.update_lr_scale != 1.0 or self.restart_disparity_head) and \
+        if (self.update_lr_scale != 1.0 or self.restart_disparity_head
+                or self.motion_feature_scale != 1.0) and \
                 self.trained_part is not TrainedPart.REFINEMENT:
-            msg = ('update_lr_scale and restart_disparity_head are for refinement runs '
+            msg = ('update_lr_scale, restart_disparity_head and motion_feature_scale are '
+                   'for refinement runs '
                    f'(trained_part refinement), not {self.trained_part.value}')
+            raise ValueError(msg)
+        if not self.motion_feature_scale > 0:
+            msg = f'motion_feature_scale must be > 0, got {self.motion_feature_scale}'
             raise ValueError(msg)
         if not self.update_lr_scale > 0:
             msg = f'update_lr_scale must be > 0 (1: the same rate), got {self.update_lr_scale}'
@@ -338,6 +345,10 @@ class Trainer:
             self.model.update_block.disp_head.restart(self.config.seed)
             record['disparity_head'] = f'restarted (seed {self.config.seed}, zero output)'
             self._log('disparity head re-initialised: live ReLUs, zero output')
+        if self.config.motion_feature_scale != 1.0:
+            self.model.update_block.encoder.rescale_output(self.config.motion_feature_scale)
+            record['motion_feature_scale'] = self.config.motion_feature_scale
+            self._log(f'motion features scaled by {self.config.motion_feature_scale:g}')
         self.metadata['initialised_from'] = record
 
     def init_pretrained_encoder(self) -> None:

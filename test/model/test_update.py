@@ -2,7 +2,7 @@
 
 from dr_stereo_ros.model.config import DRStereoConfig
 from dr_stereo_ros.model.dr_stereo import DRStereo
-from dr_stereo_ros.model.update import DisparityHead
+from dr_stereo_ros.model.update import DisparityHead, MotionEncoder
 import pytest
 import torch
 
@@ -51,3 +51,15 @@ def test_the_head_leak_is_part_of_the_architecture_only_when_set():
     assert DRStereo(leaky).update_block.disp_head.leak == 0.1
     with pytest.raises(ValueError, match=r'disp_head_leak must be in \[0, 1\)'):
         DRStereoConfig.lite().with_overrides(disp_head_leak=1.0)
+
+
+def test_rescaling_the_motion_encoder_scales_its_features_exactly_but_not_the_disparity():
+    torch.manual_seed(0)
+    encoder = MotionEncoder(18, (8, 8, 16))
+    disp, geo = torch.rand(1, 1, 6, 8) * 20, torch.randn(1, 18, 6, 8)
+    before = encoder(disp, geo)
+    encoder.rescale_output(0.25)
+    after = encoder(disp, geo)
+    assert torch.allclose(after[:, :-1], 0.25 * before[:, :-1], atol=1e-6)
+    assert torch.equal(after[:, -1], disp[:, 0])
+    assert before[:, :-1].abs().sum() > 0

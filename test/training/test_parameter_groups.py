@@ -162,3 +162,7 @@ def test_a_refinement_run_can_train_the_disparity_head_and_motion_encoder_faster
         TrainConfig(preset='lite', update_lr_scale=2.0)
     with pytest.raises(ValueError, match='refinement runs'):
         TrainConfig(preset='lite', restart_disparity_head=True)
+    with pytest.raises(ValueError, match='refinement runs'):
+        TrainConfig(preset='lite', motion_feature_scale=0.5)
+    with pytest.raises(ValueError, match='motion_feature_scale must be > 0'):
+        TrainConfig(preset='lite', trained_part='refinement', motion_feature_scale=0.0)
