@@ -54,7 +54,8 @@ class TrainConfig:
     :ivar update_lr_scale: a refinement run's disparity-head and motion-encoder lr as a
         multiple of ``lr``; ``restart_disparity_head``: re-initialise that head (zero
         output) after warm-starting, with ``seed``; ``motion_feature_scale``: multiply
-        the warm-started motion encoder's features by this (1: unchanged).
+        the warm-started motion encoder's features by this (1: unchanged). The last two
+        are for runs that train the IGEV update block (whole or refinement).
     :ivar disp_head_leak: the disparity head's negative slope (None: the preset's, 0: ReLU).
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
     :ivar teacher: a checkpoint whose inference output each training pair is also
@@ -113,12 +114,15 @@ class TrainConfig:
             msg = (f'encoder_lr_scale {self.encoder_lr_scale} trains the encoder; a '
                    f'{self.trained_part.value}-only run must leave it at 0')
             raise ValueError(msg)
-        if (self.update_lr_scale != 1.0 or self.restart_disparity_head
-                or self.motion_feature_scale != 1.0) and \
-                self.trained_part is not TrainedPart.REFINEMENT:
-            msg = ('update_lr_scale, restart_disparity_head and motion_feature_scale are '
-                   'for refinement runs '
-                   f'(trained_part refinement), not {self.trained_part.value}')
+        if self.update_lr_scale != 1.0 and self.trained_part is not TrainedPart.REFINEMENT:
+            msg = ('update_lr_scale is for refinement runs (trained_part refinement), '
+                   f'not {self.trained_part.value}')
+            raise ValueError(msg)
+        surgery = self.restart_disparity_head or self.motion_feature_scale != 1.0
+        if surgery and (self.trained_part is TrainedPart.UNCERTAINTY
+                        or self.model_config().architecture is Architecture.FAST):
+            msg = ('restart_disparity_head and motion_feature_scale change the IGEV '
+                   'update block, which this run does not train')
             raise ValueError(msg)
         if not self.motion_feature_scale > 0:
             msg = f'motion_feature_scale must be > 0, got {self.motion_feature_scale}'

@@ -160,9 +160,10 @@ def test_a_refinement_run_can_train_the_disparity_head_and_motion_encoder_faster
         parameter_groups(model, 1e-4, part=TrainedPart.REFINEMENT, update_lr_scale=0.0)
     with pytest.raises(ValueError, match='refinement runs'):
         TrainConfig(preset='lite', update_lr_scale=2.0)
-    with pytest.raises(ValueError, match='refinement runs'):
-        TrainConfig(preset='lite', restart_disparity_head=True)
-    with pytest.raises(ValueError, match='refinement runs'):
-        TrainConfig(preset='lite', motion_feature_scale=0.5)
+    TrainConfig(preset='lite', restart_disparity_head=True, motion_feature_scale=0.5)
+    with pytest.raises(ValueError, match='does not train'):
+        TrainConfig(preset='lite', trained_part='uncertainty', restart_disparity_head=True)
+    with pytest.raises(ValueError, match='does not train'):
+        TrainConfig(preset='fast', motion_feature_scale=0.5)
     with pytest.raises(ValueError, match='motion_feature_scale must be > 0'):
         TrainConfig(preset='lite', trained_part='refinement', motion_feature_scale=0.0)
