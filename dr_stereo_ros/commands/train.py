@@ -103,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_refinement_options(p: argparse.ArgumentParser) -> None:
-    """Add the options of a refinement run: UDR's probe loss and the disparity head."""
+    """Add the options of refinement work: UDR's probe loss and the update block's surgery."""
     p.add_argument('--probe-loss-weight', type=float, default=TrainConfig.probe_loss_weight,
                    help='weight of the UEC loss at the two UDR probes d0 -/+ s '
                         "(default: 0, the paper's loss)")
@@ -111,14 +111,14 @@ def _add_refinement_options(p: argparse.ArgumentParser) -> None:
                    help='refinement runs: the disparity head and motion encoder train at '
                         'this multiple of --lr (default: 1)')
     p.add_argument('--restart-disparity-head', action='store_true',
-                   help='refinement runs warm-started with --init-weights: re-initialise '
-                        'the disparity head (seeded by --seed) with a zero output, so '
-                        'updates start as no-ops and its ReLUs are alive')
+                   help='runs warm-started with --init-weights that train the update '
+                        'block: re-initialise the disparity head (seeded by --seed) with '
+                        'a zero output, so updates start as no-ops and its units are alive')
     p.add_argument('--motion-feature-scale', type=float,
                    default=TrainConfig.motion_feature_scale,
-                   help='refinement runs warm-started with --init-weights: multiply the '
-                        "motion encoder's features by this, to bring the GRU's inputs "
-                        'out of saturation (default: 1)')
+                   help='runs warm-started with --init-weights that train the update '
+                        "block: multiply the motion encoder's features by this, to bring "
+                        "the GRU's inputs out of saturation (default: 1)")
     p.add_argument('--disp-head-leak', type=float, default=None,
                    help="negative slope of the disparity head's activation (default: the "
                         "preset's, 0: ReLU); > 0 keeps a restarted head's units from dying")
