@@ -124,6 +124,9 @@ class MultiLevelUpdate(nn.Module):
             self.gru16 = ConvGRU(h16, h8)
         self.disp_head = DisparityHead(h4, head_dim, head_leak)
         self.mask_feat_4 = nn.Sequential(nn.Conv2d(h4, 32, 3, padding=1), nn.ReLU())
+        #: Training only: the upsampling mask reads the 1/4 state through ``detach()``,
+        #: so its loss trains the mask but does not reach the GRU (same values either way).
+        self.detach_mask_state = False
 
     def forward(self, hidden: List[torch.Tensor], context: List[Sequence[torch.Tensor]],
                 geo: torch.Tensor, disp: torch.Tensor
@@ -140,4 +143,5 @@ class MultiLevelUpdate(nn.Module):
         hidden[0] = self.gru04(hidden[0], context[0], motion, *extra)
         # One cast for both heads (mask_feat_4[0] is its convolution).
         finest = hidden[0].to(compute_dtype(hidden[0], self.mask_feat_4[0]))
-        return hidden, self.mask_feat_4(finest), self.disp_head(finest)
+        mask_input = finest.detach() if self.detach_mask_state else finest
+        return hidden, self.mask_feat_4(mask_input), self.disp_head(finest)

@@ -55,7 +55,9 @@ class TrainConfig:
         multiple of ``lr``; ``restart_disparity_head``: re-initialise that head (zero
         output) after warm-starting, with ``seed``; ``motion_feature_scale``: multiply
         the warm-started motion encoder's features by this (1: unchanged). The last two
-        are for runs that train the IGEV update block (whole or refinement).
+        are for runs that train the IGEV update block (whole or refinement), as is
+        ``detach_upsampling_mask``: the GRU's upsampling mask reads its state through
+        ``detach()``, so the mask's loss does not train the GRU.
     :ivar disp_head_leak: the disparity head's negative slope (None: the preset's, 0: ReLU).
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
     :ivar teacher: a checkpoint whose inference output each training pair is also
@@ -92,6 +94,7 @@ class TrainConfig:
     update_lr_scale: float = 1.0
     restart_disparity_head: bool = False
     motion_feature_scale: float = 1.0
+    detach_upsampling_mask: bool = False
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
     uec_image_channels: Optional[int] = None
@@ -118,11 +121,12 @@ class TrainConfig:
             msg = ('update_lr_scale is for refinement runs (trained_part refinement), '
                    f'not {self.trained_part.value}')
             raise ValueError(msg)
-        surgery = self.restart_disparity_head or self.motion_feature_scale != 1.0
+        surgery = (self.restart_disparity_head or self.motion_feature_scale != 1.0
+                   or self.detach_upsampling_mask)
         if surgery and (self.trained_part is TrainedPart.UNCERTAINTY
                         or self.model_config().architecture is Architecture.FAST):
-            msg = ('restart_disparity_head and motion_feature_scale change the IGEV '
-                   'update block, which this run does not train')
+            msg = ('restart_disparity_head, motion_feature_scale and detach_upsampling_mask '
+                   'change how the IGEV update block trains, and this run does not train it')
             raise ValueError(msg)
         if not self.motion_feature_scale > 0:
             msg = f'motion_feature_scale must be > 0, got {self.motion_feature_scale}'
@@ -281,6 +285,8 @@ class Trainer:
         self.autocast_bf16 = training_uses_bf16(config.precision, self.device)
         _seed_everything(config.seed)
         self.model = build_network(config.model_config()).to(self.device)
+        if config.detach_upsampling_mask:
+            self.model.update_block.detach_mask_state = True
         self.channels_last = resolve_channels_last(config.channels_last, self.device)
         if self.channels_last:
             to_channels_last(self.model)

@@ -63,3 +63,26 @@ def test_rescaling_the_motion_encoder_scales_its_features_exactly_but_not_the_di
     assert torch.allclose(after[:, :-1], 0.25 * before[:, :-1], atol=1e-6)
     assert torch.equal(after[:, -1], disp[:, 0])
     assert before[:, :-1].abs().sum() > 0
+
+
+def test_a_detached_upsampling_mask_keeps_its_values_but_not_its_gradient_into_the_gru():
+    config = DRStereoConfig.lite()
+    grads, masks = {}, {}
+    for detach in (False, True):
+        torch.manual_seed(0)
+        block = DRStereo(config).update_block
+        block.detach_mask_state = detach
+        dims = config.hidden_dims
+        hidden = [torch.rand(1, dims[0], 8, 12) * 2 - 1, torch.rand(1, dims[1], 4, 6) * 2 - 1]
+        context = [tuple(torch.randn(1, dims[i], *hidden[i].shape[2:]) for _ in range(3))
+                   for i in range(2)]
+        geo = torch.randn(1, config.geo_channels, 8, 12)
+        _, mask_feat, _ = block(hidden, context, geo, torch.rand(1, 1, 8, 12) * 10)
+        mask_feat.sum().backward()
+        masks[detach] = mask_feat.detach()
+        grad = block.gru04.convq.weight.grad
+        grads[detach] = 0.0 if grad is None else float(grad.abs().sum())
+        assert block.mask_feat_4[0].weight.grad.abs().sum() > 0
+    assert torch.equal(masks[True], masks[False])
+    assert grads[False] > 0
+    assert grads[True] == 0

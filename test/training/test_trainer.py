@@ -356,3 +356,10 @@ def test_a_fast_run_distils_from_a_teacher_on_every_nth_step(tmp_path):
         _config(preset='fast', trained_part=TrainedPart.UNCERTAINTY)
     with pytest.raises(ValueError, match='distill_every'):
         _config(distill_every=0)
+
+
+def test_the_trainer_detaches_the_upsampling_mask_only_when_asked(tmp_path):
+    data = ShiftedTextures()
+    assert not Trainer(_config(), tmp_path / 'a', data).model.update_block.detach_mask_state
+    trainer = Trainer(_config(detach_upsampling_mask=True), tmp_path / 'b', data)
+    assert trainer.model.update_block.detach_mask_state
