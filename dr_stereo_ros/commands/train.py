@@ -123,6 +123,10 @@ def _add_refinement_options(p: argparse.ArgumentParser) -> None:
                    help="runs that train the update block: the GRU's upsampling mask reads "
                         'its state through detach(), so the full-resolution loss on the '
                         'mask does not saturate the GRU')
+    p.add_argument('--state-noise', type=float, default=TrainConfig.state_noise,
+                   help='runs that train the update block: add a smooth random offset of '
+                        'up to this many 1/4-resolution px to the disparity the updates '
+                        'start from, in training only (default: 0, none)')
     p.add_argument('--disp-head-leak', type=float, default=None,
                    help="negative slope of the disparity head's activation (default: the "
                         "preset's, 0: ReLU); > 0 keeps a restarted head's units from dying")
@@ -188,7 +192,7 @@ def _train_config(args: argparse.Namespace) -> TrainConfig:
         update_lr_scale=args.update_lr_scale,
         restart_disparity_head=args.restart_disparity_head,
         motion_feature_scale=args.motion_feature_scale,
-        detach_upsampling_mask=args.detach_upsampling_mask,
+        detach_upsampling_mask=args.detach_upsampling_mask, state_noise=args.state_noise,
         train_domains=args.train_domains,
         uncertainty_loss_weight=args.uncertainty_loss_weight,
         uec_image_channels=args.uec_image_channels, disp_head_leak=args.disp_head_leak,

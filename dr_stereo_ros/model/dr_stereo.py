@@ -82,6 +82,20 @@ def _in_block(in_ch: int, out_ch: int, stride: int) -> nn.Sequential:
         InstanceNorm2d(out_ch), nn.ReLU())
 
 
+def perturb_disparity(disp: torch.Tensor, amplitude: float) -> torch.Tensor:
+    """
+    Return ``disp`` (B, 1, h, w) plus a smooth random offset, clamped at 0.
+
+    The offset is uniform in [-amplitude, amplitude] on a grid 4 times coarser than
+    ``disp``, bilinearly upsampled; it is drawn from torch's global generator.
+    """
+    b, _, h, w = disp.shape
+    coarse = (torch.rand(b, 1, max(1, h // 4), max(1, w // 4), device=disp.device) * 2 - 1)
+    offset = F.interpolate(coarse * amplitude, size=(h, w), mode='bilinear',
+                           align_corners=False)
+    return (disp + offset.to(disp.dtype)).clamp_min(0.0)
+
+
 class DRStereo(nn.Module):
     """Iterative stereo network estimating disparity and uncertainty (IGEV's module names)."""
 
@@ -127,6 +141,9 @@ class DRStereo(nn.Module):
         self.spx_2_gru = UpConcat(32, 32, deconv=True, instance_norm=False)
         self.spx_gru = nn.Sequential(nn.ConvTranspose2d(64, 9, kernel_size=4, stride=2,
                                                         padding=1))
+        #: Training only: amplitude (1/4-resolution px) of the smooth random offset that
+        #: :func:`perturb_disparity` adds to the disparity the GRU updates start from.
+        self.state_noise = 0.0
 
     def forward(self, left: torch.Tensor, right: torch.Tensor,
                 iters: Optional[int] = None, *, stages: bool = False) -> DRStereoOutput:
@@ -180,6 +197,8 @@ class DRStereo(nn.Module):
         if every_stage:
             out.disparity_udr = convex_upsample(disp * 4.0, spx_weights)
 
+        if self.training and self.state_noise > 0:
+            disp = perturb_disparity(disp, self.state_noise)
         hidden, context = self._context(left)
         pending_mask: Optional[torch.Tensor] = None
         for k in range(iters):

@@ -57,7 +57,9 @@ class TrainConfig:
         the warm-started motion encoder's features by this (1: unchanged). The last two
         are for runs that train the IGEV update block (whole or refinement), as is
         ``detach_upsampling_mask``: the GRU's upsampling mask reads its state through
-        ``detach()``, so the mask's loss does not train the GRU.
+        ``detach()``, so the mask's loss does not train the GRU; ``state_noise``: the
+        amplitude (1/4-resolution px) of a smooth random offset added in training to the
+        disparity the updates start from, so they see errors the lookup can show.
     :ivar disp_head_leak: the disparity head's negative slope (None: the preset's, 0: ReLU).
     :ivar train_domains: synthetic domains (or names) the training pairs cycle through.
     :ivar teacher: a checkpoint whose inference output each training pair is also
@@ -95,6 +97,7 @@ class TrainConfig:
     restart_disparity_head: bool = False
     motion_feature_scale: float = 1.0
     detach_upsampling_mask: bool = False
+    state_noise: float = 0.0
     train_domains: tuple = (SyntheticDomain.STANDARD,)
     uncertainty_loss_weight: float = 1.0
     uec_image_channels: Optional[int] = None
@@ -117,23 +120,7 @@ class TrainConfig:
             msg = (f'encoder_lr_scale {self.encoder_lr_scale} trains the encoder; a '
                    f'{self.trained_part.value}-only run must leave it at 0')
             raise ValueError(msg)
-        if self.update_lr_scale != 1.0 and self.trained_part is not TrainedPart.REFINEMENT:
-            msg = ('update_lr_scale is for refinement runs (trained_part refinement), '
-                   f'not {self.trained_part.value}')
-            raise ValueError(msg)
-        surgery = (self.restart_disparity_head or self.motion_feature_scale != 1.0
-                   or self.detach_upsampling_mask)
-        if surgery and (self.trained_part is TrainedPart.UNCERTAINTY
-                        or self.model_config().architecture is Architecture.FAST):
-            msg = ('restart_disparity_head, motion_feature_scale and detach_upsampling_mask '
-                   'change how the IGEV update block trains, and this run does not train it')
-            raise ValueError(msg)
-        if not self.motion_feature_scale > 0:
-            msg = f'motion_feature_scale must be > 0, got {self.motion_feature_scale}'
-            raise ValueError(msg)
-        if not self.update_lr_scale > 0:
-            msg = f'update_lr_scale must be > 0 (1: the same rate), got {self.update_lr_scale}'
-            raise ValueError(msg)
+        self._check_update_block_settings()
         if self.val_samples < 1:
             msg = (f'val_samples must be >= 1 (validate_every=0 turns validation off), '
                    f'got {self.val_samples}')
@@ -190,6 +177,30 @@ class TrainConfig:
                 and self.trained_part is not TrainedPart.WHOLE):
             msg = (f'the fast network trains as a whole; trained_part '
                    f'{self.trained_part.value!r} names parts of the IGEV network')
+            raise ValueError(msg)
+
+    def _check_update_block_settings(self) -> None:
+        """Reject update-block settings (rates, surgery, noise) this run cannot use."""
+        if self.update_lr_scale != 1.0 and self.trained_part is not TrainedPart.REFINEMENT:
+            msg = ('update_lr_scale is for refinement runs (trained_part refinement), '
+                   f'not {self.trained_part.value}')
+            raise ValueError(msg)
+        surgery = (self.restart_disparity_head or self.motion_feature_scale != 1.0
+                   or self.detach_upsampling_mask or self.state_noise != 0.0)
+        if surgery and (self.trained_part is TrainedPart.UNCERTAINTY
+                        or self.model_config().architecture is Architecture.FAST):
+            msg = ('restart_disparity_head, motion_feature_scale, detach_upsampling_mask and '
+                   'state_noise change how the IGEV update block trains, and this run does '
+                   'not train it')
+            raise ValueError(msg)
+        if self.state_noise < 0:
+            msg = f'state_noise must be >= 0 (0: none), got {self.state_noise}'
+            raise ValueError(msg)
+        if not self.motion_feature_scale > 0:
+            msg = f'motion_feature_scale must be > 0, got {self.motion_feature_scale}'
+            raise ValueError(msg)
+        if not self.update_lr_scale > 0:
+            msg = f'update_lr_scale must be > 0 (1: the same rate), got {self.update_lr_scale}'
             raise ValueError(msg)
 
     def model_config(self) -> DRStereoConfig:
@@ -287,6 +298,7 @@ class Trainer:
         self.model = build_network(config.model_config()).to(self.device)
         if config.detach_upsampling_mask:
             self.model.update_block.detach_mask_state = True
+        self.model.state_noise = config.state_noise
         self.channels_last = resolve_channels_last(config.channels_last, self.device)
         if self.channels_last:
             to_channels_last(self.model)

@@ -167,5 +167,9 @@ def test_a_refinement_run_can_train_the_disparity_head_and_motion_encoder_faster
         TrainConfig(preset='fast', motion_feature_scale=0.5)
     with pytest.raises(ValueError, match='does not train'):
         TrainConfig(preset='lite', trained_part='uncertainty', detach_upsampling_mask=True)
+    with pytest.raises(ValueError, match='does not train'):
+        TrainConfig(preset='fast', state_noise=1.0)
+    with pytest.raises(ValueError, match='state_noise must be >= 0'):
+        TrainConfig(preset='lite', state_noise=-1.0)
     with pytest.raises(ValueError, match='motion_feature_scale must be > 0'):
         TrainConfig(preset='lite', trained_part='refinement', motion_feature_scale=0.0)

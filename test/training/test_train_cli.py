@@ -155,12 +155,13 @@ def test_training_takes_the_trained_part_and_the_validation_updates(tmp_path, mo
         cli.main(['--run-dir', str(tmp_path), '--disp-head-leak', '0.1',
                   '--trained-part', 'refinement', '--restart-disparity-head',
                   '--update-lr-scale', '2', '--motion-feature-scale', '0.2',
-                  '--detach-upsampling-mask'])
+                  '--detach-upsampling-mask', '--state-noise', '1.5'])
     assert seen['config'].model_config().disp_head_leak == 0.1
     assert seen['config'].restart_disparity_head
     assert seen['config'].update_lr_scale == 2.0
     assert seen['config'].motion_feature_scale == 0.2
     assert seen['config'].detach_upsampling_mask
+    assert seen['config'].state_noise == 1.5
     with pytest.raises(SystemExit):
         cli.main(['--run-dir', str(tmp_path), '--trained-part', 'head'])
 

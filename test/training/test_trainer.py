@@ -361,5 +361,7 @@ def test_a_fast_run_distils_from_a_teacher_on_every_nth_step(tmp_path):
 def test_the_trainer_detaches_the_upsampling_mask_only_when_asked(tmp_path):
     data = ShiftedTextures()
     assert not Trainer(_config(), tmp_path / 'a', data).model.update_block.detach_mask_state
-    trainer = Trainer(_config(detach_upsampling_mask=True), tmp_path / 'b', data)
+    trainer = Trainer(_config(detach_upsampling_mask=True, state_noise=0.5), tmp_path / 'b',
+                      data)
     assert trainer.model.update_block.detach_mask_state
+    assert trainer.model.state_noise == 0.5
