@@ -193,15 +193,12 @@ class TrainConfig:
                    'state_noise change how the IGEV update block trains, and this run does '
                    'not train it')
             raise ValueError(msg)
-        if self.state_noise < 0:
-            msg = f'state_noise must be >= 0 (0: none), got {self.state_noise}'
-            raise ValueError(msg)
-        if not self.motion_feature_scale > 0:
-            msg = f'motion_feature_scale must be > 0, got {self.motion_feature_scale}'
-            raise ValueError(msg)
-        if not self.update_lr_scale > 0:
-            msg = f'update_lr_scale must be > 0 (1: the same rate), got {self.update_lr_scale}'
-            raise ValueError(msg)
+        for name, allowed, rule in (
+                ('state_noise', self.state_noise >= 0, '>= 0 (0: none)'),
+                ('motion_feature_scale', self.motion_feature_scale > 0, '> 0'),
+                ('update_lr_scale', self.update_lr_scale > 0, '> 0 (1: the same rate)')):
+            if not allowed:
+                raise ValueError(f'{name} must be {rule}, got {getattr(self, name)}')
 
     def model_config(self) -> DRStereoConfig:
         """Return the network configuration this run trains."""
