@@ -1,6 +1,7 @@
 """Tests of the DR-Stereo network: presets, shapes, gradients, determinism."""
 
 from dr_stereo_ros.model import DRStereo, DRStereoConfig, DRStereoOutput
+from dr_stereo_ros.model.dr_stereo import perturb_disparity
 from dr_stereo_ros.model.layers import cat_channels, compute_dtype
 import pytest
 import torch
@@ -223,3 +224,39 @@ def test_the_feature_encoder_is_stored_by_value_and_old_configs_keep_mobilenet()
     assert DRStereoConfig.from_dict(data) == DRStereoConfig.lite()
     with pytest.raises(ValueError, match='feature_encoder must be one of'):
         DRStereoConfig(feature_encoder='resnet')
+
+
+def test_perturbing_the_disparity_adds_a_smooth_bounded_offset_and_clamps_at_zero():
+    torch.manual_seed(0)
+    disp = torch.full((2, 1, 16, 24), 5.0)
+    moved = perturb_disparity(disp, 1.5)
+    offset = moved - disp
+    assert float(offset.abs().max()) <= 1.5
+    assert float(offset.abs().mean()) > 0.2
+    assert not torch.equal(offset[0], offset[1])  # one field per sample
+    # Smooth: neighbouring pixels differ far less than the amplitude.
+    assert float((offset[..., 1:] - offset[..., :-1]).abs().max()) < 0.75
+    assert float(perturb_disparity(torch.zeros(1, 1, 8, 8), 3.0).min()) == 0.0
+
+
+def test_state_noise_moves_the_updates_start_in_training_only():
+    config = DRStereoConfig.lite().with_overrides(train_iters=1, valid_iters=1)
+    torch.manual_seed(0)
+    model = DRStereo(config)
+    left, right = torch.rand(1, 3, 64, 96) * 255, torch.rand(1, 3, 64, 96) * 255
+    outputs = {}
+    model.eval()
+    for noise in (0.0, 1.0):
+        model.state_noise = noise
+        with torch.no_grad():
+            outputs['eval', noise] = model(left, right).disparity
+    model.train()  # from here on BatchNorm's running statistics change
+    for noise in (0.0, 1.0):
+        model.state_noise = noise
+        torch.manual_seed(1)
+        out = model(left, right)
+        outputs['udr', noise] = out.disparity_udr.detach()
+        outputs['train', noise] = out.disparity.detach()
+    assert torch.equal(outputs['eval', 0.0], outputs['eval', 1.0])
+    assert torch.equal(outputs['udr', 0.0], outputs['udr', 1.0])
+    assert float((outputs['train', 0.0] - outputs['train', 1.0]).abs().mean()) > 0.1
